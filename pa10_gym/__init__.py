@@ -1,0 +1,47 @@
+"""pa10-gym: obstacle avoidance for the kinematically redundant PA10-7C arm.
+
+Importing the package registers the environments listed in :data:`ENV_IDS`:
+
+- ``PA10Avoid-v0``: the scenario of Liu & Wang (ISNN 2005);
+- ``PA10AvoidRandom-v0``: random starts, trajectories and static obstacles;
+- ``PA10AvoidMoving-v0``: the same with moving obstacles.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from pa10_gym.env import PA10AvoidEnv
+from pa10_gym.observation import KinematicState, ObservationLayout
+from pa10_gym.robot import PA10_7C, RobotModel
+from pa10_gym.tasks import PaperTask, RandomTask, Scenario
+
+__all__ = [
+    "ENV_IDS",
+    "PA10_7C",
+    "KinematicState",
+    "ObservationLayout",
+    "PA10AvoidEnv",
+    "PaperTask",
+    "RandomTask",
+    "RobotModel",
+    "Scenario",
+]
+__version__ = "0.1.0"
+
+#: Episode length of every registered id: the paper's 10 s task at dt = 0.01 s.
+MAX_EPISODE_STEPS = 1000
+
+_VARIANTS = {"PA10Avoid-v0": "paper", "PA10AvoidRandom-v0": "random", "PA10AvoidMoving-v0": "moving"}
+
+#: The registered environment ids.
+ENV_IDS: tuple[str, ...] = tuple(_VARIANTS)
+
+for _env_id, _task in _VARIANTS.items():
+    if _env_id not in registry:
+        register(
+            id=_env_id,
+            entry_point="pa10_gym.env:PA10AvoidEnv",
+            max_episode_steps=MAX_EPISODE_STEPS,
+            kwargs={"task": _task},
+        )

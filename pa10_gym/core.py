@@ -1,0 +1,193 @@
+"""The simulation step shared by the single and the vector environment, batched over leading axes.
+
+:func:`integrate_joints` advances the joints under a zero-order hold; :func:`measure` evaluates
+everything the observation, reward and info need at one instant. Both accept a batch shape
+``B`` (``()`` for the single env, ``(N,)`` for the vector env).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pa10_gym.geometry import Proximity, proximity
+from pa10_gym.observation import ObservationLayout
+from pa10_gym.obstacles import PaddedObstacles
+from pa10_gym.robot import FrameKinematics, RobotModel
+from pa10_gym.trajectories import Trajectory
+
+__all__ = ["CONTACT_TOLERANCE", "JointStep", "Measurement", "integrate_joints", "measure", "observe", "step_info"]
+
+
+#: Clearances at or below this [m] count as contact: a point obstacle placed on a link computes
+#: to a distance of order 1e-17 m, not exactly zero.
+CONTACT_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class JointStep:
+    """Result of one control period.
+
+    Attributes:
+        q: joint positions at the end of the period [rad], ``B + (n,)``.
+        joint_velocity: velocity actually applied [rad/s], ``B + (n,)`` (smaller than commanded
+            where a joint reached its position limit).
+        action: the action after clipping to [-1, 1], ``B + (n,)``.
+        action_clipped: number of action entries outside [-1, 1], ``B`` (int).
+        joint_limit_hit: whether any joint was stopped at its position limit, ``B``.
+    """
+
+    q: np.ndarray
+    joint_velocity: np.ndarray
+    action: np.ndarray
+    action_clipped: np.ndarray
+    joint_limit_hit: np.ndarray
+
+
+def integrate_joints(model: RobotModel, q: np.ndarray, action: np.ndarray, dt: float) -> JointStep:
+    """Apply a normalised action for ``dt`` seconds.
+
+    The action is clipped to [-1, 1] and scaled by the velocity limits; under a zero-order hold
+    the joints move exactly ``q + dt * q_dot``, then stop at their position limits.
+
+    Args:
+        model: robot model (velocity and position limits).
+        q: joint positions [rad], ``B + (n,)``.
+        action: normalised action, ``B + (n,)``; must be finite (checked by the caller).
+        dt: control period [s].
+    """
+    clipped = np.clip(action, -1.0, 1.0)
+    n_clipped = np.count_nonzero(clipped != action, axis=-1)
+    commanded = clipped * model.velocity_limits
+    q_free = q + dt * commanded
+    limits = model.position_limits
+    q_next = np.clip(q_free, -limits, limits)
+    stopped = q_next != q_free
+    return JointStep(
+        q=q_next,
+        joint_velocity=np.where(stopped, (q_next - q) / dt, commanded),
+        action=clipped,
+        action_clipped=n_clipped,
+        joint_limit_hit=np.any(stopped, axis=-1),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """The arm, target and obstacles at one instant (batch shape ``B``).
+
+    Attributes:
+        kinematics: forward kinematics.
+        ee_position: flange position [m], ``B + (3,)``.
+        target_position, target_velocity: desired position [m] and velocity [m/s], ``B + (3,)``.
+        obstacle_positions, obstacle_velocities: ``B + (K, 3)``; padding slots are as given.
+        proximity: link-obstacle proximity, ``B + (L, K)``.
+        clearance: clearances with ``+inf`` in padding slots [m], ``B + (L, K)``.
+        min_clearance: smallest clearance [m] (``+inf`` without obstacles), ``B``.
+        tracking_error: ``||target_position - ee_position||`` [m], ``B``.
+        collision: whether any link touches or overlaps an obstacle (clearance <=
+            :data:`CONTACT_TOLERANCE`), ``B``.
+    """
+
+    kinematics: FrameKinematics
+    ee_position: np.ndarray
+    target_position: np.ndarray
+    target_velocity: np.ndarray
+    obstacle_positions: np.ndarray
+    obstacle_velocities: np.ndarray
+    proximity: Proximity
+    clearance: np.ndarray
+    min_clearance: np.ndarray
+    tracking_error: np.ndarray
+    collision: np.ndarray
+
+    def clearance_vectors(self, mask: np.ndarray) -> np.ndarray:
+        """Clearance times unit direction obstacle -> critical point, zero in padding, ``B + (L, K, 3)``."""
+        scaled = self.proximity.clearance[..., None] * self.proximity.direction
+        return np.where(mask[..., None, :, None], scaled, 0.0)
+
+
+def measure(
+    model: RobotModel, q: np.ndarray, t: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles
+) -> Measurement:
+    """Evaluate kinematics, target and proximity at joint positions ``q`` and time ``t``.
+
+    Args:
+        model: robot model.
+        q: joint positions [rad], ``B + (n,)``.
+        t: time [s], ``B``.
+        trajectory: trajectory with batch shape ``B``.
+        obstacles: padded obstacles with batch shape ``B``.
+    """
+    kin = model.forward(q)
+    ee = kin.origins[..., -1, :]
+    target, target_velocity = trajectory.evaluate(t)
+    positions, velocities = obstacles.state(t)
+    starts, ends = model.link_segments(kin)
+    prox = proximity(starts, ends, model.link_radii, positions, obstacles.radii)
+    clearance = np.where(obstacles.mask[..., None, :], prox.clearance, np.inf)
+    min_clearance = np.min(clearance, axis=(-2, -1)) if clearance.shape[-1] else np.full(q.shape[:-1], np.inf)
+    error = target - ee
+    return Measurement(
+        kinematics=kin,
+        ee_position=ee,
+        target_position=target,
+        target_velocity=target_velocity,
+        obstacle_positions=positions,
+        obstacle_velocities=velocities,
+        proximity=prox,
+        clearance=clearance,
+        min_clearance=min_clearance,
+        tracking_error=np.sqrt(np.einsum("...i,...i->...", error, error)),
+        collision=min_clearance <= CONTACT_TOLERANCE,
+    )
+
+
+def observe(
+    layout: ObservationLayout,
+    q: np.ndarray,
+    joint_velocity: np.ndarray,
+    m: Measurement,
+    obstacles: PaddedObstacles,
+    phase: np.ndarray,
+) -> np.ndarray:
+    """The flat float32 observation, ``B + (layout.size,)``; see :mod:`pa10_gym.observation`."""
+    mask = obstacles.mask
+    return layout.encode(
+        q=q,
+        joint_velocity=joint_velocity,
+        ee_position=m.ee_position,
+        target_position=m.target_position,
+        target_velocity=m.target_velocity,
+        obstacle_position=np.where(mask[..., None], m.obstacle_positions, 0.0),
+        obstacle_velocity=np.where(mask[..., None], m.obstacle_velocities, 0.0),
+        obstacle_radius=obstacles.radii,
+        obstacle_mask=mask,
+        clearance_vectors=m.clearance_vectors(mask),
+        phase=phase,
+    )
+
+
+def step_info(
+    q: np.ndarray,
+    m: Measurement,
+    danger_distance: float,
+    joint_limit_hit: np.ndarray,
+    action_clipped: np.ndarray,
+    time: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """The env's ``info`` entries as arrays of batch shape ``B`` (``reward_terms`` added by the env)."""
+    return {
+        "q": q,
+        "ee_position": m.ee_position,
+        "target_position": m.target_position,
+        "tracking_error": m.tracking_error,
+        "clearance": m.clearance,
+        "min_clearance": m.min_clearance,
+        "collision": m.collision,
+        "cost": (m.min_clearance < danger_distance).astype(float),
+        "joint_limit_hit": joint_limit_hit,
+        "action_clipped": action_clipped,
+        "time": time,
+    }

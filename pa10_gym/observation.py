@@ -1,0 +1,215 @@
+"""The flat observation vector of :class:`~pa10_gym.env.PA10AvoidEnv` and its decoder.
+
+Layout for ``n`` joints, ``L`` links and at most ``K`` obstacles (``n = 7``, ``L = 4`` for the
+PA10-7C); all positions in the base frame:
+
+=====================  =========  ==============================================================
+field                  size       meaning
+=====================  =========  ==============================================================
+``q``                  n          joint positions [rad]
+``joint_velocity``     n          joint velocity applied over the previous step [rad/s]
+``ee_position``        3          end-effector (flange) position [m]
+``target_position``    3          desired end-effector position [m]
+``target_velocity``    3          desired end-effector velocity [m/s]
+``tracking_error``     3          ``target_position - ee_position`` [m]
+per obstacle ``j``     8 + 3L     ``position`` (3) [m], ``velocity`` (3) [m/s], ``radius`` (1) [m],
+                                  ``mask`` (1, 1.0 = present), ``clearance_vectors`` (L x 3) [m]:
+                                  for each link, clearance times the unit vector from obstacle
+                                  centre to critical point (zero for padding)
+``phase``              1          ``t / T``, task time over task duration
+=====================  =========  ==============================================================
+
+:class:`ObservationLayout` encodes and decodes; :meth:`ObservationFields.kinematic_state` gives
+what a controller needs to act from the observation alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pa10_gym.errors import ShapeError
+
+__all__ = ["KinematicState", "ObservationFields", "ObservationLayout"]
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicState:
+    """What a controller sees: the arm, the target and the obstacles at one instant.
+
+    All fields share a batch shape ``B`` (``()`` for one state).
+
+    Attributes:
+        q: joint positions [rad], ``B + (n,)``.
+        target_position: desired end-effector position [m], ``B + (3,)``.
+        target_velocity: desired end-effector velocity [m/s], ``B + (3,)``.
+        obstacle_positions: obstacle centres [m], ``B + (K, 3)``.
+        obstacle_velocities: obstacle velocities [m/s], ``B + (K, 3)``.
+        obstacle_radii: obstacle radii [m], ``B + (K,)``.
+        obstacle_mask: which of the ``K`` entries are obstacles, ``B + (K,)`` bool.
+    """
+
+    q: np.ndarray
+    target_position: np.ndarray
+    target_velocity: np.ndarray
+    obstacle_positions: np.ndarray
+    obstacle_velocities: np.ndarray
+    obstacle_radii: np.ndarray
+    obstacle_mask: np.ndarray
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Leading batch shape ``B``."""
+        return self.q.shape[:-1]
+
+    def __getitem__(self, index) -> KinematicState:
+        """The state (or sub-batch) at ``index`` of the batch."""
+        return KinematicState(**{name: getattr(self, name)[index] for name in KinematicState.__dataclass_fields__})
+
+
+@dataclass(frozen=True, eq=False)
+class ObservationFields:
+    """Named views of an observation (or a batch ``B`` of them); shapes as in the module table."""
+
+    q: np.ndarray
+    joint_velocity: np.ndarray
+    ee_position: np.ndarray
+    target_position: np.ndarray
+    target_velocity: np.ndarray
+    tracking_error: np.ndarray
+    obstacle_position: np.ndarray
+    obstacle_velocity: np.ndarray
+    obstacle_radius: np.ndarray
+    obstacle_mask: np.ndarray
+    clearance_vectors: np.ndarray
+    phase: np.ndarray
+
+    def kinematic_state(self) -> KinematicState:
+        """The controller's view, in float64."""
+        f64 = np.float64
+        return KinematicState(
+            q=self.q.astype(f64),
+            target_position=self.target_position.astype(f64),
+            target_velocity=self.target_velocity.astype(f64),
+            obstacle_positions=self.obstacle_position.astype(f64),
+            obstacle_velocities=self.obstacle_velocity.astype(f64),
+            obstacle_radii=self.obstacle_radius.astype(f64),
+            obstacle_mask=self.obstacle_mask > 0.5,
+        )
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Positions of the fields in the flat observation vector.
+
+    Args:
+        n_joints: number of joints ``n``.
+        n_links: number of links ``L``.
+        max_obstacles: obstacle slots ``K``.
+    """
+
+    n_joints: int = 7
+    n_links: int = 4
+    max_obstacles: int = 4
+
+    @property
+    def obstacle_size(self) -> int:
+        """Entries per obstacle slot: ``8 + 3 L``."""
+        return 8 + 3 * self.n_links
+
+    @property
+    def _head(self) -> int:
+        return 2 * self.n_joints + 12
+
+    @property
+    def size(self) -> int:
+        """Length of the observation vector."""
+        return self._head + self.max_obstacles * self.obstacle_size + 1
+
+    def bounds(self, position_limits: np.ndarray, velocity_limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of every entry (float32), for the observation ``Box``."""
+        low = np.full(self.size, -np.inf, dtype=np.float32)
+        high = np.full(self.size, np.inf, dtype=np.float32)
+        n = self.n_joints
+        low[:n], high[:n] = -position_limits, position_limits
+        low[n : 2 * n], high[n : 2 * n] = -velocity_limits, velocity_limits
+        per = self._obstacle_block(np.arange(self.size))
+        radius_idx, mask_idx = per[..., 6], per[..., 7]
+        low[radius_idx], high[radius_idx] = 0.0, np.inf
+        low[mask_idx], high[mask_idx] = 0.0, 1.0
+        low[-1], high[-1] = 0.0, np.inf
+        return low, high
+
+    def _obstacle_block(self, flat: np.ndarray) -> np.ndarray:
+        """The obstacle part of ``flat`` as ``(..., K, 8 + 3L)``."""
+        block = flat[..., self._head : self._head + self.max_obstacles * self.obstacle_size]
+        return block.reshape(flat.shape[:-1] + (self.max_obstacles, self.obstacle_size))
+
+    def encode(
+        self,
+        q: np.ndarray,
+        joint_velocity: np.ndarray,
+        ee_position: np.ndarray,
+        target_position: np.ndarray,
+        target_velocity: np.ndarray,
+        obstacle_position: np.ndarray,
+        obstacle_velocity: np.ndarray,
+        obstacle_radius: np.ndarray,
+        obstacle_mask: np.ndarray,
+        clearance_vectors: np.ndarray,
+        phase: np.ndarray,
+    ) -> np.ndarray:
+        """Assemble observations from fields with a common batch shape ``B``.
+
+        ``clearance_vectors`` has shape ``B + (L, K, 3)`` (links first, as geometry returns it);
+        padded obstacle entries must already be zero. Returns float32 ``B + (size,)``.
+        """
+        batch = q.shape[:-1]
+        out = np.empty(batch + (self.size,), dtype=np.float32)
+        n = self.n_joints
+        out[..., :n] = q
+        out[..., n : 2 * n] = joint_velocity
+        h = 2 * n
+        out[..., h : h + 3] = ee_position
+        out[..., h + 3 : h + 6] = target_position
+        out[..., h + 6 : h + 9] = target_velocity
+        out[..., h + 9 : h + 12] = target_position - ee_position
+        block = self._obstacle_block(out)
+        block[..., 0:3] = obstacle_position
+        block[..., 3:6] = obstacle_velocity
+        block[..., 6] = obstacle_radius
+        block[..., 7] = obstacle_mask
+        cv = np.swapaxes(clearance_vectors, -3, -2)  # B + (K, L, 3)
+        block[..., 8:] = cv.reshape(batch + (self.max_obstacles, 3 * self.n_links))
+        out[..., -1] = phase
+        return out
+
+    def decode(self, observation: np.ndarray) -> ObservationFields:
+        """Named fields of an observation of shape ``(size,)`` or a batch ``B + (size,)``.
+
+        Raises:
+            ShapeError: if the last axis is not ``size`` long.
+        """
+        obs = np.asarray(observation)
+        if obs.ndim < 1 or obs.shape[-1] != self.size:
+            raise ShapeError(f"observation must have shape (..., {self.size}), got {obs.shape}")
+        n = self.n_joints
+        h = 2 * n
+        block = self._obstacle_block(obs)
+        batch = obs.shape[:-1]
+        cv = block[..., 8:].reshape(batch + (self.max_obstacles, self.n_links, 3))
+        return ObservationFields(
+            q=obs[..., :n],
+            joint_velocity=obs[..., n:h],
+            ee_position=obs[..., h : h + 3],
+            target_position=obs[..., h + 3 : h + 6],
+            target_velocity=obs[..., h + 6 : h + 9],
+            tracking_error=obs[..., h + 9 : h + 12],
+            obstacle_position=block[..., 0:3],
+            obstacle_velocity=block[..., 3:6],
+            obstacle_radius=block[..., 6],
+            obstacle_mask=block[..., 7],
+            clearance_vectors=np.swapaxes(cv, -3, -2),
+            phase=obs[..., -1],
+        )

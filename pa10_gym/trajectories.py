@@ -1,0 +1,390 @@
+"""Desired end-effector trajectories, vectorised over time and over a batch of trajectories.
+
+Every trajectory is one closed form, a path parameter ``s(t) in [0, 1]`` driven by a timing law
+and a path offset made of a linear term and a few harmonics:
+
+    r_d(t) = start + linear * s + sum_k [ a_k (cos(2 pi k s) - 1) + b_k sin(2 pi k s) ],  k = 1..H
+
+so ``r_d(0) = start``; the path is closed when ``linear = 0``. The paper's circle, a straight
+line, a figure-eight and random smooth closed paths are all instances, which lets a batch of
+different trajectories be evaluated in one array expression.
+
+Timing laws (``T`` the duration; after ``T`` the target rests at the path's end):
+    - ``"smooth"``: ``s = sin^2(pi t / (2T))``, zero speed at both ends (the paper's line of work);
+    - ``"constant"``: ``s = t / T``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from pa10_gym.errors import ConfigurationError, ShapeError, check_finite, check_positive
+
+__all__ = [
+    "PA10_WORKSPACE",
+    "TimingLaw",
+    "Trajectory",
+    "Workspace",
+    "circle",
+    "figure_eight",
+    "line",
+    "paper_circle",
+    "random_closed_path",
+]
+
+TimingLaw = Literal["smooth", "constant"]
+_TIMING_LAWS = ("smooth", "constant")
+
+#: The paper's circle: radius [m] and tilt about the x axis [rad].
+PAPER_CIRCLE_RADIUS = 0.2
+PAPER_CIRCLE_TILT = np.pi / 6
+#: The paper's task time [s].
+PAPER_TASK_DURATION = 10.0
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A desired end-effector path with its timing law; fields may carry a batch shape ``B``.
+
+    Attributes:
+        start: position at ``t = 0`` [m], ``B + (3,)``.
+        linear: coefficient of ``s`` [m], ``B + (3,)``.
+        cos_coeffs: ``a_k`` [m], ``B + (H, 3)``.
+        sin_coeffs: ``b_k`` [m], ``B + (H, 3)``.
+        duration: task time ``T`` [s], ``B``.
+        smooth: ``True`` for the smooth timing law, ``False`` for constant speed, ``B``.
+    """
+
+    start: np.ndarray
+    linear: np.ndarray
+    cos_coeffs: np.ndarray
+    sin_coeffs: np.ndarray
+    duration: np.ndarray
+    smooth: np.ndarray
+
+    def __post_init__(self) -> None:
+        fields = {}
+        for name in ("start", "linear", "cos_coeffs", "sin_coeffs", "duration"):
+            arr = np.array(getattr(self, name), dtype=float)
+            check_finite(name, arr)
+            fields[name] = arr
+        smooth = np.array(self.smooth, dtype=bool)
+        batch = fields["duration"].shape
+        if fields["start"].shape != batch + (3,) or fields["linear"].shape != batch + (3,):
+            raise ShapeError(
+                f"start and linear must have shape {batch + (3,)}, got {fields['start'].shape} "
+                f"and {fields['linear'].shape}"
+            )
+        h_shape = fields["cos_coeffs"].shape
+        if h_shape[:-2] != batch or h_shape[-1:] != (3,) or fields["sin_coeffs"].shape != h_shape:
+            raise ShapeError(
+                f"cos_coeffs and sin_coeffs must share shape {batch + ('H', 3)}, got {h_shape} "
+                f"and {fields['sin_coeffs'].shape}"
+            )
+        if smooth.shape != batch:
+            raise ShapeError(f"smooth must have shape {batch}, got {smooth.shape}")
+        if np.any(fields["duration"] <= 0):
+            raise ConfigurationError(f"duration must be > 0 s, got {fields['duration']}")
+        for name, arr in fields.items():
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        smooth.setflags(write=False)
+        object.__setattr__(self, "smooth", smooth)
+
+    # ------------------------------------------------------------------------------------------
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Leading batch shape ``B`` (``()`` for a single trajectory)."""
+        return self.duration.shape
+
+    @property
+    def n_harmonics(self) -> int:
+        """Number of harmonics ``H``."""
+        return self.cos_coeffs.shape[-2]
+
+    def path_parameter(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Path parameter ``s(t)`` and its rate ``ds/dt`` [1/s], broadcast of ``t`` and ``B``."""
+        t = np.asarray(t, dtype=float)
+        T = self.duration
+        tau = np.clip(t / T, 0.0, 1.0)
+        running = (t >= 0.0) & (t <= T)
+        smooth_s = np.sin(0.5 * np.pi * tau) ** 2
+        smooth_rate = (0.5 * np.pi / T) * np.sin(np.pi * tau)
+        s = np.where(self.smooth, smooth_s, tau)
+        rate = np.where(running, np.where(self.smooth, smooth_rate, 1.0 / T), 0.0)
+        return s, rate
+
+    def offset(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Path offset from ``start`` and its derivative with respect to ``s`` [m], ``(..., 3)``."""
+        k = np.arange(1, self.n_harmonics + 1)
+        angle = (2.0 * np.pi) * s[..., None] * k  # (..., H)
+        c, sn = np.cos(angle), np.sin(angle)
+        pos = self.linear * s[..., None] + np.einsum("...k,...ki->...i", c - 1.0, self.cos_coeffs)
+        pos = pos + np.einsum("...k,...ki->...i", sn, self.sin_coeffs)
+        dk = (2.0 * np.pi) * k
+        dpos = self.linear + np.einsum("...k,...ki->...i", -sn * dk, self.cos_coeffs)
+        dpos = dpos + np.einsum("...k,...ki->...i", c * dk, self.sin_coeffs)
+        return pos, dpos
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Desired position [m] and velocity [m/s] at times ``t``.
+
+        Args:
+            t: times [s]; broadcast against the batch shape ``B``.
+
+        Returns:
+            ``(position, velocity)``, each of shape ``broadcast(t, B) + (3,)``.
+        """
+        s, rate = self.path_parameter(t)
+        pos, dpos = self.offset(s)
+        return self.start + pos, dpos * rate[..., None]
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Desired position [m], ``broadcast(t, B) + (3,)``."""
+        return self.evaluate(t)[0]
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """Desired velocity [m/s], ``broadcast(t, B) + (3,)``."""
+        return self.evaluate(t)[1]
+
+    def __getitem__(self, index) -> Trajectory:
+        """The trajectory (or sub-batch) at ``index`` of the batch."""
+        return Trajectory(
+            start=self.start[index],
+            linear=self.linear[index],
+            cos_coeffs=self.cos_coeffs[index],
+            sin_coeffs=self.sin_coeffs[index],
+            duration=self.duration[index],
+            smooth=self.smooth[index],
+        )
+
+    @staticmethod
+    def stack(trajectories: list[Trajectory]) -> Trajectory:
+        """Stack single trajectories into a batch, padding harmonics with zeros."""
+        if not trajectories:
+            raise ConfigurationError("trajectories must hold at least one trajectory, got none")
+        h = max(tr.n_harmonics for tr in trajectories)
+
+        def pad(a: np.ndarray) -> np.ndarray:
+            return np.concatenate([a, np.zeros((h - a.shape[0], 3))], axis=0)
+
+        return Trajectory(
+            start=np.stack([tr.start for tr in trajectories]),
+            linear=np.stack([tr.linear for tr in trajectories]),
+            cos_coeffs=np.stack([pad(tr.cos_coeffs) for tr in trajectories]),
+            sin_coeffs=np.stack([pad(tr.sin_coeffs) for tr in trajectories]),
+            duration=np.array([tr.duration for tr in trajectories]),
+            smooth=np.array([tr.smooth for tr in trajectories]),
+        )
+
+
+def _timing(timing: str) -> bool:
+    if timing not in _TIMING_LAWS:
+        raise ConfigurationError(f"timing must be one of {_TIMING_LAWS}, got {timing!r}")
+    return timing == "smooth"
+
+
+def _point(name: str, value: np.ndarray) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.shape != (3,):
+        raise ShapeError(f"{name} must have shape (3,), got {arr.shape}")
+    check_finite(name, arr)
+    return arr
+
+
+def circle(
+    start: np.ndarray,
+    radius: float,
+    first_axis: np.ndarray,
+    second_axis: np.ndarray,
+    duration: float = PAPER_TASK_DURATION,
+    timing: TimingLaw = "smooth",
+) -> Trajectory:
+    """A circle through ``start``: ``start + r (cos(phi) - 1) u + r sin(phi) v``, ``phi = 2 pi s``.
+
+    Args:
+        start: initial position [m], shape ``(3,)``; the centre is ``start - r u``.
+        radius: radius ``r`` [m], > 0.
+        first_axis: ``u``, from the centre to ``start``, shape ``(3,)``.
+        second_axis: ``v``, the initial direction of motion, shape ``(3,)``, orthogonal to ``u``.
+        duration: task time ``T`` [s], > 0.
+        timing: timing law.
+    """
+    start = _point("start", start)
+    r = check_positive("radius", radius)
+    u = _unit("first_axis", first_axis)
+    v = _unit("second_axis", second_axis)
+    if abs(float(u @ v)) > 1e-9:
+        raise ConfigurationError(f"first_axis and second_axis must be orthogonal, got u.v = {u @ v:.3g}")
+    return Trajectory(
+        start=start,
+        linear=np.zeros(3),
+        cos_coeffs=(r * u)[None],
+        sin_coeffs=(r * v)[None],
+        duration=check_positive("duration", duration),
+        smooth=_timing(timing),
+    )
+
+
+def paper_circle(
+    start: np.ndarray,
+    radius: float = PAPER_CIRCLE_RADIUS,
+    tilt: float = PAPER_CIRCLE_TILT,
+    duration: float = PAPER_TASK_DURATION,
+    timing: TimingLaw = "smooth",
+) -> Trajectory:
+    """The paper's circle: ``r_d = start + r [cos(phi) - 1, cos(psi) sin(phi), -sin(psi) sin(phi)]``.
+
+    Args:
+        start: initial end-effector position [m], shape ``(3,)``.
+        radius: circle radius ``r`` [m], > 0.
+        tilt: revolute angle ``psi`` of the circle's plane about the x axis [rad]; ``pi/6`` is
+            this project's reading of the paper, ``-pi/6`` the other tilt.
+        duration: task time ``T`` [s], > 0.
+        timing: ``"smooth"`` (``phi = 2 pi sin^2(pi t / 2T)``) or ``"constant"`` (``phi = 2 pi t / T``).
+    """
+    return circle(start, radius, (1.0, 0.0, 0.0), (0.0, np.cos(tilt), -np.sin(tilt)), duration, timing)
+
+
+def line(
+    start: np.ndarray, end: np.ndarray, duration: float = PAPER_TASK_DURATION, timing: TimingLaw = "smooth"
+) -> Trajectory:
+    """A straight line from ``start`` to ``end`` [m], each shape ``(3,)``, over ``duration`` [s]."""
+    start = _point("start", start)
+    end = _point("end", end)
+    return Trajectory(
+        start=start,
+        linear=end - start,
+        cos_coeffs=np.zeros((0, 3)),
+        sin_coeffs=np.zeros((0, 3)),
+        duration=check_positive("duration", duration),
+        smooth=_timing(timing),
+    )
+
+
+def figure_eight(
+    start: np.ndarray,
+    width: float = 0.3,
+    height: float = 0.15,
+    width_axis: np.ndarray = (0.0, 1.0, 0.0),
+    height_axis: np.ndarray = (0.0, 0.0, 1.0),
+    duration: float = PAPER_TASK_DURATION,
+    timing: TimingLaw = "smooth",
+) -> Trajectory:
+    """A figure-eight through ``start``: ``start + (w/2) sin(2 pi s) u + (h/2) sin(4 pi s) v``.
+
+    Args:
+        start: crossing point and initial position [m], shape ``(3,)``.
+        width: extent along ``width_axis`` [m], > 0.
+        height: extent along ``height_axis`` [m], > 0.
+        width_axis: direction of the width, shape ``(3,)``, normalised here.
+        height_axis: direction of the height, shape ``(3,)``, normalised here.
+        duration: task time [s].
+        timing: timing law.
+    """
+    start = _point("start", start)
+    w = check_positive("width", width)
+    h = check_positive("height", height)
+    u = _unit("width_axis", width_axis)
+    v = _unit("height_axis", height_axis)
+    sin_coeffs = np.stack([0.5 * w * u, 0.5 * h * v])
+    return Trajectory(
+        start=start,
+        linear=np.zeros(3),
+        cos_coeffs=np.zeros((2, 3)),
+        sin_coeffs=sin_coeffs,
+        duration=check_positive("duration", duration),
+        smooth=_timing(timing),
+    )
+
+
+def _unit(name: str, value: np.ndarray) -> np.ndarray:
+    arr = _point(name, value)
+    norm = np.linalg.norm(arr)
+    if norm == 0.0:
+        raise ConfigurationError(f"{name} must be a non-zero vector, got {arr}")
+    return arr / norm
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """A conservative region the PA10-7C's flange reaches: a spherical shell about the shoulder
+    above a floor plane.
+
+    Attributes:
+        shoulder: centre of the shell [m].
+        min_radius: inner radius [m] (the folded elbow bounds it from below).
+        max_radius: outer radius [m] (below the arm's 1.0 m reach, away from the stretched singularity).
+        min_height: lowest allowed z [m].
+    """
+
+    shoulder: tuple[float, float, float] = (0.0, 0.0, 0.317)
+    min_radius: float = 0.42
+    max_radius: float = 0.9
+    min_height: float = 0.15
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Whether each point of shape ``(..., 3)`` lies inside, shape ``(...)``."""
+        dist = np.linalg.norm(np.asarray(points) - np.asarray(self.shoulder), axis=-1)
+        return (dist >= self.min_radius) & (dist <= self.max_radius) & (points[..., 2] >= self.min_height)
+
+
+PA10_WORKSPACE = Workspace()
+
+
+def random_closed_path(
+    rng: np.random.Generator,
+    start: np.ndarray,
+    size_range: tuple[float, float] = (0.1, 0.25),
+    n_harmonics: int = 3,
+    duration: float = PAPER_TASK_DURATION,
+    timing: TimingLaw = "smooth",
+    workspace: Workspace = PA10_WORKSPACE,
+    max_tries: int = 200,
+) -> Trajectory:
+    """A random smooth closed path from ``start`` that stays inside ``workspace``.
+
+    Harmonic ``k`` gets Gaussian coefficients scaled by ``1/k^2`` (so the path is smooth), and
+    the whole path is scaled so that its largest excursion from ``start`` is a size drawn
+    uniformly from ``size_range``. Paths leaving the workspace are redrawn.
+
+    Args:
+        rng: the random generator (the env's ``np_random``).
+        start: initial end-effector position [m], shape ``(3,)``; must lie inside ``workspace``.
+        size_range: ``(low, high)`` of the largest excursion from ``start`` [m].
+        n_harmonics: number of harmonics ``H`` >= 1.
+        duration: task time [s].
+        timing: timing law.
+        workspace: region the path must stay in.
+        max_tries: draws before giving up.
+
+    Raises:
+        ConfigurationError: if ``start`` is outside the workspace or no path fits in ``max_tries``.
+    """
+    start = _point("start", start)
+    lo, hi = size_range
+    if not 0 < lo <= hi:
+        raise ConfigurationError(f"size_range must satisfy 0 < low <= high, got {size_range}")
+    if n_harmonics < 1:
+        raise ConfigurationError(f"n_harmonics must be >= 1, got {n_harmonics}")
+    if not workspace.contains(start):
+        raise ConfigurationError(f"start must lie inside the workspace {workspace}, got {start}")
+    decay = 1.0 / np.arange(1, n_harmonics + 1) ** 2
+    check_s = np.linspace(0.0, 1.0, 201)
+    for _ in range(max_tries):
+        a = rng.normal(size=(n_harmonics, 3)) * decay[:, None]
+        b = rng.normal(size=(n_harmonics, 3)) * decay[:, None]
+        unit = Trajectory(start, np.zeros(3), a, b, duration, _timing(timing))
+        excursion = np.max(np.linalg.norm(unit.offset(check_s)[0], axis=-1))
+        if excursion < 1e-9:
+            continue
+        scale = rng.uniform(lo, hi) / excursion
+        candidate = Trajectory(start, np.zeros(3), a * scale, b * scale, duration, unit.smooth)
+        if np.all(workspace.contains(start + candidate.offset(check_s)[0])):
+            return candidate
+    raise ConfigurationError(
+        f"no closed path of size {size_range} fits the workspace from start {start} in {max_tries} tries"
+    )

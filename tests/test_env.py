@@ -1,0 +1,316 @@
+"""PA10AvoidEnv: API conformance, determinism, the MDP's mechanics, validation and rendering."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import pa10_gym
+from pa10_gym.env import PA10AvoidEnv
+from pa10_gym.errors import ConfigurationError, ShapeError
+from pa10_gym.obstacles import ObstacleSet
+from pa10_gym.reward import REWARD_TERMS
+from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
+from pa10_gym.trajectories import line
+
+# Obstacle and target positions come from tasks and reset options and are not bounded, so their
+# Box entries are infinite by design; that is the one checker warning expected here.
+INFINITE_BOUND = "A Box observation space (minimum|maximum) value is"
+
+
+def _checked(fn, *args, **kwargs):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fn(*args, **kwargs)
+    import re
+
+    return [str(w.message) for w in caught if not re.search(INFINITE_BOUND, str(w.message))]
+
+
+@pytest.mark.parametrize("env_id", pa10_gym.ENV_IDS)
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_gymnasium_check_env_passes(env_id, render_mode):
+    env = gym.make(env_id, render_mode=render_mode)
+    assert _checked(gym_check_env, env.unwrapped, skip_render_check=render_mode is None) == []
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", pa10_gym.ENV_IDS)
+def test_sb3_check_env_passes(env_id):
+    env = gym.make(env_id)
+    assert _checked(sb3_check_env, env, warn=True) == []
+    env.close()
+
+
+def test_ids_are_registered_under_the_module_prefix_too():
+    env = gym.make("pa10_gym:PA10Avoid-v0")
+    assert isinstance(env.unwrapped, PA10AvoidEnv)
+    assert env.spec.max_episode_steps == 1000
+
+
+@pytest.mark.parametrize("env_id", pa10_gym.ENV_IDS)
+def test_two_envs_seeded_alike_give_identical_rollouts(env_id):
+    envs = [gym.make(env_id) for _ in range(2)]
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(150, 7)).astype(np.float32)
+    results = []
+    for env in envs:
+        obs, _ = env.reset(seed=42)
+        trace = [obs]
+        for a in actions:
+            obs, reward, term, trunc, info = env.step(a)
+            trace += [obs, np.array([reward, term, trunc, info["tracking_error"], info["min_clearance"]])]
+            if term:
+                obs, _ = env.reset()
+                trace.append(obs)
+        results.append(trace)
+    for a, b in zip(*results, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_different_seeds_give_different_random_scenarios():
+    env = gym.make("PA10AvoidRandom-v0")
+    a, _ = env.reset(seed=1)
+    b, _ = env.reset(seed=2)
+    assert not np.array_equal(a, b)
+
+
+def test_zero_action_leaves_the_arm_still():
+    env = gym.make("PA10AvoidRandom-v0")
+    obs0, info0 = env.reset(seed=5)
+    for _ in range(50):
+        obs, *_, info = env.step(np.zeros(7, np.float32))
+    np.testing.assert_array_equal(info["q"], info0["q"])
+    fields = env.unwrapped.layout.decode(obs)
+    np.testing.assert_array_equal(fields.joint_velocity, 0.0)
+    np.testing.assert_array_equal(fields.ee_position, env.unwrapped.layout.decode(obs0).ee_position)
+
+
+def test_action_scales_to_joint_velocity_and_integrates_exactly():
+    env = gym.make("PA10Avoid-v0")
+    _, info0 = env.reset(seed=0)
+    a = np.array([0.5, -0.25, 0.1, 0.3, -0.4, 0.2, -0.1], np.float32)
+    _, _, _, _, info = env.step(a)
+    expected = info0["q"] + 0.01 * a.astype(float) * PA10_7C.velocity_limits
+    np.testing.assert_allclose(info["q"], expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(info["ee_position"], PA10_7C.end_effector_position(expected), atol=1e-15)
+
+
+def test_actions_outside_the_box_are_clipped_and_counted():
+    env = gym.make("PA10Avoid-v0")
+    _, info0 = env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([2.0, -3.0, 0, 0, 0, 0, 1.0], np.float32))
+    assert info["action_clipped"] == 2
+    expected = info0["q"] + 0.01 * np.array([1, -1, 0, 0, 0, 0, 1.0]) * PA10_7C.velocity_limits
+    np.testing.assert_allclose(info["q"], expected, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("action", "message"),
+    [
+        (np.full(7, np.nan, np.float32), "action must be finite"),
+        (np.array([np.inf, 0, 0, 0, 0, 0, 0]), "action must be finite"),
+        (np.zeros(6, np.float32), r"action must have shape \(7,\), got \(6,\)"),
+        (np.zeros((1, 7), np.float32), r"action must have shape \(7,\), got \(1, 7\)"),
+        (np.zeros(7, int), "action must be a floating-point array"),
+    ],
+)
+def test_bad_actions_raise_value_errors_naming_the_problem(action, message):
+    env = gym.make("PA10Avoid-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+    env.step(np.zeros(7, np.float32))  # still usable
+
+
+def test_joint_position_limits_are_enforced_and_reported():
+    env = gym.make("PA10Avoid-v0")
+    q0 = PAPER_INITIAL_CONFIGURATION.copy()
+    q0[1] = PA10_7C.position_limits[1] - 0.005
+    env.reset(seed=0, options={"initial_configuration": q0})
+    a = np.zeros(7, np.float32)
+    a[1] = 1.0
+    obs, _, _, _, info = env.step(a)
+    assert info["joint_limit_hit"]
+    assert info["q"][1] == PA10_7C.position_limits[1]
+    np.testing.assert_allclose(env.unwrapped.layout.decode(obs).joint_velocity[1], 0.5, rtol=1e-4)
+    _, _, _, _, info = env.step(a)
+    assert info["joint_limit_hit"] and info["q"][1] == PA10_7C.position_limits[1]
+    _, _, _, _, info = env.step(-a)
+    assert not info["joint_limit_hit"]
+
+
+def test_obstacle_on_a_link_reports_a_collision_and_terminates():
+    env = gym.make("PA10Avoid-v0")
+    kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
+    on_link_2 = 0.5 * (kin.origins[2] + kin.origins[3])
+    _obs, info = env.reset(seed=0, options={"obstacles": on_link_2[None]})
+    assert info["collision"] and info["min_clearance"] == pytest.approx(0.0, abs=1e-15)
+    assert info["cost"] == 1.0
+    _, _reward, terminated, truncated, info = env.step(np.zeros(7, np.float32))
+    assert info["collision"] and terminated and not truncated
+    assert info["reward_terms"]["collision"] == -100.0
+
+
+def test_collision_does_not_terminate_when_configured_so():
+    env = gym.make("PA10Avoid-v0", terminate_on_collision=False)
+    kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
+    env.reset(seed=0, options={"obstacles": np.append(kin.origins[5], 0.02)[None]})
+    _, _, terminated, _, info = env.step(np.zeros(7, np.float32))
+    assert info["collision"] and not terminated
+
+
+def test_reward_terms_sum_to_the_reward_and_follow_their_definitions():
+    env = gym.make("PA10Avoid-v0")
+    env.reset(seed=0)
+    a = np.full(7, 0.2, np.float32)
+    _, reward, _, _, info = env.step(a)
+    terms = info["reward_terms"]
+    assert set(terms) == set(REWARD_TERMS)
+    assert reward == pytest.approx(sum(terms.values()), abs=1e-12)
+    assert terms["tracking"] == pytest.approx(-10.0 * info["tracking_error"])
+    assert terms["action"] == pytest.approx(-0.01 * 0.04)
+    d = info["clearance"][np.isfinite(info["clearance"])]
+    assert terms["clearance"] == pytest.approx(-np.sum(np.maximum(0, 1 - d / 0.05) ** 2))
+    assert terms["collision"] == 0.0
+
+
+def test_clearance_term_grows_as_a_link_enters_the_danger_zone():
+    env = gym.make("PA10Avoid-v0")
+    kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
+    mid = 0.5 * (kin.origins[2] + kin.origins[3])
+    values = []
+    for gap in (0.08, 0.04, 0.02, 0.01):
+        env.reset(seed=0, options={"obstacles": (mid + [0, gap, 0])[None]})
+        values.append(env.step(np.zeros(7, np.float32))[4]["reward_terms"]["clearance"])
+    assert values[0] == 0.0
+    assert values[0] > values[1] > values[2] > values[3]
+
+
+def test_info_has_the_stable_keys_with_the_documented_shapes():
+    env = gym.make("PA10AvoidRandom-v0")
+    _, info = env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(7, np.float32))
+    for key in (
+        "q",
+        "ee_position",
+        "target_position",
+        "tracking_error",
+        "clearance",
+        "min_clearance",
+        "collision",
+        "cost",
+        "joint_limit_hit",
+        "action_clipped",
+        "time",
+        "reward_terms",
+    ):
+        assert key in info
+    assert info["clearance"].shape == (4, 4)
+    n = env.unwrapped.scenario.obstacles.count
+    assert np.all(np.isfinite(info["clearance"][:, :n])) and np.all(np.isinf(info["clearance"][:, n:]))
+    assert info["min_clearance"] == np.min(info["clearance"])
+    assert info["time"] == pytest.approx(0.01)
+
+
+def test_observation_decodes_to_the_state_of_the_env():
+    env = gym.make("PA10AvoidMoving-v0")
+    env.reset(seed=4)
+    for _ in range(30):
+        obs, *_, info = env.step(env.action_space.sample())
+    fields = env.unwrapped.layout.decode(obs)
+    sc = env.unwrapped.scenario
+    np.testing.assert_allclose(fields.q, info["q"], atol=1e-6)
+    np.testing.assert_allclose(fields.ee_position, info["ee_position"], atol=1e-6)
+    np.testing.assert_allclose(fields.target_position, info["target_position"], atol=1e-6)
+    np.testing.assert_allclose(fields.tracking_error, info["target_position"] - info["ee_position"], atol=1e-6)
+    pos, vel = sc.obstacles.state(info["time"])
+    k = sc.obstacles.count
+    np.testing.assert_allclose(fields.obstacle_position[:k], pos, atol=1e-6)
+    np.testing.assert_allclose(fields.obstacle_velocity[:k], vel, atol=1e-6)
+    np.testing.assert_array_equal(fields.obstacle_mask, np.arange(4) < k)
+    np.testing.assert_array_equal(fields.obstacle_position[k:], 0.0)
+    norms = np.linalg.norm(fields.clearance_vectors[:, :k], axis=-1)
+    np.testing.assert_allclose(norms, np.abs(info["clearance"][:, :k]), atol=1e-6)
+    assert fields.phase == pytest.approx(info["time"] / 10.0)
+    batch = env.unwrapped.layout.decode(np.stack([obs, obs]))
+    assert batch.q.shape == (2, 7) and batch.clearance_vectors.shape == (2, 4, 4, 3)
+    state = fields.kinematic_state()
+    assert state.q.dtype == np.float64 and state.obstacle_mask.dtype == bool
+
+
+def test_reset_options_set_configuration_trajectory_and_obstacles():
+    env = gym.make("PA10Avoid-v0")
+    q0 = PAPER_INITIAL_CONFIGURATION + 0.1
+    _obs, info = env.reset(seed=0, options={"initial_configuration": q0})
+    np.testing.assert_array_equal(info["q"], q0)
+    np.testing.assert_allclose(info["target_position"], info["ee_position"], atol=1e-12)  # moved trajectory
+    start = PA10_7C.end_effector_position(q0)
+    tr = line(start, start + [0.1, 0, 0])
+    obstacles = ObstacleSet([[0.3, 0.3, 0.3]], radii=[0.05])
+    env.reset(options={"initial_configuration": q0, "trajectory": tr, "obstacles": obstacles})
+    assert env.unwrapped.scenario.trajectory is tr
+    assert env.unwrapped.scenario.obstacles is obstacles
+
+
+@pytest.mark.parametrize(
+    ("options", "error", "message"),
+    [
+        ({"speed": 1}, ConfigurationError, "options keys must be among"),
+        ({"initial_configuration": np.zeros(3)}, ShapeError, "initial_configuration'\\] must have shape"),
+        ({"initial_configuration": np.full(7, 4.0)}, ConfigurationError, "within the joint limits"),
+        ({"obstacles": np.zeros((2, 5))}, ShapeError, "must be an ObstacleSet or an array of shape"),
+        ({"obstacles": np.zeros((5, 3))}, ConfigurationError, "at most max_obstacles=4, got 5"),
+        ({"trajectory": "circle"}, ConfigurationError, "trajectory must be a single Trajectory"),
+    ],
+)
+def test_invalid_reset_options_are_rejected_clearly(options, error, message):
+    env = gym.make("PA10Avoid-v0")
+    with pytest.raises(error, match=message):
+        env.reset(seed=0, options=options)
+    env.reset(seed=0)  # still usable
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"dt": 0.0}, "dt must be > 0"),
+        ({"danger_distance": -0.05}, "danger_distance must be > 0"),
+        ({"tracking_weight": -1.0}, "tracking_weight must be >= 0"),
+        ({"collision_penalty": float("nan")}, "collision_penalty must be finite"),
+        ({"max_obstacles": -1}, "max_obstacles must be an integer >= 0"),
+        ({"task": "maze"}, "task must be one of"),
+        ({"render_mode": "ansi"}, "render_mode must be None or one of"),
+    ],
+)
+def test_invalid_constructor_arguments_are_rejected_clearly(kwargs, message):
+    with pytest.raises(ConfigurationError, match=message):
+        PA10AvoidEnv(**kwargs)
+
+
+def test_step_before_reset_raises():
+    with pytest.raises(gym.error.ResetNeeded):
+        PA10AvoidEnv().step(np.zeros(7, np.float32))
+
+
+def test_rendered_frame_has_the_right_shape_and_is_not_blank():
+    env = gym.make("PA10AvoidRandom-v0", render_mode="rgb_array", render_width=320, render_height=240)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 20  # arm, obstacles, axes: many colours
+    blue = (frame[..., 2] > 150) & (frame[..., 0] < 100)
+    assert blue.sum() > 50  # the arm's links are drawn
+    env.close()
+
+
+def test_human_render_mode_is_headless_safe():
+    env = gym.make("PA10Avoid-v0", render_mode="human")
+    env.reset(seed=0)
+    env.step(np.zeros(7, np.float32))
+    env.close()
