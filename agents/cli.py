@@ -2,6 +2,7 @@
 
 Subcommands:
     rollout: run one policy on one env id; write a rendered frame, a time-series figure and metrics.
+    reproduce: the paper's simulation study and the measurements beyond it (figures, metrics, data).
 """
 
 from __future__ import annotations
@@ -112,6 +113,14 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction`)."""
+    from baselines.reproduction import run_reproduction
+
+    run_reproduction(Path(args.out), docs=Path(args.docs) if args.docs else None, quick=args.quick)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``pa10-gym``."""
     parser = argparse.ArgumentParser(prog="pa10-gym", description=__doc__.splitlines()[0])
@@ -124,6 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--out", default="outputs/rollout", help="output folder")
     p.set_defaults(func=cmd_rollout)
+    p = sub.add_parser("reproduce", help="reproduce the paper's simulation study; write figures, metrics, data")
+    p.add_argument("--out", default="outputs/reproduction", help="output folder")
+    p.add_argument("--docs", default=None, help="also write the results document into this folder (e.g. docs)")
+    p.add_argument("--quick", action="store_true", help="fewer random instances in the measurements beyond the paper")
+    p.set_defaults(func=cmd_reproduce)
     return parser
 
 
