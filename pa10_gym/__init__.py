@@ -42,6 +42,7 @@ for _env_id, _task in _VARIANTS.items():
         register(
             id=_env_id,
             entry_point="pa10_gym.env:PA10AvoidEnv",
+            vector_entry_point="pa10_gym.vector_env:PA10AvoidVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
             kwargs={"task": _task},
         )

@@ -14,10 +14,21 @@ import numpy as np
 from pa10_gym.geometry import Proximity, proximity
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
+from pa10_gym.reward import REWARD_TERMS, Reward
 from pa10_gym.robot import FrameKinematics, RobotModel
 from pa10_gym.trajectories import Trajectory
 
-__all__ = ["CONTACT_TOLERANCE", "JointStep", "Measurement", "integrate_joints", "measure", "observe", "step_info"]
+__all__ = [
+    "CONTACT_TOLERANCE",
+    "JointStep",
+    "Measurement",
+    "Simulation",
+    "Transition",
+    "integrate_joints",
+    "measure",
+    "observe",
+    "step_info",
+]
 
 
 #: Clearances at or below this [m] count as contact: a point obstacle placed on a link computes
@@ -191,3 +202,88 @@ def step_info(
         "action_clipped": action_clipped,
         "time": time,
     }
+
+
+@dataclass(frozen=True, eq=False)
+class Transition:
+    """What one reset or step produces, batch shape ``B``.
+
+    Attributes:
+        q: joint positions [rad], ``B + (n,)``.
+        joint_velocity: joint velocity applied over the step [rad/s] (zero at reset), ``B + (n,)``.
+        measurement: the measurement at the new state.
+        observation: float32 observations, ``B + (D,)``.
+        reward: rewards, ``B`` (zero at reset).
+        terminated: whether the episode terminates, ``B``.
+        info: the env's ``info`` entries as arrays, ``reward_terms`` included (name -> ``B``).
+    """
+
+    q: np.ndarray
+    joint_velocity: np.ndarray
+    measurement: Measurement
+    observation: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    info: dict[str, np.ndarray | dict[str, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """The env's dynamics, reward, observation and info, for any batch shape.
+
+    Holds only constant configuration; the state (joint positions, step counts, scenario)
+    belongs to the env that calls it. :class:`~pa10_gym.env.PA10AvoidEnv` calls it with batch
+    shape ``()``, :class:`~pa10_gym.vector_env.PA10AvoidVectorEnv` with ``(N,)``.
+
+    Args:
+        robot: robot model.
+        reward: reward definition (carries the danger distance).
+        layout: observation layout.
+        dt: control period [s].
+        terminate_on_collision: whether a collision terminates the episode.
+    """
+
+    robot: RobotModel
+    reward: Reward
+    layout: ObservationLayout
+    dt: float
+    terminate_on_collision: bool
+
+    def start(self, q0: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> Transition:
+        """The transition of a reset at ``t = 0`` from joint positions ``q0``, ``B + (n,)``."""
+        batch = q0.shape[:-1]
+        zeros = np.zeros(batch)
+        m = measure(self.robot, q0, zeros, trajectory, obstacles)
+        joint_velocity = np.zeros_like(q0)
+        obs = observe(self.layout, q0, joint_velocity, m, obstacles, zeros)
+        info = step_info(q0, m, self.reward.danger_distance, np.zeros(batch, bool), np.zeros(batch, int), zeros)
+        info["reward_terms"] = {name: zeros for name in REWARD_TERMS}
+        return Transition(q0, joint_velocity, m, obs, zeros, np.zeros(batch, bool), info)
+
+    def step(
+        self,
+        q: np.ndarray,
+        action: np.ndarray,
+        steps: np.ndarray,
+        trajectory: Trajectory,
+        obstacles: PaddedObstacles,
+    ) -> Transition:
+        """Advance one control period.
+
+        Args:
+            q: joint positions [rad], ``B + (n,)``.
+            action: finite normalised actions, ``B + (n,)``.
+            steps: number of steps taken after this one, ``B`` (time is ``steps * dt``).
+            trajectory: trajectories, batch ``B``.
+            obstacles: padded obstacles, batch ``B``.
+        """
+        js = integrate_joints(self.robot, q, action, self.dt)
+        time = steps * self.dt
+        m = measure(self.robot, js.q, time, trajectory, obstacles)
+        obs = observe(self.layout, js.q, js.joint_velocity, m, obstacles, time / trajectory.duration)
+        terms = self.reward.terms(m.tracking_error, m.clearance, js.action, m.collision)
+        reward = sum(terms.values())
+        info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, time)
+        info["reward_terms"] = terms
+        terminated = m.collision & self.terminate_on_collision
+        return Transition(js.q, js.joint_velocity, m, obs, reward, terminated, info)

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pa10_gym.core import Measurement, integrate_joints, measure, observe, step_info
+from pa10_gym.core import Measurement, Simulation, Transition
 from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import ObstacleSet, PaddedObstacles
@@ -169,6 +169,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.dt))}
 
         self.layout = ObservationLayout(robot.n_joints, robot.n_links, int(max_obstacles))
+        self.simulation = Simulation(robot, self.reward, self.layout, self.dt, self.terminate_on_collision)
         n = robot.n_joints
         self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
         low, high = self.layout.bounds(robot.position_limits, robot.velocity_limits)
@@ -179,6 +180,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obstacles: PaddedObstacles | None = None
         self._q = np.zeros(n)
         self._joint_velocity = np.zeros(n)
+        self._steps = 0
         self._time = 0.0
         self._measurement: Measurement | None = None
         self._trail: list[np.ndarray] = []
@@ -206,43 +208,32 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode: draw a scenario from the task (or take it from ``options``)."""
         super().reset(seed=seed)
-        scenario = self._scenario_from(options)
-        scenario.validate(self.robot, self.layout.max_obstacles)
+        scenario = scenario_from_options(self.task, self.robot, self.layout.max_obstacles, self.np_random, options)
         self._scenario = scenario
         self._trajectory = scenario.trajectory
         self._obstacles = scenario.obstacles.padded(self.layout.max_obstacles)
-        self._q = np.array(scenario.initial_configuration, dtype=float)
-        self._joint_velocity = np.zeros(self.robot.n_joints)
-        self._time = 0.0
-        self._measurement = measure(self.robot, self._q, np.float64(0.0), self._trajectory, self._obstacles)
-        self._trail = [self._measurement.ee_position.copy()]
+        self._steps = 0
+        q0 = np.array(scenario.initial_configuration, dtype=float)
+        tr = self.simulation.start(q0, self._trajectory, self._obstacles)
+        self._accept(tr)
+        self._trail = [tr.measurement.ee_position.copy()]
         self._path = None
-        m = self._measurement
-        info = self._info(m, joint_limit_hit=False, action_clipped=0)
         if self.render_mode == "human":
             self.render()
-        return self._observe(m), info
+        return tr.observation, _scalar_info(tr.info)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply ``action`` for one control period; see the class docstring for the MDP."""
         if self._measurement is None:
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         action = validate_action(action, self.action_space.shape)
-        js = integrate_joints(self.robot, self._q, action, self.dt)
-        self._q = js.q
-        self._joint_velocity = js.joint_velocity
-        self._time += self.dt
-        m = measure(self.robot, self._q, np.float64(self._time), self._trajectory, self._obstacles)
-        self._measurement = m
-        self._trail.append(m.ee_position.copy())
-        terms = self.reward.terms(m.tracking_error, m.clearance, js.action, m.collision)
-        reward = float(sum(terms.values()))
-        info = self._info(m, bool(js.joint_limit_hit), int(js.action_clipped))
-        info["reward_terms"] = {k: float(v) for k, v in terms.items()}
-        terminated = bool(m.collision and self.terminate_on_collision)
+        self._steps += 1
+        tr = self.simulation.step(self._q, action, np.float64(self._steps), self._trajectory, self._obstacles)
+        self._accept(tr)
+        self._trail.append(tr.measurement.ee_position.copy())
         if self.render_mode == "human":
             self.render()
-        return self._observe(m), reward, terminated, False, info
+        return tr.observation, float(tr.reward), bool(tr.terminated), False, _scalar_info(tr.info)
 
     def render(self) -> np.ndarray | None:
         """An ``(H, W, 3)`` uint8 frame in ``rgb_array`` mode; draws a window in ``human`` mode."""
@@ -283,51 +274,59 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
             self._renderer = None
 
     # ------------------------------------------------------------------------------------------
-    def _observe(self, m: Measurement) -> np.ndarray:
-        phase = np.float64(self._time / float(self._trajectory.duration))
-        return observe(self.layout, self._q, self._joint_velocity, m, self._obstacles, phase)
+    def _accept(self, tr: Transition) -> None:
+        self._q = tr.q
+        self._joint_velocity = tr.joint_velocity
+        self._measurement = tr.measurement
+        self._time = self._steps * self.dt
 
-    def _info(self, m: Measurement, joint_limit_hit: bool, action_clipped: int) -> dict[str, Any]:
-        info = step_info(self._q, m, self.danger_distance, joint_limit_hit, action_clipped, self._time)
-        info = {k: (v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v) for k, v in info.items()}
-        info["q"] = info["q"].copy()
-        info["clearance"] = info["clearance"].copy()
-        return info
 
-    def _scenario_from(self, options: dict[str, Any] | None) -> Scenario:
-        options = {} if options is None else options
-        if not isinstance(options, dict):
-            raise ConfigurationError(
-                f"options must be a dict with keys from {RESET_OPTIONS}, got {type(options).__name__}"
-            )
-        unknown = set(options) - set(RESET_OPTIONS)
-        if unknown:
-            raise ConfigurationError(f"options keys must be among {RESET_OPTIONS}, got unknown {sorted(unknown)}")
-        base = self.task.sample(self.np_random)
-        q0 = base.initial_configuration
-        trajectory = base.trajectory
-        if "initial_configuration" in options:
-            q0 = np.array(options["initial_configuration"], dtype=float)
-            if q0.shape != (self.robot.n_joints,):
-                raise ShapeError(
-                    f"options['initial_configuration'] must have shape ({self.robot.n_joints},), got {q0.shape}"
-                )
-            if "trajectory" not in options and np.all(np.isfinite(q0)):
-                shift = self.robot.end_effector_position(q0) - trajectory.start
-                trajectory = Trajectory(
-                    trajectory.start + shift,
-                    trajectory.linear,
-                    trajectory.cos_coeffs,
-                    trajectory.sin_coeffs,
-                    trajectory.duration,
-                    trajectory.smooth,
-                )
-        if "trajectory" in options:
-            trajectory = options["trajectory"]
-        obstacles = base.obstacles
-        if "obstacles" in options:
-            obstacles = _as_obstacles(options["obstacles"])
-        return Scenario(q0, trajectory, obstacles)
+def _scalar_info(info: dict[str, Any]) -> dict[str, Any]:
+    """Info of one env: 0-d arrays as Python scalars, nested dicts likewise."""
+    out = {}
+    for key, value in info.items():
+        if isinstance(value, dict):
+            out[key] = _scalar_info(value)
+        elif isinstance(value, (np.ndarray, np.generic)) and np.ndim(value) == 0:
+            out[key] = value.item()
+        else:
+            out[key] = value
+    return out
+
+
+def scenario_from_options(
+    task: Task, robot: RobotModel, max_obstacles: int, rng: np.random.Generator, options: dict[str, Any] | None
+) -> Scenario:
+    """The scenario of a reset: drawn from ``task`` with ``rng``, then overridden by ``options``.
+
+    The task is always sampled (so the generator advances the same way whatever the options).
+    Given an initial configuration but no trajectory, the task's trajectory is moved to start at
+    the new end-effector position.
+
+    Raises:
+        ConfigurationError, ShapeError: for unknown keys or invalid values, naming the key.
+    """
+    options = {} if options is None else options
+    if not isinstance(options, dict):
+        raise ConfigurationError(f"options must be a dict with keys from {RESET_OPTIONS}, got {type(options).__name__}")
+    unknown = set(options) - set(RESET_OPTIONS)
+    if unknown:
+        raise ConfigurationError(f"options keys must be among {RESET_OPTIONS}, got unknown {sorted(unknown)}")
+    base = task.sample(rng)
+    q0 = base.initial_configuration
+    trajectory = base.trajectory
+    if "initial_configuration" in options:
+        q0 = np.array(options["initial_configuration"], dtype=float)
+        if q0.shape != (robot.n_joints,):
+            raise ShapeError(f"options['initial_configuration'] must have shape ({robot.n_joints},), got {q0.shape}")
+        if "trajectory" not in options and np.all(np.isfinite(q0)):
+            trajectory = trajectory.translated(robot.end_effector_position(q0) - trajectory.start)
+    if "trajectory" in options:
+        trajectory = options["trajectory"]
+    obstacles = _as_obstacles(options["obstacles"]) if "obstacles" in options else base.obstacles
+    scenario = Scenario(q0, trajectory, obstacles)
+    scenario.validate(robot, max_obstacles)
+    return scenario
 
 
 def _as_obstacles(value: Any) -> ObstacleSet:

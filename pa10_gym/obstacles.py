@@ -59,6 +59,15 @@ class PaddedObstacles:
         vel = self.velocities + self.amplitudes * (self.angular_frequencies * np.cos(arg))[..., None]
         return pos, vel
 
+    def with_rows(self, index: np.ndarray, rows: PaddedObstacles) -> PaddedObstacles:
+        """A copy of this batch ``(N,)`` with entries ``index`` replaced by the batch ``rows``."""
+        fields = {}
+        for name in PaddedObstacles.__dataclass_fields__:
+            arr = getattr(self, name).copy()
+            arr[index] = getattr(rows, name)
+            fields[name] = arr
+        return PaddedObstacles(**fields)
+
     @staticmethod
     def stack(items: list[PaddedObstacles]) -> PaddedObstacles:
         """Stack padded sets of equal ``K`` into a batch."""

@@ -150,6 +150,10 @@ class Trajectory:
         """Desired velocity [m/s], ``broadcast(t, B) + (3,)``."""
         return self.evaluate(t)[1]
 
+    def translated(self, shift: np.ndarray) -> Trajectory:
+        """The same trajectory moved by ``shift`` [m], broadcastable to ``B + (3,)``."""
+        return Trajectory(self.start + shift, self.linear, self.cos_coeffs, self.sin_coeffs, self.duration, self.smooth)
+
     def __getitem__(self, index) -> Trajectory:
         """The trajectory (or sub-batch) at ``index`` of the batch."""
         return Trajectory(
@@ -160,6 +164,30 @@ class Trajectory:
             duration=self.duration[index],
             smooth=self.smooth[index],
         )
+
+    def with_rows(self, index: np.ndarray, rows: Trajectory) -> Trajectory:
+        """A copy of this batch ``(N,)`` with entries ``index`` replaced by the batch ``rows``.
+
+        Harmonics are zero-padded to the larger of the two counts.
+        """
+        h = max(self.n_harmonics, rows.n_harmonics)
+
+        def grow(a: np.ndarray) -> np.ndarray:
+            pad = h - a.shape[-2]
+            return np.concatenate([a, np.zeros(a.shape[:-2] + (pad, 3))], axis=-2) if pad else a.copy()
+
+        fields = {
+            "start": self.start.copy(),
+            "linear": self.linear.copy(),
+            "cos_coeffs": grow(self.cos_coeffs),
+            "sin_coeffs": grow(self.sin_coeffs),
+            "duration": self.duration.copy(),
+            "smooth": self.smooth.copy(),
+        }
+        new = {"cos_coeffs": grow(rows.cos_coeffs), "sin_coeffs": grow(rows.sin_coeffs)}
+        for name, arr in fields.items():
+            arr[index] = new.get(name, getattr(rows, name))
+        return Trajectory(**fields)
 
     @staticmethod
     def stack(trajectories: list[Trajectory]) -> Trajectory:
