@@ -68,12 +68,12 @@ def integrate_joints(model: RobotModel, q: np.ndarray, action: np.ndarray, dt: f
         action: normalised action, ``B + (n,)``; must be finite (checked by the caller).
         dt: control period [s].
     """
-    clipped = np.clip(action, -1.0, 1.0)
+    clipped = np.minimum(np.maximum(action, -1.0), 1.0)
     n_clipped = np.count_nonzero(clipped != action, axis=-1)
     commanded = clipped * model.velocity_limits
     q_free = q + dt * commanded
     limits = model.position_limits
-    q_next = np.clip(q_free, -limits, limits)
+    q_next = np.minimum(np.maximum(q_free, -limits), limits)
     stopped = q_next != q_free
     return JointStep(
         q=q_next,
@@ -197,7 +197,7 @@ def step_info(
         "clearance": m.clearance,
         "min_clearance": m.min_clearance,
         "collision": m.collision,
-        "cost": (m.min_clearance < danger_distance).astype(float),
+        "cost": np.asarray(m.min_clearance < danger_distance, dtype=float),
         "joint_limit_hit": joint_limit_hit,
         "action_clipped": action_clipped,
         "time": time,

@@ -285,9 +285,9 @@ def _scalar_info(info: dict[str, Any]) -> dict[str, Any]:
     """Info of one env: 0-d arrays as Python scalars, nested dicts likewise."""
     out = {}
     for key, value in info.items():
-        if isinstance(value, dict):
+        if type(value) is dict:
             out[key] = _scalar_info(value)
-        elif isinstance(value, (np.ndarray, np.generic)) and np.ndim(value) == 0:
+        elif value.ndim == 0:
             out[key] = value.item()
         else:
             out[key] = value

@@ -51,6 +51,10 @@ for _arr in (PA10_DH_ALPHA, PA10_DH_D, PA10_POSITION_LIMITS, PA10_VELOCITY_LIMIT
     _arr.setflags(write=False)
 
 
+_IDENTITY = np.eye(3)
+_IDENTITY.setflags(write=False)
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the last axis (length 3), broadcasting the leading axes.
 
@@ -202,7 +206,7 @@ class RobotModel:
         local[..., 2, 2] = ca
         batch = q.shape[:-1]
         rotations = np.empty(batch + (n + 1, 3, 3))
-        rotations[..., 0, :, :] = np.eye(3)
+        rotations[..., 0, :, :] = _IDENTITY
         for i in range(n):
             np.matmul(rotations[..., i, :, :], local[..., i, :, :], out=rotations[..., i + 1, :, :])
         axes = rotations[..., :, 2]  # z-axis = third column, shape (..., n + 1, 3)

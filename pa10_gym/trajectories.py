@@ -107,26 +107,32 @@ class Trajectory:
 
     def path_parameter(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Path parameter ``s(t)`` and its rate ``ds/dt`` [1/s], broadcast of ``t`` and ``B``."""
-        t = np.asarray(t, dtype=float)
         T = self.duration
-        tau = np.clip(t / T, 0.0, 1.0)
-        running = (t >= 0.0) & (t <= T)
-        smooth_s = np.sin(0.5 * np.pi * tau) ** 2
-        smooth_rate = (0.5 * np.pi / T) * np.sin(np.pi * tau)
-        s = np.where(self.smooth, smooth_s, tau)
-        rate = np.where(running, np.where(self.smooth, smooth_rate, 1.0 / T), 0.0)
-        return s, rate
+        raw = np.asarray(t, dtype=float) / T
+        tau = np.minimum(np.maximum(raw, 0.0), 1.0)
+        running = raw == tau
+        if self.smooth.ndim == 0:  # one trajectory: pick the law once
+            if self.smooth:
+                s, rate = np.sin(0.5 * np.pi * tau) ** 2, (0.5 * np.pi / T) * np.sin(np.pi * tau)
+            else:
+                s, rate = tau, np.broadcast_to(1.0 / T, tau.shape)
+        else:
+            s = np.where(self.smooth, np.sin(0.5 * np.pi * tau) ** 2, tau)
+            rate = np.where(self.smooth, (0.5 * np.pi / T) * np.sin(np.pi * tau), 1.0 / T)
+        return s, np.where(running, rate, 0.0)
 
     def offset(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Path offset from ``start`` and its derivative with respect to ``s`` [m], ``(..., 3)``."""
-        k = np.arange(1, self.n_harmonics + 1)
-        angle = (2.0 * np.pi) * s[..., None] * k  # (..., H)
+        dk = (2.0 * np.pi) * np.arange(1, self.n_harmonics + 1)  # d(angle)/ds per harmonic
+        angle = s[..., None] * dk  # (..., H)
         c, sn = np.cos(angle), np.sin(angle)
-        pos = self.linear * s[..., None] + np.einsum("...k,...ki->...i", c - 1.0, self.cos_coeffs)
-        pos = pos + np.einsum("...k,...ki->...i", sn, self.sin_coeffs)
-        dk = (2.0 * np.pi) * k
-        dpos = self.linear + np.einsum("...k,...ki->...i", -sn * dk, self.cos_coeffs)
-        dpos = dpos + np.einsum("...k,...ki->...i", c * dk, self.sin_coeffs)
+        s_col = s[..., None]
+        if self.n_harmonics == 0:
+            return self.linear * s_col, np.broadcast_to(self.linear, s_col.shape[:-1] + (3,))
+        # Harmonic sums as one contraction each over (cos, sin) pairs: (..., 2H) x (..., 2H, 3).
+        coeffs = np.concatenate([self.cos_coeffs, self.sin_coeffs], axis=-2)
+        pos = self.linear * s_col + np.einsum("...k,...ki->...i", np.concatenate([c - 1.0, sn], axis=-1), coeffs)
+        dpos = self.linear + np.einsum("...k,...ki->...i", np.concatenate([-sn * dk, c * dk], axis=-1), coeffs)
         return pos, dpos
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

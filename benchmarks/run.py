@@ -1,0 +1,184 @@
+"""Speed of pa10-gym beside its peers, measured in one run on one machine; writes BENCHMARKS.md.
+
+    python benchmarks/run.py [--out BENCHMARKS.md] [--quick]
+
+Every figure is the median of ``--repeats`` timed runs. Peers (Gymnasium's MuJoCo ``Pusher-v5``
+needs the ``bench`` extra) are measured in the same process, and targets are stated as ratios
+against them so that the table means the same on any machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.metadata
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the results table."""
+
+    name: str
+    value: float
+    unit: str
+    note: str = ""
+
+
+def median_time(fn: Callable[[], None], repeats: int) -> float:
+    """Median wall time [s] of ``fn()`` over ``repeats`` calls (after one warm-up call)."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def single_env_rate(env_id: str, steps: int, repeats: int) -> float:
+    """Steps per second of ``gym.make(env_id)`` with pre-drawn random actions, resetting on episode end."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
+
+    def run() -> None:
+        env.reset(seed=0)
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+
+    return steps / median_time(run, repeats)
+
+
+def vector_env_rate(env_id: str, num_envs: int, steps: int, repeats: int) -> float:
+    """Env-steps per second of the native vector env with random actions."""
+    vec = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(steps, num_envs, 7)).astype(np.float32)
+
+    def run() -> None:
+        for a in actions:
+            vec.step(a)
+
+    return num_envs * steps / median_time(run, repeats)
+
+
+def machine_description() -> list[str]:
+    """Lines describing the machine and the software versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+
+    def version(name: str) -> str:
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
+
+    packages = ("numpy", "scipy", "gymnasium", "mujoco", "quadprog", "stable-baselines3", "torch")
+    return [
+        f"- CPU: {cpu}, {os.cpu_count()} cores; Python {platform.python_version()} on {platform.system()}",
+        "- " + ", ".join(f"{p} {version(p)}" for p in packages),
+        f"- OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}",
+    ]
+
+
+def benchmark_envs(quick: bool, repeats: int) -> tuple[list[Row], dict[str, float]]:
+    """Single-env and vector-env rates, with the peers."""
+    rows: list[Row] = []
+    rates: dict[str, float] = {}
+    steps = 2000 if quick else 10000
+    for env_id in ("PA10Avoid-v0", "Pusher-v5", "CartPole-v1"):
+        try:
+            rate = single_env_rate(env_id, steps, repeats)
+        except (gym.error.DependencyNotInstalled, ImportError) as exc:
+            rows.append(Row(f"single env `{env_id}`", float("nan"), "steps/s", f"not measured: {exc}"))
+            continue
+        rates[env_id] = rate
+        rows.append(Row(f"single env `{env_id}`", rate, "steps/s", "random actions, gym.make wrappers"))
+    for n in (1, 64, 1024, 4096):
+        vsteps = max(20, (20000 if quick else 100000) // n)
+        rate = vector_env_rate("PA10Avoid-v0", n, vsteps, repeats)
+        rates[f"vector{n}"] = rate
+        rows.append(Row(f"vector env `PA10Avoid-v0`, N = {n}", rate, "env-steps/s", f"{vsteps} steps"))
+    return rows, rates
+
+
+def format_value(row: Row) -> str:
+    """The value with sensible precision."""
+    if not np.isfinite(row.value):
+        return "n/a"
+    if row.unit.endswith("/s"):
+        return f"{row.value:,.0f}"
+    return f"{row.value:.3g}"
+
+
+def write_report(path: Path, command: str, rows: list[Row], targets: list[tuple[str, str, bool | None]]) -> None:
+    """Write the markdown report."""
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Produced by `{command}`; every number below comes from that one run.",
+        "",
+        *machine_description(),
+        "",
+        "| measurement | value | unit | note |",
+        "| --- | ---: | --- | --- |",
+        *(f"| {r.name} | {format_value(r)} | {r.unit} | {r.note} |" for r in rows),
+        "",
+        "## Targets (ratios from this run)",
+        "",
+        "| target | measured | met |",
+        "| --- | --- | --- |",
+        *(f"| {t} | {m} | {'yes' if ok else 'no' if ok is not None else 'n/a'} |" for t, m, ok in targets),
+        "",
+    ]
+    path.write_text("\n".join(lines))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmarks and write the report."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="report file")
+    parser.add_argument("--quick", action="store_true", help="fewer steps (for a smoke run)")
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per measurement")
+    args = parser.parse_args(argv)
+    command = "python benchmarks/run.py" + (" --quick" if args.quick else "")
+    rows, rates = benchmark_envs(args.quick, args.repeats)
+    targets: list[tuple[str, str, bool | None]] = []
+    pusher = rates.get("Pusher-v5")
+    if pusher:
+        ratio = rates["PA10Avoid-v0"] / pusher
+        targets.append(("single env >= 2x Pusher-v5", f"{ratio:.2f}x", ratio >= 2))
+        ratio = rates["vector1024"] / pusher
+        targets.append(("vector env at N = 1024 >= 100x Pusher-v5 single", f"{ratio:.1f}x", ratio >= 100))
+    for r in rows:
+        print(f"{r.name:55s} {format_value(r):>14s} {r.unit:12s} {r.note}")
+    write_report(Path(args.out), command, rows, targets)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT))
+    sys.exit(main())
