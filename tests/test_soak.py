@@ -1,0 +1,20 @@
+"""The soak script's short version: 10^4 random env-steps over every id, single and batched."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+
+def test_ten_thousand_random_steps_give_no_error_and_no_nan():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
+    spec = importlib.util.spec_from_file_location("soak", path)
+    soak = importlib.util.module_from_spec(spec)
+    sys.modules["soak"] = soak  # dataclasses look their module up
+    spec.loader.exec_module(soak)
+    report = soak.run_soak(steps=10_000, num_envs=16, seed=0)
+    assert report.steps >= 9_900
+    assert report.errors == 0, report.first_errors
+    assert report.non_finite == 0
+    assert report.episodes > 0  # collisions and resets happened along the way
