@@ -72,8 +72,7 @@ def integrate_joints(model: RobotModel, q: np.ndarray, action: np.ndarray, dt: f
     n_clipped = np.count_nonzero(clipped != action, axis=-1)
     commanded = clipped * model.velocity_limits
     q_free = q + dt * commanded
-    limits = model.position_limits
-    q_next = np.minimum(np.maximum(q_free, -limits), limits)
+    q_next = np.minimum(np.maximum(q_free, model.lower_position_limits), model.position_limits)
     stopped = q_next != q_free
     return JointStep(
         q=q_next,

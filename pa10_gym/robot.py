@@ -126,6 +126,7 @@ class RobotModel:
     joint_names: tuple[str, ...]
     _cos_alpha: np.ndarray = field(init=False, repr=False)
     _sin_alpha: np.ndarray = field(init=False, repr=False)
+    lower_position_limits: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         n = len(np.atleast_1d(self.dh_alpha))
@@ -156,6 +157,7 @@ class RobotModel:
             raise ConfigurationError(f"joint_names must have {n} entries, got {len(self.joint_names)}")
         set_(self, "_cos_alpha", _frozen(np.cos(self.dh_alpha), "cos_alpha", n))
         set_(self, "_sin_alpha", _frozen(np.sin(self.dh_alpha), "sin_alpha", n))
+        set_(self, "lower_position_limits", _frozen(-self.position_limits, "lower_position_limits", n))
 
     # ------------------------------------------------------------------------------------------
     @property

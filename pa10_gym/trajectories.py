@@ -16,7 +16,7 @@ Timing laws (``T`` the duration; after ``T`` the target rests at the path's end)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -64,6 +64,8 @@ class Trajectory:
     sin_coeffs: np.ndarray
     duration: np.ndarray
     smooth: np.ndarray
+    _harmonic_rates: np.ndarray = field(init=False, repr=False)
+    _coefficients: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         fields = {}
@@ -93,6 +95,9 @@ class Trajectory:
             object.__setattr__(self, name, arr)
         smooth.setflags(write=False)
         object.__setattr__(self, "smooth", smooth)
+        # Constants of `offset`: d(angle)/ds of each harmonic and the (cos, sin) coefficients stacked.
+        object.__setattr__(self, "_harmonic_rates", (2.0 * np.pi) * np.arange(1, h_shape[-2] + 1))
+        object.__setattr__(self, "_coefficients", np.concatenate([fields["cos_coeffs"], fields["sin_coeffs"]], axis=-2))
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -123,14 +128,14 @@ class Trajectory:
 
     def offset(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Path offset from ``start`` and its derivative with respect to ``s`` [m], ``(..., 3)``."""
-        dk = (2.0 * np.pi) * np.arange(1, self.n_harmonics + 1)  # d(angle)/ds per harmonic
+        dk = self._harmonic_rates
         angle = s[..., None] * dk  # (..., H)
         c, sn = np.cos(angle), np.sin(angle)
         s_col = s[..., None]
         if self.n_harmonics == 0:
             return self.linear * s_col, np.broadcast_to(self.linear, s_col.shape[:-1] + (3,))
         # Harmonic sums as one contraction each over (cos, sin) pairs: (..., 2H) x (..., 2H, 3).
-        coeffs = np.concatenate([self.cos_coeffs, self.sin_coeffs], axis=-2)
+        coeffs = self._coefficients
         pos = self.linear * s_col + np.einsum("...k,...ki->...i", np.concatenate([c - 1.0, sn], axis=-1), coeffs)
         dpos = self.linear + np.einsum("...k,...ki->...i", np.concatenate([-sn * dk, c * dk], axis=-1), coeffs)
         return pos, dpos
