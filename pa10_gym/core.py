@@ -20,6 +20,7 @@ from pa10_gym.trajectories import Trajectory
 
 __all__ = [
     "CONTACT_TOLERANCE",
+    "INFO_KEYS",
     "JointStep",
     "Measurement",
     "Simulation",
@@ -30,6 +31,21 @@ __all__ = [
     "step_info",
 ]
 
+
+#: The env's ``info`` keys (besides the nested ``reward_terms``); scoring relies on them, keep them stable.
+INFO_KEYS = (
+    "q",
+    "ee_position",
+    "target_position",
+    "tracking_error",
+    "clearance",
+    "min_clearance",
+    "collision",
+    "cost",
+    "joint_limit_hit",
+    "action_clipped",
+    "time",
+)
 
 #: Clearances at or below this [m] count as contact: a point obstacle placed on a link computes
 #: to a distance of order 1e-17 m, not exactly zero.

@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pa10_gym
+from pa10_gym.core import INFO_KEYS
 from pa10_gym.env import PA10AvoidEnv
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.obstacles import ObstacleSet
@@ -195,21 +196,7 @@ def test_info_has_the_stable_keys_with_the_documented_shapes():
     env = gym.make("PA10AvoidRandom-v0")
     _, info = env.reset(seed=0)
     _, _, _, _, info = env.step(np.zeros(7, np.float32))
-    for key in (
-        "q",
-        "ee_position",
-        "target_position",
-        "tracking_error",
-        "clearance",
-        "min_clearance",
-        "collision",
-        "cost",
-        "joint_limit_hit",
-        "action_clipped",
-        "time",
-        "reward_terms",
-    ):
-        assert key in info
+    assert set(info) == {*INFO_KEYS, "reward_terms"}
     assert info["clearance"].shape == (4, 4)
     n = env.unwrapped.scenario.obstacles.count
     assert np.all(np.isfinite(info["clearance"][:, :n])) and np.all(np.isinf(info["clearance"][:, n:]))

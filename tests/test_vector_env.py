@@ -8,6 +8,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import pa10_gym
+from pa10_gym.core import INFO_KEYS
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.vector_env import PA10AvoidVectorEnv
@@ -33,19 +34,7 @@ def _single_reference(env_id, n, seed, actions, **kwargs):
 
 
 def _compare_info(vector_info, single_infos, atol=1e-12):
-    for key in (
-        "q",
-        "ee_position",
-        "target_position",
-        "tracking_error",
-        "clearance",
-        "min_clearance",
-        "collision",
-        "cost",
-        "joint_limit_hit",
-        "action_clipped",
-        "time",
-    ):
+    for key in INFO_KEYS:
         expected = np.array([info[key] for info in single_infos])
         np.testing.assert_allclose(vector_info[key], expected, rtol=0, atol=atol, err_msg=key)
         assert vector_info[f"_{key}"].all()
