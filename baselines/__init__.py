@@ -1,0 +1,64 @@
+"""Baselines for the PA10 obstacle-avoidance task: the paper's formulations and their solvers.
+
+- :mod:`baselines.formulations`: eq. (3), (4), (7/9) and (8) as typed, batched QP data.
+- :mod:`baselines.annealing`: the deterministic annealing network, eq. (10) and (11), stepped per
+  control period (:class:`AnnealingController`); its continuous-time run is
+  :func:`baselines.simulation.run_network_ode`.
+- :mod:`baselines.exact`: the exact QP optimum (quadprog, slack fallback) and eq. (4) solved exactly.
+- :mod:`baselines.dual_network`: eq. (8) by the dual neural network of the paper's reference [4].
+- :mod:`baselines.classical`: pseudo-inverse tracking with null-space escape; the zero command.
+- :mod:`baselines.policy`: any controller as a stable-baselines3-style policy of the env, by name.
+- :mod:`baselines.simulation`: whole-scenario runs and time series.
+
+Every controller maps a :class:`~pa10_gym.observation.KinematicState` (one or a batch) to joint
+velocities and a :class:`~baselines.results.ControlResult`; none knows the env.
+"""
+
+from baselines.annealing import AnnealingController, AnnealingNetwork
+from baselines.classical import PseudoinverseController, ZeroController
+from baselines.dual_network import DualNetworkController
+from baselines.exact import EqualityController, QPController, QPSolution, solve_velocity_qp
+from baselines.formulations import (
+    DISCRETE_FEEDBACK_GAIN,
+    SCHEMES,
+    CriticalPoints,
+    Formulation,
+    FormulationOptions,
+    QPResiduals,
+    VelocityQP,
+)
+from baselines.policy import POLICY_NAMES, ControllerPolicy, EnvSettings, make_controller, make_policy
+from baselines.results import Controller, ControlResult, SolveStatus
+from baselines.simulation import ScenarioRun, run_controller, run_network_ode, sample_states, scenario_state
+
+__all__ = [
+    "DISCRETE_FEEDBACK_GAIN",
+    "POLICY_NAMES",
+    "SCHEMES",
+    "AnnealingController",
+    "AnnealingNetwork",
+    "ControlResult",
+    "Controller",
+    "ControllerPolicy",
+    "CriticalPoints",
+    "DualNetworkController",
+    "EnvSettings",
+    "EqualityController",
+    "Formulation",
+    "FormulationOptions",
+    "PseudoinverseController",
+    "QPController",
+    "QPResiduals",
+    "QPSolution",
+    "ScenarioRun",
+    "SolveStatus",
+    "VelocityQP",
+    "ZeroController",
+    "make_controller",
+    "make_policy",
+    "run_controller",
+    "run_network_ode",
+    "sample_states",
+    "scenario_state",
+    "solve_velocity_qp",
+]

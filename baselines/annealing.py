@@ -1,0 +1,552 @@
+"""The deterministic annealing neural network (DANN) of Liu & Wang (2005), eq. (10) and (11).
+
+For a :class:`~baselines.formulations.VelocityQP` with rows ``A x = b`` (tracking), ``G x <= h``
+(obstacles) and bounds ``eta- <= x <= eta+`` the network's energy is
+
+    p(u) = sum_i w_i/2 h(G_i u - h_i)^2 + sum_j 1/2 [h(u_j - eta+_j)^2 + h(eta-_j - u_j)^2] + 1/2 ||A u - b||^2
+
+with ``h(x) = max(x, 0)``, row weights ``w_i = 1`` (eq. 10) or ``w_i = gamma ln(d_T / c_i)`` (eq. 11,
+``c_i`` the clearance of the row's critical point, inside the danger zone ``c_i < d_T``), and the
+network is
+
+    epsilon du/dt = F(u) = -alpha p(u) u - grad p(u),     d theta/dt = u.
+
+``F`` is piecewise smooth; its generalized Jacobian is
+``dF/du = -alpha (p I + u grad p^T) - (A^T A + G^T W_act G + D_bounds)``.
+
+Two ways to run it:
+
+- :class:`AnnealingController` (mode ``step``): the joint positions are held over one control
+  period ``dt`` and ``u`` is advanced over the scaled time ``tau = t / epsilon`` in ``[0, dt/epsilon]``
+  by implicit substeps of geometrically growing size (variable-step BDF2 started by implicit Euler,
+  or implicit Euler throughout), each solved by semismooth Newton. It keeps
+  ``u`` between calls, batched over a leading axis without a Python loop over states.
+- :func:`baselines.simulation.run_network_ode` (mode ``ode``): the coupled system ``(theta, u)``
+  integrated by a stiff scipy integrator with the analytic Jacobian of :func:`network_jacobian`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy.linalg import lapack
+
+from baselines.formulations import Formulation, FormulationOptions, ProblemDerivatives, VelocityQP
+from baselines.results import ControlResult, SolveStatus, finish
+from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
+from pa10_gym.observation import KinematicState
+
+__all__ = [
+    "AnnealingController",
+    "AnnealingNetwork",
+    "NetworkField",
+    "PenaltyRows",
+    "network_field",
+    "network_jacobian",
+    "obstacle_weights",
+    "penalty_rows",
+    "row_weight_rates",
+    "schedule_coefficients",
+    "solve_systems",
+    "substep_schedule",
+]
+
+Weighting = Literal["eq10", "eq11"]
+StepMethod = Literal["euler", "bdf2"]
+
+
+@dataclass(frozen=True)
+class AnnealingNetwork:
+    """Parameters of the network.
+
+    Args:
+        epsilon: time constant ``epsilon`` [s], > 0.
+        alpha: weight ``alpha`` >= 0 of the objective term ``p(u) u``.
+        gamma: obstacle weight ``gamma`` > 0 of eq. (11).
+        weighting: ``"eq11"`` (weights ``gamma ln(d_T / c_i)``) or ``"eq10"`` (weights 1).
+        min_clearance: clearance [m] > 0 at which eq. (11)'s logarithm is capped (an obstacle
+            touching or inside a link would otherwise get an infinite weight).
+    """
+
+    epsilon: float = 1e-6
+    alpha: float = 1.0
+    gamma: float = 10.0
+    weighting: Weighting = "eq11"
+    min_clearance: float = 1e-6
+
+    def __post_init__(self) -> None:
+        check_positive("epsilon", self.epsilon)
+        check_non_negative("alpha", self.alpha)
+        check_positive("gamma", self.gamma)
+        check_positive("min_clearance", self.min_clearance)
+        if self.weighting not in ("eq10", "eq11"):
+            raise ConfigurationError(f"weighting must be 'eq10' or 'eq11', got {self.weighting!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class PenaltyRows:
+    """The network's rows, equality and inequality stacked, for a flat batch of ``N`` problems.
+
+    Attributes:
+        matrix: rows, ``(N, P, n)``.
+        weighted_transposed: the rows transposed and scaled by their weights, ``(N, n, P)``.
+        target: right-hand sides, ``(N, P)``.
+        weight: row weights (zero for inactive rows), ``(N, P)``.
+        always: rows penalised on both sides (equalities), ``(P,)`` bool.
+        lower: ``eta-`` [rad/s], ``(N, n)``.
+        upper: ``eta+`` [rad/s], ``(N, n)``.
+        columns: which rows of ``[A; G]`` were kept (those active somewhere in the batch), ``(P,)``.
+    """
+
+    matrix: np.ndarray
+    weighted_transposed: np.ndarray
+    target: np.ndarray
+    weight: np.ndarray
+    always: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    columns: np.ndarray
+
+
+def obstacle_weights(problem: VelocityQP, network: AnnealingNetwork) -> np.ndarray:
+    """Weights of the inequality rows, ``B + (I,)``: 1 (eq. 10) or ``gamma ln(d_T / c)`` (eq. 11)."""
+    active = problem.inequality_active
+    if network.weighting == "eq10":
+        return active.astype(float)
+    batch = problem.batch_shape
+    clearance = problem.critical.clearance.reshape(batch + (-1,))[..., problem.inequality_pair]
+    ratio = problem.options.danger_distance / np.maximum(clearance, network.min_clearance)
+    return np.where(active, network.gamma * np.log(np.maximum(ratio, 1.0)), 0.0)
+
+
+def penalty_rows(problem: VelocityQP, network: AnnealingNetwork) -> PenaltyRows:
+    """Stack a (batched) problem's rows for the network, flattening the batch to ``N``.
+
+    Rows inactive in every problem of the batch are dropped (the tracking rows are always kept).
+    """
+    n = problem.n_variables
+    n_eq = problem.equality_matrix.shape[-2]
+    n_in = problem.inequality_matrix.shape[-2]
+    n_states = int(np.prod(problem.batch_shape, dtype=int))
+    eq_active = problem.equality_active.reshape(n_states, n_eq)
+    in_active = problem.inequality_active.reshape(n_states, n_in)
+    eq_keep = np.flatnonzero(eq_active.any(axis=0) | (np.arange(n_eq) < problem.n_tracking))
+    in_keep = np.flatnonzero(in_active.any(axis=0))
+    matrix = problem.equality_matrix.reshape(n_states, n_eq, n)
+    target = problem.equality_target.reshape(n_states, n_eq)
+    weight = eq_active.astype(float)
+    if len(eq_keep) < n_eq:
+        matrix, target, weight = matrix[:, eq_keep], target[:, eq_keep], weight[:, eq_keep]
+    always = np.ones(len(eq_keep), dtype=bool)
+    if len(in_keep):
+        in_weight = obstacle_weights(problem, network).reshape(n_states, n_in)[:, in_keep]
+        matrix = np.concatenate([matrix, problem.inequality_matrix.reshape(n_states, n_in, n)[:, in_keep]], axis=1)
+        target = np.concatenate([target, problem.inequality_bound.reshape(n_states, n_in)[:, in_keep]], axis=1)
+        weight = np.concatenate([weight, in_weight], axis=1)
+        always = np.concatenate([always, np.zeros(len(in_keep), dtype=bool)])
+    return PenaltyRows(
+        matrix=matrix,
+        weighted_transposed=np.ascontiguousarray(np.swapaxes(matrix, -1, -2) * weight[:, None, :]),
+        target=target,
+        weight=weight,
+        always=always,
+        lower=problem.lower.reshape(n_states, n),
+        upper=problem.upper.reshape(n_states, n),
+        columns=np.concatenate([eq_keep, n_eq + in_keep]),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class NetworkField:
+    """The network's right-hand side at ``u`` for a flat batch ``N``.
+
+    Attributes:
+        energy: ``p(u)``, ``(N,)``.
+        gradient: ``grad p(u)``, ``(N, n)``.
+        field: ``F(u) = -alpha p u - grad p``, ``(N, n)``.
+        violation: ``rows u - target``, ``(N, P)``.
+        row_active: rows whose penalty is active, ``(N, P)`` bool.
+        bound_offset: ``h(u - eta+) - h(eta- - u)``, the distance of ``u`` from its box [rad/s], ``(N, n)``.
+    """
+
+    energy: np.ndarray
+    gradient: np.ndarray
+    field: np.ndarray
+    violation: np.ndarray
+    row_active: np.ndarray
+    bound_offset: np.ndarray
+
+    @property
+    def bound_active(self) -> np.ndarray:
+        """Joints outside their bounds, ``(N, n)`` bool."""
+        return self.bound_offset != 0.0
+
+
+def network_field(rows: PenaltyRows, u: np.ndarray, alpha: float) -> NetworkField:
+    """Evaluate ``p``, ``grad p`` and ``F`` at ``u`` (``(N, n)``)."""
+    violation = (rows.matrix @ u[..., None])[..., 0]
+    violation -= rows.target
+    active = violation > 0.0
+    active |= rows.always
+    weighted = rows.weight * violation
+    weighted *= active
+    offset = u - np.minimum(np.maximum(u, rows.lower), rows.upper)
+    energy = 0.5 * (np.einsum("np,np->n", weighted, violation) + np.einsum("ni,ni->n", offset, offset))
+    gradient = (weighted[:, None, :] @ rows.matrix)[:, 0, :]
+    gradient += offset
+    field = (-alpha * energy)[:, None] * u
+    field -= gradient
+    return NetworkField(energy, gradient, field, violation, active, offset)
+
+
+def _newton_matrix(
+    rows: PenaltyRows, ev: NetworkField, u: np.ndarray, alpha: float, dtau: float, index: np.ndarray | None = None
+) -> np.ndarray:
+    """``I - dtau dF/du`` at ``u`` for the states ``index`` (all if ``None``), ``(N', n, n)``."""
+    if index is None:
+        mat = (rows.weighted_transposed * ev.row_active[:, None, :]) @ rows.matrix
+        mat += (alpha * u)[:, :, None] * ev.gradient[:, None, :]
+        diag = alpha * ev.energy[:, None] + ev.bound_active
+    else:
+        mat = (rows.weighted_transposed[index] * ev.row_active[index, None, :]) @ rows.matrix[index]
+        mat += (alpha * u[index])[:, :, None] * ev.gradient[index, None, :]
+        diag = alpha * ev.energy[index, None] + ev.bound_active[index]
+    mat *= dtau
+    n = u.shape[-1]
+    mat.reshape(mat.shape[0], n * n)[:, :: n + 1] += 1.0 + dtau * diag
+    return mat
+
+
+def network_jacobian(
+    rows: PenaltyRows,
+    ev: NetworkField,
+    u: np.ndarray,
+    alpha: float,
+    derivatives: ProblemDerivatives | None = None,
+    row_weight_rate: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Generalized Jacobians of ``F`` by ``u`` and, given the problem's derivatives, by ``q``.
+
+    Args:
+        rows: the stacked rows (flat batch ``N``).
+        ev: :func:`network_field` at ``u``.
+        u: ``(N, n)``.
+        alpha: ``alpha``.
+        derivatives: derivatives of the (unflattened) problem data by ``q``; ``None`` skips ``dF/dq``.
+        row_weight_rate: ``dw/dq`` of the stacked rows, ``(N, P, n)`` (zero if ``None``).
+
+    Returns:
+        ``(dF/du, dF/dq)``, each ``(N, n, n)`` (the second ``None`` without ``derivatives``).
+    """
+    n_states, n = u.shape
+    hess = (rows.weighted_transposed * ev.row_active[:, None, :]) @ rows.matrix
+    d_u = -(alpha * (ev.energy[:, None, None] * np.eye(n) + u[:, :, None] * ev.gradient[:, None, :]) + hess)
+    d_u[:, np.arange(n), np.arange(n)] -= ev.bound_active
+    if derivatives is None:
+        return d_u, None
+    d_rows = np.concatenate(
+        [derivatives.equality_matrix.reshape(n_states, derivatives.equality_matrix.shape[-3], n, n),
+         derivatives.inequality_matrix.reshape(n_states, derivatives.inequality_matrix.shape[-3], n, n)],
+        axis=1,
+    )[:, rows.columns]  # fmt: skip
+    d_target = np.concatenate(
+        [derivatives.equality_target.reshape(n_states, derivatives.equality_target.shape[-2], n),
+         derivatives.inequality_bound.reshape(n_states, derivatives.inequality_bound.shape[-2], n)],
+        axis=1,
+    )[:, rows.columns]  # fmt: skip
+    d_weight = np.zeros_like(d_target) if row_weight_rate is None else row_weight_rate
+    act = ev.row_active
+    viol = ev.violation * act
+    wv = rows.weight * viol
+    d_viol = np.einsum("npjk,nj->npk", d_rows, u) - d_target  # (N, P, n)
+    d_lower = derivatives.lower.reshape(n_states, n)
+    d_upper = derivatives.upper.reshape(n_states, n)
+    excess = np.maximum(ev.bound_offset, 0.0)
+    deficit = np.maximum(-ev.bound_offset, 0.0)
+    d_energy = (
+        np.einsum("np,npk->nk", 0.5 * viol * viol, d_weight)
+        + np.einsum("np,npk->nk", wv, d_viol)
+        - excess * d_upper
+        + deficit * d_lower
+    )
+    d_grad = np.einsum("npjk,np->njk", d_rows, wv) + np.einsum(
+        "npj,npk->njk", rows.matrix, viol[..., None] * d_weight + (rows.weight * act)[..., None] * d_viol
+    )
+    diag = -np.where(excess > 0.0, d_upper, 0.0) - np.where(deficit > 0.0, d_lower, 0.0)
+    d_grad[:, np.arange(n), np.arange(n)] += diag
+    d_q = -alpha * u[:, :, None] * d_energy[:, None, :] - d_grad
+    return d_u, d_q
+
+
+def row_weight_rates(
+    problem: VelocityQP, derivatives: ProblemDerivatives, network: AnnealingNetwork, rows: PenaltyRows
+) -> np.ndarray:
+    """``dw/dq`` of the stacked rows, ``(N, P, n)``: nonzero for eq. (11)'s obstacle rows only."""
+    n = problem.n_variables
+    n_eq = problem.equality_matrix.shape[-2]
+    n_rows = n_eq + problem.inequality_matrix.shape[-2]
+    n_states = rows.matrix.shape[0]
+    rates = np.zeros((n_states, n_rows, n))
+    if network.weighting == "eq11" and problem.inequality_matrix.shape[-2] > 0:
+        batch = problem.batch_shape
+        pair = problem.inequality_pair
+        clearance = problem.critical.clearance.reshape(batch + (-1,))[..., pair].reshape(n_states, len(pair))
+        d_clear = derivatives.clearance.reshape((n_states,) + derivatives.clearance.shape[-2:])[:, pair]
+        live = problem.inequality_active.reshape(n_states, len(pair)) & (clearance > network.min_clearance)
+        scale = np.where(live, -network.gamma / np.maximum(clearance, network.min_clearance), 0.0)
+        rates[:, n_eq:] = scale[..., None] * d_clear
+    return rates[:, rows.columns]
+
+
+def substep_schedule(total: float, count: int, ratio: float) -> np.ndarray:
+    """``count`` substep sizes growing by ``ratio`` that add up to ``total``."""
+    if ratio == 1.0:
+        return np.full(count, total / count)
+    powers = ratio ** np.arange(count)
+    return total * powers / powers.sum()
+
+
+def schedule_coefficients(schedule: np.ndarray, method: StepMethod) -> list[tuple[float, float, float]]:
+    """Per-substep coefficients ``(c, a, b)`` of ``u_{k+1} - c F(u_{k+1}) = a u_k - b u_{k-1}``.
+
+    ``"euler"``: implicit Euler, ``(h_k, 1, 0)``. ``"bdf2"``: the variable-step second-order BDF,
+    ``c = h_k (1 + w) / (1 + 2 w)``, ``a = (1 + w)^2 / (1 + 2 w)``, ``b = w^2 / (1 + 2 w)`` with
+    ``w = h_k / h_{k-1}`` (zero-stable for ``w < 1 + sqrt 2``), started by one implicit-Euler substep.
+    """
+    coefficients = [(float(schedule[0]), 1.0, 0.0)]
+    for k in range(1, len(schedule)):
+        h = float(schedule[k])
+        if method == "euler":
+            coefficients.append((h, 1.0, 0.0))
+            continue
+        w = h / float(schedule[k - 1])
+        coefficients.append((h * (1 + w) / (1 + 2 * w), (1 + w) ** 2 / (1 + 2 * w), w * w / (1 + 2 * w)))
+    return coefficients
+
+
+def solve_systems(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve ``(N, n, n) x = (N, n)``; one system goes straight to LAPACK. Singular systems get the
+    minimum-norm least-squares solution."""
+    if matrix.shape[0] == 1:
+        _, _, x, info = lapack.dgesv(matrix[0], rhs[0])
+        return x[None] if info == 0 else (np.linalg.pinv(matrix) @ rhs[..., None])[..., 0]
+    try:
+        return np.linalg.solve(matrix, rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        return (np.linalg.pinv(matrix) @ rhs[..., None])[..., 0]
+
+
+def _advance_single(
+    rows: PenaltyRows,
+    u: np.ndarray,
+    coefficients: list[tuple[float, float, float]],
+    alpha: float,
+    tol: float,
+    max_iterations: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`AnnealingController.advance` for one state, on unbatched arrays (the same equations
+    as :func:`network_field` and :func:`_newton_matrix`, without the batch overhead)."""
+    matrix, weighted_t, target, weight = rows.matrix[0], rows.weighted_transposed[0], rows.target[0], rows.weight[0]
+    lower, upper, always = rows.lower[0], rows.upper[0], rows.always
+    n = u.shape[0]
+
+    def field(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
+        violation = matrix @ u - target
+        active = (violation > 0.0) | always
+        weighted = np.where(active, weight * violation, 0.0)
+        offset = u - np.minimum(np.maximum(u, lower), upper)
+        energy = 0.5 * float(weighted @ violation + offset @ offset)
+        gradient = weighted @ matrix + offset
+        return -alpha * energy * u - gradient, gradient, energy, active, offset
+
+    f, gradient, energy, active, offset = field(u)
+    iterations, converged = 0, True
+    u_previous = u
+    for implicit, a_now, a_previous in coefficients:
+        known = u if a_previous == 0.0 else a_now * u - a_previous * u_previous
+        u_previous = u
+        residual = u - known - implicit * f
+        pending = not np.abs(residual).max() <= tol
+        for _ in range(max_iterations):
+            if not pending:
+                break
+            mat = (weighted_t * active) @ matrix
+            mat += np.multiply.outer(alpha * u, gradient)
+            mat *= implicit
+            mat.flat[:: n + 1] += 1.0 + implicit * (alpha * energy + (offset != 0.0))
+            _, _, step, info = lapack.dgesv(mat, residual)
+            if info != 0:
+                step = np.linalg.pinv(mat) @ residual
+            u = u - step
+            iterations += 1
+            f, gradient, energy, active, offset = field(u)
+            residual = u - known - implicit * f
+            pending = not np.abs(residual).max() <= tol
+        converged &= not pending
+    return u[None], np.array([iterations]), np.array([converged]), np.abs(f).max(keepdims=True)
+
+
+class AnnealingController:
+    """DANN, mode ``step``: the network advanced over one control period per call.
+
+    Within a call the joint positions (hence the problem) are held; ``u`` evolves over the scaled
+    time ``[0, period / epsilon]`` by ``substeps`` implicit substeps whose sizes grow by
+    ``substep_ratio``. Each substep solves ``u - c F(u) = a u_k - b u_{k-1}`` (see
+    :func:`schedule_coefficients`) by semismooth Newton with the generalized Jacobian; ``epsilon``
+    only sets the length of the scaled interval, so ``epsilon = 1e-6`` costs no more than any other.
+    The output is ``u`` at the end of the period; it is kept for the next call.
+
+    Defaults (4 BDF2 substeps growing by 2, Newton tolerance 1e-7 rad/s, below the float32 resolution
+    of the env's actions): against a 2000-substep reference the per-period error on random states is
+    at most 3.5e-4 rad/s at a 1 ms period and 5e-3 rad/s at 10 ms (medians ~1e-6 and ~1e-8 rad/s);
+    the error comes from slow modes (weakly weighted obstacle rows), not from the number of substeps.
+
+    Args:
+        formulation: problem builder; default scheme ``halfspace`` (the paper's eq. 9).
+        network: network parameters (eq. 10 or 11); default :class:`AnnealingNetwork` ``()``.
+        period: control period ``dt`` [s], > 0.
+        substeps: implicit substeps per period, >= 1.
+        substep_ratio: growth factor of consecutive substeps, in ``[1, 1 + sqrt 2)``.
+        method: ``"bdf2"`` (variable-step second-order BDF, started by implicit Euler) or
+            ``"euler"`` (implicit Euler throughout).
+        newton_tolerance: Newton stops when the substep's residual is at most this [rad/s].
+        max_newton_iterations: Newton iterations per substep, >= 1; beyond them the state is flagged
+            ``NOT_CONVERGED``.
+    """
+
+    def __init__(
+        self,
+        formulation: Formulation | None = None,
+        network: AnnealingNetwork | None = None,
+        period: float = 0.01,
+        substeps: int = 4,
+        substep_ratio: float = 2.0,
+        method: StepMethod = "bdf2",
+        newton_tolerance: float = 1e-7,
+        max_newton_iterations: int = 20,
+    ) -> None:
+        formulation = Formulation("halfspace") if formulation is None else formulation
+        network = AnnealingNetwork() if network is None else network
+        if not isinstance(formulation, Formulation):
+            raise ConfigurationError(f"formulation must be a Formulation, got {type(formulation).__name__}")
+        if not isinstance(network, AnnealingNetwork):
+            raise ConfigurationError(f"network must be an AnnealingNetwork, got {type(network).__name__}")
+        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+            raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if not (isinstance(max_newton_iterations, (int, np.integer)) and max_newton_iterations >= 1):
+            raise ConfigurationError(f"max_newton_iterations must be an integer >= 1, got {max_newton_iterations!r}")
+        if not 1.0 <= substep_ratio < 1.0 + np.sqrt(2.0):
+            raise ConfigurationError(f"substep_ratio must lie in [1, 1 + sqrt 2), got {substep_ratio!r}")
+        if method not in ("euler", "bdf2"):
+            raise ConfigurationError(f"method must be 'euler' or 'bdf2', got {method!r}")
+        self.method: StepMethod = method
+        self.formulation = formulation
+        self.network = network
+        self.period = check_positive("period", period)
+        self.substeps = int(substeps)
+        self.substep_ratio = float(substep_ratio)
+        self.newton_tolerance = check_positive("newton_tolerance", newton_tolerance)
+        self.max_newton_iterations = int(max_newton_iterations)
+        self._schedule = self._make_schedule(self.period)
+        self._u: np.ndarray | None = None
+
+    def _make_schedule(self, period: float) -> np.ndarray:
+        return substep_schedule(period / self.network.epsilon, self.substeps, self.substep_ratio)
+
+    @property
+    def options(self) -> FormulationOptions:
+        """The formulation's options."""
+        return self.formulation.options
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The neurons ``u`` [rad/s], batch shape of the last call + ``(n,)``, or ``None`` before the first."""
+        return None if self._u is None else self._u.copy()
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Set ``u = 0`` everywhere (``None``) or where ``mask`` is true (the paper's ``u(0) = 0``)."""
+        if mask is None or self._u is None:
+            self._u = None
+            return
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self._u.shape[:-1]:
+            raise ShapeError(f"mask must have shape {self._u.shape[:-1]}, got {mask.shape}")
+        self._u[mask] = 0.0
+
+    def __call__(self, state: KinematicState) -> ControlResult:
+        """Advance the network over one period for ``state`` (batch ``B``)."""
+        return self.step(state)
+
+    def step(self, state: KinematicState, period: float | None = None) -> ControlResult:
+        """Advance the network over ``period`` [s] (default: the controller's) and return ``u``."""
+        problem = self.formulation(state)
+        batch = problem.batch_shape
+        n = problem.n_variables
+        if self._u is None or self._u.shape[:-1] != batch:
+            self._u = np.zeros(batch + (n,))
+        schedule = self._schedule if period is None else self._make_schedule(check_positive("period", period))
+        u, iterations, converged, residual = self.advance(problem, self._u.reshape(-1, n), schedule)
+        u[~np.all(np.isfinite(u), axis=-1)] = 0.0
+        self._u = u.reshape(batch + (n,))
+        status = np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED).reshape(batch)
+        return finish(
+            problem,
+            self._u.copy(),
+            status,
+            iterations=iterations.reshape(batch),
+            network_residual=residual.reshape(batch),
+        )
+
+    def advance(
+        self, problem: VelocityQP, u: np.ndarray, schedule: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Integrate ``du/dtau = F(u)`` over the substeps of ``schedule`` for a fixed problem.
+
+        Args:
+            problem: the (batched) problem, held fixed.
+            u: initial neurons, ``(N, n)``.
+            schedule: substep sizes in scaled time (units of ``epsilon``), ``(S,)``.
+
+        Returns:
+            ``(u, iterations, converged, residual)``: final neurons ``(N, n)``, Newton iterations
+            ``(N,)``, whether every substep converged ``(N,)`` and ``max |F(u)|`` at the end ``(N,)``.
+        """
+        alpha, tol = self.network.alpha, self.newton_tolerance
+        rows = penalty_rows(problem, self.network)
+        u = np.array(u, dtype=float)
+        n_states = u.shape[0]
+        if n_states == 1:
+            return _advance_single(
+                rows, u[0], schedule_coefficients(schedule, self.method), alpha, tol, self.max_newton_iterations
+            )
+        iterations = np.zeros(n_states, dtype=int)
+        converged = np.ones(n_states, dtype=bool)
+        ev = network_field(rows, u, alpha)
+        u_previous = u
+        for implicit, a_now, a_previous in schedule_coefficients(schedule, self.method):
+            # Solve u - implicit F(u) = a_now u_n - a_previous u_{n-1} from the guess u = u_n.
+            known = u if a_previous == 0.0 else a_now * u - a_previous * u_previous
+            u_previous = u
+            residual = u - known
+            residual -= implicit * ev.field
+            pending = ~(np.abs(residual).max(axis=-1) <= tol)
+            for _ in range(self.max_newton_iterations):
+                count = np.count_nonzero(pending)
+                if count == 0:
+                    break
+                if 2 * count > n_states:
+                    step = solve_systems(_newton_matrix(rows, ev, u, alpha, implicit), residual)
+                    u = u - step * pending[:, None]
+                else:
+                    index = np.flatnonzero(pending)
+                    u = u.copy()
+                    u[index] -= solve_systems(_newton_matrix(rows, ev, u, alpha, implicit, index), residual[index])
+                iterations += pending
+                ev = network_field(rows, u, alpha)
+                residual = u - known
+                residual -= implicit * ev.field
+                pending = ~(np.abs(residual).max(axis=-1) <= tol)
+            converged &= ~pending
+        return u, iterations, converged, np.max(np.abs(ev.field), axis=-1)

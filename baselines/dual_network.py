@@ -1,0 +1,199 @@
+"""The dual neural network of the paper's reference [4] (Zhang & Wang, 2004) for eq. (8).
+
+For ``minimise 1/2 ||x||^2  s.t.  E x in Omega`` with ``E = [A; G; I]`` (tracking equalities,
+obstacle rows, identity for the bounds) and the box ``Omega = [b; -inf; eta-] .. [b; h; eta+]``, the
+network with ``m + p + n`` neurons ``y`` is
+
+    Lambda dy/dt = P_Omega(E E^T y - y) - E E^T y,      x = E^T y.
+
+Its equilibria are exactly the KKT points of the QP: ``P_Omega(E x - y) = E x`` says ``E x in Omega``
+and ``-y`` lies in the normal cone of ``Omega`` at ``E x``, i.e. ``y = -lambda`` for multipliers
+``lambda`` of the constraint ``E x in Omega``; together with ``x = E^T y`` this is stationarity
+``x + E^T lambda = 0``. So ``E^T y`` at an equilibrium is the (unique) optimum.
+
+As the annealing network, it is advanced over one control period per call in the scaled time
+``tau = t / Lambda`` by implicit (BDF2, implicit-Euler start) substeps solved with semismooth Newton,
+using the generalized Jacobian ``-((I - D) E E^T + D)``, ``D`` the rows where ``E E^T y - y`` lies
+strictly inside ``Omega``. Rows inactive in the whole batch are left out of the solve (their
+neurons decay as ``dy/dtau = -y``, exactly integrated).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.annealing import StepMethod, schedule_coefficients, solve_systems, substep_schedule
+from baselines.formulations import Formulation, VelocityQP
+from baselines.results import ControlResult, SolveStatus, finish
+from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
+from pa10_gym.observation import KinematicState
+
+__all__ = ["DualNetworkController", "dual_network_system"]
+
+
+def dual_network_system(problem: VelocityQP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``E`` and the box ``Omega`` of a (batched) problem, flattened to ``N`` states.
+
+    Inactive rows get ``Omega = R`` (they never bind). Returns ``(E, lower, upper)`` of shapes
+    ``(N, M, n)``, ``(N, M)``, ``(N, M)`` with ``M = E_rows + I_rows + n``.
+    """
+    n = problem.n_variables
+    eq_act, in_act = problem.equality_active, problem.inequality_active
+    matrix = np.concatenate(
+        [
+            problem.equality_matrix * eq_act[..., None],
+            problem.inequality_matrix * in_act[..., None],
+            np.broadcast_to(np.eye(n), problem.batch_shape + (n, n)),
+        ],
+        axis=-2,
+    )
+    inf = np.inf
+    lower = np.concatenate(
+        [np.where(eq_act, problem.equality_target, -inf), np.full(in_act.shape, -inf), problem.lower], axis=-1
+    )
+    upper = np.concatenate(
+        [
+            np.where(eq_act, problem.equality_target, inf),
+            np.where(in_act, problem.inequality_bound, inf),
+            problem.upper,
+        ],
+        axis=-1,
+    )
+    rows = matrix.shape[-2]
+    return matrix.reshape(-1, rows, n), lower.reshape(-1, rows), upper.reshape(-1, rows)
+
+
+class DualNetworkController:
+    """Eq. (8) (the octant rows of ref. [4]) solved by the dual neural network, one period per call.
+
+    Where eq. (8) is infeasible (its octant rows remove feasible solutions, and on the paper's task
+    they do so from about t = 6.4 s) the network has no equilibrium: ``y`` grows while the problem
+    stays infeasible, the output (clipped to the velocity bounds) degrades, and ``network_residual``
+    stays large. Unlike :class:`~baselines.exact.QPController` there is no relaxation.
+
+    Args:
+        formulation: problem builder; default scheme ``octant`` (eq. 8). Any scheme's QP works.
+        time_constant: ``Lambda`` [s], > 0.
+        period: control period [s], > 0.
+        substeps: implicit substeps per period, >= 1.
+        substep_ratio: growth factor of consecutive substeps, in ``[1, 1 + sqrt 2)``.
+        method: ``"bdf2"`` or ``"euler"`` (see :class:`~baselines.annealing.AnnealingController`).
+        newton_tolerance: Newton stops at this residual [rad/s-equivalent units of ``y``].
+        max_newton_iterations: Newton iterations per substep, >= 1; beyond them the state is
+            flagged ``NOT_CONVERGED``. How close the network is to its equilibrium (the QP optimum)
+            is ``network_residual``, ``max |dy/dtau|``, of the result.
+    """
+
+    def __init__(
+        self,
+        formulation: Formulation | None = None,
+        time_constant: float = 1e-6,
+        period: float = 0.01,
+        substeps: int = 8,
+        substep_ratio: float = 2.0,
+        method: StepMethod = "bdf2",
+        newton_tolerance: float = 1e-10,
+        max_newton_iterations: int = 30,
+    ) -> None:
+        self.formulation = Formulation("octant") if formulation is None else formulation
+        if not isinstance(self.formulation, Formulation):
+            raise ConfigurationError(f"formulation must be a Formulation, got {type(self.formulation).__name__}")
+        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+            raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if not (isinstance(max_newton_iterations, (int, np.integer)) and max_newton_iterations >= 1):
+            raise ConfigurationError(f"max_newton_iterations must be an integer >= 1, got {max_newton_iterations!r}")
+        if not 1.0 <= substep_ratio < 1.0 + np.sqrt(2.0):
+            raise ConfigurationError(f"substep_ratio must lie in [1, 1 + sqrt 2), got {substep_ratio!r}")
+        if method not in ("euler", "bdf2"):
+            raise ConfigurationError(f"method must be 'euler' or 'bdf2', got {method!r}")
+        self.time_constant = check_positive("time_constant", time_constant)
+        self.period = check_positive("period", period)
+        self.substeps = int(substeps)
+        self.substep_ratio = float(substep_ratio)
+        self.method: StepMethod = method
+        self.newton_tolerance = check_positive("newton_tolerance", newton_tolerance)
+        self.max_newton_iterations = int(max_newton_iterations)
+        self._y: np.ndarray | None = None
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The neurons ``y``, batch shape of the last call + ``(M,)``, or ``None`` before the first."""
+        return None if self._y is None else self._y.copy()
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Set ``y = 0`` everywhere (``None``) or where ``mask`` is true."""
+        if mask is None or self._y is None:
+            self._y = None
+            return
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self._y.shape[:-1]:
+            raise ShapeError(f"mask must have shape {self._y.shape[:-1]}, got {mask.shape}")
+        self._y[mask] = 0.0
+
+    def __call__(self, state: KinematicState) -> ControlResult:
+        """Advance the network over one period for ``state`` (batch ``B``) and return ``E^T y``."""
+        problem = self.formulation(state)
+        batch = problem.batch_shape
+        matrix, lower, upper = dual_network_system(problem)
+        n_states, n_rows, _ = matrix.shape
+        if self._y is None or self._y.shape != batch + (n_rows,):
+            self._y = np.zeros(batch + (n_rows,))
+        y = self._y.reshape(n_states, n_rows).copy()
+        finite_box = np.isfinite(lower) | np.isfinite(upper)
+        keep = np.flatnonzero(np.any(finite_box, axis=0))
+        total = self.period / self.time_constant
+        y_free = y * np.exp(-total)
+        y_kept, iterations, converged, residual = self._advance(
+            matrix[:, keep], lower[:, keep], upper[:, keep], y[:, keep], total
+        )
+        y = y_free
+        y[:, keep] = y_kept
+        y[~np.all(np.isfinite(y), axis=-1)] = 0.0
+        self._y = y.reshape(batch + (n_rows,))
+        x = np.einsum("nmi,nm->ni", matrix, y)
+        x = np.clip(x, problem.lower.reshape(n_states, -1), problem.upper.reshape(n_states, -1))
+        status = np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED).reshape(batch)
+        return finish(
+            problem,
+            x.reshape(batch + (-1,)),
+            status,
+            iterations=iterations.reshape(batch),
+            network_residual=residual.reshape(batch),
+        )
+
+    def _advance(
+        self, matrix: np.ndarray, lower: np.ndarray, upper: np.ndarray, y: np.ndarray, total: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Integrate ``dy/dtau = P(G y - y) - G y`` over ``total`` scaled time, ``G = E E^T``."""
+        gram = matrix @ np.swapaxes(matrix, -1, -2)  # (N, M, M)
+        n_states, n_rows = y.shape
+        iterations = np.zeros(n_states, dtype=int)
+        converged = np.ones(n_states, dtype=bool)
+        tol = self.newton_tolerance
+
+        def field(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            gy = (gram @ y[..., None])[..., 0]
+            z = gy - y
+            inside = (z > lower) & (z < upper)
+            return np.clip(z, lower, upper) - gy, inside
+
+        phi, inside = field(y)
+        y_previous = y
+        schedule = substep_schedule(total, self.substeps, self.substep_ratio)
+        for implicit, a_now, a_previous in schedule_coefficients(schedule, self.method):
+            known = y if a_previous == 0.0 else a_now * y - a_previous * y_previous
+            y_previous = y
+            residual = y - known - implicit * phi
+            pending = ~(np.abs(residual).max(axis=-1) <= tol)
+            for _ in range(self.max_newton_iterations):
+                if not pending.any():
+                    break
+                jac = implicit * ((~inside)[:, :, None] * gram)
+                jac.reshape(n_states, n_rows * n_rows)[:, :: n_rows + 1] += 1.0 + implicit * inside
+                y = y - solve_systems(jac, residual) * pending[:, None]
+                iterations += pending
+                phi, inside = field(y)
+                residual = y - known - implicit * phi
+                pending = ~(np.abs(residual).max(axis=-1) <= tol)
+            converged &= ~pending
+        return y, iterations, converged, np.abs(phi).max(axis=-1)

@@ -1,0 +1,538 @@
+"""The velocity-level problems of Liu & Wang (2005) as typed QP data, batched over leading axes.
+
+Every scheme minimises ``1/2 ||q_dot||^2`` over the joint velocities ``q_dot`` [rad/s] subject to
+the end-effector tracking rows ``J_E q_dot = r_dot`` and, depending on the scheme:
+
+=============  ==========  ==============================================================================
+scheme         paper       obstacle constraints (one critical point ``C_i`` per link-obstacle pair)
+=============  ==========  ==============================================================================
+``tracking``   eq. (3)     none
+``escape``     eq. (4)     equalities ``J_Ci q_dot = v_esc n_i (+ v_Oi)``, ``n_i`` the unit vector O->C
+``halfspace``  eq. (7/9)   ``L_i q_dot <= (O_i - C_i)^T v_Oi`` with ``L_i = (O_i - C_i)^T J_Ci`` (this paper)
+``octant``     eq. (8)     ``J_Ni q_dot <= -sgn(OC_i) * v_Oi``, ``J_Ni = -sgn(OC_i) (diamond) J_Ci`` (ref. [4])
+=============  ==========  ==============================================================================
+
+plus the joint velocity bounds ``eta- <= q_dot <= eta+`` of eq. (9) (all schemes, unless
+``velocity_bounds=False``; eq. (3) and (4) as printed have none). Only critical points inside the
+danger zone (clearance below ``d_T``) enter; the other rows are kept as zero rows with
+``active = False`` so that problems of a batch share one shape. With point obstacles at rest
+(the paper) the obstacle rows reduce to the printed ones.
+
+Options (:class:`FormulationOptions`): the task-space feedback gain ``K`` of
+``r_dot = r_dot_d + K (r_d - r_E)`` (``K = 0`` is the paper; :data:`DISCRETE_FEEDBACK_GAIN` suits
+the env's 10 ms step), joint position limits folded into the velocity bounds with gain ``k``
+(``eta+ = min(q_dot+, k (q+ - q))``, ``eta- = max(q_dot-, k (q- - q))``), the escape speed of eq. (4)
+and whether obstacle velocities enter the rows.
+
+:func:`problem_derivatives` gives the derivatives of the problem data with respect to the joint
+positions, used for the analytic Jacobian of the coupled network ODE.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+import numpy as np
+
+from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
+from pa10_gym.geometry import critical_point_jacobians, proximity
+from pa10_gym.observation import KinematicState
+from pa10_gym.robot import PA10_7C, FrameKinematics, RobotModel, cross
+
+__all__ = [
+    "DISCRETE_FEEDBACK_GAIN",
+    "MIN_DISTANCE",
+    "SCHEMES",
+    "CriticalPoints",
+    "Formulation",
+    "FormulationOptions",
+    "ProblemDerivatives",
+    "QPResiduals",
+    "Scheme",
+    "VelocityQP",
+    "critical_points",
+    "problem_derivatives",
+]
+
+Scheme = Literal["tracking", "escape", "halfspace", "octant"]
+SCHEMES: tuple[str, ...] = get_args(Scheme)
+
+#: Task-space feedback gain [1/s] for a controller stepped every 10 ms: the discrete error map
+#: ``e <- (1 - K dt) e`` contracts by 0.8 per step, fast enough to remove the drift of the env's
+#: explicit joint integration and far from the stability limit ``K dt < 2``.
+DISCRETE_FEEDBACK_GAIN = 20.0
+
+#: Smallest centre distance [m] used to scale an obstacle row: an obstacle centre on the link axis
+#: keeps a constraint along the geometry's fallback direction instead of a zero row.
+MIN_DISTANCE = 1e-6
+
+#: Critical points whose escape Jacobian ``|J_C^T n|`` is below this [m/rad] cannot be moved by any
+#: joint (the base link, the shoulder point); their rows are left out and flagged.
+MIN_ESCAPE_GAIN = 1e-9
+
+
+@dataclass(frozen=True)
+class FormulationOptions:
+    """Options shared by all schemes.
+
+    Args:
+        danger_distance: safety threshold ``d_T`` [m], > 0: pairs with clearance below it enter.
+        feedback_gain: task-space gain ``K`` [1/s], >= 0, in ``r_dot = r_dot_d + K (r_d - r_E)``.
+        joint_limit_gain: gain ``k`` [1/s], > 0, folding the position limits into the velocity
+            bounds; ``None`` (the paper) uses the velocity limits alone.
+        velocity_bounds: whether the bounds ``eta-, eta+`` apply; ``False`` makes them infinite.
+        escape_speed: speed ``v_esc`` [m/s], >= 0, assigned to critical points by ``escape`` (eq. 4).
+        obstacle_velocity: whether obstacle velocities enter the rows (moving obstacles).
+    """
+
+    danger_distance: float = 0.05
+    feedback_gain: float = 0.0
+    joint_limit_gain: float | None = None
+    velocity_bounds: bool = True
+    escape_speed: float = 0.05
+    obstacle_velocity: bool = True
+
+    def __post_init__(self) -> None:
+        check_positive("danger_distance", self.danger_distance)
+        check_non_negative("feedback_gain", self.feedback_gain)
+        check_non_negative("escape_speed", self.escape_speed)
+        if self.joint_limit_gain is not None:
+            check_positive("joint_limit_gain", self.joint_limit_gain)
+        for name in ("velocity_bounds", "obstacle_velocity"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigurationError(f"{name} must be a bool, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class CriticalPoints:
+    """Critical points of every link-obstacle pair, batch shape ``B``, ``L`` links, ``K`` obstacle slots.
+
+    Attributes:
+        points: critical points ``C`` on the link segments [m], ``B + (L, K, 3)``.
+        segment_parameter: position of ``C`` along its segment in [0, 1], ``B + (L, K)``.
+        direction: unit vector ``n`` from obstacle centre to ``C``, ``B + (L, K, 3)``.
+        distance: centre distance ``||O C||`` [m], ``B + (L, K)``.
+        clearance: surface distance (centre distance less both radii) [m], ``B + (L, K)``.
+        jacobians: ``J_C`` of the material points at ``C`` [m/rad], ``B + (L, K, 3, n)``.
+        obstacle_positions: obstacle centres ``O`` [m], ``B + (K, 3)``.
+        obstacle_velocities: ``v_O`` [m/s] (zero unless ``obstacle_velocity``), ``B + (K, 3)``.
+        in_danger_zone: present pairs with clearance below ``d_T`` that a joint can move, ``B + (L, K)``.
+        degenerate: present pairs in the zone whose obstacle centre lies on the link (distance
+            below :data:`MIN_DISTANCE`), ``B + (L, K)``.
+        immovable: present pairs in the zone whose critical point no joint moves, ``B + (L, K)``.
+    """
+
+    points: np.ndarray
+    segment_parameter: np.ndarray
+    direction: np.ndarray
+    distance: np.ndarray
+    clearance: np.ndarray
+    jacobians: np.ndarray
+    obstacle_positions: np.ndarray
+    obstacle_velocities: np.ndarray
+    in_danger_zone: np.ndarray
+    degenerate: np.ndarray
+    immovable: np.ndarray
+
+    @property
+    def n_pairs(self) -> int:
+        """Number of link-obstacle pairs ``L K``."""
+        return self.distance.shape[-1] * self.distance.shape[-2]
+
+
+def critical_points(
+    model: RobotModel, kin: FrameKinematics, state: KinematicState, danger_distance: float, obstacle_velocity: bool
+) -> CriticalPoints:
+    """Critical points, clearances and Jacobians of the state's link-obstacle pairs.
+
+    Args:
+        model: robot model.
+        kin: forward kinematics of ``state.q``, batch shape ``B``.
+        state: the controller's view, batch shape ``B``.
+        danger_distance: ``d_T`` [m].
+        obstacle_velocity: whether to keep the obstacle velocities (else zero).
+
+    Returns:
+        The :class:`CriticalPoints` of all ``L x K`` pairs.
+    """
+    starts, ends = model.link_segments(kin)
+    prox = proximity(starts, ends, model.link_radii, state.obstacle_positions, state.obstacle_radii)
+    jac = critical_point_jacobians(model, kin, prox)
+    escape_gain = np.linalg.norm(np.einsum("...i,...ij->...j", prox.direction, jac), axis=-1)
+    present = np.broadcast_to(state.obstacle_mask[..., None, :], prox.distance.shape)
+    in_zone = present & (prox.clearance < danger_distance)
+    immovable = in_zone & (escape_gain < MIN_ESCAPE_GAIN)
+    velocities = state.obstacle_velocities if obstacle_velocity else np.zeros_like(state.obstacle_velocities)
+    return CriticalPoints(
+        points=prox.critical_points,
+        segment_parameter=prox.segment_parameter,
+        direction=prox.direction,
+        distance=prox.distance,
+        clearance=prox.clearance,
+        jacobians=jac,
+        obstacle_positions=np.asarray(state.obstacle_positions, dtype=float),
+        obstacle_velocities=velocities * state.obstacle_mask[..., None],
+        in_danger_zone=in_zone & ~immovable,
+        degenerate=in_zone & (prox.distance < MIN_DISTANCE),
+        immovable=immovable,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class QPResiduals:
+    """How far joint velocities are from satisfying a :class:`VelocityQP`, batch shape ``B``.
+
+    Attributes:
+        equality: largest ``|A x - b|`` over active equality rows [m/s], ``B``.
+        inequality: largest ``max(G x - h, 0)`` over active inequality rows (units of the rows), ``B``.
+        bounds: largest violation of ``lower <= x <= upper`` [rad/s], ``B``.
+    """
+
+    equality: np.ndarray
+    inequality: np.ndarray
+    bounds: np.ndarray
+
+    def feasible(self, tolerance: float) -> np.ndarray:
+        """Whether all three residuals are at most ``tolerance``, shape ``B``."""
+        return (self.equality <= tolerance) & (self.inequality <= tolerance) & (self.bounds <= tolerance)
+
+
+@dataclass(frozen=True, eq=False)
+class VelocityQP:
+    """``minimise 1/2 ||x||^2  s.t.  A x = b,  G x <= h  (active rows),  lower <= x <= upper``.
+
+    ``x`` is the joint velocity [rad/s]. The first ``n_tracking`` equality rows are the tracking
+    rows ``J_E x = r_dot``; the others belong to critical points. Inactive rows are zero.
+
+    Attributes:
+        scheme: which formulation built the problem.
+        equality_matrix: ``A``, ``B + (E, n)``.
+        equality_target: ``b``, ``B + (E,)``.
+        equality_active: ``B + (E,)`` bool (tracking rows always active).
+        equality_pair: flat link-obstacle pair ``l K + k`` of each equality row (-1 for tracking), ``(E,)``.
+        inequality_matrix: ``G``, ``B + (I, n)``.
+        inequality_bound: ``h``, ``B + (I,)``.
+        inequality_active: ``B + (I,)`` bool.
+        inequality_pair: flat pair index of each inequality row, ``(I,)``.
+        lower: ``eta-`` [rad/s], ``B + (n,)`` (``-inf`` without bounds).
+        upper: ``eta+`` [rad/s], ``B + (n,)`` (``+inf`` without bounds).
+        kinematics: forward kinematics of the state.
+        critical: the critical points the rows were built from.
+        end_effector: flange position ``r_E`` [m], ``B + (3,)``.
+        options: the options used.
+    """
+
+    scheme: Scheme
+    equality_matrix: np.ndarray
+    equality_target: np.ndarray
+    equality_active: np.ndarray
+    equality_pair: np.ndarray
+    inequality_matrix: np.ndarray
+    inequality_bound: np.ndarray
+    inequality_active: np.ndarray
+    inequality_pair: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    kinematics: FrameKinematics
+    critical: CriticalPoints
+    end_effector: np.ndarray
+    options: FormulationOptions
+    n_tracking: int = 3
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Leading batch shape ``B``."""
+        return self.lower.shape[:-1]
+
+    @property
+    def n_variables(self) -> int:
+        """Number of joint velocities ``n``."""
+        return self.lower.shape[-1]
+
+    @property
+    def tracking_matrix(self) -> np.ndarray:
+        """``J_E`` [m/rad], ``B + (m, n)``."""
+        return self.equality_matrix[..., : self.n_tracking, :]
+
+    @property
+    def tracking_target(self) -> np.ndarray:
+        """``r_dot`` [m/s], ``B + (m,)``."""
+        return self.equality_target[..., : self.n_tracking]
+
+    def residuals(self, x: np.ndarray) -> QPResiduals:
+        """Constraint residuals of joint velocities ``x`` [rad/s], ``B + (n,)``."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != self.lower.shape:
+            raise ShapeError(f"x must have shape {self.lower.shape}, got {x.shape}")
+        eq = np.abs(np.einsum("...ij,...j->...i", self.equality_matrix, x) - self.equality_target)
+        ineq = np.einsum("...ij,...j->...i", self.inequality_matrix, x) - self.inequality_bound
+        return QPResiduals(
+            equality=_masked_max(eq, self.equality_active),
+            inequality=_masked_max(np.maximum(ineq, 0.0), self.inequality_active),
+            bounds=np.max(np.maximum(np.maximum(self.lower - x, x - self.upper), 0.0), axis=-1),
+        )
+
+    def __getitem__(self, index) -> VelocityQP:
+        """The problem (or sub-batch) at ``index`` of the batch."""
+        kin = self.kinematics
+        crit = self.critical
+        return VelocityQP(
+            scheme=self.scheme,
+            equality_matrix=self.equality_matrix[index],
+            equality_target=self.equality_target[index],
+            equality_active=self.equality_active[index],
+            equality_pair=self.equality_pair,
+            inequality_matrix=self.inequality_matrix[index],
+            inequality_bound=self.inequality_bound[index],
+            inequality_active=self.inequality_active[index],
+            inequality_pair=self.inequality_pair,
+            lower=self.lower[index],
+            upper=self.upper[index],
+            kinematics=FrameKinematics(kin.q[index], kin.origins[index], kin.axes[index], kin.rotations[index]),
+            critical=CriticalPoints(
+                **{name: getattr(crit, name)[index] for name in CriticalPoints.__dataclass_fields__}
+            ),
+            end_effector=self.end_effector[index],
+            options=self.options,
+            n_tracking=self.n_tracking,
+        )
+
+
+def _masked_max(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    if values.shape[-1] == 0:
+        return np.zeros(values.shape[:-1])
+    return np.max(np.where(mask, values, 0.0), axis=-1)
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """Builds the :class:`VelocityQP` of one scheme from a :class:`~pa10_gym.observation.KinematicState`.
+
+    Args:
+        scheme: one of :data:`SCHEMES`.
+        options: shared options.
+        model: robot model.
+    """
+
+    scheme: Scheme = "halfspace"
+    options: FormulationOptions = FormulationOptions()
+    model: RobotModel = PA10_7C
+
+    def __post_init__(self) -> None:
+        if self.scheme not in SCHEMES:
+            raise ConfigurationError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if not isinstance(self.options, FormulationOptions):
+            raise ConfigurationError(f"options must be FormulationOptions, got {type(self.options).__name__}")
+
+    def __call__(self, state: KinematicState) -> VelocityQP:
+        """The problem of ``state`` (batch shape ``B``)."""
+        model, opts = self.model, self.options
+        n = model.n_joints
+        q = np.asarray(state.q, dtype=float)
+        if q.shape[-1:] != (n,):
+            raise ShapeError(f"state.q must have shape (..., {n}), got {q.shape}")
+        batch = q.shape[:-1]
+        kin = model.forward(q)
+        end_effector = kin.origins[..., -1, :]
+        jac_e = model.end_effector_jacobian(kin)
+        r_dot = state.target_velocity + opts.feedback_gain * (state.target_position - end_effector)
+        crit = critical_points(model, kin, state, opts.danger_distance, opts.obstacle_velocity)
+        n_pairs = crit.n_pairs
+        zone = crit.in_danger_zone.reshape(batch + (n_pairs,))
+        jc = crit.jacobians.reshape(batch + (n_pairs, 3, n))
+        direction = crit.direction.reshape(batch + (n_pairs, 3))
+        v_obs = np.broadcast_to(crit.obstacle_velocities[..., None, :, :], crit.points.shape).reshape(
+            batch + (n_pairs, 3)
+        )
+        eq_matrix, eq_target, eq_active = jac_e, r_dot, np.ones(batch + (3,), dtype=bool)
+        eq_pair = np.full(3, -1)
+        empty = np.arange(0)
+        in_matrix, in_bound, in_active, in_pair = np.zeros(batch + (0, n)), np.zeros(batch + (0,)), None, empty
+        if self.scheme == "escape":
+            target = opts.escape_speed * direction + v_obs  # (P, 3)
+            rows = (jc * zone[..., None, None]).reshape(batch + (3 * n_pairs, n))
+            targets = (target * zone[..., None]).reshape(batch + (3 * n_pairs,))
+            eq_matrix = np.concatenate([jac_e, rows], axis=-2)
+            eq_target = np.concatenate([r_dot, targets], axis=-1)
+            eq_active = np.concatenate([eq_active, np.repeat(zone, 3, axis=-1)], axis=-1)
+            eq_pair = np.concatenate([eq_pair, np.repeat(np.arange(n_pairs), 3)])
+        elif self.scheme == "halfspace":
+            scale = np.maximum(crit.distance, MIN_DISTANCE).reshape(batch + (n_pairs,))
+            offset = -scale[..., None] * direction  # O - C
+            in_matrix = np.einsum("...pi,...pij->...pj", offset, jc) * zone[..., None]
+            in_bound = np.einsum("...pi,...pi->...p", offset, v_obs) * zone
+            in_active, in_pair = zone, np.arange(n_pairs)
+        elif self.scheme == "octant":
+            sign = -np.sign(direction) * zone[..., None]  # -sgn(OC), zero outside the zone
+            in_matrix = (sign[..., None] * jc).reshape(batch + (3 * n_pairs, n))
+            in_bound = (sign * v_obs).reshape(batch + (3 * n_pairs,))
+            in_active = np.repeat(zone, 3, axis=-1) & (in_matrix != 0.0).any(axis=-1)
+            in_pair = np.repeat(np.arange(n_pairs), 3)
+        if in_active is None:
+            in_active = np.zeros(batch + (0,), dtype=bool)
+        lower, upper = self.velocity_bounds(q)
+        return VelocityQP(
+            scheme=self.scheme,
+            equality_matrix=eq_matrix,
+            equality_target=eq_target,
+            equality_active=eq_active,
+            equality_pair=eq_pair,
+            inequality_matrix=in_matrix,
+            inequality_bound=in_bound,
+            inequality_active=in_active,
+            inequality_pair=in_pair,
+            lower=lower,
+            upper=upper,
+            kinematics=kin,
+            critical=crit,
+            end_effector=end_effector,
+            options=opts,
+        )
+
+    def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(eta-, eta+)`` [rad/s] at joint positions ``q`` [rad], each ``q.shape``.
+
+        Where a joint lies beyond its position limit the folded bound is clipped so that
+        ``eta- <= eta+`` still holds (the bound then only lets the joint move back).
+        """
+        model, opts = self.model, self.options
+        vlim = model.velocity_limits
+        if not opts.velocity_bounds:
+            inf = np.full(q.shape, np.inf)
+            return -inf, inf
+        if opts.joint_limit_gain is None:
+            return np.broadcast_to(-vlim, q.shape).copy(), np.broadcast_to(vlim, q.shape).copy()
+        k, plim = opts.joint_limit_gain, model.position_limits
+        upper = np.clip(k * (plim - q), -vlim, vlim)
+        lower = np.clip(k * (-plim - q), -vlim, vlim)
+        return np.minimum(lower, upper), np.maximum(lower, upper)
+
+
+@dataclass(frozen=True, eq=False)
+class ProblemDerivatives:
+    """Derivatives of a :class:`VelocityQP`'s data with respect to the joint positions ``q``.
+
+    The last axis is always ``d/dq_k``, ``k = 1..n``. Row activity and the sign pattern of the
+    octant rows are held fixed (they are piecewise constant).
+
+    Attributes:
+        equality_matrix: ``dA/dq``, ``B + (E, n, n)``.
+        equality_target: ``db/dq``, ``B + (E, n)``.
+        inequality_matrix: ``dG/dq``, ``B + (I, n, n)``.
+        inequality_bound: ``dh/dq``, ``B + (I, n)``.
+        clearance: ``d(clearance)/dq`` of every pair [m/rad], ``B + (L K, n)``.
+        lower: ``d(eta-_j)/dq_j`` (the bounds' Jacobians are diagonal), ``B + (n,)``.
+        upper: ``d(eta+_j)/dq_j``, ``B + (n,)``.
+    """
+
+    equality_matrix: np.ndarray
+    equality_target: np.ndarray
+    inequality_matrix: np.ndarray
+    inequality_bound: np.ndarray
+    clearance: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def _point_hessian(
+    kin: FrameKinematics, points: np.ndarray, frames: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians and their derivatives of material points.
+
+    For a point ``p`` on frame ``f`` the Jacobian column ``j < f`` is ``a_j x (p - o_j)``; its
+    derivative by ``q_k`` is ``a_min(j,k) x J_max(j,k)`` (zero where ``max(j, k) >= f``).
+
+    Args:
+        kin: kinematics, batch ``B``.
+        points: ``B + (P, 3)``.
+        frames: ``(P,)`` frame of each point.
+        n: number of joints.
+
+    Returns:
+        ``(columns, hessian)``: columns ``B + (P, n, 3)`` and ``B + (P, 3, n, n)`` with
+        ``hessian[..., :, j, k] = d J_j / d q_k``.
+    """
+    axes = kin.axes[..., :n, :]
+    lever = points[..., :, None, :] - kin.origins[..., None, :n, :]
+    cols = cross(axes[..., None, :, :], lever) * (np.arange(n) < frames[:, None])[..., None]  # B + (P, n, 3)
+    idx = np.arange(n)
+    lo, hi = np.minimum.outer(idx, idx), np.maximum.outer(idx, idx)
+    hess = cross(axes[..., None, lo, :], cols[..., hi, :])  # B + (P, n, n, 3)
+    return cols, np.moveaxis(hess, -1, -3)
+
+
+def problem_derivatives(problem: VelocityQP, formulation: Formulation) -> ProblemDerivatives:
+    """Derivatives of the rows, targets, bounds and clearances of ``problem`` by the joint positions.
+
+    Supports the ``tracking``, ``halfspace`` and ``octant`` schemes (the ones the annealing
+    network's ODE runs on). Obstacle positions and velocities, and the desired motion, depend on
+    time only.
+
+    Raises:
+        ConfigurationError: for the ``escape`` scheme.
+    """
+    if problem.scheme == "escape":
+        raise ConfigurationError("problem_derivatives supports the schemes tracking, halfspace, octant, got 'escape'")
+    model, opts = formulation.model, formulation.options
+    n = model.n_joints
+    kin, crit = problem.kinematics, problem.critical
+    batch = problem.batch_shape
+    n_links, n_obs = crit.distance.shape[-2:]
+    n_pairs = n_links * n_obs
+    # End effector: d J_E / dq and d r_dot / dq = -K J_E.
+    ee = kin.origins[..., -1:, :]
+    _, hess_e = _point_hessian(kin, ee, np.array([n]), n)
+    d_eq_matrix = hess_e[..., 0, :, :, :]
+    d_eq_target = -opts.feedback_gain * problem.tracking_matrix
+    # Critical points: C = b + s (e - b) with b, e material points of the link's frame.
+    frames = np.repeat(model.link_frames, n_obs)
+    pts = crit.points.reshape(batch + (n_pairs, 3))
+    starts, ends = model.link_segments(kin)
+    seg_start = np.repeat(starts, n_obs, axis=-2)
+    seg = np.repeat(ends - starts, n_obs, axis=-2)  # a = e - b, B + (P, 3)
+    cols_c, hess_c = _point_hessian(kin, pts, frames, n)
+    cols_b, _ = _point_hessian(kin, seg_start, frames, n)
+    moves = np.arange(n) < frames[:, None]  # (P, n)
+    axis_rate = cross(kin.axes[..., None, :n, :], seg[..., None, :]) * moves[..., None]  # da/dq_k, B + (P, n, 3)
+    s = crit.segment_parameter.reshape(batch + (n_pairs,))
+    centres = np.broadcast_to(crit.obstacle_positions[..., None, :, :], crit.points.shape).reshape(batch + (n_pairs, 3))
+    length_sq = np.maximum(np.einsum("...i,...i->...", seg, seg), 1e-300)
+    interior = (s > 0.0) & (s < 1.0)
+    ds = (
+        -np.einsum("...ki,...i->...k", cols_b, seg) + np.einsum("...i,...ki->...k", centres - seg_start, axis_rate)
+    ) / length_sq[..., None]
+    ds = ds * interior[..., None]  # B + (P, n)
+    d_point = np.swapaxes(cols_c, -1, -2) + seg[..., :, None] * ds[..., None, :]  # dC/dq, B + (P, 3, n)
+    d_jac = hess_c + np.moveaxis(axis_rate, -1, -2)[..., :, :, None] * ds[..., None, None, :]  # B + (P, 3, n, n)
+    direction = crit.direction.reshape(batch + (n_pairs, 3))
+    jc = crit.jacobians.reshape(batch + (n_pairs, 3, n))
+    d_clearance = np.einsum("...pi,...pij->...pj", direction, jc)
+    zone = crit.in_danger_zone.reshape(batch + (n_pairs,))
+    v_obs = np.broadcast_to(crit.obstacle_velocities[..., None, :, :], crit.points.shape).reshape(batch + (n_pairs, 3))
+    if problem.scheme == "halfspace":
+        offset = -np.maximum(crit.distance, MIN_DISTANCE).reshape(batch + (n_pairs,))[..., None] * direction
+        d_in_matrix = -np.einsum("...ik,...ij->...jk", d_point, jc) + np.einsum("...i,...ijk->...jk", offset, d_jac)
+        d_in_matrix = d_in_matrix * zone[..., None, None]
+        d_in_bound = -np.einsum("...ik,...i->...k", d_point, v_obs) * zone[..., None]
+    elif problem.scheme == "octant":
+        sign = -np.sign(direction) * zone[..., None]
+        d_in_matrix = (sign[..., None, None] * d_jac).reshape(batch + (3 * n_pairs, n, n))
+        d_in_bound = np.zeros(batch + (3 * n_pairs, n))
+    else:
+        d_in_matrix, d_in_bound = np.zeros(batch + (0, n, n)), np.zeros(batch + (0, n))
+    d_lower, d_upper = np.zeros(batch + (n,)), np.zeros(batch + (n,))
+    if opts.velocity_bounds and opts.joint_limit_gain is not None:
+        k, plim, vlim = opts.joint_limit_gain, model.position_limits, model.velocity_limits
+        q = kin.q
+        d_upper = np.where(np.abs(k * (plim - q)) < vlim, -k, 0.0) + d_upper
+        d_lower = np.where(np.abs(k * (-plim - q)) < vlim, -k, 0.0) + d_lower
+    return ProblemDerivatives(
+        equality_matrix=d_eq_matrix,
+        equality_target=d_eq_target,
+        inequality_matrix=d_in_matrix,
+        inequality_bound=d_in_bound,
+        clearance=d_clearance,
+        lower=d_lower,
+        upper=d_upper,
+    )
