@@ -457,6 +457,7 @@ def render_document(metrics: dict[str, Any], quick: bool) -> str:
     lines += [
         "",
         "For ODE runs 's per call' is per right-hand-side evaluation; for stepped runs per controller call.",
+        *escape_velocity_note(runs),
         "",
         "![controllers](figures/reproduction/controllers.png)",
         "",
@@ -522,6 +523,22 @@ def penetration_sentence(runs: dict[str, Any]) -> str:
             "(weight gamma ln(d_T / d) for eq. 11, zero at the edge) needs some depth to build up."
         )
     return text
+
+
+def escape_velocity_note(runs: dict[str, Any]) -> list[str]:
+    """Why eq. (4) loses the path, when it does (as its first open question in the paper anticipates)."""
+    eq4 = runs.get("eq4")
+    if eq4 is None or eq4["max_tracking_error"] < 0.01:
+        return []
+    return [
+        "",
+        f"Eq. (4) leaves the path (max error {_mm(eq4['max_tracking_error'])} mm): it prescribes the escape",
+        "velocity of each critical point as an equality and has no velocity bounds. Link 2 moves with",
+        "joints 1-2 only, so its three escape equalities cannot all hold and the least-squares compromise",
+        "trades tracking away; where the stacked Jacobian is ill-conditioned it commands large joint",
+        "velocities. These are the paper's own objections to eq. (4) (the escape speed's magnitude, and",
+        "over-determined systems).",
+    ]
 
 
 def _fmt(x: float | None, spec: str = ".3f") -> str:

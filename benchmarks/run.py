@@ -124,11 +124,100 @@ def benchmark_envs(quick: bool, repeats: int) -> tuple[list[Row], dict[str, floa
     return rows, rates
 
 
+def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[str, float]]:
+    """DANN step against quadprog, the paper run against tight LSODA, env + DANN rates."""
+    from baselines.annealing import AnnealingController, substep_schedule
+    from baselines.exact import solve_velocity_qp
+    from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions
+    from baselines.policy import make_policy
+    from baselines.simulation import run_network_ode, sample_states
+    from pa10_gym.tasks import PaperTask, RandomTask
+
+    rows: list[Row] = []
+    rates: dict[str, float] = {}
+    count = 30 if quick else 100
+    states = sample_states(np.random.default_rng(0), count, RandomTask())
+    formulation = Formulation("halfspace", FormulationOptions(0.05, DISCRETE_FEEDBACK_GAIN))
+    problems = [formulation(states[i]) for i in range(count)]
+    dann = AnnealingController(formulation, period=0.01)
+    schedule = substep_schedule(0.01 / dann.network.epsilon, dann.substeps, dann.substep_ratio)
+    zeros = np.zeros((1, 7))
+
+    def dann_solves() -> None:
+        for p in problems:
+            dann.advance(p, zeros, schedule)
+
+    def qp_solves() -> None:
+        for p in problems:
+            solve_velocity_qp(p)
+
+    t_dann = median_time(dann_solves, repeats) / count
+    t_qp = median_time(qp_solves, repeats) / count
+    rates["dann_solve"], rates["qp_solve"] = t_dann, t_qp
+    rows.append(Row("DANN step solve, one state (from u = 0, 10 ms period)", 1e6 * t_dann, "us", f"{count} states"))
+    rows.append(Row("quadprog exact QP solve, same states", 1e6 * t_qp, "us", "solve_velocity_qp"))
+    t_build = median_time(lambda: [formulation(states[i]) for i in range(count)], repeats) / count
+    rows.append(Row("building one state's QP (shared by both)", 1e6 * t_build, "us", "Formulation.__call__"))
+    n_batch = 1024
+    batch_states = sample_states(np.random.default_rng(1), n_batch, RandomTask())
+    batch_problem = formulation(batch_states)
+    batch_zeros = np.zeros((n_batch, 7))
+    t_batch = median_time(lambda: dann.advance(batch_problem, batch_zeros, schedule), repeats) / n_batch
+    rates["dann_batch"] = t_batch
+    rows.append(Row("DANN step solve, batched, per env (N = 1024)", 1e6 * t_batch, "us", "one advance call"))
+
+    scenario = PaperTask().sample(np.random.default_rng(0))
+    paper = run_network_ode(scenario, method="BDF")
+    reference = run_network_ode(scenario, method="LSODA", rtol=1e-11, atol=1e-13)
+    ee_diff = float(np.max(np.linalg.norm(paper.end_effector - reference.end_effector, axis=-1)))
+    clear_diff = float(np.max(np.abs(paper.clearance - reference.clearance)))
+    rates["paper_wall"], rates["paper_diff"] = paper.wall_time, ee_diff
+    rows.append(Row("paper run, eq. 11 ODE (BDF, rtol 1e-8), wall time", paper.wall_time, "s", "1001 samples"))
+    rows.append(Row("same equations, LSODA rtol 1e-11 (reference), wall time", reference.wall_time, "s", ""))
+    rows.append(Row("max end-effector difference, paper run vs reference", 1e3 * ee_diff, "mm", ""))
+    rows.append(Row("max clearance difference, paper run vs reference", 1e3 * clear_diff, "mm", ""))
+
+    steps = 300 if quick else 1000
+    env = gym.make("PA10Avoid-v0")
+    policy = make_policy("dann", env)
+
+    def env_with_dann() -> None:
+        obs, _ = env.reset(seed=0)
+        start = np.ones(1, bool)
+        for _ in range(steps):
+            action, _ = policy.predict(obs, episode_start=start)
+            start = np.zeros(1, bool)
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                obs, _ = env.reset()
+
+    rate = steps / median_time(env_with_dann, repeats)
+    rates["env_dann_single"] = rate
+    rows.append(Row("env + DANN policy, single env", rate, "steps/s", "PA10Avoid-v0"))
+    for n in (64, 1024):
+        vec = gym.make_vec("PA10AvoidRandom-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        vpolicy = make_policy("dann", vec)
+        vsteps = max(5, (2000 if quick else 20000) // n)
+
+        def vec_with_dann(vec=vec, vpolicy=vpolicy, vsteps=vsteps) -> None:
+            obs, _ = vec.reset(seed=0)
+            start = np.ones(vec.num_envs, bool)
+            for _ in range(vsteps):
+                action, _ = vpolicy.predict(obs, episode_start=start)
+                obs, _, terminated, truncated, _ = vec.step(action)
+                start = terminated | truncated
+
+        rate = n * vsteps / median_time(vec_with_dann, repeats)
+        rates[f"env_dann_{n}"] = rate
+        rows.append(Row(f"vector env + DANN policy, N = {n}", rate, "env-steps/s", f"{vsteps} steps"))
+    return rows, rates
+
+
 def format_value(row: Row) -> str:
     """The value with sensible precision."""
     if not np.isfinite(row.value):
         return "n/a"
-    if row.unit.endswith("/s"):
+    if row.unit.endswith("steps/s"):
         return f"{row.value:,.0f}"
     return f"{row.value:.3g}"
 
@@ -165,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     command = "python benchmarks/run.py" + (" --quick" if args.quick else "")
     rows, rates = benchmark_envs(args.quick, args.repeats)
+    more_rows, more = benchmark_controllers(args.quick, args.repeats)
+    rows += more_rows
+    rates.update(more)
     targets: list[tuple[str, str, bool | None]] = []
     pusher = rates.get("Pusher-v5")
     if pusher:
@@ -172,6 +264,18 @@ def main(argv: list[str] | None = None) -> int:
         targets.append(("single env >= 2x Pusher-v5", f"{ratio:.2f}x", ratio >= 2))
         ratio = rates["vector1024"] / pusher
         targets.append(("vector env at N = 1024 >= 100x Pusher-v5 single", f"{ratio:.1f}x", ratio >= 100))
+    ratio = rates["dann_solve"] / rates["qp_solve"]
+    targets.append(("DANN step <= 3x the quadprog solve", f"{ratio:.1f}x", ratio <= 3))
+    targets.append(
+        ("batched DANN <= 5 us per env at N = 1024", f"{1e6 * rates['dann_batch']:.1f} us", rates["dann_batch"] <= 5e-6)
+    )
+    ok = rates["paper_wall"] <= 1.0 and rates["paper_diff"] <= 1e-4
+    targets.append(
+        ("paper run <= 1 s and within 0.1 mm of the reference",
+         f"{rates['paper_wall']:.2f} s, {1e3 * rates['paper_diff']:.4f} mm", ok)
+    )  # fmt: skip
+    rate = rates["env_dann_single"]
+    targets.append(("env + DANN single >= 10k steps/s", f"{rate:,.0f} steps/s", rate >= 1e4))
     for r in rows:
         print(f"{r.name:55s} {format_value(r):>14s} {r.unit:12s} {r.note}")
     write_report(Path(args.out), command, rows, targets)
