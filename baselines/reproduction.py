@@ -48,8 +48,11 @@ PAPER_CLAIMS = {
 }
 DANGER_DISTANCE = 0.05
 STEP_PERIOD = 1e-3
-#: Stiff integrator of the faithful runs.
+#: Stiff integrator of the faithful runs and its tolerances: 8e-4 mm from an LSODA run at
+#: rtol 1e-11 on the paper scenario, at about half the cost of rtol 1e-8 (BENCHMARKS.md).
 ODE_METHOD = "BDF"
+ODE_RTOL = 1e-6
+ODE_ATOL = 1e-8
 #: Stepped controllers of the comparison and their labels.
 STEPPED = {
     "dann-step": "DANN eq. (11), step mode, 1 ms",
@@ -108,17 +111,23 @@ def paper_runs() -> dict[str, tuple[str, str, ScenarioRun]]:
     runs["dann"] = (
         "DANN eq. (11), ODE",
         "ode",
-        run_network_ode(scenario, eq11, _paper_formulation("halfspace"), method=ODE_METHOD),
+        run_network_ode(
+            scenario, eq11, _paper_formulation("halfspace"), method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL
+        ),
     )
     runs["dann-no-avoidance"] = (
         "DANN eq. (11) without obstacle terms, ODE",
         "ode",
-        run_network_ode(scenario, eq11, _paper_formulation("tracking"), method=ODE_METHOD),
+        run_network_ode(
+            scenario, eq11, _paper_formulation("tracking"), method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL
+        ),
     )
     runs["dann-eq10"] = (
         "DANN eq. (10), ODE",
         "ode",
-        run_network_ode(scenario, eq10, _paper_formulation("halfspace"), method=ODE_METHOD),
+        run_network_ode(
+            scenario, eq10, _paper_formulation("halfspace"), method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL
+        ),
     )
     settings = EnvSettings(dt=STEP_PERIOD, danger_distance=DANGER_DISTANCE)
     for key, label in STEPPED.items():
@@ -355,7 +364,15 @@ def run_reproduction(out: Path, docs: Path | None = None, quick: bool = False) -
     count = 40 if quick else 300
     metrics: dict[str, Any] = {
         "scenario": "PaperTask(): theta(0) = [0, -pi/4, 0, pi/2, 0, -pi/4, 0], circle r = 0.2 m tilted pi/6, T = 10 s",
-        "network": {"epsilon": 1e-6, "alpha": 1.0, "gamma": 10.0, "feedback_gain_ode": 0.0, "ode_method": ODE_METHOD},
+        "network": {
+            "epsilon": 1e-6,
+            "alpha": 1.0,
+            "gamma": 10.0,
+            "feedback_gain_ode": 0.0,
+            "ode_method": ODE_METHOD,
+            "ode_rtol": ODE_RTOL,
+            "ode_atol": ODE_ATOL,
+        },
         "stepped": {"period": STEP_PERIOD, "feedback_gain": DISCRETE_FEEDBACK_GAIN},
         "runs": {key: s.__dict__ for key, s in summaries.items()},
         "optimality_along_run": optimality_along_run(runs["dann"][2]),
@@ -407,7 +424,8 @@ def render_document(metrics: dict[str, Any], quick: bool) -> str:
         + metrics["scenario"]
         + "; obstacles O1, O2 as points; d_T = 0.05 m.",
         "The faithful runs integrate the coupled network (theta, u) of eq. (10)/(11) with scipy's "
-        f"{metrics['network']['ode_method']} (analytic Jacobian, rtol 1e-8), epsilon = 1e-6, alpha = 1, gamma = 10, "
+        f"{metrics['network']['ode_method']} (analytic Jacobian, "
+        f"rtol {metrics['network']['ode_rtol']:g}), epsilon = 1e-6, alpha = 1, gamma = 10, "
         "no task-space feedback (K = 0). "
         f"The other controllers are stepped every {1e3 * STEP_PERIOD:.0f} ms with feedback gain "
         f"K = {DISCRETE_FEEDBACK_GAIN:g} 1/s, as they would run in the env.",

@@ -23,6 +23,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+import pa10_gym  # noqa: F401  (registers the env ids)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -100,6 +102,9 @@ def machine_description() -> list[str]:
         f"- CPU: {cpu}, {os.cpu_count()} cores; Python {platform.python_version()} on {platform.system()}",
         "- " + ", ".join(f"{p} {version(p)}" for p in packages),
         f"- OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}",
+        "- load average (1, 5, 15 min) at the start: "
+        + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+        + " (other jobs on the machine slow every measurement; the ratios are taken within this run)",
     ]
 
 
@@ -130,6 +135,7 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     from baselines.exact import solve_velocity_qp
     from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions
     from baselines.policy import make_policy
+    from baselines.reproduction import ODE_ATOL, ODE_METHOD, ODE_RTOL
     from baselines.simulation import run_network_ode, sample_states
     from pa10_gym.tasks import PaperTask, RandomTask
 
@@ -167,12 +173,13 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     rows.append(Row("DANN step solve, batched, per env (N = 1024)", 1e6 * t_batch, "us", "one advance call"))
 
     scenario = PaperTask().sample(np.random.default_rng(0))
-    paper = run_network_ode(scenario, method="BDF")
+    paper = run_network_ode(scenario, method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL)
     reference = run_network_ode(scenario, method="LSODA", rtol=1e-11, atol=1e-13)
     ee_diff = float(np.max(np.linalg.norm(paper.end_effector - reference.end_effector, axis=-1)))
     clear_diff = float(np.max(np.abs(paper.clearance - reference.clearance)))
     rates["paper_wall"], rates["paper_diff"] = paper.wall_time, ee_diff
-    rows.append(Row("paper run, eq. 11 ODE (BDF, rtol 1e-8), wall time", paper.wall_time, "s", "1001 samples"))
+    label = f"paper run, eq. 11 ODE ({ODE_METHOD}, rtol {ODE_RTOL:g}), wall time"
+    rows.append(Row(label, paper.wall_time, "s", "1001 samples, as in `pa10-gym reproduce`"))
     rows.append(Row("same equations, LSODA rtol 1e-11 (reference), wall time", reference.wall_time, "s", ""))
     rows.append(Row("max end-effector difference, paper run vs reference", 1e3 * ee_diff, "mm", ""))
     rows.append(Row("max clearance difference, paper run vs reference", 1e3 * clear_diff, "mm", ""))
@@ -182,7 +189,7 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     policy = make_policy("dann", env)
 
     def env_with_dann() -> None:
-        obs, _ = env.reset(seed=0)
+        obs, _ = env.reset(seed=0)  # the paper task's reset is cheap: no scenario sampling
         start = np.ones(1, bool)
         for _ in range(steps):
             action, _ = policy.predict(obs, episode_start=start)
@@ -199,18 +206,50 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
         vpolicy = make_policy("dann", vec)
         vsteps = max(5, (2000 if quick else 20000) // n)
 
-        def vec_with_dann(vec=vec, vpolicy=vpolicy, vsteps=vsteps) -> None:
-            obs, _ = vec.reset(seed=0)
-            start = np.ones(vec.num_envs, bool)
+        first, _ = vec.reset(seed=0)  # drawing N random scenarios is not part of the step rate
+        carry = {"obs": first, "start": np.ones(n, bool)}
+
+        def vec_with_dann(vec=vec, vpolicy=vpolicy, vsteps=vsteps, carry=carry) -> None:
+            obs, start = carry["obs"], carry["start"]
             for _ in range(vsteps):
                 action, _ = vpolicy.predict(obs, episode_start=start)
                 obs, _, terminated, truncated, _ = vec.step(action)
                 start = terminated | truncated
+            carry["obs"], carry["start"] = obs, start
 
         rate = n * vsteps / median_time(vec_with_dann, repeats)
         rates[f"env_dann_{n}"] = rate
-        rows.append(Row(f"vector env + DANN policy, N = {n}", rate, "env-steps/s", f"{vsteps} steps"))
+        rows.append(
+            Row(f"vector env `PA10AvoidRandom-v0` + DANN policy, N = {n}", rate, "env-steps/s", f"{vsteps} steps")
+        )
     return rows, rates
+
+
+def profile_single_env(steps: int) -> list[tuple[str, float, int]]:
+    """Where a single-env step spends its time: ``(function, share of total, calls per step)``."""
+    import cProfile
+    import pstats
+
+    env = gym.make("PA10Avoid-v0").unwrapped
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, 7)).astype(np.float32)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for a in actions:
+        env.step(a)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    total = sum(tt for (_cc, _nc, tt, _ct, _callers) in stats.values())
+    rows = []
+    for (filename, line, name), (_cc, calls, tottime, _ct, _callers) in stats.items():
+        where = f"{Path(filename).name}:{line} {name}" if line else name
+        rows.append((where, tottime / total, round(calls / steps)))
+    rows.sort(key=lambda r: -r[1])
+    numpy_calls = sum(
+        calls for (filename, _l, _n), (_cc, calls, *_rest) in stats.items() if "numpy" in filename or filename == "~"
+    )
+    rows.append(("all numpy and built-in calls per step (count)", float("nan"), round(numpy_calls / steps)))
+    return rows[:10] + rows[-1:]
 
 
 def format_value(row: Row) -> str:
@@ -222,7 +261,13 @@ def format_value(row: Row) -> str:
     return f"{row.value:.3g}"
 
 
-def write_report(path: Path, command: str, rows: list[Row], targets: list[tuple[str, str, bool | None]]) -> None:
+def write_report(
+    path: Path,
+    command: str,
+    rows: list[Row],
+    targets: list[tuple[str, str, bool | None]],
+    profile: list[tuple[str, float, int]],
+) -> None:
     """Write the markdown report."""
     lines = [
         "# Benchmarks",
@@ -240,6 +285,15 @@ def write_report(path: Path, command: str, rows: list[Row], targets: list[tuple[
         "| target | measured | met |",
         "| --- | --- | --- |",
         *(f"| {t} | {m} | {'yes' if ok else 'no' if ok is not None else 'n/a'} |" for t, m, ok in targets),
+        "",
+        "## Where a single-env step spends its time (cProfile, own time)",
+        "",
+        "| function | share of step time | calls per step |",
+        "| --- | ---: | ---: |",
+        *(
+            f"| `{name}` | {'' if share != share else f'{100 * share:.1f} %'} | {calls} |"
+            for name, share, calls in profile
+        ),
         "",
     ]
     path.write_text("\n".join(lines))
@@ -272,13 +326,14 @@ def main(argv: list[str] | None = None) -> int:
     ok = rates["paper_wall"] <= 1.0 and rates["paper_diff"] <= 1e-4
     targets.append(
         ("paper run <= 1 s and within 0.1 mm of the reference",
-         f"{rates['paper_wall']:.2f} s, {1e3 * rates['paper_diff']:.4f} mm", ok)
+         f"{rates['paper_wall']:.2f} s, {1e3 * rates['paper_diff']:.2e} mm", ok)
     )  # fmt: skip
     rate = rates["env_dann_single"]
     targets.append(("env + DANN single >= 10k steps/s", f"{rate:,.0f} steps/s", rate >= 1e4))
     for r in rows:
         print(f"{r.name:55s} {format_value(r):>14s} {r.unit:12s} {r.note}")
-    write_report(Path(args.out), command, rows, targets)
+    profile = profile_single_env(500 if args.quick else 3000)
+    write_report(Path(args.out), command, rows, targets, profile)
     print(f"wrote {args.out}")
     return 0
 

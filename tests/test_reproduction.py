@@ -53,7 +53,7 @@ def test_document_reports_agreement_from_the_numbers():
     runs = _runs(0.041, 0.043, 0.05)
     metrics = {
         "scenario": "s",
-        "network": {"ode_method": "BDF"},
+        "network": {"ode_method": "BDF", "ode_rtol": 1e-6},
         "runs": runs,
         "wall_time_total": 1.0,
         "optimality_along_run": {
