@@ -3,12 +3,16 @@
 Subcommands:
     rollout: run one policy on one env id; write a rendered frame, a time-series figure and metrics.
     reproduce: the paper's simulation study and the measurements beyond it (figures, metrics, data).
+    train: train a stable-baselines3 agent, from scratch or as a residual on the DANN.
+    evaluate: score a controller or a saved agent on a suite; per-episode CSV and a summary.
+    compare: train (or load) agents, score them with every controller, write docs/results/comparison.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -28,11 +32,9 @@ BUILTIN_POLICIES = ("zero", "random")
 
 
 def _controller_names() -> tuple[str, ...]:
-    try:
-        from baselines.policy import CONTROLLER_NAMES
-    except ImportError:
-        return ()
-    return tuple(CONTROLLER_NAMES)
+    from agents.envs import controller_names
+
+    return controller_names()
 
 
 POLICY_NAMES: tuple[str, ...] = tuple(dict.fromkeys(BUILTIN_POLICIES + _controller_names()))
@@ -121,6 +123,88 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+_TRAIN_OPTIONS = (
+    "algo",
+    "mode",
+    "env_id",
+    "total_steps",
+    "seed",
+    "n_envs",
+    "out",
+    "base_policy",
+    "residual_scale",
+    "eval_every",
+    "eval_episodes",
+    "checkpoint_every",
+    "torch_threads",
+)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train an agent (see :mod:`agents.training`); options given on the command line override ``--config``."""
+    from agents.config import TrainConfig
+    from agents.training import train
+
+    given = {name: getattr(args, name) for name in _TRAIN_OPTIONS}
+    if args.no_progress_bar:
+        given["progress_bar"] = False
+    if args.config:
+        config = TrainConfig.load(Path(args.config)).with_overrides(**given)
+    else:
+        config = TrainConfig(**{k: v for k, v in given.items() if v is not None})
+    if args.resume and not args.config and (Path(config.out) / "config.json").exists():
+        config = TrainConfig.load(Path(config.out) / "config.json").with_overrides(**given)
+    result = train(config, resume=args.resume)
+    print(
+        f"trained {config.algo} ({config.mode}) on {config.env_id}: {result.timesteps} steps in "
+        f"{result.wall_time_s:.0f} s; wrote {result.model_path}, {Path(config.out) / 'config.json'}"
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Score one policy on one suite; write ``episodes.csv`` and ``summary.json``; print the summary."""
+    from agents.evaluation import evaluate_policy, write_suite_result
+
+    result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
+    episodes_path, summary_path = write_suite_result(result, Path(args.out))
+    print(f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}:")
+    print(f"{'metric':<24}{'mean':>14}{'std':>14}{'worst':>14}")
+    for key, stats in result.summary.items():
+        if key == "collision":
+            continue
+        print(f"{key:<24}{stats['mean']:>14.6g}{stats['std']:>14.6g}{stats['worst']:>14.6g}")
+    print(f"wrote {episodes_path}, {summary_path}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Run the comparison (see :mod:`agents.comparison`)."""
+    from agents.comparison import ComparisonConfig, parse_agent, run_comparison
+
+    controllers = tuple(args.controllers) if args.controllers else tuple(_controller_names()) or ("zero",)
+    command = "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
+    config = ComparisonConfig(
+        agents=tuple(parse_agent(a) for a in args.agents),
+        controllers=controllers,
+        env_id=args.env,
+        suites=tuple(args.suites),
+        episodes=args.episodes,
+        paper_episodes=args.paper_episodes,
+        seed=args.seed,
+        test_seed=args.test_seed,
+        runs=args.runs,
+        docs=args.docs,
+        train=not args.no_train,
+        rescore=args.rescore,
+        eval_every=args.eval_every,
+        checkpoint_every=args.checkpoint_every,
+        command=command,
+    )
+    run_comparison(config, log=lambda text: print(text, flush=True))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``pa10-gym``."""
     parser = argparse.ArgumentParser(prog="pa10-gym", description=__doc__.splitlines()[0])
@@ -138,12 +222,80 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--docs", default=None, help="also write the results document into this folder (e.g. docs)")
     p.add_argument("--quick", action="store_true", help="fewer random instances in the measurements beyond the paper")
     p.set_defaults(func=cmd_reproduce)
+    _add_train(sub)
+    _add_evaluate(sub)
+    _add_compare(sub)
     return parser
+
+
+def _add_train(sub) -> None:
+    from agents.config import ALGORITHMS, MODES
+
+    p = sub.add_parser("train", help="train a stable-baselines3 agent from scratch or as a residual on the DANN")
+    p.add_argument("--config", default=None, help="a config.json of an earlier run; other options override it")
+    p.add_argument("--algo", choices=ALGORITHMS, default=None, help="algorithm (default ppo)")
+    p.add_argument("--mode", choices=MODES, default=None, help="scratch, or residual on --base (default scratch)")
+    p.add_argument("--env", dest="env_id", choices=pa10_gym.ENV_IDS, default=None, help="training env id")
+    p.add_argument("--total-steps", type=int, default=None, help="env steps to train for (default 200000)")
+    p.add_argument("--seed", type=int, default=None, help="run seed in [0, 100) (default 0)")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default 8 for ppo, 4 otherwise)")
+    p.add_argument("--out", default=None, help="run folder (model, config, checkpoints, logs)")
+    p.add_argument("--base", dest="base_policy", default=None, help="residual base controller (default dann)")
+    p.add_argument("--residual-scale", type=float, default=None, help="applied = clip(base + scale * residual)")
+    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (0: at the end)")
+    p.add_argument("--eval-episodes", type=int, default=None, help="validation episodes per evaluation")
+    p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
+    p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1)")
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+
+
+def _add_evaluate(sub) -> None:
+    from agents.config import TEST_SEED
+    from agents.evaluation import SUITES
+
+    p = sub.add_parser("evaluate", help="score a controller or a saved agent on a suite")
+    p.add_argument("--policy", required=True, help=f"one of {POLICY_NAMES} or a saved model (.zip)")
+    p.add_argument("--suite", choices=tuple(SUITES), default="random", help="paper, random or moving")
+    p.add_argument("--episodes", type=int, default=20, help="episodes (scenario seeds seed .. seed + N - 1)")
+    p.add_argument("--seed", type=int, default=TEST_SEED, help=f"first scenario seed (default {TEST_SEED}, held out)")
+    p.add_argument("--out", default="outputs/evaluate", help="output folder")
+    p.set_defaults(func=cmd_evaluate)
+
+
+def _add_compare(sub) -> None:
+    from agents.config import TEST_SEED
+    from agents.evaluation import SUITES
+
+    p = sub.add_parser("compare", help="train or load agents, score all policies, write docs/results/comparison.md")
+    p.add_argument(
+        "--agents",
+        nargs="*",
+        default=["ppo-scratch:300000", "ppo-residual:200000", "sac-scratch:60000", "sac-residual:50000"],
+        help="agents as ALGO-MODE:STEPS",
+    )
+    p.add_argument("--controllers", nargs="*", default=None, help="controller names (default: all of baselines)")
+    p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v0", help="training env id")
+    p.add_argument("--suites", nargs="+", choices=tuple(SUITES), default=list(SUITES), help="scoring suites")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per random suite")
+    p.add_argument("--paper-episodes", type=int, default=1, help="episodes of the deterministic paper suite")
+    p.add_argument("--seed", type=int, default=0, help="run seed of every agent")
+    p.add_argument("--test-seed", type=int, default=TEST_SEED, help="first scenario seed of the suites")
+    p.add_argument("--runs", default="runs/comparison", help="run folders and cached scores")
+    p.add_argument("--docs", default="docs/results", help="where comparison.md and the figures go")
+    p.add_argument("--eval-every", type=int, default=0, help="steps between validations (0: a tenth of the steps)")
+    p.add_argument("--checkpoint-every", type=int, default=0, help="steps between checkpoints (0: a fifth)")
+    p.add_argument("--no-train", action="store_true", help="only load finished models")
+    p.add_argument("--rescore", action="store_true", help="score again even where cached scores exist")
+    p.set_defaults(func=cmd_compare)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``pa10-gym`` console script."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     return args.func(args)
 
 

@@ -1,0 +1,256 @@
+"""The configuration of a training run, saved next to the model and read back by ``train --config``.
+
+Scenario seeds are split into disjoint ranges so that no agent is ever scored on a scenario it
+was trained on:
+
+- training: ``[0, TRAINING_SEED_LIMIT)``; run seed ``S`` trains on ``S * SEEDS_PER_RUN + k``;
+- validation (the periodic evaluation during training): from ``VALIDATION_SEED``;
+- test (``pa10-gym evaluate`` and ``compare`` by default): from ``TEST_SEED``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+import pa10_gym
+from pa10_gym.errors import ConfigurationError
+
+__all__ = [
+    "ALGORITHMS",
+    "ALGORITHM_DEFAULTS",
+    "MODES",
+    "SEEDS_PER_RUN",
+    "TEST_SEED",
+    "TRAINING_SEED_LIMIT",
+    "VALIDATION_SEED",
+    "TrainConfig",
+]
+
+Algorithm = Literal["ppo", "sac", "td3"]
+Mode = Literal["scratch", "residual"]
+
+ALGORITHMS: tuple[str, ...] = ("ppo", "sac", "td3")
+MODES: tuple[str, ...] = ("scratch", "residual")
+
+#: Training scenario seeds per run seed.
+SEEDS_PER_RUN = 1_000_000
+#: Training scenario seeds lie below this.
+TRAINING_SEED_LIMIT = 100 * SEEDS_PER_RUN
+#: First scenario seed of the periodic evaluation during training.
+VALIDATION_SEED = 100_000_000
+#: First scenario seed of the scoring suites (``evaluate``, ``compare``).
+TEST_SEED = 200_000_000
+
+#: Tuned hyper-parameters per algorithm (stable-baselines3 keyword arguments), for 1000-step
+#: episodes at dt = 0.01 s on a small CPU. ``gamma = 0.99`` is a 1 s horizon.
+ALGORITHM_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "learning_rate": 3e-4,
+        "n_steps": 1024,
+        "batch_size": 256,
+        "n_epochs": 10,
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "max_grad_norm": 0.5,
+    },
+    "sac": {
+        "learning_rate": 3e-4,
+        "buffer_size": 300_000,
+        "learning_starts": 5_000,
+        "batch_size": 256,
+        "tau": 0.005,
+        "gamma": 0.99,
+        "train_freq": 1,
+        "gradient_steps": 1,
+    },
+    "td3": {
+        "learning_rate": 1e-3,
+        "buffer_size": 300_000,
+        "learning_starts": 5_000,
+        "batch_size": 256,
+        "tau": 0.005,
+        "gamma": 0.99,
+        "train_freq": 1,
+        "gradient_steps": 1,
+        "policy_delay": 2,
+    },
+}
+
+#: Default network sizes per algorithm (hidden layers of actor and critic).
+NET_ARCH_DEFAULTS: dict[str, tuple[int, ...]] = {"ppo": (128, 128), "sac": (256, 256), "td3": (256, 256)}
+#: Default number of parallel envs per algorithm.
+N_ENVS_DEFAULTS: dict[str, int] = {"ppo": 8, "sac": 4, "td3": 4}
+
+
+def _check_int(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigurationError(f"{name} must be an integer >= {low}, got {value!r}")
+    return value
+
+
+def _check_float(name: str, value: Any, low: float, high: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= float(value) <= high:
+        raise ConfigurationError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run.
+
+    Args:
+        algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
+        mode: ``"scratch"`` (the agent's action is the env's action) or ``"residual"`` (the agent
+            corrects ``base_policy`` through :class:`~pa10_gym.wrappers.ResidualActionWrapper`).
+        env_id: registered env id to train on.
+        total_steps: env steps to train for (summed over the parallel envs), >= 1.
+        seed: run seed in [0, 100): seeds the networks and picks the training scenario seeds.
+        n_envs: parallel training envs, >= 1 (``None``: the algorithm's default).
+        out: output folder of the run.
+        base_policy: controller name of the residual base (``baselines.policy``).
+        residual_scale: residual factor (fraction of the velocity limits), in (0, 1].
+        observe_base_action: in residual mode, append the base action to the observation.
+        net_arch: hidden layer sizes of actor and critic (``None``: the algorithm's default).
+        residual_init_scale: in residual mode, factor on the initial weights of the policy's
+            last layer, in (0, 1], so that the initial residual is near zero.
+        log_std_init: initial log standard deviation of the Gaussian policy (PPO only);
+            ``None``: -1.0 in residual mode, 0.0 from scratch.
+        normalize_observation: running mean/std normalisation of observations.
+        normalize_reward: scale rewards by a running return std (``None``: on for PPO only).
+        eval_every: env steps between periodic evaluations (0: only at the end).
+        eval_episodes: episodes per evaluation, on validation seeds.
+        checkpoint_every: env steps between checkpoints (0: only at the end).
+        torch_threads: threads of torch, >= 1.
+        progress_bar: show a progress bar.
+        hyperparameters: overrides of :data:`ALGORITHM_DEFAULTS`.
+    """
+
+    algo: Algorithm = "ppo"
+    mode: Mode = "scratch"
+    env_id: str = "PA10AvoidRandom-v0"
+    total_steps: int = 200_000
+    seed: int = 0
+    n_envs: int | None = None
+    out: str = "runs/ppo-scratch"
+    base_policy: str = "dann"
+    residual_scale: float = 0.2
+    observe_base_action: bool = True
+    net_arch: tuple[int, ...] | None = None
+    residual_init_scale: float = 0.01
+    log_std_init: float | None = None
+    normalize_observation: bool = True
+    normalize_reward: bool | None = None
+    eval_every: int = 50_000
+    eval_episodes: int = 4
+    checkpoint_every: int = 50_000
+    torch_threads: int = 1
+    progress_bar: bool = True
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ConfigurationError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
+        if self.mode not in MODES:
+            raise ConfigurationError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.env_id not in pa10_gym.ENV_IDS:
+            raise ConfigurationError(f"env_id must be one of {pa10_gym.ENV_IDS}, got {self.env_id!r}")
+        _check_int("total_steps", self.total_steps, 1)
+        _check_int("seed", self.seed, 0)
+        if self.seed >= TRAINING_SEED_LIMIT // SEEDS_PER_RUN:
+            raise ConfigurationError(
+                f"seed must be < {TRAINING_SEED_LIMIT // SEEDS_PER_RUN} (training seeds stay below the "
+                f"validation range), got {self.seed}"
+            )
+        n_envs = N_ENVS_DEFAULTS[self.algo] if self.n_envs is None else _check_int("n_envs", self.n_envs, 1)
+        object.__setattr__(self, "n_envs", n_envs)
+        if not isinstance(self.out, str) or not self.out:
+            raise ConfigurationError(f"out must be a non-empty path string, got {self.out!r}")
+        if not isinstance(self.base_policy, str) or not self.base_policy:
+            raise ConfigurationError(f"base_policy must be a controller name, got {self.base_policy!r}")
+        object.__setattr__(self, "residual_scale", _check_float("residual_scale", self.residual_scale, 1e-6, 1.0))
+        init = _check_float("residual_init_scale", self.residual_init_scale, 1e-9, 1.0)
+        object.__setattr__(self, "residual_init_scale", init)
+        arch = NET_ARCH_DEFAULTS[self.algo] if self.net_arch is None else tuple(self.net_arch)
+        if not arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in arch):
+            raise ConfigurationError(f"net_arch must be a non-empty sequence of positive integers, got {self.net_arch}")
+        object.__setattr__(self, "net_arch", arch)
+        if self.log_std_init is None:
+            object.__setattr__(self, "log_std_init", -1.0 if self.mode == "residual" else 0.0)
+        object.__setattr__(self, "log_std_init", _check_float("log_std_init", self.log_std_init, -20.0, 2.0))
+        if self.normalize_reward is None:
+            object.__setattr__(self, "normalize_reward", self.algo == "ppo")
+        for name in ("observe_base_action", "normalize_observation", "normalize_reward", "progress_bar"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigurationError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        _check_int("eval_every", self.eval_every, 0)
+        _check_int("eval_episodes", self.eval_episodes, 1)
+        _check_int("checkpoint_every", self.checkpoint_every, 0)
+        _check_int("torch_threads", self.torch_threads, 1)
+        if not isinstance(self.hyperparameters, dict):
+            raise ConfigurationError(f"hyperparameters must be a dict, got {type(self.hyperparameters).__name__}")
+        unknown = set(self.hyperparameters) - set(ALGORITHM_DEFAULTS[self.algo])
+        if unknown:
+            raise ConfigurationError(
+                f"hyperparameters keys must be among {sorted(ALGORITHM_DEFAULTS[self.algo])} for {self.algo}, "
+                f"got unknown {sorted(unknown)}"
+            )
+        if self.validation_seeds()[-1] >= TEST_SEED:
+            raise ConfigurationError(f"eval_episodes must keep validation seeds below {TEST_SEED}")
+
+    # ------------------------------------------------------------------------------------------
+    @property
+    def residual(self) -> bool:
+        """Whether the agent learns a residual on a base policy."""
+        return self.mode == "residual"
+
+    def algorithm_kwargs(self) -> dict[str, Any]:
+        """The stable-baselines3 keyword arguments: defaults updated by ``hyperparameters``."""
+        return {**ALGORITHM_DEFAULTS[self.algo], **self.hyperparameters}
+
+    def training_seed(self, env_index: int, episode: int) -> int:
+        """Scenario seed of ``episode`` (0, 1, ...) of training env ``env_index``."""
+        k = env_index + self.n_envs * episode
+        if k >= SEEDS_PER_RUN:
+            raise ConfigurationError(f"training episode index must stay below {SEEDS_PER_RUN}, got {k}")
+        return self.seed * SEEDS_PER_RUN + k
+
+    def validation_seeds(self) -> list[int]:
+        """Scenario seeds of the periodic evaluation (the same at every evaluation)."""
+        return [VALIDATION_SEED + self.seed * 1000 + k for k in range(self.eval_episodes)]
+
+    def with_overrides(self, **changes: Any) -> TrainConfig:
+        """A copy with ``changes`` applied (``None`` values are ignored)."""
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    # ------------------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        data = asdict(self)
+        data["net_arch"] = list(self.net_arch)
+        return data
+
+    def save(self, path: Path) -> None:
+        """Write the configuration as JSON."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """Build from :meth:`to_dict`'s output; unknown keys are an error."""
+        names = {f.name for f in fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ConfigurationError(f"configuration keys must be among {sorted(names)}, got unknown {sorted(unknown)}")
+        data = dict(data)
+        if data.get("net_arch") is not None:
+            data["net_arch"] = tuple(data["net_arch"])
+        return cls(**data)
+
+    @classmethod
+    def load(cls, path: Path) -> TrainConfig:
+        """Read a configuration written by :meth:`save`."""
+        return cls.from_dict(json.loads(Path(path).read_text()))

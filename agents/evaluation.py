@@ -1,0 +1,128 @@
+"""Scoring suites: every controller and agent on the same scenarios, with the metrics of :mod:`pa10_gym.scoring`.
+
+A suite is an env id; episode ``k`` of a suite evaluated with seed ``S`` resets with scenario
+seed ``S + k``, so the same seeds give the same scenarios for every policy. The default ``S`` is
+:data:`~agents.config.TEST_SEED`, disjoint from training and validation seeds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.config import TEST_SEED
+from pa10_gym.errors import ConfigurationError
+from pa10_gym.scoring import EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
+
+__all__ = [
+    "METRIC_NAMES",
+    "SUITES",
+    "SuiteResult",
+    "evaluate_policy",
+    "make_named_policy",
+    "policy_label",
+    "write_suite_result",
+]
+
+#: Suite name -> env id.
+SUITES: dict[str, str] = {"paper": "PA10Avoid-v0", "random": "PA10AvoidRandom-v0", "moving": "PA10AvoidMoving-v0"}
+
+#: The per-episode metrics, in CSV column order.
+METRIC_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))
+
+
+@dataclass(frozen=True)
+class SuiteResult:
+    """Scores of one policy on one suite.
+
+    Attributes:
+        policy: the policy's name (controller name or model path).
+        suite: suite name.
+        env_id: the suite's env id.
+        seeds: scenario seed of each episode.
+        episodes: per-episode metrics, one per seed.
+        summary: :func:`~pa10_gym.scoring.summarize` of the episodes, plus ``collision_rate``.
+    """
+
+    policy: str
+    suite: str
+    env_id: str
+    seeds: tuple[int, ...]
+    episodes: tuple[EpisodeMetrics, ...]
+    summary: dict[str, dict[str, float]]
+
+
+def policy_label(name: str) -> str:
+    """A short label: the controller name, or the run folder's name of a model file."""
+    path = Path(name)
+    if path.suffix == ".zip":
+        return path.parent.name if path.name == "model.zip" else f"{path.parent.name}/{path.stem}"
+    return name
+
+
+def make_named_policy(name: str, env: gym.Env) -> PredictPolicy:
+    """A controller of :mod:`baselines` by name, the built-in ``zero``, or a saved model (``.zip``)."""
+    from agents.cli import make_policy_by_name
+
+    return make_policy_by_name(name, env, seed=0)
+
+
+def evaluate_policy(
+    name: str, suite: str, episodes: int, seed: int = TEST_SEED, policy: PredictPolicy | None = None
+) -> SuiteResult:
+    """Score policy ``name`` on ``episodes`` scenarios of ``suite``, seeds ``seed .. seed + episodes - 1``.
+
+    Args:
+        name: policy name (see :func:`make_named_policy`).
+        suite: a key of :data:`SUITES`.
+        episodes: number of episodes, >= 1.
+        seed: first scenario seed.
+        policy: the policy itself, if already built (``name`` is then only its label).
+    """
+    if suite not in SUITES:
+        raise ConfigurationError(f"suite must be one of {tuple(SUITES)}, got {suite!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ConfigurationError(f"episodes must be an integer >= 1, got {episodes!r}")
+    env = gym.make(SUITES[suite])
+    policy = policy if policy is not None else make_named_policy(name, env)
+    seeds = tuple(seed + k for k in range(episodes))
+    metrics = tuple(episode_metrics(run_episode(env, policy, seed=s)[0]) for s in seeds)
+    env.close()
+    summary = summarize(list(metrics))
+    summary["collision_rate"] = dict(summary["collision"])
+    return SuiteResult(name, suite, SUITES[suite], seeds, metrics, summary)
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not np.isfinite(value):
+        return "inf" if value > 0 else ("-inf" if value < 0 else "nan")
+    return value
+
+
+def write_suite_result(result: SuiteResult, out: Path) -> tuple[Path, Path]:
+    """Write ``episodes.csv`` (one row per episode) and ``summary.json`` into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    episodes_path = out / "episodes.csv"
+    with episodes_path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=("episode", "seed", *METRIC_NAMES))
+        writer.writeheader()
+        for k, (seed, metrics) in enumerate(zip(result.seeds, result.episodes, strict=True)):
+            writer.writerow({"episode": k, "seed": seed, **asdict(metrics)})
+    summary_path = out / "summary.json"
+    data = {
+        "policy": result.policy,
+        "suite": result.suite,
+        "env_id": result.env_id,
+        "episodes": len(result.seeds),
+        "first_seed": result.seeds[0],
+        "summary": {k: {s: _finite(v) for s, v in stats.items()} for k, stats in result.summary.items()},
+    }
+    summary_path.write_text(json.dumps(data, indent=2) + "\n")
+    return episodes_path, summary_path

@@ -1,0 +1,96 @@
+"""The ``train``, ``evaluate`` and ``compare`` subcommands of ``pa10-gym``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agents.cli import main
+from agents.config import TrainConfig
+
+
+def test_train_writes_a_config_that_train_reads_back(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "--algo", "ppo", "--mode", "scratch", "--env", "PA10Avoid-v0", "--total-steps", "16"]
+    args += [
+        "--seed",
+        "2",
+        "--n-envs",
+        "1",
+        "--out",
+        str(out),
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--no-progress-bar",
+    ]
+    assert main(args) == 0
+    config = TrainConfig.load(out / "config.json")
+    assert (config.algo, config.env_id, config.seed, config.n_envs) == ("ppo", "PA10Avoid-v0", 2, 1)
+    assert "trained ppo (scratch)" in capsys.readouterr().out
+    again = tmp_path / "again"
+    assert main(["train", "--config", str(out / "config.json"), "--out", str(again), "--total-steps", "8"]) == 0
+    assert TrainConfig.load(again / "config.json") == config.with_overrides(out=str(again), total_steps=8)
+
+
+def test_evaluate_writes_episodes_and_summary_and_is_deterministic(tmp_path, capsys):
+    for name in ("a", "b"):
+        args = ["evaluate", "--policy", "zero", "--suite", "random", "--episodes", "2", "--seed", "9"]
+        assert main([*args, "--out", str(tmp_path / name)]) == 0
+    printed = capsys.readouterr().out
+    assert "episode_return" in printed and "min_clearance" in printed
+
+    def without_timing(folder):
+        lines = (folder / "episodes.csv").read_text().splitlines()
+        header = lines[0].split(",")
+        timing = header.index("compute_time_per_step")
+        return [[v for i, v in enumerate(line.split(",")) if i != timing] for line in lines]
+
+    assert without_timing(tmp_path / "a") == without_timing(tmp_path / "b")
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["first_seed"] == 9 and summary["summary"]["episode_return"]["mean"] < 0
+
+
+def test_evaluate_a_saved_agent_by_path(tmp_path):
+    out = tmp_path / "run"
+    main(
+        [
+            "train",
+            "--total-steps",
+            "16",
+            "--n-envs",
+            "1",
+            "--out",
+            str(out),
+            "--eval-every",
+            "0",
+            "--eval-episodes",
+            "1",
+            "--no-progress-bar",
+        ]
+    )
+    model = str(out / "model.zip")
+    assert (
+        main(["evaluate", "--policy", model, "--suite", "paper", "--episodes", "1", "--out", str(tmp_path / "e")]) == 0
+    )
+    assert (tmp_path / "e" / "episodes.csv").exists()
+
+
+def test_compare_trains_scores_and_writes_the_document(tmp_path, capsys):
+    runs, docs = tmp_path / "runs", tmp_path / "docs"
+    args = ["compare", "--agents", "sac-scratch:64", "--controllers", "zero", "--suites", "paper", "random"]
+    args += ["--episodes", "1", "--eval-every", "32", "--runs", str(runs), "--docs", str(docs)]
+    assert main(args) == 0
+    text = (docs / "comparison.md").read_text()
+    assert "pa10-gym compare --agents sac-scratch:64" in text
+    assert "| sac-scratch |" in text and "| zero |" in text and "### Suite `random`" in text
+    assert (docs / "comparison_bars.png").stat().st_size > 10_000
+    assert (docs / "learning_curves.png").stat().st_size > 10_000
+    capsys.readouterr()
+    assert main([*args, "--no-train"]) == 0
+    log = capsys.readouterr().out
+    assert "loading" in log and "scored" not in log  # the second run reuses the model and the cached scores
+    with pytest.raises(ValueError, match="ALGO-MODE:STEPS"):
+        main(["compare", "--agents", "ppo:64", "--runs", str(runs), "--docs", str(docs)])
