@@ -34,8 +34,8 @@ import numpy as np
 from scipy.linalg import lapack
 
 from baselines.formulations import Formulation, FormulationOptions, ProblemDerivatives, VelocityQP
-from baselines.results import ControlResult, SolveStatus, finish
-from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
+from baselines.results import ControlResult, NeuronState, SolveStatus, finish
+from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
 from pa10_gym.observation import KinematicState
 
 __all__ = [
@@ -450,7 +450,7 @@ class AnnealingController:
         self.newton_tolerance = check_positive("newton_tolerance", newton_tolerance)
         self.max_newton_iterations = int(max_newton_iterations)
         self._schedule = self._make_schedule(self.period)
-        self._u: np.ndarray | None = None
+        self._neurons = NeuronState()
 
     def _make_schedule(self, period: float) -> np.ndarray:
         return substep_schedule(period / self.network.epsilon, self.substeps, self.substep_ratio)
@@ -463,17 +463,11 @@ class AnnealingController:
     @property
     def state(self) -> np.ndarray | None:
         """The neurons ``u`` [rad/s], batch shape of the last call + ``(n,)``, or ``None`` before the first."""
-        return None if self._u is None else self._u.copy()
+        return self._neurons.snapshot()
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Set ``u = 0`` everywhere (``None``) or where ``mask`` is true (the paper's ``u(0) = 0``)."""
-        if mask is None or self._u is None:
-            self._u = None
-            return
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != self._u.shape[:-1]:
-            raise ShapeError(f"mask must have shape {self._u.shape[:-1]}, got {mask.shape}")
-        self._u[mask] = 0.0
+        self._neurons.reset(mask)
 
     def __call__(self, state: KinematicState) -> ControlResult:
         """Advance the network over one period for ``state`` (batch ``B``)."""
@@ -484,16 +478,15 @@ class AnnealingController:
         problem = self.formulation(state)
         batch = problem.batch_shape
         n = problem.n_variables
-        if self._u is None or self._u.shape[:-1] != batch:
-            self._u = np.zeros(batch + (n,))
+        previous = self._neurons.for_shape(batch + (n,))
         schedule = self._schedule if period is None else self._make_schedule(check_positive("period", period))
-        u, iterations, converged, residual = self.advance(problem, self._u.reshape(-1, n), schedule)
+        u, iterations, converged, residual = self.advance(problem, previous.reshape(-1, n), schedule)
         u[~np.all(np.isfinite(u), axis=-1)] = 0.0
-        self._u = u.reshape(batch + (n,))
+        self._neurons.value = u.reshape(batch + (n,))
         status = np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED).reshape(batch)
         return finish(
             problem,
-            self._u.copy(),
+            self._neurons.snapshot(),
             status,
             iterations=iterations.reshape(batch),
             network_residual=residual.reshape(batch),

@@ -24,8 +24,8 @@ import numpy as np
 
 from baselines.annealing import StepMethod, schedule_coefficients, solve_systems, substep_schedule
 from baselines.formulations import Formulation, VelocityQP
-from baselines.results import ControlResult, SolveStatus, finish
-from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
+from baselines.results import ControlResult, NeuronState, SolveStatus, finish
+from pa10_gym.errors import ConfigurationError, check_positive
 from pa10_gym.observation import KinematicState
 
 __all__ = ["DualNetworkController", "dual_network_system"]
@@ -113,22 +113,16 @@ class DualNetworkController:
         self.method: StepMethod = method
         self.newton_tolerance = check_positive("newton_tolerance", newton_tolerance)
         self.max_newton_iterations = int(max_newton_iterations)
-        self._y: np.ndarray | None = None
+        self._neurons = NeuronState()
 
     @property
     def state(self) -> np.ndarray | None:
         """The neurons ``y``, batch shape of the last call + ``(M,)``, or ``None`` before the first."""
-        return None if self._y is None else self._y.copy()
+        return self._neurons.snapshot()
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Set ``y = 0`` everywhere (``None``) or where ``mask`` is true."""
-        if mask is None or self._y is None:
-            self._y = None
-            return
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != self._y.shape[:-1]:
-            raise ShapeError(f"mask must have shape {self._y.shape[:-1]}, got {mask.shape}")
-        self._y[mask] = 0.0
+        self._neurons.reset(mask)
 
     def __call__(self, state: KinematicState) -> ControlResult:
         """Advance the network over one period for ``state`` (batch ``B``) and return ``E^T y``."""
@@ -136,9 +130,7 @@ class DualNetworkController:
         batch = problem.batch_shape
         matrix, lower, upper = dual_network_system(problem)
         n_states, n_rows, _ = matrix.shape
-        if self._y is None or self._y.shape != batch + (n_rows,):
-            self._y = np.zeros(batch + (n_rows,))
-        y = self._y.reshape(n_states, n_rows).copy()
+        y = self._neurons.for_shape(batch + (n_rows,)).reshape(n_states, n_rows).copy()
         finite_box = np.isfinite(lower) | np.isfinite(upper)
         keep = np.flatnonzero(np.any(finite_box, axis=0))
         total = self.period / self.time_constant
@@ -149,7 +141,7 @@ class DualNetworkController:
         y = y_free
         y[:, keep] = y_kept
         y[~np.all(np.isfinite(y), axis=-1)] = 0.0
-        self._y = y.reshape(batch + (n_rows,))
+        self._neurons.value = y.reshape(batch + (n_rows,))
         x = np.einsum("nmi,nm->ni", matrix, y)
         x = np.clip(x, problem.lower.reshape(n_states, -1), problem.upper.reshape(n_states, -1))
         status = np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED).reshape(batch)
