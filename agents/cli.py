@@ -207,7 +207,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``pa10-gym``."""
-    parser = argparse.ArgumentParser(prog="pa10-gym", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="pa10-gym",
+        description="Obstacle avoidance for the PA10-7C: rollouts, the paper reproduction, training, evaluation.",
+    )
     parser.add_argument("--version", action="version", version=f"pa10-gym {pa10_gym.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="run one policy on one env id; write a picture and metrics")
