@@ -230,7 +230,8 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps += 1
         tr = self.simulation.step(self._q, action, np.float64(self._steps), self._trajectory, self._obstacles)
         self._accept(tr)
-        self._trail.append(tr.measurement.ee_position.copy())
+        if self.render_mode is not None:  # the trail is drawn, not observed: keep it only when rendering
+            self._trail.append(tr.measurement.ee_position.copy())
         if self.render_mode == "human":
             self.render()
         return tr.observation, float(tr.reward), bool(tr.terminated), False, _scalar_info(tr.info)

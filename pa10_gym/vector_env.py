@@ -161,7 +161,7 @@ class PA10AvoidVectorEnv(VectorEnv):
             terminated[restart] = False
             truncated[restart] = False
         self._autoreset = terminated | truncated
-        if self.render_env_index not in restart:
+        if self.render_mode is not None and self.render_env_index not in restart:
             self._trail.append(self._transition.measurement.ee_position[self.render_env_index].copy())
         return tr.observation.copy(), rewards, terminated, truncated, _vector_info(tr.info)
 
