@@ -11,6 +11,7 @@ was trained on:
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -93,6 +94,28 @@ def _check_int(name: str, value: Any, low: int) -> int:
     return value
 
 
+#: Hyper-parameters that may be zero; every other one must be positive.
+_MAY_BE_ZERO = ("learning_starts", "ent_coef")
+#: Hyper-parameters that are fractions, at most 1.
+_FRACTIONS = ("gamma", "gae_lambda", "tau")
+
+
+def _check_hyperparameter(algo: str, name: str, value: Any) -> None:
+    """Check one entry of ``hyperparameters`` against the type and range of its default."""
+    default = ALGORITHM_DEFAULTS[algo][name]
+    low = 0 if name in _MAY_BE_ZERO else 1
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ConfigurationError(f"hyperparameters[{name!r}] must be an integer >= {low}, got {value!r}")
+        return
+    high = 1.0 if name in _FRACTIONS else math.inf
+    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    if not ok or not (value >= 0 if low == 0 else value > 0) or value > high:
+        bound = ">= 0" if low == 0 else "> 0"
+        limit = " and <= 1" if high == 1.0 else ""
+        raise ConfigurationError(f"hyperparameters[{name!r}] must be a finite number {bound}{limit}, got {value!r}")
+
+
 def _check_float(name: str, value: Any, low: float, high: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= float(value) <= high:
         raise ConfigurationError(f"{name} must be a number in [{low}, {high}], got {value!r}")
@@ -127,7 +150,9 @@ class TrainConfig:
         checkpoint_every: env steps between checkpoints (0: only at the end).
         torch_threads: threads of torch, >= 1.
         progress_bar: show a progress bar.
-        hyperparameters: overrides of :data:`ALGORITHM_DEFAULTS`.
+        hyperparameters: overrides of :data:`ALGORITHM_DEFAULTS`, each of its default's type (integer or
+            finite number) and positive (``learning_starts``, ``ent_coef``: >= 0; ``gamma``, ``gae_lambda``,
+            ``tau``: <= 1).
     """
 
     algo: Algorithm = "ppo"
@@ -175,6 +200,10 @@ class TrainConfig:
         object.__setattr__(self, "residual_scale", _check_float("residual_scale", self.residual_scale, 1e-6, 1.0))
         init = _check_float("residual_init_scale", self.residual_init_scale, 1e-9, 1.0)
         object.__setattr__(self, "residual_init_scale", init)
+        if self.net_arch is not None and not isinstance(self.net_arch, (list, tuple)):
+            raise ConfigurationError(
+                f"net_arch must be a non-empty sequence of positive integers, got {self.net_arch!r}"
+            )
         arch = NET_ARCH_DEFAULTS[self.algo] if self.net_arch is None else tuple(self.net_arch)
         if not arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in arch):
             raise ConfigurationError(f"net_arch must be a non-empty sequence of positive integers, got {self.net_arch}")
@@ -199,6 +228,8 @@ class TrainConfig:
                 f"hyperparameters keys must be among {sorted(ALGORITHM_DEFAULTS[self.algo])} for {self.algo}, "
                 f"got unknown {sorted(unknown)}"
             )
+        for name, value in self.hyperparameters.items():
+            _check_hyperparameter(self.algo, name, value)
         if self.validation_seeds()[-1] >= TEST_SEED:
             raise ConfigurationError(f"eval_episodes must keep validation seeds below {TEST_SEED}")
 
@@ -241,16 +272,22 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Build from :meth:`to_dict`'s output; unknown keys are an error."""
+        if not isinstance(data, dict):
+            raise ConfigurationError(f"configuration must be a JSON object (dict), got {type(data).__name__}")
         names = {f.name for f in fields(cls)}
         unknown = set(data) - names
         if unknown:
             raise ConfigurationError(f"configuration keys must be among {sorted(names)}, got unknown {sorted(unknown)}")
         data = dict(data)
-        if data.get("net_arch") is not None:
+        if isinstance(data.get("net_arch"), list):
             data["net_arch"] = tuple(data["net_arch"])
         return cls(**data)
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
         """Read a configuration written by :meth:`save`."""
-        return cls.from_dict(json.loads(Path(path).read_text()))
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as error:
+            raise ConfigurationError(f"configuration file {path} must hold valid JSON: {error}") from error
+        return cls.from_dict(data)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import re
 import time
 from dataclasses import dataclass, field
@@ -255,14 +256,28 @@ def live_policy(model, config: TrainConfig) -> AgentPolicy:
 
 
 def save_checkpoint(model, config: TrainConfig, path: Path) -> None:
-    """Save ``model`` at ``path`` with its observation statistics (and, off-policy, the replay buffer)."""
+    """Save ``model`` at ``path`` with its observation statistics (and, off-policy, the replay buffer).
+
+    Each file is written under a temporary name and renamed into place, the model last, so a
+    process killed during the save never leaves a model file without its statistics, nor a
+    partial model file that :func:`latest_checkpoint` would pick.
+    """
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(path)
     venv = model.get_vec_normalize_env()
     if config.normalize_observation:
-        ObservationNormalizer.from_vec_normalize(venv).save(stats_path(path))
+        stats = stats_path(path)
+        _write_then_rename(stats, ObservationNormalizer.from_vec_normalize(venv).save)
     if config.algo != "ppo" and path.parent.name == "checkpoints":
-        _save_replay_buffer(model, path.parent / "replay_buffer.npz")
+        _write_then_rename(path.parent / "replay_buffer.npz", lambda tmp: _save_replay_buffer(model, tmp))
+    _write_then_rename(path, model.save)
+
+
+def _write_then_rename(path: Path, write) -> None:
+    """Call ``write`` on a temporary name next to ``path`` (same suffix), then rename it to ``path``."""
+    temporary = path.with_name(f".partial-{path.name}")
+    write(temporary)
+    os.replace(temporary, path)
 
 
 def train(config: TrainConfig, resume: bool = False) -> TrainResult:

@@ -317,7 +317,9 @@ def scenario_from_options(
     q0 = base.initial_configuration
     trajectory = base.trajectory
     if "initial_configuration" in options:
-        q0 = np.array(options["initial_configuration"], dtype=float)
+        q0 = _as_float_array(
+            "initial_configuration", options["initial_configuration"], f"an array of shape ({robot.n_joints},)"
+        )
         if q0.shape != (robot.n_joints,):
             raise ShapeError(f"options['initial_configuration'] must have shape ({robot.n_joints},), got {q0.shape}")
         if "trajectory" not in options and np.all(np.isfinite(q0)):
@@ -333,7 +335,7 @@ def scenario_from_options(
 def _as_obstacles(value: Any) -> ObstacleSet:
     if isinstance(value, ObstacleSet):
         return value
-    arr = np.asarray(value, dtype=float)
+    arr = _as_float_array("obstacles", value, "an ObstacleSet or an array of shape (K, 3) or (K, 4)")
     if arr.ndim == 2 and arr.shape[1] == 3:
         return ObstacleSet(arr)
     if arr.ndim == 2 and arr.shape[1] == 4:
@@ -341,3 +343,11 @@ def _as_obstacles(value: Any) -> ObstacleSet:
     raise ShapeError(
         f"options['obstacles'] must be an ObstacleSet or an array of shape (K, 3) or (K, 4), got shape {arr.shape}"
     )
+
+
+def _as_float_array(key: str, value: Any, expected: str) -> np.ndarray:
+    """``options[key]`` as a float array, or a ``ShapeError`` naming the key when it is not numeric."""
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ShapeError(f"options[{key!r}] must be {expected} of numbers, got {value!r}") from error

@@ -1,0 +1,116 @@
+"""Numerical edge cases with every named controller as a policy on the env.
+
+Each case runs ten env steps with the controller's policy (collisions do not end the episode, so
+the controller keeps acting on the degenerate geometry) and checks that the env keeps stepping,
+that actions stay finite and inside the action space, and that the controller's result reports
+the degradation where it can (status, ``slack``, ``degenerate``, or only the residuals).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pa10_gym  # noqa: F401  (registers the env ids)
+from baselines.policy import POLICY_NAMES, make_policy
+from baselines.results import ControlResult, SolveStatus
+from pa10_gym.robot import PA10_7C
+from pa10_gym.trajectories import line
+
+Q0 = np.array([0.0, -np.pi / 4, 0.0, np.pi / 2, 0.0, -np.pi / 4, 0.0])
+KIN0 = PA10_7C.forward(Q0)
+STARTS0, ENDS0 = PA10_7C.link_segments(KIN0)
+EE0 = PA10_7C.end_effector_position(Q0)
+STEPS = 10
+
+
+@dataclass
+class Rollout:
+    """What one short run of a policy produced."""
+
+    reset_info: dict
+    results: list[ControlResult]
+    infos: list[dict]
+    actions: list[np.ndarray]
+
+
+def _rollout(name: str, options: dict, max_obstacles: int = 4) -> Rollout:
+    env = gym.make("PA10Avoid-v0", terminate_on_collision=False, max_obstacles=max_obstacles)
+    obs, reset_info = env.reset(seed=0, options=options)
+    policy = make_policy(name, env)
+    out = Rollout(reset_info, [], [], [])
+    for _ in range(STEPS):
+        action, _ = policy.predict(obs)
+        assert env.action_space.contains(action), f"{name}: action {action} outside the action space"
+        obs, reward, _terminated, _truncated, info = env.step(action)
+        assert np.isfinite(obs).all() and np.isfinite(reward), f"{name}: non-finite observation or reward"
+        result = policy.last_result
+        assert np.isfinite(result.joint_velocity).all()
+        assert result.status != SolveStatus.FAILED, f"{name}: solve failed"
+        out.results.append(result)
+        out.infos.append(info)
+        out.actions.append(action)
+    return out
+
+
+def _statuses(run: Rollout) -> np.ndarray:
+    return np.array([int(r.status) for r in run.results])
+
+
+def _many_obstacles() -> np.ndarray:
+    rng = np.random.default_rng(0)
+    points = np.concatenate([STARTS0 + f * (ENDS0 - STARTS0) for f in (0.2, 0.5, 0.8, 1.0)])
+    return np.column_stack([points + rng.normal(0.0, 0.03, points.shape), np.full(16, 0.01)])
+
+
+@pytest.mark.parametrize("name", POLICY_NAMES)
+def test_singular_straight_up_pose(name):
+    run = _rollout(name, {"initial_configuration": np.zeros(7)})
+    first = run.results[0]
+    if name in ("qp", "jn"):  # eq. (9)/(8) with the rank-deficient Jacobian: relaxed, not exact
+        assert first.status == SolveStatus.RELAXED
+    if name == "eq4":
+        assert first.status == SolveStatus.RELAXED and first.degenerate
+
+
+@pytest.mark.parametrize("name", POLICY_NAMES)
+def test_target_outside_the_reachable_workspace(name):
+    far = line(EE0 + [3.0, 0.0, 0.0], EE0 + [3.1, 0.0, 0.0], 2.0)
+    assert np.linalg.norm(far.start - KIN0.origins[1]) > PA10_7C.reach
+    run = _rollout(name, {"initial_configuration": Q0, "trajectory": far})
+    assert run.infos[-1]["tracking_error"] > PA10_7C.reach
+    statuses = _statuses(run)
+    if name in ("qp", "jn"):
+        assert np.all(statuses == SolveStatus.RELAXED)
+        assert all(r.slack > 1.0 for r in run.results)
+    elif name == "dual-net":
+        assert np.all(statuses == SolveStatus.NOT_CONVERGED)
+    elif name in ("eq4", "pinv"):  # solved without bounds; the policy saturates the action at the limits
+        assert all(r.residuals.bounds > 1.0 for r in run.results)
+        assert all(np.any(np.abs(a) == 1.0) for a in run.actions)
+    else:  # dann, dann-eq10, zero: the status stays SOLVED; only the tracking residual shows it
+        assert all(r.residuals.equality > 1.0 for r in run.results)
+
+
+@pytest.mark.parametrize("where", ["link", "joint"])
+@pytest.mark.parametrize("name", POLICY_NAMES)
+def test_obstacle_centre_exactly_on_a_link_or_a_joint(name, where):
+    centre = 0.5 * (STARTS0[2] + ENDS0[2]) if where == "link" else KIN0.origins[3]
+    run = _rollout(name, {"initial_configuration": Q0, "obstacles": np.array([[*centre, 0.0]])})
+    assert run.reset_info["collision"]
+    assert run.results[0].degenerate, f"{name}: obstacle on the {where} not flagged degenerate"
+
+
+@pytest.mark.parametrize("name", POLICY_NAMES)
+def test_sixteen_obstacles_and_infeasible_obstacle_rows(name):
+    run = _rollout(name, {"initial_configuration": Q0, "obstacles": _many_obstacles()}, max_obstacles=16)
+    assert run.infos[0]["clearance"].shape == (4, 16)
+    assert np.isfinite(run.infos[0]["clearance"]).all()
+    if name in ("qp", "jn", "eq4"):  # obstacle rows conflict with tracking: slack fallback / least squares
+        assert np.all(_statuses(run) == SolveStatus.RELAXED)
+        assert all(r.slack > 0.0 for r in run.results)
+    if name in ("dann", "dann-eq10", "qp", "jn", "eq4", "dual-net"):
+        assert run.results[0].active_constraints > 0
