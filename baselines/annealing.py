@@ -43,6 +43,7 @@ __all__ = [
     "AnnealingNetwork",
     "NetworkField",
     "PenaltyRows",
+    "check_substep_settings",
     "network_field",
     "network_jacobian",
     "obstacle_weights",
@@ -300,6 +301,22 @@ def row_weight_rates(
     return rates[:, rows.columns]
 
 
+def check_substep_settings(substeps: int, substep_ratio: float, method: str, max_newton_iterations: int) -> None:
+    """Validate the implicit-substep settings shared by the recurrent-network controllers.
+
+    Raises:
+        ConfigurationError: naming the setting, its allowed range and the value given.
+    """
+    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
+    if not (isinstance(max_newton_iterations, (int, np.integer)) and max_newton_iterations >= 1):
+        raise ConfigurationError(f"max_newton_iterations must be an integer >= 1, got {max_newton_iterations!r}")
+    if not 1.0 <= substep_ratio < 1.0 + np.sqrt(2.0):  # variable-step BDF2 is zero-stable below 1 + sqrt 2
+        raise ConfigurationError(f"substep_ratio must lie in [1, 1 + sqrt 2), got {substep_ratio!r}")
+    if method not in ("euler", "bdf2"):
+        raise ConfigurationError(f"method must be 'euler' or 'bdf2', got {method!r}")
+
+
 def substep_schedule(total: float, count: int, ratio: float) -> np.ndarray:
     """``count`` substep sizes growing by ``ratio`` that add up to ``total``."""
     if ratio == 1.0:
@@ -433,14 +450,7 @@ class AnnealingController:
             raise ConfigurationError(f"formulation must be a Formulation, got {type(formulation).__name__}")
         if not isinstance(network, AnnealingNetwork):
             raise ConfigurationError(f"network must be an AnnealingNetwork, got {type(network).__name__}")
-        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
-            raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if not (isinstance(max_newton_iterations, (int, np.integer)) and max_newton_iterations >= 1):
-            raise ConfigurationError(f"max_newton_iterations must be an integer >= 1, got {max_newton_iterations!r}")
-        if not 1.0 <= substep_ratio < 1.0 + np.sqrt(2.0):
-            raise ConfigurationError(f"substep_ratio must lie in [1, 1 + sqrt 2), got {substep_ratio!r}")
-        if method not in ("euler", "bdf2"):
-            raise ConfigurationError(f"method must be 'euler' or 'bdf2', got {method!r}")
+        check_substep_settings(substeps, substep_ratio, method, max_newton_iterations)
         self.method: StepMethod = method
         self.formulation = formulation
         self.network = network

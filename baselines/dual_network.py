@@ -22,7 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.annealing import StepMethod, schedule_coefficients, solve_systems, substep_schedule
+from baselines.annealing import (
+    StepMethod,
+    check_substep_settings,
+    schedule_coefficients,
+    solve_systems,
+    substep_schedule,
+)
 from baselines.formulations import Formulation, VelocityQP
 from baselines.results import ControlResult, NeuronState, SolveStatus, finish
 from pa10_gym.errors import ConfigurationError, check_positive
@@ -98,14 +104,7 @@ class DualNetworkController:
         self.formulation = Formulation("octant") if formulation is None else formulation
         if not isinstance(self.formulation, Formulation):
             raise ConfigurationError(f"formulation must be a Formulation, got {type(self.formulation).__name__}")
-        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
-            raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if not (isinstance(max_newton_iterations, (int, np.integer)) and max_newton_iterations >= 1):
-            raise ConfigurationError(f"max_newton_iterations must be an integer >= 1, got {max_newton_iterations!r}")
-        if not 1.0 <= substep_ratio < 1.0 + np.sqrt(2.0):
-            raise ConfigurationError(f"substep_ratio must lie in [1, 1 + sqrt 2), got {substep_ratio!r}")
-        if method not in ("euler", "bdf2"):
-            raise ConfigurationError(f"method must be 'euler' or 'bdf2', got {method!r}")
+        check_substep_settings(substeps, substep_ratio, method, max_newton_iterations)
         self.time_constant = check_positive("time_constant", time_constant)
         self.period = check_positive("period", period)
         self.substeps = int(substeps)
