@@ -22,6 +22,8 @@ import gymnasium as gym
 import numpy as np
 
 import pa10_gym
+from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
+from baselines.policy import make_policy
 from pa10_gym.plotting import plot_timeseries
 from pa10_gym.scoring import PredictPolicy, RandomPolicy, ZeroPolicy, episode_metrics, run_episode
 
@@ -31,13 +33,7 @@ __all__ = ["POLICY_NAMES", "main", "make_policy_by_name"]
 BUILTIN_POLICIES = ("zero", "random")
 
 
-def _controller_names() -> tuple[str, ...]:
-    from agents.envs import controller_names
-
-    return controller_names()
-
-
-POLICY_NAMES: tuple[str, ...] = tuple(dict.fromkeys(BUILTIN_POLICIES + _controller_names()))
+POLICY_NAMES: tuple[str, ...] = tuple(dict.fromkeys(BUILTIN_POLICIES + CONTROLLER_NAMES))
 
 
 def make_policy_by_name(name: str, env: gym.Env, seed: int | None = None) -> PredictPolicy:
@@ -46,9 +42,7 @@ def make_policy_by_name(name: str, env: gym.Env, seed: int | None = None) -> Pre
         return ZeroPolicy(env.action_space.shape[0])
     if name == "random":
         return RandomPolicy(env.action_space.shape[0], seed=seed)
-    if name in _controller_names():
-        from baselines.policy import make_policy
-
+    if name in CONTROLLER_NAMES:
         return make_policy(name, env)
     if name.endswith(".zip"):
         from agents.models import load_policy
@@ -182,7 +176,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     """Run the comparison (see :mod:`agents.comparison`)."""
     from agents.comparison import ComparisonConfig, parse_agent, run_comparison
 
-    controllers = tuple(args.controllers) if args.controllers else tuple(_controller_names()) or ("zero",)
+    controllers = tuple(args.controllers) if args.controllers else CONTROLLER_NAMES
     command = "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
     config = ComparisonConfig(
         agents=tuple(parse_agent(a) for a in args.agents),

@@ -14,13 +14,13 @@ import numpy as np
 
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.config import TrainConfig
+from baselines.policy import POLICY_NAMES, make_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import PredictPolicy, ZeroPolicy
 from pa10_gym.wrappers import ResidualActionWrapper, append_base_action, residual_action
 
 __all__ = [
     "TrainingSeeds",
-    "controller_names",
     "make_base_policy",
     "make_training_env",
     "make_vec_residual",
@@ -29,30 +29,16 @@ __all__ = [
 ]
 
 
-def controller_names() -> tuple[str, ...]:
-    """Names of the controllers of :mod:`baselines.policy` (empty if it cannot be imported)."""
-    try:
-        import baselines.policy as controllers
-    except ImportError:
-        return ()
-    return tuple(getattr(controllers, "CONTROLLER_NAMES", None) or getattr(controllers, "POLICY_NAMES", ()))
-
-
 def make_base_policy(name: str, env: gym.Env) -> PredictPolicy:
     """The residual base policy ``name`` for ``env``: ``"zero"`` or a controller of :mod:`baselines`.
 
     Raises:
-        ConfigurationError: if the name is unknown or the controllers are not installed.
+        ConfigurationError: if the name is unknown.
     """
     if name == "zero":
         return ZeroPolicy(env.action_space.shape[0])
-    names = controller_names()
-    if not names:
-        raise ConfigurationError(f"base_policy {name!r} needs baselines.policy, which could not be imported")
-    if name not in names:
-        raise ConfigurationError(f"base_policy must be 'zero' or one of {names}, got {name!r}")
-    from baselines.policy import make_policy
-
+    if name not in POLICY_NAMES:
+        raise ConfigurationError(f"base_policy must be 'zero' or one of {POLICY_NAMES}, got {name!r}")
     return make_policy(name, env)
 
 

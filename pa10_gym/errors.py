@@ -16,7 +16,6 @@ __all__ = [
     "check_finite",
     "check_non_negative",
     "check_positive",
-    "check_shape",
 ]
 
 
@@ -30,20 +29,6 @@ class ShapeError(ValueError):
 
 class NonFiniteError(ValueError):
     """An array that must be finite holds NaN or inf."""
-
-
-def check_shape(name: str, value: np.ndarray, expected: tuple[int | None, ...]) -> None:
-    """Raise :class:`ShapeError` unless ``value.shape`` matches ``expected``.
-
-    Args:
-        name: parameter name used in the message.
-        value: the array to check.
-        expected: expected shape; ``None`` entries match any length.
-    """
-    shape = np.shape(value)
-    if len(shape) != len(expected) or any(e is not None and e != s for e, s in zip(expected, shape, strict=False)):
-        shown = tuple("*" if e is None else e for e in expected)
-        raise ShapeError(f"{name} must have shape {shown}, got {shape}")
 
 
 def check_finite(name: str, value: np.ndarray) -> None:
