@@ -208,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pa10-gym {pa10_gym.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="run one policy on one env id; write a picture and metrics")
-    p.add_argument("--env", default="PA10Avoid-v0", choices=pa10_gym.ENV_IDS, help="registered env id")
+    p.add_argument("--env", default="PA10Avoid-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
     p.add_argument("--policy", default="zero", help=f"one of {POLICY_NAMES} or a saved model (.zip)")
     p.add_argument("--seed", type=int, default=0, help="reset seed")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
@@ -273,7 +273,7 @@ def _add_compare(sub) -> None:
         help="agents as ALGO-MODE:STEPS",
     )
     p.add_argument("--controllers", nargs="*", default=None, help="controller names (default: all of baselines)")
-    p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v0", help="training env id")
+    p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="training env id")
     p.add_argument("--suites", nargs="+", choices=tuple(SUITES), default=list(SUITES), help="scoring suites")
     p.add_argument("--episodes", type=int, default=20, help="episodes per random suite")
     p.add_argument("--paper-episodes", type=int, default=1, help="episodes of the deterministic paper suite")

@@ -89,7 +89,7 @@ class ComparisonConfig:
 
     agents: tuple[AgentSpec, ...]
     controllers: tuple[str, ...]
-    env_id: str = "PA10AvoidRandom-v0"
+    env_id: str = "PA10AvoidRandom-v1"
     suites: tuple[str, ...] = ("paper", "random", "moving")
     episodes: int = 20
     paper_episodes: int = 1

@@ -157,7 +157,7 @@ class TrainConfig:
 
     algo: Algorithm = "ppo"
     mode: Mode = "scratch"
-    env_id: str = "PA10AvoidRandom-v0"
+    env_id: str = "PA10AvoidRandom-v1"
     total_steps: int = 200_000
     seed: int = 0
     n_envs: int | None = None

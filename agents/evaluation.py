@@ -31,7 +31,7 @@ __all__ = [
 ]
 
 #: Suite name -> env id.
-SUITES: dict[str, str] = {"paper": "PA10Avoid-v0", "random": "PA10AvoidRandom-v0", "moving": "PA10AvoidMoving-v0"}
+SUITES: dict[str, str] = {"paper": "PA10Avoid-v1", "random": "PA10AvoidRandom-v1", "moving": "PA10AvoidMoving-v1"}
 
 #: The per-episode metrics, in CSV column order.
 METRIC_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))

@@ -22,7 +22,7 @@ class SB3VecEnv(VecEnv):
     """A :class:`gymnasium.vector.VectorEnv` (next-step autoreset, ``reset_mask`` option) as an SB3 ``VecEnv``.
 
     Args:
-        vector_env: e.g. ``gym.make_vec("PA10AvoidRandom-v0", num_envs=8, vectorization_mode="vector_entry_point")``.
+        vector_env: e.g. ``gym.make_vec("PA10AvoidRandom-v1", num_envs=8, vectorization_mode="vector_entry_point")``.
         info_keys: per-env info entries copied into SB3's list of info dicts (arrays are indexed per env).
     """
 

@@ -113,7 +113,7 @@ def benchmark_envs(quick: bool, repeats: int) -> tuple[list[Row], dict[str, floa
     rows: list[Row] = []
     rates: dict[str, float] = {}
     steps = 2000 if quick else 10000
-    for env_id in ("PA10Avoid-v0", "Pusher-v5", "CartPole-v1"):
+    for env_id in ("PA10Avoid-v1", "Pusher-v5", "CartPole-v1"):
         try:
             rate = single_env_rate(env_id, steps, repeats)
         except (gym.error.DependencyNotInstalled, ImportError) as exc:
@@ -123,9 +123,9 @@ def benchmark_envs(quick: bool, repeats: int) -> tuple[list[Row], dict[str, floa
         rows.append(Row(f"single env `{env_id}`", rate, "steps/s", "random actions, gym.make wrappers"))
     for n in (1, 64, 1024, 4096):
         vsteps = max(20, (20000 if quick else 100000) // n)
-        rate = vector_env_rate("PA10Avoid-v0", n, vsteps, repeats)
+        rate = vector_env_rate("PA10Avoid-v1", n, vsteps, repeats)
         rates[f"vector{n}"] = rate
-        rows.append(Row(f"vector env `PA10Avoid-v0`, N = {n}", rate, "env-steps/s", f"{vsteps} steps"))
+        rows.append(Row(f"vector env `PA10Avoid-v1`, N = {n}", rate, "env-steps/s", f"{vsteps} steps"))
     return rows, rates
 
 
@@ -185,7 +185,7 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     rows.append(Row("max clearance difference, paper run vs reference", 1e3 * clear_diff, "mm", ""))
 
     steps = 300 if quick else 1000
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     policy = make_policy("dann", env)
 
     def env_with_dann() -> None:
@@ -200,9 +200,9 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
 
     rate = steps / median_time(env_with_dann, repeats)
     rates["env_dann_single"] = rate
-    rows.append(Row("env + DANN policy, single env", rate, "steps/s", "PA10Avoid-v0"))
+    rows.append(Row("env + DANN policy, single env", rate, "steps/s", "PA10Avoid-v1"))
     for n in (64, 1024):
-        vec = gym.make_vec("PA10AvoidRandom-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=n, vectorization_mode="vector_entry_point")
         vpolicy = make_policy("dann", vec)
         vsteps = max(5, (2000 if quick else 20000) // n)
 
@@ -220,7 +220,7 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
         rate = n * vsteps / median_time(vec_with_dann, repeats)
         rates[f"env_dann_{n}"] = rate
         rows.append(
-            Row(f"vector env `PA10AvoidRandom-v0` + DANN policy, N = {n}", rate, "env-steps/s", f"{vsteps} steps")
+            Row(f"vector env `PA10AvoidRandom-v1` + DANN policy, N = {n}", rate, "env-steps/s", f"{vsteps} steps")
         )
     return rows, rates
 
@@ -230,7 +230,7 @@ def profile_single_env(steps: int) -> list[tuple[str, float, int]]:
     import cProfile
     import pstats
 
-    env = gym.make("PA10Avoid-v0").unwrapped
+    env = gym.make("PA10Avoid-v1").unwrapped
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, 7)).astype(np.float32)
     profiler = cProfile.Profile()
@@ -314,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     targets: list[tuple[str, str, bool | None]] = []
     pusher = rates.get("Pusher-v5")
     if pusher:
-        ratio = rates["PA10Avoid-v0"] / pusher
+        ratio = rates["PA10Avoid-v1"] / pusher
         targets.append(("single env >= 2x Pusher-v5", f"{ratio:.2f}x", ratio >= 2))
         ratio = rates["vector1024"] / pusher
         targets.append(("vector env at N = 1024 >= 100x Pusher-v5 single", f"{ratio:.1f}x", ratio >= 100))

@@ -2,9 +2,9 @@
 
 Importing the package registers the environments listed in :data:`ENV_IDS`:
 
-- ``PA10Avoid-v0``: the scenario of Liu & Wang (ISNN 2005);
-- ``PA10AvoidRandom-v0``: random starts, trajectories and static obstacles;
-- ``PA10AvoidMoving-v0``: the same with moving obstacles.
+- ``PA10Avoid-v1``: the scenario of Liu & Wang (ISNN 2005);
+- ``PA10AvoidRandom-v1``: random starts, trajectories and static obstacles;
+- ``PA10AvoidMoving-v1``: the same with moving obstacles.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ __version__ = "0.1.0"
 #: Episode length of every registered id: the paper's 10 s task at dt = 0.01 s.
 MAX_EPISODE_STEPS = 1000
 
-_VARIANTS = {"PA10Avoid-v0": "paper", "PA10AvoidRandom-v0": "random", "PA10AvoidMoving-v0": "moving"}
+_VARIANTS = {"PA10Avoid-v1": "paper", "PA10AvoidRandom-v1": "random", "PA10AvoidMoving-v1": "moving"}
 
 #: The registered environment ids.
 ENV_IDS: tuple[str, ...] = tuple(_VARIANTS)

@@ -12,7 +12,7 @@ from agents.config import TrainConfig
 
 def test_train_writes_a_config_that_train_reads_back(tmp_path, capsys):
     out = tmp_path / "run"
-    args = ["train", "--algo", "ppo", "--mode", "scratch", "--env", "PA10Avoid-v0", "--total-steps", "16"]
+    args = ["train", "--algo", "ppo", "--mode", "scratch", "--env", "PA10Avoid-v1", "--total-steps", "16"]
     args += [
         "--seed",
         "2",
@@ -28,7 +28,7 @@ def test_train_writes_a_config_that_train_reads_back(tmp_path, capsys):
     ]
     assert main(args) == 0
     config = TrainConfig.load(out / "config.json")
-    assert (config.algo, config.env_id, config.seed, config.n_envs) == ("ppo", "PA10Avoid-v0", 2, 1)
+    assert (config.algo, config.env_id, config.seed, config.n_envs) == ("ppo", "PA10Avoid-v1", 2, 1)
     assert "trained ppo (scratch)" in capsys.readouterr().out
     again = tmp_path / "again"
     assert main(["train", "--config", str(out / "config.json"), "--out", str(again), "--total-steps", "8"]) == 0

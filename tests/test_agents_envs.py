@@ -12,7 +12,7 @@ from agents.envs import TrainingSeeds, make_training_env, make_vec_residual
 from pa10_gym.robot import PA10_7C
 from pa10_gym.wrappers import ResidualActionWrapper
 
-LAYOUT = gym.make("PA10Avoid-v0").unwrapped.layout
+LAYOUT = gym.make("PA10Avoid-v1").unwrapped.layout
 
 
 class BatchedTracker:
@@ -44,10 +44,10 @@ def test_training_seeds_follow_the_run_range_and_stay_disjoint_from_held_out_see
     assert config.training_seed(0, 0) == 3_000_000 and config.training_seed(1, 2) == 3_000_005
     assert max(config.training_seed(1, 10_000), 3_000_000) < VALIDATION_SEED
     assert all(VALIDATION_SEED <= s < TEST_SEED for s in config.validation_seeds())
-    env = TrainingSeeds(gym.make("PA10AvoidRandom-v0"), config, env_index=1)
+    env = TrainingSeeds(gym.make("PA10AvoidRandom-v1"), config, env_index=1)
     first, _ = env.reset()
     second, _ = env.reset()
-    reference = gym.make("PA10AvoidRandom-v0")
+    reference = gym.make("PA10AvoidRandom-v1")
     np.testing.assert_array_equal(first, reference.reset(seed=3_000_001)[0])
     np.testing.assert_array_equal(second, reference.reset(seed=3_000_003)[0])
     explicit, _ = env.reset(seed=7)
@@ -58,11 +58,11 @@ def test_batched_residual_vec_env_matches_the_per_env_wrapper():
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     def plain(seed):
-        return lambda: gym.make("PA10AvoidMoving-v0", max_episode_steps=6)
+        return lambda: gym.make("PA10AvoidMoving-v1", max_episode_steps=6)
 
     def wrapped(seed):
         return lambda: ResidualActionWrapper(
-            gym.make("PA10AvoidMoving-v0", max_episode_steps=6), BatchedTracker(), 0.3, True
+            gym.make("PA10AvoidMoving-v1", max_episode_steps=6), BatchedTracker(), 0.3, True
         )
 
     batched = make_vec_residual(DummyVecEnv([plain(i) for i in range(3)]), BatchedTracker(), 0.3, True)

@@ -61,7 +61,7 @@ def test_metrics_of_a_hand_made_record():
 
 
 def test_metrics_of_the_arm_standing_still_on_the_paper_scenario():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     record, _ = run_episode(env, ZeroPolicy(), seed=0)
     m = episode_metrics(record)
     trajectory = env.unwrapped.scenario.trajectory

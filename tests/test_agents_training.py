@@ -28,7 +28,7 @@ def small_config(tmp_path, algo: str, mode: str, **changes) -> TrainConfig:
     values = {
         "algo": algo,
         "mode": mode,
-        "env_id": "PA10AvoidRandom-v0",
+        "env_id": "PA10AvoidRandom-v1",
         "total_steps": 300,
         "n_envs": 2,
         "out": str(tmp_path / f"{algo}-{mode}"),

@@ -94,20 +94,20 @@ def test_registry_rejects_unknown_names_and_passes_options():
 
 
 def test_settings_are_read_from_the_env_and_from_a_vec_env():
-    env = gym.make("PA10Avoid-v0", dt=0.02, danger_distance=0.07)
+    env = gym.make("PA10Avoid-v1", dt=0.02, danger_distance=0.07)
     settings = EnvSettings.from_env(env)
     assert settings.dt == 0.02 and settings.danger_distance == 0.07
     assert settings.layout == env.unwrapped.layout
     policy = make_policy("dann", env)
     assert policy.controller.period == 0.02 and policy.controller.options.danger_distance == 0.07
-    vec = make_vec_env("PA10Avoid-v0", n_envs=2)
+    vec = make_vec_env("PA10Avoid-v1", n_envs=2)
     assert EnvSettings.from_env(vec).layout == env.unwrapped.layout
     env.close()
     vec.close()
 
 
 def test_policy_acts_on_env_observations_single_and_batched():
-    env = gym.make("PA10AvoidRandom-v0")
+    env = gym.make("PA10AvoidRandom-v1")
     policy = make_policy("qp", env)
     obs, _ = env.reset(seed=1)
     for _ in range(20):
@@ -115,7 +115,7 @@ def test_policy_acts_on_env_observations_single_and_batched():
         assert env.action_space.contains(action)
         obs, *_ = env.step(action)
     env.close()
-    vec = make_vec_env("PA10AvoidRandom-v0", n_envs=3, seed=2)
+    vec = make_vec_env("PA10AvoidRandom-v1", n_envs=3, seed=2)
     policy = make_policy("dann", vec)
     obs = vec.reset()
     for _ in range(20):
@@ -126,7 +126,7 @@ def test_policy_acts_on_env_observations_single_and_batched():
 
 
 def test_evaluate_policy_runs_the_dann_policy_on_the_paper_env():
-    vec = make_vec_env("PA10Avoid-v0", n_envs=2)
+    vec = make_vec_env("PA10Avoid-v1", n_envs=2)
     policy = make_policy("dann", vec)
     rewards, lengths = evaluate_policy(policy, vec, n_eval_episodes=2, return_episode_rewards=True, warn=False)
     assert lengths == [1000, 1000]

@@ -16,7 +16,7 @@ def test_rollout_writes_a_picture_and_metrics(tmp_path):
             [
                 "rollout",
                 "--env",
-                "PA10AvoidRandom-v0",
+                "PA10AvoidRandom-v1",
                 "--policy",
                 "random",
                 "--max-steps",
@@ -33,7 +33,7 @@ def test_rollout_writes_a_picture_and_metrics(tmp_path):
     assert frame.shape[:2] == (480, 480) and np.std(frame) > 0.01
     assert (tmp_path / "timeseries.png").stat().st_size > 10_000
     data = json.loads((tmp_path / "metrics.json").read_text())
-    assert data["env"] == "PA10AvoidRandom-v0" and data["metrics"]["length"] == 40
+    assert data["env"] == "PA10AvoidRandom-v1" and data["metrics"]["length"] == 40
     assert data["metrics"]["max_tracking_error"] > 0.0
     assert len(data["min_clearance_per_pair"]) == 4
 

@@ -49,7 +49,7 @@ def test_sb3_check_env_passes(env_id):
 
 
 def test_ids_are_registered_under_the_module_prefix_too():
-    env = gym.make("pa10_gym:PA10Avoid-v0")
+    env = gym.make("pa10_gym:PA10Avoid-v1")
     assert isinstance(env.unwrapped, PA10AvoidEnv)
     assert env.spec.max_episode_steps == 1000
 
@@ -74,14 +74,14 @@ def test_two_envs_seeded_alike_give_identical_rollouts(env_id):
 
 
 def test_different_seeds_give_different_random_scenarios():
-    env = gym.make("PA10AvoidRandom-v0")
+    env = gym.make("PA10AvoidRandom-v1")
     a, _ = env.reset(seed=1)
     b, _ = env.reset(seed=2)
     assert not np.array_equal(a, b)
 
 
 def test_zero_action_leaves_the_arm_still():
-    env = gym.make("PA10AvoidRandom-v0")
+    env = gym.make("PA10AvoidRandom-v1")
     obs0, info0 = env.reset(seed=5)
     for _ in range(50):
         obs, *_, info = env.step(np.zeros(7, np.float32))
@@ -92,7 +92,7 @@ def test_zero_action_leaves_the_arm_still():
 
 
 def test_action_scales_to_joint_velocity_and_integrates_exactly():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     _, info0 = env.reset(seed=0)
     a = np.array([0.5, -0.25, 0.1, 0.3, -0.4, 0.2, -0.1], np.float32)
     _, _, _, _, info = env.step(a)
@@ -102,7 +102,7 @@ def test_action_scales_to_joint_velocity_and_integrates_exactly():
 
 
 def test_actions_outside_the_box_are_clipped_and_counted():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     _, info0 = env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([2.0, -3.0, 0, 0, 0, 0, 1.0], np.float32))
     assert info["action_clipped"] == 2
@@ -121,7 +121,7 @@ def test_actions_outside_the_box_are_clipped_and_counted():
     ],
 )
 def test_bad_actions_raise_value_errors_naming_the_problem(action, message):
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     env.reset(seed=0)
     with pytest.raises(ValueError, match=message):
         env.step(action)
@@ -129,7 +129,7 @@ def test_bad_actions_raise_value_errors_naming_the_problem(action, message):
 
 
 def test_joint_position_limits_are_enforced_and_reported():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     q0 = PAPER_INITIAL_CONFIGURATION.copy()
     q0[1] = PA10_7C.position_limits[1] - 0.005
     env.reset(seed=0, options={"initial_configuration": q0})
@@ -146,7 +146,7 @@ def test_joint_position_limits_are_enforced_and_reported():
 
 
 def test_obstacle_on_a_link_reports_a_collision_and_terminates():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
     on_link_2 = 0.5 * (kin.origins[2] + kin.origins[3])
     _obs, info = env.reset(seed=0, options={"obstacles": on_link_2[None]})
@@ -158,7 +158,7 @@ def test_obstacle_on_a_link_reports_a_collision_and_terminates():
 
 
 def test_collision_does_not_terminate_when_configured_so():
-    env = gym.make("PA10Avoid-v0", terminate_on_collision=False)
+    env = gym.make("PA10Avoid-v1", terminate_on_collision=False)
     kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
     env.reset(seed=0, options={"obstacles": np.append(kin.origins[5], 0.02)[None]})
     _, _, terminated, _, info = env.step(np.zeros(7, np.float32))
@@ -166,7 +166,7 @@ def test_collision_does_not_terminate_when_configured_so():
 
 
 def test_reward_terms_sum_to_the_reward_and_follow_their_definitions():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     env.reset(seed=0)
     a = np.full(7, 0.2, np.float32)
     _, reward, _, _, info = env.step(a)
@@ -181,7 +181,7 @@ def test_reward_terms_sum_to_the_reward_and_follow_their_definitions():
 
 
 def test_clearance_term_grows_as_a_link_enters_the_danger_zone():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
     mid = 0.5 * (kin.origins[2] + kin.origins[3])
     values = []
@@ -193,7 +193,7 @@ def test_clearance_term_grows_as_a_link_enters_the_danger_zone():
 
 
 def test_info_has_the_stable_keys_with_the_documented_shapes():
-    env = gym.make("PA10AvoidRandom-v0")
+    env = gym.make("PA10AvoidRandom-v1")
     _, info = env.reset(seed=0)
     _, _, _, _, info = env.step(np.zeros(7, np.float32))
     assert set(info) == {*INFO_KEYS, "reward_terms"}
@@ -205,7 +205,7 @@ def test_info_has_the_stable_keys_with_the_documented_shapes():
 
 
 def test_observation_decodes_to_the_state_of_the_env():
-    env = gym.make("PA10AvoidMoving-v0")
+    env = gym.make("PA10AvoidMoving-v1")
     env.reset(seed=4)
     for _ in range(30):
         obs, *_, info = env.step(env.action_space.sample())
@@ -231,7 +231,7 @@ def test_observation_decodes_to_the_state_of_the_env():
 
 
 def test_reset_options_set_configuration_trajectory_and_obstacles():
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     q0 = PAPER_INITIAL_CONFIGURATION + 0.1
     _obs, info = env.reset(seed=0, options={"initial_configuration": q0})
     np.testing.assert_array_equal(info["q"], q0)
@@ -256,7 +256,7 @@ def test_reset_options_set_configuration_trajectory_and_obstacles():
     ],
 )
 def test_invalid_reset_options_are_rejected_clearly(options, error, message):
-    env = gym.make("PA10Avoid-v0")
+    env = gym.make("PA10Avoid-v1")
     with pytest.raises(error, match=message):
         env.reset(seed=0, options=options)
     env.reset(seed=0)  # still usable
@@ -285,7 +285,7 @@ def test_step_before_reset_raises():
 
 
 def test_rendered_frame_has_the_right_shape_and_is_not_blank():
-    env = gym.make("PA10AvoidRandom-v0", render_mode="rgb_array", render_width=320, render_height=240)
+    env = gym.make("PA10AvoidRandom-v1", render_mode="rgb_array", render_width=320, render_height=240)
     env.reset(seed=0)
     env.step(env.action_space.sample())
     frame = env.render()
@@ -297,7 +297,7 @@ def test_rendered_frame_has_the_right_shape_and_is_not_blank():
 
 
 def test_human_render_mode_is_headless_safe():
-    env = gym.make("PA10Avoid-v0", render_mode="human")
+    env = gym.make("PA10Avoid-v1", render_mode="human")
     env.reset(seed=0)
     env.step(np.zeros(7, np.float32))
     env.close()

@@ -38,7 +38,7 @@ class Rollout:
 
 
 def _rollout(name: str, options: dict, max_obstacles: int = 4) -> Rollout:
-    env = gym.make("PA10Avoid-v0", terminate_on_collision=False, max_obstacles=max_obstacles)
+    env = gym.make("PA10Avoid-v1", terminate_on_collision=False, max_obstacles=max_obstacles)
     obs, reset_info = env.reset(seed=0, options=options)
     policy = make_policy(name, env)
     out = Rollout(reset_info, [], [], [])

@@ -32,7 +32,7 @@ def _config(tmp_path: Path, name: str) -> Path:
     config = TrainConfig(
         algo="ppo",
         mode="scratch",
-        env_id="PA10AvoidRandom-v0",
+        env_id="PA10AvoidRandom-v1",
         total_steps=TOTAL,
         n_envs=2,
         out=str(tmp_path / name),

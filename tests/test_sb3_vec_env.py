@@ -11,14 +11,14 @@ from agents.sb3_vec_env import SB3VecEnv
 
 
 def _vec(n, **kwargs):
-    return gym.make_vec("PA10AvoidRandom-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    return gym.make_vec("PA10AvoidRandom-v1", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
 
 
 def test_adapter_matches_sb3s_own_dummy_vec_env():
     """Same seeds and actions: the adapter and SB3's DummyVecEnv over single envs agree, resets included."""
     n = 3
     ours = SB3VecEnv(_vec(n, max_episode_steps=20))
-    theirs = DummyVecEnv([lambda: gym.make("PA10AvoidRandom-v0", max_episode_steps=20) for _ in range(n)])
+    theirs = DummyVecEnv([lambda: gym.make("PA10AvoidRandom-v1", max_episode_steps=20) for _ in range(n)])
     ours.seed(9)
     theirs.seed(9)
     np.testing.assert_allclose(ours.reset(), theirs.reset(), rtol=0, atol=1e-12)

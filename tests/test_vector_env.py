@@ -69,7 +69,7 @@ def test_vector_env_equals_single_envs_across_episodes_and_resets(env_id):
 
 
 def test_registration_provides_the_vector_entry_point_with_its_metadata():
-    vec = gym.make_vec("PA10Avoid-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("PA10Avoid-v1", num_envs=3, vectorization_mode="vector_entry_point")
     assert isinstance(vec.unwrapped, PA10AvoidVectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     assert vec.unwrapped.max_episode_steps == 1000

@@ -40,7 +40,7 @@ class ResolvedRatePolicy:
         return np.clip(q_dot / PA10_7C.velocity_limits + wobble, -1.0, 1.0).astype(np.float32), state
 
 
-PA10_7C_LAYOUT = gym.make("PA10Avoid-v0").unwrapped.layout
+PA10_7C_LAYOUT = gym.make("PA10Avoid-v1").unwrapped.layout
 
 
 def test_residual_action_is_the_clipped_sum():
@@ -68,11 +68,11 @@ def test_config_is_validated():
     with pytest.raises(ConfigurationError, match="observe_base_action must be a bool"):
         ResidualConfig(observe_base_action="yes")
     with pytest.raises(ConfigurationError, match="predict"):
-        ResidualActionWrapper(gym.make("PA10Avoid-v0"), object())
+        ResidualActionWrapper(gym.make("PA10Avoid-v1"), object())
 
 
 def test_info_records_base_residual_and_applied_actions():
-    env = ResidualActionWrapper(gym.make("PA10AvoidRandom-v0"), ResolvedRatePolicy(), scale=0.5)
+    env = ResidualActionWrapper(gym.make("PA10AvoidRandom-v1"), ResolvedRatePolicy(), scale=0.5)
     _, info = env.reset(seed=3)
     base = info["base_action"]
     residual = np.linspace(-1.0, 1.0, 7).astype(np.float32)
@@ -83,7 +83,7 @@ def test_info_records_base_residual_and_applied_actions():
     assert not np.array_equal(info["applied_action"], base)
 
 
-@pytest.mark.parametrize("env_id", ["PA10Avoid-v0", "PA10AvoidMoving-v0"])
+@pytest.mark.parametrize("env_id", ["PA10Avoid-v1", "PA10AvoidMoving-v1"])
 def test_zero_residual_behaves_exactly_like_the_base_policy(env_id):
     steps = 150
     plain_record, _ = run_episode(gym.make(env_id), ResolvedRatePolicy(), seed=11, max_steps=steps)
@@ -104,7 +104,7 @@ def test_zero_residual_behaves_exactly_like_the_base_policy(env_id):
 
 
 def test_observed_base_action_extends_the_observation_space():
-    env = ResidualActionWrapper(gym.make("PA10Avoid-v0"), ResolvedRatePolicy(), observe_base_action=True)
+    env = ResidualActionWrapper(gym.make("PA10Avoid-v1"), ResolvedRatePolicy(), observe_base_action=True)
     obs, info = env.reset(seed=0)
     assert env.observation_space.shape == (PA10_7C_LAYOUT.size + 7,)
     assert obs.shape == env.observation_space.shape and obs.dtype == np.float32
@@ -120,7 +120,7 @@ def test_vector_autoreset_resets_the_base_policy_state():
         policies.append(ResolvedRatePolicy())
         return ResidualActionWrapper(env, policies[-1], scale=0.1, observe_base_action=True)
 
-    envs = gym.make_vec("PA10Avoid-v0", 2, vectorization_mode="sync", wrappers=[wrap], max_episode_steps=4)
+    envs = gym.make_vec("PA10Avoid-v1", 2, vectorization_mode="sync", wrappers=[wrap], max_episode_steps=4)
     obs, _ = envs.reset(seed=0)
     first_obs = obs.copy()
     for _ in range(4):
@@ -132,7 +132,7 @@ def test_vector_autoreset_resets_the_base_policy_state():
 
 
 def test_zero_base_with_residual_acts_like_the_scaled_residual():
-    env = ResidualActionWrapper(gym.make("PA10Avoid-v0"), ZeroPolicy(), scale=0.25)
+    env = ResidualActionWrapper(gym.make("PA10Avoid-v1"), ZeroPolicy(), scale=0.25)
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.full(7, 0.8, dtype=np.float32))
     np.testing.assert_allclose(info["applied_action"], 0.2)
