@@ -84,7 +84,9 @@ class DualNetworkController:
         substeps: implicit substeps per period, >= 1.
         substep_ratio: growth factor of consecutive substeps, in ``[1, 1 + sqrt 2)``.
         method: ``"bdf2"`` or ``"euler"`` (see :class:`~baselines.annealing.AnnealingController`).
-        newton_tolerance: Newton stops at this residual [rad/s-equivalent units of ``y``].
+        newton_tolerance: Newton stops where the largest residual of a state's implicit equations is
+            at most this, relative to ``max(1, max |y_known|)`` of that state (the substep's known
+            part), so the decision does not hinge on rounding at large ``y`` nor on the batch.
         max_newton_iterations: Newton iterations per substep, >= 1; beyond them the state is
             flagged ``NOT_CONVERGED``. How close the network is to its equilibrium (the QP optimum)
             is ``network_residual``, ``max |dy/dtau|``, of the result.
@@ -175,7 +177,8 @@ class DualNetworkController:
             known = y if a_previous == 0.0 else a_now * y - a_previous * y_previous
             y_previous = y
             residual = y - known - implicit * phi
-            pending = ~(np.abs(residual).max(axis=-1) <= tol)
+            bound = tol * np.maximum(1.0, np.abs(known).max(axis=-1))  # per state: no batch-dependent rounding
+            pending = ~(np.abs(residual).max(axis=-1) <= bound)
             for _ in range(self.max_newton_iterations):
                 if not pending.any():
                     break
@@ -185,6 +188,6 @@ class DualNetworkController:
                 iterations += pending
                 phi, inside = field(y)
                 residual = y - known - implicit * phi
-                pending = ~(np.abs(residual).max(axis=-1) <= tol)
+                pending = ~(np.abs(residual).max(axis=-1) <= bound)
             converged &= ~pending
         return y, iterations, converged, np.abs(phi).max(axis=-1)

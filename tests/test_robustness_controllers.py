@@ -169,12 +169,9 @@ def _from_hex(values: list[str]) -> np.ndarray:
     return np.array([float.fromhex(v) for v in values])
 
 
-@pytest.mark.xfail(
-    strict=False,  # rounding-dependent: another BLAS may round both alike
-    reason="dual-net: the Newton convergence test (absolute 1e-10) is decided by rounding, which differs "
-    "between a batch and a single state, so the status flips between SOLVED and NOT_CONVERGED",
-)
 def test_dual_network_status_of_a_state_does_not_depend_on_the_batch():
+    """With ``y`` in the thousands, an absolute Newton tolerance was decided by rounding, which differs
+    between a batch and a single state; the relative, per-state criterion decides alike."""
     q = _from_hex(["0x1.8b6bfac763d69p+1", "0x1.a3fefbe6956ecp+0", "0x1.84b8404a84db9p+1", "0x1.320f999bc6c47p+1",
                    "0x1.1cd675bb04a9cp+2", "0x1.709d10d3e7eabp+1", "0x1.1cd675bb04a9cp+2"])  # fmt: skip
     centre = _from_hex(["-0x1.c0cebb17a20e5p-2", "0x1.12619cc29557ep-5", "0x1.2eb4478f053ccp-2"])
@@ -190,4 +187,5 @@ def test_dual_network_status_of_a_state_does_not_depend_on_the_batch():
     batch = KinematicState(**{k: np.stack([getattr(single, k)] * 3) for k in KinematicState.__dataclass_fields__})
     one, three = make_controller("dual-net")(single), make_controller("dual-net")(batch)
     np.testing.assert_allclose(three.joint_velocity[0], one.joint_velocity, rtol=0, atol=1e-9)
-    assert three.status[0] == one.status
+    assert three.status[0] == one.status == SolveStatus.SOLVED
+    np.testing.assert_array_equal(three.iterations, np.full(3, one.iterations))
