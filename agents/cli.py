@@ -22,33 +22,20 @@ import gymnasium as gym
 import numpy as np
 
 import pa10_gym
-from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
-from baselines.policy import make_policy
+from agents.registry import CONTROLLER_NAMES, POLICY_NAMES, check_policy_name, make_named_policy
+from pa10_gym.errors import ConfigurationError
 from pa10_gym.plotting import plot_timeseries
-from pa10_gym.scoring import PredictPolicy, RandomPolicy, ZeroPolicy, episode_metrics, run_episode
+from pa10_gym.scoring import episode_metrics, run_episode
 
-__all__ = ["POLICY_NAMES", "main", "make_policy_by_name"]
-
-#: Policies built into the lowest floor; controller names come from :mod:`baselines`.
-BUILTIN_POLICIES = ("zero", "random")
+__all__ = ["build_parser", "main"]
 
 
-POLICY_NAMES: tuple[str, ...] = tuple(dict.fromkeys(BUILTIN_POLICIES + CONTROLLER_NAMES))
-
-
-def make_policy_by_name(name: str, env: gym.Env, seed: int | None = None) -> PredictPolicy:
-    """A policy for ``env`` from its name: a built-in, a controller of :mod:`baselines`, or a model file."""
-    if name == "zero":
-        return ZeroPolicy(env.action_space.shape[0])
-    if name == "random":
-        return RandomPolicy(env.action_space.shape[0], seed=seed)
-    if name in CONTROLLER_NAMES:
-        return make_policy(name, env)
-    if name.endswith(".zip"):
-        from agents.models import load_policy
-
-        return load_policy(name, env)
-    raise SystemExit(f"--policy must be one of {POLICY_NAMES} or a path to a saved model (.zip), got {name!r}")
+def _policy_name(text: str) -> str:
+    """``--policy`` / ``--controllers``: a name of :mod:`agents.registry` (checked while parsing)."""
+    try:
+        return check_policy_name(text)
+    except ConfigurationError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _json_ready(value: Any) -> Any:
@@ -76,7 +63,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     env = gym.make(args.env, render_mode="rgb_array")
-    policy = make_policy_by_name(args.policy, env, seed=args.seed)
+    policy = make_named_policy(args.policy, env, seed=args.seed)
     record, _ = run_episode(env, policy, seed=args.seed, max_steps=args.max_steps)
     frame = env.render()
     metrics = episode_metrics(record)
@@ -209,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="run one policy on one env id; write a picture and metrics")
     p.add_argument("--env", default="PA10Avoid-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
-    p.add_argument("--policy", default="zero", help=f"one of {POLICY_NAMES} or a saved model (.zip)")
+    p.add_argument("--policy", default="zero", type=_policy_name, help=f"one of {POLICY_NAMES} or a saved model (.zip)")
     p.add_argument("--seed", type=int, default=0, help="reset seed")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--out", default="outputs/rollout", help="output folder")
@@ -253,7 +240,7 @@ def _add_evaluate(sub) -> None:
     from agents.evaluation import SUITES
 
     p = sub.add_parser("evaluate", help="score a controller or a saved agent on a suite")
-    p.add_argument("--policy", required=True, help=f"one of {POLICY_NAMES} or a saved model (.zip)")
+    p.add_argument("--policy", required=True, type=_policy_name, help=f"one of {POLICY_NAMES} or a saved model (.zip)")
     p.add_argument("--suite", choices=tuple(SUITES), default="random", help="paper, random or moving")
     p.add_argument("--episodes", type=int, default=20, help="episodes (scenario seeds seed .. seed + N - 1)")
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"first scenario seed (default {TEST_SEED}, held out)")
@@ -272,7 +259,9 @@ def _add_compare(sub) -> None:
         default=["ppo-scratch:300000", "ppo-residual:200000", "sac-scratch:60000", "sac-residual:50000"],
         help="agents as ALGO-MODE:STEPS",
     )
-    p.add_argument("--controllers", nargs="*", default=None, help="controller names (default: all of baselines)")
+    p.add_argument(
+        "--controllers", nargs="*", type=_policy_name, default=None, help="policy names (default: every controller)"
+    )
     p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="training env id")
     p.add_argument("--suites", nargs="+", choices=tuple(SUITES), default=list(SUITES), help="scoring suites")
     p.add_argument("--episodes", type=int, default=20, help="episodes per random suite")

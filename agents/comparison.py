@@ -192,7 +192,7 @@ def _validation_reference(config: ComparisonConfig, spec: AgentSpec, controller:
             return data["scores"]
     import gymnasium as gym
 
-    from agents.evaluation import make_named_policy
+    from agents.registry import make_named_policy
 
     env = gym.make(config.env_id)
     scores = evaluate_agent(make_named_policy(controller, env), config.env_id, seeds)

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import pa10_gym
+from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
 
 __all__ = [
@@ -195,8 +196,8 @@ class TrainConfig:
         object.__setattr__(self, "n_envs", n_envs)
         if not isinstance(self.out, str) or not self.out:
             raise ConfigurationError(f"out must be a non-empty path string, got {self.out!r}")
-        if not isinstance(self.base_policy, str) or not self.base_policy:
-            raise ConfigurationError(f"base_policy must be a controller name, got {self.base_policy!r}")
+        if self.base_policy not in CONTROLLER_NAMES:
+            raise ConfigurationError(f"base_policy must be one of {CONTROLLER_NAMES}, got {self.base_policy!r}")
         object.__setattr__(self, "residual_scale", _check_float("residual_scale", self.residual_scale, 1e-6, 1.0))
         init = _check_float("residual_init_scale", self.residual_init_scale, 1e-9, 1.0)
         object.__setattr__(self, "residual_init_scale", init)

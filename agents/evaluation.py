@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.config import TEST_SEED
+from agents.registry import make_named_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
 
@@ -25,7 +26,6 @@ __all__ = [
     "SUITES",
     "SuiteResult",
     "evaluate_policy",
-    "make_named_policy",
     "policy_label",
     "write_suite_result",
 ]
@@ -66,20 +66,13 @@ def policy_label(name: str) -> str:
     return name
 
 
-def make_named_policy(name: str, env: gym.Env) -> PredictPolicy:
-    """A controller of :mod:`baselines` by name, the built-in ``zero``, or a saved model (``.zip``)."""
-    from agents.cli import make_policy_by_name
-
-    return make_policy_by_name(name, env, seed=0)
-
-
 def evaluate_policy(
     name: str, suite: str, episodes: int, seed: int = TEST_SEED, policy: PredictPolicy | None = None
 ) -> SuiteResult:
     """Score policy ``name`` on ``episodes`` scenarios of ``suite``, seeds ``seed .. seed + episodes - 1``.
 
     Args:
-        name: policy name (see :func:`make_named_policy`).
+        name: policy name (see :mod:`agents.registry`).
         suite: a key of :data:`SUITES`.
         episodes: number of episodes, >= 1.
         seed: first scenario seed.
@@ -90,7 +83,7 @@ def evaluate_policy(
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ConfigurationError(f"episodes must be an integer >= 1, got {episodes!r}")
     env = gym.make(SUITES[suite])
-    policy = policy if policy is not None else make_named_policy(name, env)
+    policy = policy if policy is not None else make_named_policy(name, env, seed=0)
     seeds = tuple(seed + k for k in range(episodes))
     metrics = tuple(episode_metrics(run_episode(env, policy, seed=s)[0]) for s in seeds)
     env.close()

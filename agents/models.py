@@ -27,10 +27,9 @@ import gymnasium as gym
 import numpy as np
 
 from agents.config import TrainConfig
-from agents.envs import make_base_policy, observation_space_of
+from agents.envs import base_policy_of, observation_space_of, residual_action_of
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import PredictPolicy
-from pa10_gym.wrappers import append_base_action, residual_action
 
 __all__ = [
     "AgentPolicy",
@@ -189,8 +188,8 @@ class AgentPolicy:
     """A trained agent as a ``predict``-style policy on the plain env's observations.
 
     It applies what training applied around the network: in residual mode the base policy's
-    action (appended to the observation if the agent observed it) and the residual arithmetic of
-    :func:`~pa10_gym.wrappers.residual_action`; then the observation normalisation.
+    action, the observation and the applied action of :class:`~pa10_gym.wrappers.ResidualAction`
+    (the one residual implementation); then the observation normalisation.
     Observations may be ``(D,)`` or ``(N, D)``; ``state`` and ``episode_start`` are passed to the
     base policy.
 
@@ -219,24 +218,23 @@ class AgentPolicy:
         self.base_policy = base_policy
         self.action_low = np.asarray(action_low, dtype=np.float64)
         self.action_high = np.asarray(action_high, dtype=np.float64)
+        space = gym.spaces.Box(self.action_low, self.action_high, dtype=np.float64)
+        self.residual_action = residual_action_of(config, space) if config.residual else None
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """Applied actions ``(n,)`` or ``(N, n)`` (float32) and the base policy's state."""
         obs = np.asarray(observation, dtype=np.float32)
         base = None
         net_obs = obs
-        if self.config.residual:
-            base, state = self.base_policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
-            base = np.asarray(base, dtype=np.float64)
-            if self.config.observe_base_action:
-                net_obs = append_base_action(obs, base)
+        if self.residual_action is not None:
+            base, state = self.residual_action.base(self.base_policy, obs, state, episode_start)
+            net_obs = self.residual_action.observe(obs, base)
         if self.normalizer is not None:
             net_obs = self.normalizer(net_obs)
         action, _ = self.model.predict(net_obs, deterministic=deterministic)
         if base is None:
             return np.asarray(action, dtype=np.float32), state
-        applied = residual_action(base, action, self.config.residual_scale, self.action_low, self.action_high)
-        return applied.astype(np.float32), state
+        return self.residual_action.applied(base, action).astype(np.float32), state
 
 
 def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = None) -> AgentPolicy:
@@ -267,5 +265,6 @@ def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = Non
         if not stats.is_file():
             raise ModelLoadError(f"observation statistics {stats} of {path} are missing")
         normalizer = ObservationNormalizer.load(stats)
-    base = make_base_policy(config.base_policy, env) if config.residual else None
-    return AgentPolicy(model, config, normalizer, base, env.action_space.low, env.action_space.high)
+    return AgentPolicy(
+        model, config, normalizer, base_policy_of(config, env), env.action_space.low, env.action_space.high
+    )

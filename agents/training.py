@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.config import TrainConfig
-from agents.envs import make_base_policy, make_training_env
+from agents.envs import base_policy_of, make_training_env
 from agents.models import AgentPolicy, ObservationNormalizer, action_noise, algorithm_class, load_model, stats_path
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import episode_metrics, run_episode, summarize
@@ -251,8 +251,9 @@ def live_policy(model, config: TrainConfig) -> AgentPolicy:
     venv = model.get_vec_normalize_env()
     normalizer = ObservationNormalizer.from_vec_normalize(venv) if config.normalize_observation else None
     env = gym.make(config.env_id)
-    base = make_base_policy(config.base_policy, env) if config.residual else None
-    return AgentPolicy(model, config, normalizer, base, env.action_space.low, env.action_space.high)
+    return AgentPolicy(
+        model, config, normalizer, base_policy_of(config, env), env.action_space.low, env.action_space.high
+    )
 
 
 def save_checkpoint(model, config: TrainConfig, path: Path) -> None:

@@ -1,11 +1,16 @@
-"""Any controller as a stable-baselines3-style policy of the env, and a registry of named controllers.
+"""Any controller as a stable-baselines3-style policy of the env, and the registry of named controllers.
 
 :class:`ControllerPolicy` decodes observations with the env's
 :class:`~pa10_gym.observation.ObservationLayout`, calls the controller on the resulting
-:class:`~pa10_gym.observation.KinematicState` and returns the env's normalised action
-``clip(q_dot / velocity_limits, -1, 1)``. It works on one observation ``(D,)`` or a batch
-``(N, D)``; the controller keeps its own state per env and the policy resets it where
-``episode_start`` is true, so ``stable_baselines3.common.evaluation.evaluate_policy`` runs it as is.
+:class:`~pa10_gym.observation.KinematicState` and returns the controller's joint velocity as the
+env's normalised action ``q_dot / velocity_limits``, unclipped: where a controller leaves its
+velocity bounds (the annealing network can), the action leaves [-1, 1], the env clips it and counts
+the clipped entries (``info["action_clipped"]``, the ``actions_clipped`` score), and the policy
+keeps the excursion in :attr:`ControllerPolicy.last_excursion`. It works on one observation
+``(D,)`` or a batch ``(N, D)``; the controller keeps its own state per env and the policy resets it
+where ``episode_start`` is true, so ``stable_baselines3.common.evaluation.evaluate_policy`` runs it
+as is. It reads the env's own observations: :func:`make_policy` refuses an env whose wrappers change
+them (e.g. ``NormalizeObservation``).
 
 Named controllers (:data:`POLICY_NAMES`), built by :func:`make_controller` / :func:`make_policy`:
 
@@ -22,17 +27,19 @@ name           controller
 ``zero``       zero joint velocity
 =============  ===============================================================================
 
-Keyword arguments of :func:`make_controller` go to :class:`~baselines.formulations.FormulationOptions`
-where they name one of its fields, to :class:`~baselines.annealing.AnnealingNetwork` (``dann``
-variants) where they name one of its fields, and to the controller's constructor otherwise. The
-env settings provide ``danger_distance`` and the period; the feedback gain defaults to
-:data:`~baselines.formulations.DISCRETE_FEEDBACK_GAIN` (the paper's ``K = 0`` drifts under the
-env's explicit joint integration).
+Options of :func:`make_controller` are routed by where they are given, never by their name:
+``formulation={...}`` holds fields of :class:`~baselines.formulations.FormulationOptions`,
+``network={...}`` fields of :class:`~baselines.annealing.AnnealingNetwork` (``dann`` variants only),
+and the other keywords are the controller constructor's own parameters; anything else is an error
+naming the keyword. The env settings provide ``danger_distance`` and the period; the feedback gain
+defaults to :data:`~baselines.formulations.DISCRETE_FEEDBACK_GAIN` (the paper's ``K = 0`` drifts
+under the env's explicit joint integration).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import inspect
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -48,7 +55,15 @@ from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.robot import PA10_7C, RobotModel
 
-__all__ = ["POLICY_NAMES", "ControllerPolicy", "EnvSettings", "make_controller", "make_policy"]
+__all__ = [
+    "POLICY_NAMES",
+    "ControllerPolicy",
+    "EnvSettings",
+    "controller_options",
+    "make_controller",
+    "make_policy",
+    "observation_changer",
+]
 
 
 @dataclass(frozen=True)
@@ -97,6 +112,11 @@ class EnvSettings:
 class ControllerPolicy:
     """A controller behind stable-baselines3's ``predict``.
 
+    After each call, :attr:`last_result` is the controller's
+    :class:`~baselines.results.ControlResult` (its ``residuals.bounds`` the excursion past the
+    bounds of its own problem [rad/s]) and :attr:`last_excursion` the largest excursion of the action
+    past [-1, 1], ``max(max_i |q_dot_i| / limit_i - 1, 0)``, batch shape ``B`` (zero inside the limits).
+
     Args:
         controller: any :class:`~baselines.results.Controller`.
         layout: decodes the env's observations.
@@ -115,6 +135,7 @@ class ControllerPolicy:
         self.layout = layout
         self.velocity_limits = limits
         self.last_result: ControlResult | None = None
+        self.last_excursion: np.ndarray | None = None
         self._batch_shape: tuple[int, ...] | None = None
 
     @classmethod
@@ -145,7 +166,9 @@ class ControllerPolicy:
             deterministic: unused (every controller is deterministic).
 
         Returns:
-            ``(action, state)``: float32 actions in [-1, 1] of shape ``(n,)`` or ``(N, n)``.
+            ``(action, state)``: float32 actions ``q_dot / velocity_limits`` of shape ``(n,)`` or
+            ``(N, n)``, not clipped: entries beyond [-1, 1] are the controller's own excursion past
+            the velocity limits (the env clips and counts them).
         """
         obs = np.asarray(observation)
         if obs.ndim not in (1, 2):
@@ -168,83 +191,200 @@ class ControllerPolicy:
             elif mask.any():
                 self.controller.reset(mask)
         result = self.controller(kinematic)
+        scaled = result.joint_velocity / self.velocity_limits
         self.last_result = result
-        action = np.clip(result.joint_velocity / self.velocity_limits, -1.0, 1.0).astype(np.float32)
-        return action, state
+        self.last_excursion = np.maximum(np.max(np.abs(scaled), axis=-1) - 1.0, 0.0)
+        return scaled.astype(np.float32), state
 
 
-def _split(kwargs: dict[str, Any], target: type) -> dict[str, Any]:
-    """Remove and return the entries of ``kwargs`` that name fields of the dataclass ``target``."""
-    names = {item.name for item in fields(target)}
-    return {key: kwargs.pop(key) for key in list(kwargs) if key in names}
+ControllerFactory = Callable[[EnvSettings, FormulationOptions, dict[str, Any], dict[str, Any]], Controller]
 
 
-def _formulation(scheme: Scheme, settings: EnvSettings, kwargs: dict[str, Any]) -> Formulation:
-    options = {"danger_distance": settings.danger_distance, "feedback_gain": DISCRETE_FEEDBACK_GAIN}
-    options.update(_split(kwargs, FormulationOptions))
-    return Formulation(scheme, FormulationOptions(**options), settings.model)
+@dataclass(frozen=True)
+class _Entry:
+    """A named controller: its class (whose constructor defines the controller options) and builder."""
+
+    cls: type
+    build: ControllerFactory
+    takes_network: bool = False
 
 
-def _dann(weighting: str) -> Callable[[EnvSettings, dict[str, Any]], Controller]:
-    def build(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
-        formulation = _formulation("halfspace", settings, kwargs)
-        network = AnnealingNetwork(**{"weighting": weighting, **_split(kwargs, AnnealingNetwork)})
-        return AnnealingController(formulation, network, period=kwargs.pop("period", settings.dt), **kwargs)
+def _dann(weighting: str) -> _Entry:
+    def build(settings: EnvSettings, options: FormulationOptions, network: dict[str, Any], kwargs: dict[str, Any]):
+        formulation = Formulation("halfspace", options, settings.model)
+        annealing = AnnealingNetwork(**{"weighting": weighting, **network})
+        return AnnealingController(formulation, annealing, **{"period": settings.dt, **kwargs})
 
-    return build
-
-
-def _build_qp(scheme: Scheme) -> Callable[[EnvSettings, dict[str, Any]], Controller]:
-    def build(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
-        return QPController(_formulation(scheme, settings, kwargs), **kwargs)
-
-    return build
+    return _Entry(AnnealingController, build, takes_network=True)
 
 
-def _build_eq4(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
-    return EqualityController(_formulation("escape", settings, kwargs), **kwargs)
+def _qp(scheme: Scheme) -> _Entry:
+    def build(settings: EnvSettings, options: FormulationOptions, network: dict[str, Any], kwargs: dict[str, Any]):
+        return QPController(Formulation(scheme, options, settings.model), **kwargs)
+
+    return _Entry(QPController, build)
 
 
-def _build_dual(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
-    formulation = _formulation("octant", settings, kwargs)
-    return DualNetworkController(formulation, period=kwargs.pop("period", settings.dt), **kwargs)
+def _periodic(cls: type, scheme: Scheme) -> _Entry:
+    """A controller stepped once per period (the env's ``dt`` unless ``period`` is given)."""
+
+    def build(settings: EnvSettings, options: FormulationOptions, network: dict[str, Any], kwargs: dict[str, Any]):
+        return cls(Formulation(scheme, options, settings.model), **{"period": settings.dt, **kwargs})
+
+    return _Entry(cls, build)
 
 
-def _build_pinv(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
-    return PseudoinverseController(_formulation("tracking", settings, kwargs), **kwargs)
+def _plain(cls: type, scheme: Scheme) -> _Entry:
+    def build(settings: EnvSettings, options: FormulationOptions, network: dict[str, Any], kwargs: dict[str, Any]):
+        return cls(Formulation(scheme, options, settings.model), **kwargs)
+
+    return _Entry(cls, build)
 
 
-def _build_zero(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
-    return ZeroController(_formulation("tracking", settings, kwargs), **kwargs)
-
-
-_REGISTRY: dict[str, Callable[[EnvSettings, dict[str, Any]], Controller]] = {
+_REGISTRY: dict[str, _Entry] = {
     "dann": _dann("eq11"),
     "dann-eq10": _dann("eq10"),
-    "qp": _build_qp("halfspace"),
-    "eq4": _build_eq4,
-    "jn": _build_qp("octant"),
-    "dual-net": _build_dual,
-    "pinv": _build_pinv,
-    "zero": _build_zero,
+    "qp": _qp("halfspace"),
+    "eq4": _plain(EqualityController, "escape"),
+    "jn": _qp("octant"),
+    "dual-net": _periodic(DualNetworkController, "octant"),
+    "pinv": _plain(PseudoinverseController, "tracking"),
+    "zero": _plain(ZeroController, "tracking"),
 }
 
 #: Names accepted by :func:`make_controller` and :func:`make_policy`.
 POLICY_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 
 
-def make_controller(name: str, settings: EnvSettings | None = None, **kwargs: Any) -> Controller:
-    """The named controller for an env with ``settings`` (default: the env's defaults).
+def controller_options(name: str) -> tuple[str, ...]:
+    """The keyword options of controller ``name``: its constructor's parameters but the formulation
+    and the network (given as ``formulation=`` and ``network=``).
 
     Raises:
         ConfigurationError: for an unknown name.
     """
+    entry = _entry(name)
+    parameters = inspect.signature(entry.cls.__init__).parameters
+    return tuple(p for p in parameters if p not in ("self", "formulation", "network"))
+
+
+def _entry(name: str) -> _Entry:
     if name not in _REGISTRY:
         raise ConfigurationError(f"name must be one of {POLICY_NAMES}, got {name!r}")
-    return _REGISTRY[name](EnvSettings() if settings is None else settings, dict(kwargs))
+    return _REGISTRY[name]
 
 
-def make_policy(name: str, env: Any, **kwargs: Any) -> ControllerPolicy:
-    """The named controller as a policy of ``env`` (a Gymnasium env or an SB3 ``VecEnv``)."""
+def _fields(target: type) -> tuple[str, ...]:
+    return tuple(item.name for item in fields(target))
+
+
+def _group(label: str, given: Mapping[str, Any] | None, target: type) -> dict[str, Any]:
+    """``given`` as a dict, after checking that every key names a field of the dataclass ``target``."""
+    if given is None:
+        return {}
+    if not isinstance(given, Mapping):
+        raise ConfigurationError(f"{label} must be a mapping of {target.__name__} fields, got {type(given).__name__}")
+    unknown = sorted(set(given) - set(_fields(target)))
+    if unknown:
+        raise ConfigurationError(
+            f"{label} options must be fields of {target.__name__} {_fields(target)}, got {unknown}"
+        )
+    return dict(given)
+
+
+def make_controller(
+    name: str,
+    settings: EnvSettings | None = None,
+    *,
+    formulation: Mapping[str, Any] | None = None,
+    network: Mapping[str, Any] | None = None,
+    **options: Any,
+) -> Controller:
+    """The named controller for an env with ``settings`` (default: the env's defaults).
+
+    Args:
+        name: one of :data:`POLICY_NAMES`.
+        settings: the env's settings.
+        formulation: fields of :class:`~baselines.formulations.FormulationOptions`; they override the
+            env's ``danger_distance`` and the default feedback gain.
+        network: fields of :class:`~baselines.annealing.AnnealingNetwork` (``dann`` variants only).
+        **options: the controller's own options, :func:`controller_options` of ``name``.
+
+    Raises:
+        ConfigurationError: for an unknown name, an option the controller does not take (the message
+            says where a formulation or network field belongs), or ``network`` for a controller without
+            an annealing network.
+    """
+    entry = _entry(name)
+    settings = EnvSettings() if settings is None else settings
+    allowed = controller_options(name)
+    for key in options:
+        if key in allowed:
+            continue
+        if key in _fields(FormulationOptions):
+            hint = f"; {key!r} is a formulation option, pass formulation={{{key!r}: ...}}"
+        elif key in _fields(AnnealingNetwork) and entry.takes_network:
+            hint = f"; {key!r} is a network option, pass network={{{key!r}: ...}}"
+        else:
+            hint = ""
+        raise ConfigurationError(f"options of {name!r} must be among {allowed}, got {key!r}{hint}")
+    if network is not None and not entry.takes_network:
+        raise ConfigurationError(f"network options apply to the annealing network (dann, dann-eq10), got {name!r}")
+    defaults = {"danger_distance": settings.danger_distance, "feedback_gain": DISCRETE_FEEDBACK_GAIN}
+    formulation_options = FormulationOptions(**{**defaults, **_group("formulation", formulation, FormulationOptions)})
+    return entry.build(settings, formulation_options, _group("network", network, AnnealingNetwork), options)
+
+
+def observation_changer(env: Any) -> str | None:
+    """The class name of a wrapper of ``env`` that changes its observations, or ``None``.
+
+    Walks the chain of Gymnasium wrappers (single and vector, ``.env``) and stable-baselines3
+    ``VecEnvWrapper`` s (``.venv``), then the sub-envs of a ``DummyVecEnv`` / ``SyncVectorEnv``
+    (``.envs``). A wrapper changes observations if it is an observation wrapper, normalises
+    observations (``VecNormalize`` with ``norm_obs``), or has another observation space than the
+    env it wraps.
+    """
+    import gymnasium as gym
+
+    layer = env
+    while True:
+        inner = getattr(layer, "env", None)
+        inner = getattr(layer, "venv", None) if inner is None else inner
+        if inner is None:
+            break
+        changes = isinstance(layer, (gym.ObservationWrapper, gym.vector.VectorObservationWrapper))
+        if changes or getattr(layer, "norm_obs", False) or layer.observation_space != inner.observation_space:
+            return type(layer).__name__
+        layer = inner
+    for sub in getattr(layer, "envs", None) or ():
+        found = observation_changer(sub)
+        if found is not None:
+            return found
+    return None
+
+
+def make_policy(
+    name: str,
+    env: Any,
+    *,
+    formulation: Mapping[str, Any] | None = None,
+    network: Mapping[str, Any] | None = None,
+    **options: Any,
+) -> ControllerPolicy:
+    """The named controller as a policy of ``env`` (a Gymnasium env or vector env, or an SB3 ``VecEnv``).
+
+    Options as :func:`make_controller`.
+
+    Raises:
+        ConfigurationError: as :func:`make_controller`, and for an env whose wrappers change the
+            observations (the policy decodes the env's own layout, so it would read wrong values).
+    """
+    changer = observation_changer(env)
+    if changer is not None:
+        raise ConfigurationError(
+            f"env must show the env's own observations to policy {name!r}, but its wrapper {changer} changes "
+            "them; build the policy on the env inside that wrapper"
+        )
     settings = EnvSettings.from_env(env)
-    return ControllerPolicy(make_controller(name, settings, **kwargs), settings.layout, settings.model.velocity_limits)
+    controller = make_controller(name, settings, formulation=formulation, network=network, **options)
+    return ControllerPolicy(controller, settings.layout, settings.model.velocity_limits)

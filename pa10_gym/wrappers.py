@@ -2,9 +2,10 @@
 
 :class:`ResidualActionWrapper` turns any ``predict``-style policy (a controller, typically the
 annealing network) into the base of a residual policy: the agent's action is a correction added
-to the base action. The arithmetic lives in :func:`residual_action` and
-:func:`append_base_action`, so that a trained residual agent applied outside the wrapper
-(``agents.models``) computes exactly what the wrapper computed during training.
+to the base action. The arithmetic and the agent's observation space live in
+:class:`ResidualAction`, the one implementation that the wrapper, the batched training env
+(``agents.envs``) and a loaded residual agent (``agents.models``) all call, so that an agent
+applied outside the wrapper computes exactly what the wrapper computed during training.
 
 This module takes the base policy as an argument and imports nothing from the floors above.
 """
@@ -18,10 +19,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pa10_gym.errors import ConfigurationError, check_non_negative
+from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative
 from pa10_gym.scoring import PredictPolicy
 
-__all__ = ["ResidualActionWrapper", "ResidualConfig", "append_base_action", "residual_action"]
+__all__ = ["ResidualAction", "ResidualActionWrapper", "ResidualConfig"]
 
 
 @dataclass(frozen=True)
@@ -47,39 +48,78 @@ class ResidualConfig:
             )
 
 
-def residual_action(
-    base: np.ndarray, residual: np.ndarray, scale: float, low: np.ndarray, high: np.ndarray
-) -> np.ndarray:
-    """``clip(base + scale * residual, low, high)`` in float64.
+class ResidualAction:
+    """The residual formulation on an action box: what the wrapper, training and a loaded agent compute.
+
+    The base action is the base policy's action clipped to the box (the part of it the env would
+    apply); the applied action is ``clip(base + scale * residual, low, high)``; the agent observes
+    the env's observation, with the base action appended if ``config.observe_base_action``.
 
     Args:
-        base: base actions, ``(n,)`` or ``(N, n)``.
-        residual: residual actions, same shape as ``base``.
-        scale: residual factor (>= 0).
-        low, high: action bounds, ``(n,)``.
-
-    Returns:
-        The applied actions, float64, shape of ``base``.
+        config: scale and whether the base action is observed.
+        action_space: the env's action box, shape ``(n,)``.
     """
-    base = np.asarray(base, dtype=np.float64)
-    residual = np.asarray(residual, dtype=np.float64)
-    if base.shape != residual.shape:
-        raise ValueError(f"residual must have the shape of the base action {base.shape}, got {residual.shape}")
-    return np.clip(base + scale * residual, low, high)
 
+    def __init__(self, config: ResidualConfig, action_space: spaces.Space) -> None:
+        if not isinstance(config, ResidualConfig):
+            raise ConfigurationError(f"config must be a ResidualConfig, got {type(config).__name__}")
+        if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
+            raise ConfigurationError(f"action_space must be a flat Box, got {action_space}")
+        self.config = config
+        self.action_space = action_space
+        self.low = action_space.low.astype(np.float64)
+        self.high = action_space.high.astype(np.float64)
 
-def append_base_action(observation: np.ndarray, base: np.ndarray) -> np.ndarray:
-    """The observation with the base action appended on the last axis, float32.
+    def observation_space(self, observation_space: spaces.Space) -> spaces.Space:
+        """The agent's observation space: ``observation_space``, grown by the action box if observed.
 
-    Args:
-        observation: ``(D,)`` or ``(N, D)``.
-        base: ``(n,)`` or ``(N, n)``.
+        Raises:
+            ConfigurationError: if the base action is observed and ``observation_space`` is not a flat Box.
+        """
+        if not self.config.observe_base_action:
+            return observation_space
+        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+            raise ConfigurationError(f"observe_base_action needs a flat Box observation space, got {observation_space}")
+        return spaces.Box(
+            np.concatenate([observation_space.low, self.action_space.low]).astype(np.float32),
+            np.concatenate([observation_space.high, self.action_space.high]).astype(np.float32),
+            dtype=np.float32,
+        )
 
-    Returns:
-        ``(D + n,)`` or ``(N, D + n)``.
-    """
-    obs = np.asarray(observation, dtype=np.float32)
-    return np.concatenate([obs, np.asarray(base, dtype=np.float32)], axis=-1)
+    def base(
+        self, policy: PredictPolicy, observation: np.ndarray, state: Any, episode_start: np.ndarray
+    ) -> tuple[np.ndarray, Any]:
+        """The base action for ``observation`` (``(D,)`` or ``(N, D)``), float64 in the box, and the policy's state.
+
+        Raises:
+            ShapeError: if the policy's action is not ``observation.shape[:-1] + (n,)``.
+        """
+        action, state = policy.predict(observation, state=state, episode_start=episode_start, deterministic=True)
+        action = np.asarray(action, dtype=np.float64)
+        expected = np.shape(observation)[:-1] + self.low.shape
+        if action.shape != expected:
+            raise ShapeError(f"base_policy must return actions of shape {expected}, got {action.shape}")
+        return np.clip(action, self.low, self.high), state
+
+    def applied(self, base: np.ndarray, residual: np.ndarray) -> np.ndarray:
+        """``clip(base + scale * residual, low, high)``, float64, the shape of ``base`` (``(n,)`` or ``(N, n)``).
+
+        Raises:
+            ShapeError: if ``residual`` does not have the shape of ``base``.
+        """
+        base = np.asarray(base, dtype=np.float64)
+        residual = np.asarray(residual, dtype=np.float64)
+        if base.shape != residual.shape:
+            raise ShapeError(f"residual must have the shape of the base action {base.shape}, got {residual.shape}")
+        return np.clip(base + self.config.scale * residual, self.low, self.high)
+
+    def observe(self, observation: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """What the agent observes: ``observation`` (``(D,)`` or ``(N, D)``), with ``base`` appended
+        on the last axis (float32, ``D + n`` entries) if the base action is observed."""
+        if not self.config.observe_base_action:
+            return observation
+        obs = np.asarray(observation, dtype=np.float32)
+        return np.concatenate([obs, np.asarray(base, dtype=np.float32)], axis=-1)
 
 
 class ResidualActionWrapper(gym.Wrapper):
@@ -90,9 +130,9 @@ class ResidualActionWrapper(gym.Wrapper):
     told that a new episode starts (``episode_start = True``), so a stateful controller drops
     its state. The base policy sees the env's own observation and is called deterministically.
 
-    ``info`` gains ``base_action`` (the base's action for the observation that this step acted
-    on), ``residual_action`` (as given, float64) and ``applied_action`` (what the env received),
-    each ``(n,)``; after ``reset`` only ``base_action``.
+    ``info`` gains ``base_action`` (the base's action, clipped to the action box, for the
+    observation that this step acted on), ``residual_action`` (as given, float64) and
+    ``applied_action`` (what the env received), each ``(n,)``; after ``reset`` only ``base_action``.
 
     Give each wrapped env its own base policy if the policy keeps internal per-episode state,
     e.g. ``gym.make_vec(id, n, wrappers=[lambda e: ResidualActionWrapper(e, make_base(e))])``.
@@ -109,28 +149,15 @@ class ResidualActionWrapper(gym.Wrapper):
         self, env: gym.Env, base_policy: PredictPolicy, scale: float = 0.2, observe_base_action: bool = False
     ) -> None:
         super().__init__(env)
-        if not isinstance(env.action_space, spaces.Box):
-            raise ConfigurationError(f"env.action_space must be a Box, got {type(env.action_space).__name__}")
         if not callable(getattr(base_policy, "predict", None)):
             raise ConfigurationError(
                 f"base_policy must have a predict(observation, state, episode_start, deterministic) method, "
                 f"got {type(base_policy).__name__}"
             )
         self.config = ResidualConfig(scale, observe_base_action)
+        self.residual_action = ResidualAction(self.config, env.action_space)
         self.base_policy = base_policy
-        self._low = env.action_space.low.astype(np.float64)
-        self._high = env.action_space.high.astype(np.float64)
-        if observe_base_action:
-            obs_space = env.observation_space
-            if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1:
-                raise ConfigurationError(
-                    f"observe_base_action needs a flat Box observation space, got {env.observation_space}"
-                )
-            self.observation_space = spaces.Box(
-                np.concatenate([obs_space.low, env.action_space.low]).astype(np.float32),
-                np.concatenate([obs_space.high, env.action_space.high]).astype(np.float32),
-                dtype=np.float32,
-            )
+        self.observation_space = self.residual_action.observation_space(env.observation_space)
         self._base_action: np.ndarray | None = None
         self._base_state: Any = None
 
@@ -152,7 +179,7 @@ class ResidualActionWrapper(gym.Wrapper):
         self._base_state = None
         self._query_base(obs, episode_start=True)
         info["base_action"] = self._base_action.copy()
-        return self._observe(obs), info
+        return self.residual_action.observe(obs, self._base_action), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply ``clip(base + scale * action)``; ``action`` is the residual."""
@@ -160,24 +187,14 @@ class ResidualActionWrapper(gym.Wrapper):
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         residual = np.asarray(action, dtype=np.float64)
         base = self._base_action
-        applied = residual_action(base, residual, self.config.scale, self._low, self._high)
+        applied = self.residual_action.applied(base, residual)
         obs, reward, terminated, truncated, info = self.env.step(applied)
         info["base_action"] = base.copy()
         info["residual_action"] = residual.copy()
         info["applied_action"] = applied.copy()
         self._query_base(obs, episode_start=False)
-        return self._observe(obs), reward, terminated, truncated, info
+        return self.residual_action.observe(obs, self._base_action), reward, terminated, truncated, info
 
     def _query_base(self, obs: np.ndarray, episode_start: bool) -> None:
-        action, self._base_state = self.base_policy.predict(
-            obs, state=self._base_state, episode_start=np.array([episode_start]), deterministic=True
-        )
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self._low.shape:
-            raise ValueError(f"base_policy must return actions of shape {self._low.shape}, got {action.shape}")
-        self._base_action = action
-
-    def _observe(self, obs: np.ndarray) -> np.ndarray:
-        if self.config.observe_base_action:
-            return append_base_action(obs, self._base_action)
-        return obs
+        start = np.array([episode_start])
+        self._base_action, self._base_state = self.residual_action.base(self.base_policy, obs, self._base_state, start)

@@ -8,9 +8,10 @@ import pytest
 
 import pa10_gym  # noqa: F401
 from agents.config import TEST_SEED, VALIDATION_SEED, TrainConfig
-from agents.envs import TrainingSeeds, make_training_env, make_vec_residual
+from agents.envs import TrainingSeeds, VecResidualAction, make_training_env
+from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C
-from pa10_gym.wrappers import ResidualActionWrapper
+from pa10_gym.wrappers import ResidualAction, ResidualActionWrapper, ResidualConfig
 
 LAYOUT = gym.make("PA10Avoid-v1").unwrapped.layout
 
@@ -65,7 +66,9 @@ def test_batched_residual_vec_env_matches_the_per_env_wrapper():
             gym.make("PA10AvoidMoving-v1", max_episode_steps=6), BatchedTracker(), 0.3, True
         )
 
-    batched = make_vec_residual(DummyVecEnv([plain(i) for i in range(3)]), BatchedTracker(), 0.3, True)
+    plain_envs = DummyVecEnv([plain(i) for i in range(3)])
+    rule = ResidualAction(ResidualConfig(0.3, True), plain_envs.action_space)
+    batched = VecResidualAction(plain_envs, BatchedTracker(), rule)
     reference = DummyVecEnv([wrapped(i) for i in range(3)])
     for venv in (batched, reference):
         venv.seed(5)
@@ -92,5 +95,5 @@ def test_residual_training_env_has_the_extended_observation():
     obs = venv.reset()
     assert obs.shape == (2, LAYOUT.size + 7)
     np.testing.assert_array_equal(obs[:, -7:], 0.0)
-    with pytest.raises(ValueError, match=r"base_policy must be 'zero' or one of|needs baselines\.policy"):
-        make_training_env(TrainConfig(mode="residual", base_policy="telepathy", n_envs=1))
+    with pytest.raises(ConfigurationError, match=r"base_policy must be one of \('dann', .*\), got 'telepathy'"):
+        TrainConfig(mode="residual", base_policy="telepathy", n_envs=1)

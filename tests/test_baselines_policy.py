@@ -10,12 +10,14 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 import pa10_gym  # noqa: F401  (registers the env ids)
 from baselines.annealing import AnnealingController
+from baselines.formulations import FormulationOptions
 from baselines.policy import POLICY_NAMES, ControllerPolicy, EnvSettings, make_controller, make_policy
 from baselines.simulation import sample_states
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.geometry import proximity
 from pa10_gym.observation import KinematicState, ObservationLayout
 from pa10_gym.robot import PA10_7C
+from pa10_gym.wrappers import ResidualActionWrapper
 
 
 def _encode(layout: ObservationLayout, state: KinematicState) -> np.ndarray:
@@ -46,7 +48,7 @@ def observations() -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", POLICY_NAMES)
-def test_actions_lie_in_the_action_space_and_batches_match_single_observations(name, observations):
+def test_actions_are_the_scaled_joint_velocities_and_batches_match_single_observations(name, observations):
     settings = EnvSettings()
     batch_policy = ControllerPolicy(make_controller(name, settings), settings.layout, PA10_7C.velocity_limits)
     single_policies = [
@@ -56,7 +58,10 @@ def test_actions_lie_in_the_action_space_and_batches_match_single_observations(n
         actions, state = batch_policy.predict(observations)
         assert state is None
         assert actions.shape == (6, 7) and actions.dtype == np.float32
-        assert np.all(np.abs(actions) <= 1.0)
+        velocity = batch_policy.last_result.joint_velocity
+        np.testing.assert_allclose(actions, velocity / PA10_7C.velocity_limits, rtol=1e-6, atol=1e-7)
+        excursion = np.maximum(np.abs(velocity / PA10_7C.velocity_limits).max(axis=-1) - 1.0, 0.0)
+        np.testing.assert_allclose(batch_policy.last_excursion, excursion, rtol=0, atol=1e-12)
         for i, policy in enumerate(single_policies):
             single, _ = policy.predict(observations[i])
             assert single.shape == (7,)
@@ -81,16 +86,54 @@ def test_episode_start_resets_the_controller_state_where_true(observations):
         restarted.predict(observations[:3], episode_start=np.array([True, False]))
 
 
-def test_registry_rejects_unknown_names_and_passes_options():
+def test_registry_rejects_unknown_names_and_routes_options_by_where_they_are_given():
     with pytest.raises(ConfigurationError, match="name must be one of"):
         make_controller("dann-eq12")
-    controller = make_controller("dann", gamma=5.0, substeps=4, feedback_gain=0.0, joint_limit_gain=2.0)
+    controller = make_controller(
+        "dann", formulation={"feedback_gain": 0.0, "joint_limit_gain": 2.0}, network={"gamma": 5.0}, substeps=4
+    )
     assert controller.network.gamma == 5.0 and controller.substeps == 4
     assert controller.options.feedback_gain == 0.0 and controller.options.joint_limit_gain == 2.0
     assert make_controller("dann-eq10").network.weighting == "eq10"
     assert make_controller("jn").formulation.scheme == "octant"
-    with pytest.raises(TypeError):
+    with pytest.raises(
+        ConfigurationError, match=r"options of 'qp' must be among \('slack_weight',\), got 'no_such_option'$"
+    ):
         make_controller("qp", no_such_option=1)
+    with pytest.raises(ConfigurationError, match=r"'gamma' is a network option, pass network=\{'gamma': ...\}"):
+        make_controller("dann", gamma=5.0)
+    with pytest.raises(ConfigurationError, match="network options apply to the annealing network"):
+        make_controller("qp", network={"gamma": 5.0})
+    with pytest.raises(ConfigurationError, match=r"formulation options must be fields of FormulationOptions"):
+        make_controller("qp", formulation={"gamma": 5.0})
+
+
+def test_a_keyword_both_the_controller_and_the_formulation_know_goes_where_it_is_given():
+    """``escape_speed`` is a pseudo-inverse option and a formulation field: each is set only explicitly."""
+    own = make_controller("pinv", escape_speed=0.3)
+    assert own.escape_speed == 0.3 and own.formulation.options.escape_speed == FormulationOptions().escape_speed
+    theirs = make_controller("pinv", formulation={"escape_speed": 0.3})
+    assert theirs.escape_speed == 0.1 and theirs.formulation.options.escape_speed == 0.3
+    with pytest.raises(ConfigurationError, match=r"'escape_speed' is a formulation option"):
+        make_controller("eq4", escape_speed=0.3)
+    assert make_controller("eq4", formulation={"escape_speed": 0.3}).formulation.options.escape_speed == 0.3
+
+
+def test_make_policy_refuses_wrappers_that_change_the_observation():
+    env = gym.make("PA10Avoid-v1")
+    with pytest.raises(ConfigurationError, match="its wrapper NormalizeObservation changes them"):
+        make_policy("dann", gym.wrappers.NormalizeObservation(env))
+    with pytest.raises(ConfigurationError, match="its wrapper ResidualActionWrapper changes them"):
+        make_policy("dann", ResidualActionWrapper(env, make_policy("zero", env), observe_base_action=True))
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    with pytest.raises(ConfigurationError, match="its wrapper VecNormalize changes them"):
+        make_policy("qp", VecNormalize(DummyVecEnv([lambda: gym.make("PA10Avoid-v1")])))
+    sync = gym.make_vec("PA10Avoid-v1", 2, vectorization_mode="sync", wrappers=[gym.wrappers.NormalizeObservation])
+    with pytest.raises(ConfigurationError, match="NormalizeObservation"):
+        make_policy("qp", sync)
+    make_policy("qp", VecNormalize(DummyVecEnv([lambda: gym.make("PA10Avoid-v1")]), norm_obs=False))
+    make_policy("qp", gym.wrappers.RecordEpisodeStatistics(env))  # leaves observations alone
 
 
 def test_settings_are_read_from_the_env_and_from_a_vec_env():
@@ -112,15 +155,16 @@ def test_policy_acts_on_env_observations_single_and_batched():
     obs, _ = env.reset(seed=1)
     for _ in range(20):
         action, _ = policy.predict(obs)
-        assert env.action_space.contains(action)
-        obs, *_ = env.step(action)
+        obs, _, _, _, info = env.step(action)
+        assert info["action_clipped"] == np.count_nonzero(np.abs(action) > 1.0)  # the env reports any excursion
     env.close()
     vec = make_vec_env("PA10AvoidRandom-v1", n_envs=3, seed=2)
     policy = make_policy("dann", vec)
     obs = vec.reset()
     for _ in range(20):
         actions, _ = policy.predict(obs)
-        assert actions.shape == (3, 7) and np.all(np.abs(actions) <= 1.0)
+        assert actions.shape == (3, 7)
+        np.testing.assert_allclose(actions, policy.last_result.joint_velocity / PA10_7C.velocity_limits, rtol=1e-6)
         obs, *_ = vec.step(actions)
     vec.close()
 

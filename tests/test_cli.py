@@ -38,6 +38,10 @@ def test_rollout_writes_a_picture_and_metrics(tmp_path):
     assert len(data["min_clearance_per_pair"]) == 4
 
 
-def test_unknown_policy_is_a_clear_error(tmp_path):
-    with pytest.raises(SystemExit, match="--policy must be one of"):
+def test_unknown_policy_is_a_clear_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
         main(["rollout", "--policy", "telepathy", "--out", str(tmp_path)])
+    assert stop.value.code == 2
+    message = capsys.readouterr().err.strip().splitlines()[-1]
+    assert message.startswith("pa10-gym rollout: error: argument --policy: policy must be one of ('dann',")
+    assert message.endswith("or a saved model (.zip), got 'telepathy'")

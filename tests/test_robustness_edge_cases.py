@@ -44,8 +44,13 @@ def _rollout(name: str, options: dict, max_obstacles: int = 4) -> Rollout:
     out = Rollout(reset_info, [], [], [])
     for _ in range(STEPS):
         action, _ = policy.predict(obs)
-        assert env.action_space.contains(action), f"{name}: action {action} outside the action space"
         obs, reward, _terminated, _truncated, info = env.step(action)
+        outside = np.count_nonzero(np.abs(action) > 1.0)
+        assert info["action_clipped"] == outside, f"{name}: the env must count the controller's excursion"
+        excursion = max(float(np.max(np.abs(action))) - 1.0, 0.0)
+        assert np.isclose(policy.last_excursion, excursion, rtol=1e-6, atol=1e-6), (
+            f"{name}: the policy must report its excursion"
+        )
         assert np.isfinite(obs).all() and np.isfinite(reward), f"{name}: non-finite observation or reward"
         result = policy.last_result
         assert np.isfinite(result.joint_velocity).all()
@@ -86,11 +91,15 @@ def test_target_outside_the_reachable_workspace(name):
     if name in ("qp", "jn"):
         assert np.all(statuses == SolveStatus.RELAXED)
         assert all(r.slack > 1.0 for r in run.results)
-    elif name == "dual-net":
-        assert np.all(statuses == SolveStatus.NOT_CONVERGED)
-    elif name in ("eq4", "pinv"):  # solved without bounds; the policy saturates the action at the limits
+    elif name == "dual-net":  # eq. (8) infeasible: no equilibrium, the network's residual is large and grows
+        residuals = [float(r.network_residual) for r in run.results]
+        assert min(residuals) > 1.0 and residuals[-1] > residuals[0]
+    elif name in ("eq4", "pinv"):  # solved without bounds: the action leaves the box and the env clips it
         assert all(r.residuals.bounds > 1.0 for r in run.results)
-        assert all(np.any(np.abs(a) == 1.0) for a in run.actions)
+        assert all(
+            np.any(np.abs(a) > 1.0) and info["action_clipped"] > 0
+            for a, info in zip(run.actions, run.infos, strict=True)
+        )
     else:  # dann, dann-eq10, zero: the status stays SOLVED; only the tracking residual shows it
         assert all(r.residuals.equality > 1.0 for r in run.results)
 

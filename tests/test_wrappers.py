@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import pa10_gym  # noqa: F401
-from pa10_gym.errors import ConfigurationError
+from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.robot import PA10_7C
 from pa10_gym.scoring import ZeroPolicy, run_episode
-from pa10_gym.wrappers import ResidualActionWrapper, ResidualConfig, append_base_action, residual_action
+from pa10_gym.wrappers import ResidualAction, ResidualActionWrapper, ResidualConfig
 
 
 class ResolvedRatePolicy:
@@ -43,23 +43,46 @@ class ResolvedRatePolicy:
 PA10_7C_LAYOUT = gym.make("PA10Avoid-v1").unwrapped.layout
 
 
+def _rule(scale: float, observe: bool = False, n: int = 3) -> ResidualAction:
+    return ResidualAction(ResidualConfig(scale, observe), gym.spaces.Box(-1.0, 1.0, (n,), np.float32))
+
+
 def test_residual_action_is_the_clipped_sum():
-    low, high = -np.ones(3), np.ones(3)
     base = np.array([0.5, -0.9, 0.0])
     residual = np.array([1.0, -1.0, 0.25])
-    np.testing.assert_allclose(residual_action(base, residual, 0.2, low, high), [0.7, -1.0, 0.05])
-    np.testing.assert_allclose(residual_action(base, residual, 2.0, low, high), [1.0, -1.0, 0.5])
-    batch = residual_action(np.stack([base, -base]), np.stack([residual, residual]), 0.5, low, high)
+    np.testing.assert_allclose(_rule(0.2).applied(base, residual), [0.7, -1.0, 0.05])
+    np.testing.assert_allclose(_rule(2.0).applied(base, residual), [1.0, -1.0, 0.5])
+    batch = _rule(0.5).applied(np.stack([base, -base]), np.stack([residual, residual]))
     np.testing.assert_allclose(batch, [[1.0, -1.0, 0.125], [0.0, 0.4, 0.125]])
-    with pytest.raises(ValueError, match="shape"):
-        residual_action(base, residual[:2], 0.2, low, high)
+    with pytest.raises(ShapeError, match=r"residual must have the shape of the base action \(3,\), got \(2,\)"):
+        _rule(0.2).applied(base, residual[:2])
 
 
-def test_append_base_action_concatenates_on_the_last_axis():
+def test_the_base_action_is_clipped_to_the_box_and_checked_for_shape():
+    class Fixed:
+        def __init__(self, action):
+            self.action = np.asarray(action)
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return self.action, state
+
+    base, _ = _rule(0.2).base(Fixed([1.5, -0.3, -2.0]), np.zeros(5), None, np.array([True]))
+    np.testing.assert_array_equal(base, [1.0, -0.3, -1.0])
+    with pytest.raises(ShapeError, match=r"base_policy must return actions of shape \(2, 3\), got \(3,\)"):
+        _rule(0.2).base(Fixed([0.0, 0.0, 0.0]), np.zeros((2, 5)), None, np.ones(2, bool))
+
+
+def test_observing_the_base_action_concatenates_on_the_last_axis_and_grows_the_space():
     obs = np.arange(6, dtype=np.float32).reshape(2, 3)
-    out = append_base_action(obs, np.ones((2, 2)))
+    out = _rule(0.2, observe=True, n=2).observe(obs, np.ones((2, 2)))
     assert out.dtype == np.float32 and out.shape == (2, 5)
     np.testing.assert_array_equal(out[:, 3:], 1.0)
+    assert _rule(0.2, observe=False, n=2).observe(obs, np.ones((2, 2))) is obs
+    space = _rule(0.2, observe=True, n=2).observation_space(gym.spaces.Box(-5.0, 5.0, (3,), np.float32))
+    np.testing.assert_array_equal(space.low, [-5, -5, -5, -1, -1])
+    np.testing.assert_array_equal(space.high, [5, 5, 5, 1, 1])
+    with pytest.raises(ConfigurationError, match="observe_base_action needs a flat Box observation space"):
+        _rule(0.2, observe=True).observation_space(gym.spaces.Discrete(3))
 
 
 def test_config_is_validated():
