@@ -296,8 +296,14 @@ def test_rendered_frame_has_the_right_shape_and_is_not_blank():
     env.close()
 
 
-def test_human_render_mode_is_headless_safe():
-    env = gym.make("PA10Avoid-v1", render_mode="human")
-    env.reset(seed=0)
-    env.step(np.zeros(7, np.float32))
-    env.close()
+def test_human_render_mode_is_headless_safe_and_leaves_the_dynamics_alone():
+    human, plain = gym.make("PA10Avoid-v1", render_mode="human"), gym.make("PA10Avoid-v1")
+    np.testing.assert_array_equal(human.reset(seed=0)[0], plain.reset(seed=0)[0])
+    action = np.full(7, 0.3, np.float32)
+    obs_h, reward_h, *_ = human.step(action)
+    obs_p, reward_p, *_ = plain.step(action)
+    np.testing.assert_array_equal(obs_h, obs_p)
+    assert reward_h == reward_p
+    assert human.render() is None  # human mode draws; it returns no frame
+    human.close()
+    plain.close()

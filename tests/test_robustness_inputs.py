@@ -60,14 +60,26 @@ def test_vector_env_rejects_bad_actions_and_keeps_stepping(action, message):
     assert obs.shape[0] == 2 and np.isfinite(rewards).all()
 
 
-def test_plain_float_sequences_and_low_precision_floats_are_accepted():
-    env = PA10AvoidEnv()
-    env.reset(seed=0)
-    env.step([0.0] * 7)
-    env.step(np.zeros(7, np.float16))
-    vec = PA10AvoidVectorEnv(2)
-    vec.reset(seed=0)
-    vec.step([[0.0] * 7] * 2)
+def test_plain_float_sequences_and_low_precision_floats_act_as_the_float32_action():
+    action = [0.25, -0.5, 0.0, 0.125, 1.0, -1.0, 0.75]  # exact in float16
+    results = []
+    for given in (action, np.array(action, np.float16), np.array(action, np.float32)):
+        env = PA10AvoidEnv()
+        env.reset(seed=0)
+        results.append(env.step(given)[:2])
+    for obs, reward in results[:2]:
+        np.testing.assert_array_equal(obs, results[2][0])
+        assert reward == results[2][1]
+    still = PA10AvoidEnv()
+    still.reset(seed=0)
+    assert not np.array_equal(still.step(np.zeros(7, np.float32))[0], results[2][0])  # the action was applied
+    stepped = []
+    for given in ([action] * 2, np.array([action] * 2, np.float32)):
+        vec = PA10AvoidVectorEnv(2)
+        vec.reset(seed=0)
+        stepped.append(vec.step(given)[:2])
+    np.testing.assert_array_equal(stepped[0][0], stepped[1][0])
+    np.testing.assert_array_equal(stepped[0][1], stepped[1][1])
 
 
 @pytest.mark.parametrize(

@@ -36,11 +36,20 @@ def test_adapter_matches_sb3s_own_dummy_vec_env():
                 assert a_info["TimeLimit.truncated"] == b_info["TimeLimit.truncated"]
 
 
-def test_ppo_trains_on_the_batched_env():
-    venv = SB3VecEnv(_vec(8))
-    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=2, seed=0, device="cpu")
-    model.learn(total_timesteps=4096)
-    assert model.num_timesteps >= 4096
-    obs = venv.reset()
-    actions, _ = model.predict(obs, deterministic=True)
-    assert actions.shape == (8, 7) and np.all(np.abs(actions) <= 1.0)
+def test_ppo_on_the_batched_env_learns_exactly_what_it_learns_on_sb3s_dummy_vec_env():
+    """Same seed, same steps (episodes of 100 steps, so autoresets happen): the same parameters."""
+    import torch
+
+    def trained(venv):
+        model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=2, seed=0, device="cpu")
+        initial = torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach().clone()
+        model.learn(total_timesteps=2048)
+        return model, initial, torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach()
+
+    ours, initial, learned = trained(SB3VecEnv(_vec(8, max_episode_steps=100)))
+    _, _, reference = trained(DummyVecEnv([lambda: gym.make("PA10AvoidRandom-v1", max_episode_steps=100)] * 8))
+    assert torch.max(torch.abs(learned - initial)) > 1e-3  # training moved the parameters
+    torch.testing.assert_close(learned, reference, rtol=0, atol=1e-6)
+    obs = ours.get_env().reset()
+    actions, _ = ours.predict(obs, deterministic=True)
+    assert actions.shape == (8, 7)
