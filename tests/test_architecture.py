@@ -1,0 +1,164 @@
+"""The floor rule: ``pa10_gym`` <- ``baselines`` <- ``agents``, never importing upward, and no import cycles.
+
+Every module of the three packages is parsed with :mod:`ast`; every ``import`` statement counts,
+at module level or inside a function, a class or an ``if TYPE_CHECKING`` block.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Package -> floor; a module may import its own floor and the floors below.
+FLOORS: dict[str, int] = {"pa10_gym": 0, "baselines": 1, "agents": 2}
+
+
+def module_files(root: Path) -> dict[str, Path]:
+    """Dotted module name -> file, for every module of the floor packages under ``root``."""
+    modules = {}
+    for package in FLOORS:
+        for path in sorted((root / package).rglob("*.py")):
+            parts = path.relative_to(root).with_suffix("").parts
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            modules[".".join(parts)] = path
+    return modules
+
+
+def imports_of(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The project modules that module ``name`` (at ``path``) imports, anywhere in its body.
+
+    ``from package import name`` counts as importing the submodule ``package.name`` where one
+    exists, otherwise the package itself; relative imports are resolved against ``name``.
+    """
+    tree = ast.parse(path.read_text(), filename=str(path))
+    is_package = path.name == "__init__.py"
+    found: set[str] = set()
+
+    def add(dotted: str) -> None:
+        while dotted and dotted not in modules:  # `import a.b.c` where c is an attribute
+            dotted = dotted.rpartition(".")[0]
+        if dotted:
+            found.add(dotted)
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                add(alias.name)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = name.split(".") if is_package else name.split(".")[:-1]
+                base = base[: len(base) - (node.level - 1)]
+                source = ".".join(base + ([node.module] if node.module else []))
+            else:
+                source = node.module or ""
+            for alias in node.names:
+                submodule = f"{source}.{alias.name}"
+                add(submodule if submodule in modules else source)
+    found.discard(name)
+    return found
+
+
+def import_graph(root: Path) -> dict[str, set[str]]:
+    """Module -> the project modules it imports."""
+    modules = module_files(root)
+    return {name: imports_of(name, path, modules) for name, path in modules.items()}
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """``importer -> imported`` for every import of a higher floor."""
+    floor = {name: FLOORS[name.split(".")[0]] for name in graph}
+    return sorted(f"{a} -> {b}" for a, targets in graph.items() for b in targets if floor[b] > floor[a])
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles: each strongly connected component of more than one module (Tarjan), sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for target in sorted(graph[node]):
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in on_stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                components.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(components)
+
+
+def test_no_module_imports_a_higher_floor():
+    assert upward_imports(import_graph(ROOT)) == []
+
+
+def test_no_import_cycles_between_modules():
+    assert cycles(import_graph(ROOT)) == []
+
+
+def test_the_graph_sees_every_module_and_function_level_imports():
+    graph = import_graph(ROOT)
+    assert {"pa10_gym.env", "baselines.policy", "agents.cli", "agents.registry"} <= set(graph)
+    assert "agents.models" in graph["agents.registry"]  # imported inside make_named_policy
+    assert "baselines.policy" in graph["agents.registry"]
+
+
+def _write(root: Path, files: dict[str, str]) -> None:
+    for package in FLOORS:
+        (root / package).mkdir(exist_ok=True)
+        (root / package / "__init__.py").touch()
+    for relative, text in files.items():
+        (root / relative).write_text(text)
+
+
+def test_the_checks_catch_an_upward_import_and_a_cycle_in_a_function(tmp_path):
+    _write(
+        tmp_path,
+        {
+            "pa10_gym/env.py": "def make():\n    from baselines.policy import make_policy\n",
+            "baselines/policy.py": "import pa10_gym.env\n",
+            "agents/a.py": "from agents import b\n",
+            "agents/b.py": "def f():\n    from . import a\n",
+        },
+    )
+    graph = import_graph(tmp_path)
+    assert upward_imports(graph) == ["pa10_gym.env -> baselines.policy"]
+    assert cycles(graph) == [["agents.a", "agents.b"], ["baselines.policy", "pa10_gym.env"]]
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("import agents.models\n", {"agents.models"}),
+        ("from agents.models import load_policy\n", {"agents.models"}),
+        ("from agents import models\n", {"agents.models"}),
+        ("from agents import load\n", {"agents"}),
+        ("from .models import load_policy\n", {"agents.models"}),
+        ("import numpy\n", set()),
+    ],
+)
+def test_import_forms_resolve_to_modules(tmp_path, text, expected):
+    _write(tmp_path, {"agents/models.py": "", "agents/x.py": text})
+    assert import_graph(tmp_path)["agents.x"] == expected
