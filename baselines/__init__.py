@@ -7,7 +7,9 @@
 - :mod:`baselines.exact`: the exact QP optimum (quadprog, slack fallback) and eq. (4) solved exactly.
 - :mod:`baselines.dual_network`: eq. (8) by the dual neural network of the paper's reference [4].
 - :mod:`baselines.classical`: pseudo-inverse tracking with null-space escape; the zero command.
-- :mod:`baselines.policy`: any controller as a stable-baselines3-style policy of the env, by name.
+- :mod:`baselines.policy`: the one registry of named controllers, and any controller as a
+  stable-baselines3-style policy of the env (options given as ``formulation=``, ``network=`` and
+  the controller's own keywords).
 - :mod:`baselines.simulation`: whole-scenario runs and time series.
 
 Every controller maps a :class:`~pa10_gym.observation.KinematicState` (one or a batch) to joint
@@ -27,7 +29,15 @@ from baselines.formulations import (
     QPResiduals,
     VelocityQP,
 )
-from baselines.policy import POLICY_NAMES, ControllerPolicy, EnvSettings, make_controller, make_policy
+from baselines.policy import (
+    POLICY_NAMES,
+    ControllerPolicy,
+    EnvSettings,
+    controller_options,
+    make_controller,
+    make_policy,
+    observation_changer,
+)
 from baselines.results import Controller, ControlResult, SolveStatus
 from baselines.simulation import ScenarioRun, run_controller, run_network_ode, sample_states, scenario_state
 
@@ -54,8 +64,10 @@ __all__ = [
     "SolveStatus",
     "VelocityQP",
     "ZeroController",
+    "controller_options",
     "make_controller",
     "make_policy",
+    "observation_changer",
     "run_controller",
     "run_network_ode",
     "sample_states",

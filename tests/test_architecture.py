@@ -118,6 +118,20 @@ def test_no_import_cycles_between_modules():
     assert cycles(import_graph(ROOT)) == []
 
 
+def test_no_library_module_exits_the_process():
+    """Only the command line ends the process; library functions raise the project's errors."""
+    exits = []
+    for name, path in module_files(ROOT).items():
+        if name == "agents.cli":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Name) and node.id == "SystemExit":
+                exits.append(f"{name}:{node.lineno} SystemExit")
+            elif isinstance(node, ast.Attribute) and node.attr == "exit" and getattr(node.value, "id", "") == "sys":
+                exits.append(f"{name}:{node.lineno} sys.exit")
+    assert exits == []
+
+
 def test_the_graph_sees_every_module_and_function_level_imports():
     graph = import_graph(ROOT)
     assert {"pa10_gym.env", "baselines.policy", "agents.cli", "agents.registry"} <= set(graph)
