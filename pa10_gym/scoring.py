@@ -194,7 +194,8 @@ class EpisodeMetrics:
         danger_time: time with any link inside the danger zone (safety cost times ``dt``) [s].
         joint_limit_hits: steps that stopped a joint at its limit.
         actions_clipped: action entries clipped by the env.
-        action_smoothness: mean norm of the change of action between steps.
+        action_smoothness: mean norm of the change of the applied action (the given action clipped
+            to [-1, 1], as the env applies it) between steps.
         compute_time_per_step: mean time in ``predict`` [s].
     """
 
@@ -214,7 +215,7 @@ class EpisodeMetrics:
 def episode_metrics(record: EpisodeRecord) -> EpisodeMetrics:
     """The :class:`EpisodeMetrics` of a record."""
     err = record.tracking_error[1:] if len(record.tracking_error) > 1 else record.tracking_error
-    da = np.diff(record.actions, axis=0)
+    da = np.diff(np.clip(record.actions, -1.0, 1.0), axis=0)
     return EpisodeMetrics(
         episode_return=float(np.sum(record.rewards)),
         length=len(record.rewards),

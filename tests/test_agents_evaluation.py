@@ -51,6 +51,8 @@ def test_metrics_of_a_hand_made_record():
     assert m.joint_limit_hits == 2 and m.actions_clipped == 3
     assert m.action_smoothness == pytest.approx(0.5)
     assert m.compute_time_per_step == pytest.approx(2e-3)
+    beyond = episode_metrics(EpisodeRecord(**{**record.__dict__, "actions": 5.0 * actions}))
+    assert beyond.action_smoothness == pytest.approx(0.5)  # of the applied action: the env clips 5 to 1
     other = episode_metrics(
         EpisodeRecord(**{**record.__dict__, "rewards": np.array([-10.0, 0.0, 0.0]), "clearance": clearance + 0.01})
     )

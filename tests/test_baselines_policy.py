@@ -132,6 +132,10 @@ def test_make_policy_refuses_wrappers_that_change_the_observation():
     sync = gym.make_vec("PA10Avoid-v1", 2, vectorization_mode="sync", wrappers=[gym.wrappers.NormalizeObservation])
     with pytest.raises(ConfigurationError, match="NormalizeObservation"):
         make_policy("qp", sync)
+    native = gym.make_vec("PA10Avoid-v1", 2, vectorization_mode="vector_entry_point")
+    with pytest.raises(ConfigurationError, match="NormalizeObservation"):
+        make_policy("qp", gym.wrappers.vector.NormalizeObservation(native))
+    make_policy("qp", native)
     make_policy("qp", VecNormalize(DummyVecEnv([lambda: gym.make("PA10Avoid-v1")]), norm_obs=False))
     make_policy("qp", gym.wrappers.RecordEpisodeStatistics(env))  # leaves observations alone
 
