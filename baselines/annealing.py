@@ -9,10 +9,13 @@ with ``h(x) = max(x, 0)``, row weights ``w_i = 1`` (eq. 10) or ``w_i = gamma ln(
 ``c_i`` the clearance of the row's critical point, inside the danger zone ``c_i < d_T``), and the
 network is
 
-    epsilon du/dt = F(u) = -alpha p(u) u - grad p(u),     d theta/dt = u.
+    epsilon du/dt = F(u) = -alpha (p(u) + f) u - grad p(u),     d theta/dt = u,
 
-``F`` is piecewise smooth; its generalized Jacobian is
-``dF/du = -alpha (p I + u grad p^T) - (A^T A + G^T W_act G + D_bounds)``.
+with ``f = floor = 0`` in the paper. ``F`` is piecewise smooth; its generalized Jacobian is
+``dF/du = -alpha ((p + f) I + u grad p^T) - (A^T A + G^T W_act G + D_bounds)``. With ``f = 0`` every
+feasible ``u`` is an equilibrium; a floor ``f > 0`` makes ``u`` keep decaying on the feasible set
+(at the rate ``alpha f / epsilon``), so the equilibrium is the minimiser of
+``alpha f/2 ||u||^2 + p(u)``, a penalty approximation of the minimum-norm feasible velocity.
 
 Two ways to run it:
 
@@ -69,6 +72,7 @@ class AnnealingNetwork:
         weighting: ``"eq11"`` (weights ``gamma ln(d_T / c_i)``) or ``"eq10"`` (weights 1).
         min_clearance: clearance [m] > 0 at which eq. (11)'s logarithm is capped (an obstacle
             touching or inside a link would otherwise get an infinite weight).
+        floor: ``f`` >= 0 added to the annealing term, ``-alpha (p(u) + f) u`` (0 in the paper).
     """
 
     epsilon: float = 1e-6
@@ -76,9 +80,11 @@ class AnnealingNetwork:
     gamma: float = 10.0
     weighting: Weighting = "eq11"
     min_clearance: float = 1e-6
+    floor: float = 0.0
 
     def __post_init__(self) -> None:
         check_positive("epsilon", self.epsilon)
+        check_non_negative("floor", self.floor)
         check_non_negative("alpha", self.alpha)
         check_positive("gamma", self.gamma)
         check_positive("min_clearance", self.min_clearance)
@@ -185,8 +191,8 @@ class NetworkField:
         return self.bound_offset != 0.0
 
 
-def network_field(rows: PenaltyRows, u: np.ndarray, alpha: float) -> NetworkField:
-    """Evaluate ``p``, ``grad p`` and ``F`` at ``u`` (``(N, n)``)."""
+def network_field(rows: PenaltyRows, u: np.ndarray, alpha: float, floor: float = 0.0) -> NetworkField:
+    """Evaluate ``p``, ``grad p`` and ``F = -alpha (p + floor) u - grad p`` at ``u`` (``(N, n)``)."""
     violation = (rows.matrix @ u[..., None])[..., 0]
     violation -= rows.target
     active = violation > 0.0
@@ -197,23 +203,29 @@ def network_field(rows: PenaltyRows, u: np.ndarray, alpha: float) -> NetworkFiel
     energy = 0.5 * (np.einsum("np,np->n", weighted, violation) + np.einsum("ni,ni->n", offset, offset))
     gradient = (weighted[:, None, :] @ rows.matrix)[:, 0, :]
     gradient += offset
-    field = (-alpha * energy)[:, None] * u
+    field = (-alpha * (energy + floor))[:, None] * u
     field -= gradient
     return NetworkField(energy, gradient, field, violation, active, offset)
 
 
 def _newton_matrix(
-    rows: PenaltyRows, ev: NetworkField, u: np.ndarray, alpha: float, dtau: float, index: np.ndarray | None = None
+    rows: PenaltyRows,
+    ev: NetworkField,
+    u: np.ndarray,
+    alpha: float,
+    dtau: float,
+    index: np.ndarray | None = None,
+    floor: float = 0.0,
 ) -> np.ndarray:
     """``I - dtau dF/du`` at ``u`` for the states ``index`` (all if ``None``), ``(N', n, n)``."""
     if index is None:
         mat = (rows.weighted_transposed * ev.row_active[:, None, :]) @ rows.matrix
         mat += (alpha * u)[:, :, None] * ev.gradient[:, None, :]
-        diag = alpha * ev.energy[:, None] + ev.bound_active
+        diag = alpha * (ev.energy[:, None] + floor) + ev.bound_active
     else:
         mat = (rows.weighted_transposed[index] * ev.row_active[index, None, :]) @ rows.matrix[index]
         mat += (alpha * u[index])[:, :, None] * ev.gradient[index, None, :]
-        diag = alpha * ev.energy[index, None] + ev.bound_active[index]
+        diag = alpha * (ev.energy[index, None] + floor) + ev.bound_active[index]
     mat *= dtau
     n = u.shape[-1]
     mat.reshape(mat.shape[0], n * n)[:, :: n + 1] += 1.0 + dtau * diag
@@ -227,6 +239,7 @@ def network_jacobian(
     alpha: float,
     derivatives: ProblemDerivatives | None = None,
     row_weight_rate: np.ndarray | None = None,
+    floor: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Generalized Jacobians of ``F`` by ``u`` and, given the problem's derivatives, by ``q``.
 
@@ -237,13 +250,14 @@ def network_jacobian(
         alpha: ``alpha``.
         derivatives: derivatives of the (unflattened) problem data by ``q``; ``None`` skips ``dF/dq``.
         row_weight_rate: ``dw/dq`` of the stacked rows, ``(N, P, n)`` (zero if ``None``).
+        floor: the network's floor ``f`` (adds ``-alpha f I`` to ``dF/du``).
 
     Returns:
         ``(dF/du, dF/dq)``, each ``(N, n, n)`` (the second ``None`` without ``derivatives``).
     """
     n_states, n = u.shape
     hess = (rows.weighted_transposed * ev.row_active[:, None, :]) @ rows.matrix
-    d_u = -(alpha * (ev.energy[:, None, None] * np.eye(n) + u[:, :, None] * ev.gradient[:, None, :]) + hess)
+    d_u = -(alpha * ((ev.energy + floor)[:, None, None] * np.eye(n) + u[:, :, None] * ev.gradient[:, None, :]) + hess)
     d_u[:, np.arange(n), np.arange(n)] -= ev.bound_active
     if derivatives is None:
         return d_u, None
@@ -362,6 +376,7 @@ def _advance_single(
     alpha: float,
     tol: float,
     max_iterations: int,
+    floor: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`AnnealingController.advance` for one state, on unbatched arrays (the same equations
     as :func:`network_field` and :func:`_newton_matrix`, without the batch overhead)."""
@@ -376,7 +391,7 @@ def _advance_single(
         offset = u - np.minimum(np.maximum(u, lower), upper)
         energy = 0.5 * float(weighted @ violation + offset @ offset)
         gradient = weighted @ matrix + offset
-        return -alpha * energy * u - gradient, gradient, energy, active, offset
+        return -alpha * (energy + floor) * u - gradient, gradient, energy, active, offset
 
     f, gradient, energy, active, offset = field(u)
     iterations, converged = 0, True
@@ -392,7 +407,7 @@ def _advance_single(
             mat = (weighted_t * active) @ matrix
             mat += np.multiply.outer(alpha * u, gradient)
             mat *= implicit
-            mat.flat[:: n + 1] += 1.0 + implicit * (alpha * energy + (offset != 0.0))
+            mat.flat[:: n + 1] += 1.0 + implicit * (alpha * (energy + floor) + (offset != 0.0))
             _, _, step, info = lapack.dgesv(mat, residual)
             if info != 0:
                 step = np.linalg.pinv(mat) @ residual
@@ -516,17 +531,17 @@ class AnnealingController:
             ``(u, iterations, converged, residual)``: final neurons ``(N, n)``, Newton iterations
             ``(N,)``, whether every substep converged ``(N,)`` and ``max |F(u)|`` at the end ``(N,)``.
         """
-        alpha, tol = self.network.alpha, self.newton_tolerance
+        alpha, tol, floor = self.network.alpha, self.newton_tolerance, self.network.floor
         rows = penalty_rows(problem, self.network)
         u = np.array(u, dtype=float)
         n_states = u.shape[0]
         if n_states == 1:
             return _advance_single(
-                rows, u[0], schedule_coefficients(schedule, self.method), alpha, tol, self.max_newton_iterations
+                rows, u[0], schedule_coefficients(schedule, self.method), alpha, tol, self.max_newton_iterations, floor
             )
         iterations = np.zeros(n_states, dtype=int)
         converged = np.ones(n_states, dtype=bool)
-        ev = network_field(rows, u, alpha)
+        ev = network_field(rows, u, alpha, floor)
         u_previous = u
         for implicit, a_now, a_previous in schedule_coefficients(schedule, self.method):
             # Solve u - implicit F(u) = a_now u_n - a_previous u_{n-1} from the guess u = u_n.
@@ -540,14 +555,15 @@ class AnnealingController:
                 if count == 0:
                     break
                 if 2 * count > n_states:
-                    step = solve_systems(_newton_matrix(rows, ev, u, alpha, implicit), residual)
+                    step = solve_systems(_newton_matrix(rows, ev, u, alpha, implicit, floor=floor), residual)
                     u = u - step * pending[:, None]
                 else:
                     index = np.flatnonzero(pending)
                     u = u.copy()
-                    u[index] -= solve_systems(_newton_matrix(rows, ev, u, alpha, implicit, index), residual[index])
+                    matrix = _newton_matrix(rows, ev, u, alpha, implicit, index, floor)
+                    u[index] -= solve_systems(matrix, residual[index])
                 iterations += pending
-                ev = network_field(rows, u, alpha)
+                ev = network_field(rows, u, alpha, floor)
                 residual = u - known
                 residual -= implicit * ev.field
                 pending = ~(np.abs(residual).max(axis=-1) <= tol)

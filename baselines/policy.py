@@ -14,6 +14,8 @@ name           controller
 =============  ===============================================================================
 ``dann``       annealing network, eq. (11), on eq. (9) rows, stepped once per env period
 ``dann-eq10``  annealing network, eq. (10)
+``dann-floor`` annealing network, eq. (11) with a floor on the annealing term and a larger gamma
+               (:data:`DANN_FLOOR`): feasible ``u`` decays toward the minimum-norm optimum
 ``qp``         exact optimum of eq. (9) (quadprog, slack fallback)
 ``eq4``        eq. (4), escape-velocity equalities solved exactly (least squares if conflicting)
 ``jn``         exact optimum of eq. (8), the octant rows of ref. [4] (quadprog)
@@ -48,7 +50,7 @@ from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.robot import PA10_7C, RobotModel
 
-__all__ = ["POLICY_NAMES", "ControllerPolicy", "EnvSettings", "make_controller", "make_policy"]
+__all__ = ["DANN_FLOOR", "POLICY_NAMES", "ControllerPolicy", "EnvSettings", "make_controller", "make_policy"]
 
 
 @dataclass(frozen=True)
@@ -185,10 +187,14 @@ def _formulation(scheme: Scheme, settings: EnvSettings, kwargs: dict[str, Any]) 
     return Formulation(scheme, FormulationOptions(**options), settings.model)
 
 
-def _dann(weighting: str) -> Callable[[EnvSettings, dict[str, Any]], Controller]:
+#: Network parameters of ``dann-floor`` (docs/paper-reproduction.md, "A floor on the annealing term").
+DANN_FLOOR: dict[str, float] = {"gamma": 1e5, "floor": 1e-5}
+
+
+def _dann(weighting: str, **defaults: float) -> Callable[[EnvSettings, dict[str, Any]], Controller]:
     def build(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
         formulation = _formulation("halfspace", settings, kwargs)
-        network = AnnealingNetwork(**{"weighting": weighting, **_split(kwargs, AnnealingNetwork)})
+        network = AnnealingNetwork(**{"weighting": weighting, **defaults, **_split(kwargs, AnnealingNetwork)})
         return AnnealingController(formulation, network, period=kwargs.pop("period", settings.dt), **kwargs)
 
     return build
@@ -221,6 +227,7 @@ def _build_zero(settings: EnvSettings, kwargs: dict[str, Any]) -> Controller:
 _REGISTRY: dict[str, Callable[[EnvSettings, dict[str, Any]], Controller]] = {
     "dann": _dann("eq11"),
     "dann-eq10": _dann("eq10"),
+    "dann-floor": _dann("eq11", **DANN_FLOOR),
     "qp": _build_qp("halfspace"),
     "eq4": _build_eq4,
     "jn": _build_qp("octant"),

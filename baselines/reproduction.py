@@ -1,19 +1,22 @@
-"""The paper's simulation study (Liu & Wang 2005, Sec. 4), and what the paper did not measure.
+"""The paper's simulation study (Liu & Wang 2005, Sec. 4), and what the paper did not measure: the computation.
 
 :func:`run_reproduction` writes into one folder:
 
-- ``fig2_motion.png`` .. ``fig7_link2_obstacle2.png``: the equivalents of the paper's Figs. 2-7;
-  ``controllers.png``: every controller on the same scenario;
-- ``metrics.json``: per run, tracking error (max, RMS), minimum clearance of every link-obstacle
-  pair, time inside the danger zone, solver time per call and wall time; and the measurements
-  beyond the paper (DANN against the exact optimum, eq. 7 vs eq. 8 feasible sets, neurons and
-  time per solve);
+- ``metrics.json``: per run, the env's episode metrics (:func:`pa10_gym.scoring.episode_metrics`)
+  and the reproduction's own (clearance of every link-obstacle pair, penetration, time in the zone
+  beyond a stated tolerance, final joint speed, joint travel, joint limits, distance to the exact
+  optimum before and after the encounter); at the top level the gamma sweep, the four readings of
+  the scenario, the env-rate runs, the slow mode of the network, the floor variant and the
+  measurements beyond the paper;
 - ``trajectories_<run>.npz``: ``t, q, u, ee, desired, clearance`` of every run;
-- optionally ``paper-reproduction.md`` (with the figures beside it) for ``docs/``.
+- the figures (:mod:`baselines.reproduction_figures`) and, given ``docs``, the document
+  ``paper-reproduction.md`` (:mod:`baselines.reproduction_document`) with the figures beside it.
 
-The faithful runs integrate the coupled network ``(theta, u)`` with a stiff integrator (ODE
-mode, the paper's ``epsilon = 1e-6, alpha = 1, gamma = 10, K = 0``). The other controllers are
-stepped every 1 ms with the discrete feedback gain (they have no continuous-time form).
+The faithful runs integrate the coupled network ``(theta, u)`` with a stiff integrator (ODE mode,
+the paper's ``epsilon = 1e-6, alpha = 1, gamma = 10, K = 0``; no position limits, as in the paper).
+The other controllers are stepped at the env's 10 ms through the env's own simulation
+(:func:`baselines.simulation.run_controller`: velocity box, position limits) with the discrete
+feedback gain ``K = 20 1/s``.
 """
 
 from __future__ import annotations
@@ -21,161 +24,418 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from baselines.annealing import AnnealingNetwork
+from baselines.annealing import AnnealingNetwork, network_field, penalty_rows
 from baselines.exact import solve_velocity_qp
 from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions
-from baselines.policy import EnvSettings, make_controller
+from baselines.policy import DANN_FLOOR, EnvSettings, make_controller
+from baselines.reproduction_document import render_document
+from baselines.reproduction_escape import WeightedEscapeController
+from baselines.reproduction_figures import write_figures
 from baselines.results import SolveStatus
-from baselines.simulation import ScenarioRun, run_controller, run_network_ode, sample_states, scenario_state
-from pa10_gym.plotting import new_figure
+from baselines.simulation import (
+    ScenarioRun,
+    episode_record,
+    run_controller,
+    run_network_ode,
+    sample_states,
+    scenario_state,
+)
+from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C
-from pa10_gym.tasks import PaperTask, RandomTask
+from pa10_gym.scoring import episode_metrics
+from pa10_gym.tasks import PAPER_CIRCLE_TILT, PaperTask, RandomTask
 
-__all__ = ["PAPER_CLAIMS", "RunSummary", "run_reproduction", "summarize_run"]
+__all__ = [
+    "DANGER_DISTANCE",
+    "ENV_PERIOD",
+    "ZONE_TOLERANCE",
+    "ReproductionConfig",
+    "RunSummary",
+    "Study",
+    "run_reproduction",
+    "run_study",
+    "summarize_run",
+    "zone_events",
+]
 
-#: The paper's reported tracking error bound [m] (Fig. 3).
-PAPER_ERROR_BOUND = 6e-4
-PAPER_CLAIMS = {
-    "tracking": "end-effector position error below 0.6 mm over the task (Fig. 3)",
-    "escape": "links move away from an obstacle once inside the danger zone (Figs. 4-6)",
-    "without": "without the scheme, link 2 comes much closer to obstacle 2 (Fig. 7)",
-}
 DANGER_DISTANCE = 0.05
-STEP_PERIOD = 1e-3
+#: The env's control period [s]: every stepped run uses it.
+ENV_PERIOD = 0.01
+#: A link counts as inside the danger zone when its clearance is below ``d_T - ZONE_TOLERANCE`` [m]
+#: (the exact QP rides the zone's edge at 49.98 mm; that is not "inside").
+ZONE_TOLERANCE = 1e-4
 #: Stiff integrator of the faithful runs and its tolerances: 8e-4 mm from an LSODA run at
 #: rtol 1e-11 on the paper scenario, at about half the cost of rtol 1e-8 (BENCHMARKS.md).
 ODE_METHOD = "BDF"
 ODE_RTOL = 1e-6
 ODE_ATOL = 1e-8
-#: Stepped controllers of the comparison and their labels.
+#: Output samples of an ODE run: every 10 ms, the env's period.
+ODE_SAMPLES = 1001
+#: Stepped controllers of the comparison and their labels (all at the env's 10 ms, K = 20 1/s).
 STEPPED = {
-    "dann-step": "DANN eq. (11), step mode, 1 ms",
+    "dann-step": "DANN eq. (11), step mode",
+    "dann-floor-step": "DANN eq. (11) + floor, step mode",
     "qp": "exact QP eq. (9), quadprog",
     "jn": "eq. (8) octant rows, quadprog",
     "dual-net": "eq. (8) by the dual network",
     "eq4": "eq. (4) escape velocity",
+    "eq4-weighted": "eq. (4) weighted, bounded",
     "pinv": "pseudo-inverse + null space",
 }
+#: The four readings of the scenario: circle tilt about x [rad] and timing law.
+READINGS = (
+    (PAPER_CIRCLE_TILT, "smooth"),
+    (-PAPER_CIRCLE_TILT, "smooth"),
+    (PAPER_CIRCLE_TILT, "constant"),
+    (-PAPER_CIRCLE_TILT, "constant"),
+)
+
+
+@dataclass(frozen=True)
+class ReproductionConfig:
+    """What the study computes (the defaults are the documented study).
+
+    Args:
+        gammas: gamma values of the sweep (eq. 11, ODE), each > 0.
+        floors: floors of the floor sweep (ODE), each > 0.
+        floor_gammas: gammas the floors are combined with, each > 0.
+        stepped: keys of :data:`STEPPED` to run.
+        readings: whether to run the four readings of the scenario.
+        feasible_states: random states of the eq. (7)/(8) comparison, >= 1.
+        timing_states: random states of the neuron/time measurement, >= 1.
+        stride: sample stride of the along-the-run measurements (optimum, slow mode), >= 1.
+    """
+
+    gammas: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 1e5)
+    floors: tuple[float, ...] = (1e-6, 1e-5, 1e-4)
+    floor_gammas: tuple[float, ...] = (10.0, DANN_FLOOR["gamma"])
+    stepped: tuple[str, ...] = tuple(STEPPED)
+    readings: bool = True
+    feasible_states: int = 300
+    timing_states: int = 100
+    stride: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("gammas", "floors", "floor_gammas"):
+            values = getattr(self, name)
+            if not all(isinstance(v, (int, float)) and v > 0 for v in values):
+                raise ConfigurationError(f"{name} must hold numbers > 0, got {values!r}")
+        unknown = [k for k in self.stepped if k not in STEPPED]
+        if unknown:
+            raise ConfigurationError(f"stepped must name runs of {tuple(STEPPED)}, got {unknown!r}")
+        for name in ("feasible_states", "timing_states", "stride"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigurationError(f"{name} must be an integer >= 1, got {value!r}")
+
+    @classmethod
+    def quick(cls) -> ReproductionConfig:
+        """Fewer random states in the measurements beyond the paper (``--quick``)."""
+        return cls(feasible_states=40, timing_states=40)
 
 
 @dataclass(frozen=True)
 class RunSummary:
-    """Scores of one run (see :func:`summarize_run`)."""
+    """Scores of one run (see :func:`summarize_run`); lengths [m], times [s], speeds [rad/s].
+
+    Attributes:
+        label, mode: description and ``"ode"`` or ``"stepped"``.
+        period: sample spacing (ODE) or control period (stepped) [s].
+        feedback_gain: ``K`` [1/s] of the run.
+        max_tracking_error, rms_tracking_error, danger_time, joint_limit_hits, actions_clipped,
+            action_smoothness, compute_time_per_step: from :func:`pa10_gym.scoring.episode_metrics` (``danger_time``:
+            any clearance below ``d_T``; ``compute_time_per_step``: controller time per step, or
+            the ODE's wall time per output interval).
+        episode_return: the env's return (stepped runs; ``None`` for the ODE, which has no reward).
+        min_clearance: smallest clearance over the run and all pairs.
+        min_clearance_pairs: per link and obstacle, ``L x K``.
+        max_penetration: ``max(0, d_T - min_clearance)``.
+        zone_time: time with a clearance below ``d_T - ZONE_TOLERANCE``.
+        final_joint_speed: ``||u(T)||``.
+        joint_travel: ``q(T) - q(0)`` per joint [rad].
+        joint_limit_exceeded: whether any joint passed its position limit (only the ODE runs,
+            which do not enforce them, can).
+        max_velocity_ratio: largest ``|u_j| / q_dot_max_j`` over the run.
+        max_joint_acceleration: largest ``||u(t_k+1) - u(t_k)|| / (t_k+1 - t_k)`` [rad/s^2].
+        seconds_per_call: wall time per right-hand-side evaluation (ODE) or controller time per call (stepped).
+        wall_time, calls, success: of the run.
+        optimum: ``||u - x*||`` against the exact optimum of eq. (9) before, during and after the
+            encounter (see :func:`distance_to_optimum`).
+    """
 
     label: str
     mode: str
+    period: float
+    feedback_gain: float
     max_tracking_error: float
     rms_tracking_error: float
-    min_clearance: list[list[float]]
     danger_time: float
+    joint_limit_hits: int
+    actions_clipped: int
+    action_smoothness: float
+    compute_time_per_step: float
+    episode_return: float | None
+    min_clearance: float
+    min_clearance_pairs: list[list[float]]
+    max_penetration: float
+    zone_time: float
+    final_joint_speed: float
+    joint_travel: list[float]
+    joint_limit_exceeded: bool
+    max_velocity_ratio: float
+    max_joint_acceleration: float
     seconds_per_call: float
     wall_time: float
     calls: int
     success: bool
+    optimum: dict[str, Any] = field(default_factory=dict)
 
 
-def summarize_run(label: str, mode: str, run: ScenarioRun, danger_distance: float = DANGER_DISTANCE) -> RunSummary:
-    """Tracking error, clearances and timing of a run; danger time integrates the samples' spacing."""
-    err = run.tracking_error
-    inside = np.any(run.clearance < danger_distance, axis=(1, 2))
-    spacing = np.diff(run.t, append=run.t[-1])
+def summarize_run(
+    label: str,
+    mode: str,
+    run: ScenarioRun,
+    feedback_gain: float = 0.0,
+    danger_distance: float = DANGER_DISTANCE,
+    optimum: dict[str, Any] | None = None,
+) -> RunSummary:
+    """Score a run: the env's :func:`~pa10_gym.scoring.episode_metrics` plus the reproduction's measures."""
+    scores = episode_metrics(episode_record(run, danger_distance))
+    model = PA10_7C
+    min_pairs = run.min_clearance
+    inside = np.min(run.clearance[1:], axis=(-2, -1)) < danger_distance - ZONE_TOLERANCE
+    spacing = float(run.t[1] - run.t[0])
+    exceeded = np.any(np.abs(run.q) > model.position_limits)
     return RunSummary(
         label=label,
         mode=mode,
-        max_tracking_error=float(err.max()),
-        rms_tracking_error=float(np.sqrt(np.mean(err**2))),
-        min_clearance=run.min_clearance.tolist(),
-        danger_time=float(np.sum(spacing * inside)),
-        seconds_per_call=run.wall_time / max(run.evaluations, 1),
+        period=spacing,
+        feedback_gain=float(feedback_gain),
+        max_tracking_error=scores.max_tracking_error,
+        rms_tracking_error=scores.rms_tracking_error,
+        danger_time=scores.danger_time,
+        joint_limit_hits=scores.joint_limit_hits,
+        actions_clipped=scores.actions_clipped,
+        action_smoothness=scores.action_smoothness,
+        compute_time_per_step=scores.compute_time_per_step,
+        episode_return=None if run.rewards is None else scores.episode_return,
+        min_clearance=scores.min_clearance,
+        min_clearance_pairs=min_pairs.tolist(),
+        max_penetration=max(0.0, danger_distance - scores.min_clearance),
+        zone_time=float(np.sum(inside) * spacing),
+        final_joint_speed=float(np.linalg.norm(run.joint_velocity[-1])),
+        joint_travel=(run.q[-1] - run.q[0]).tolist(),
+        joint_limit_exceeded=bool(exceeded),
+        max_velocity_ratio=float(np.max(np.abs(run.joint_velocity) / model.velocity_limits)),
+        max_joint_acceleration=float(
+            np.max(np.linalg.norm(np.diff(run.joint_velocity[:-1], axis=0), axis=-1)) / spacing
+        ),
+        seconds_per_call=run.wall_time / max(run.evaluations, 1)
+        if run.compute_time is None
+        else scores.compute_time_per_step,
         wall_time=run.wall_time,
         calls=run.evaluations,
         success=run.success,
+        optimum={} if optimum is None else optimum,
     )
 
 
-def _paper_formulation(scheme: str) -> Formulation:
-    return Formulation(scheme, FormulationOptions(danger_distance=DANGER_DISTANCE, feedback_gain=0.0), PA10_7C)
+def zone_events(run: ScenarioRun, danger_distance: float = DANGER_DISTANCE) -> list[dict[str, Any]]:
+    """How each link-obstacle pair that enters the danger zone behaves there.
 
-
-def paper_runs() -> dict[str, tuple[str, str, ScenarioRun]]:
-    """The runs of the study: ``{key: (label, mode, run)}``."""
-    scenario = PaperTask().sample(np.random.default_rng(0))
-    runs: dict[str, tuple[str, str, ScenarioRun]] = {}
-    eq11, eq10 = AnnealingNetwork(weighting="eq11"), AnnealingNetwork(weighting="eq10")
-    runs["dann"] = (
-        "DANN eq. (11), ODE",
-        "ode",
-        run_network_ode(
-            scenario, eq11, _paper_formulation("halfspace"), method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL
-        ),
-    )
-    runs["dann-no-avoidance"] = (
-        "DANN eq. (11) without obstacle terms, ODE",
-        "ode",
-        run_network_ode(
-            scenario, eq11, _paper_formulation("tracking"), method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL
-        ),
-    )
-    runs["dann-eq10"] = (
-        "DANN eq. (10), ODE",
-        "ode",
-        run_network_ode(
-            scenario, eq10, _paper_formulation("halfspace"), method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL
-        ),
-    )
-    settings = EnvSettings(dt=STEP_PERIOD, danger_distance=DANGER_DISTANCE)
-    for key, label in STEPPED.items():
-        controller = make_controller("dann" if key == "dann-step" else key, settings)
-        runs[key] = (label, "stepped", run_controller(controller, scenario, STEP_PERIOD))
-    return runs
-
-
-# ----------------------------------------------------------------------------------------------
-# Beyond the paper
-# ----------------------------------------------------------------------------------------------
-def optimality_along_run(run: ScenarioRun, stride: int = 5) -> dict[str, Any]:
-    """The network's ``u(t)`` against the exact optimum of eq. (9) at the same states.
-
-    Returns the distance ``||u - x*||`` [rad/s], the objective ratio ``||u||^2 / ||x*||^2`` (over
-    the states with ``||x*|| >= 0.01 rad/s``, where the ratio is well conditioned) and the
-    constraint violation of ``u`` (largest residual of the eq. 9 rows and bounds).
+    Returns one entry per pair with a clearance below ``d_T - ZONE_TOLERANCE``: ``link``, ``obstacle``
+    (1-based), ``t_enter`` (first sample below ``d_T``) [s], ``approach_speed`` (the clearance's
+    rate of decrease over the sample before entry) [m/s], ``t_deepest`` [s], ``depth``
+    (``d_T - min clearance``) [m], ``approach_after_entry`` (``t_deepest - t_enter``) [s] and
+    ``t_leave`` (first sample back at or above ``d_T`` after the deepest point; ``None`` if it stays).
     """
-    scenario = PaperTask().sample(np.random.default_rng(0))
-    formulation = _paper_formulation("halfspace")
+    events = []
+    for link, obstacle in zip(*np.nonzero(run.min_clearance < danger_distance - ZONE_TOLERANCE), strict=True):
+        c = run.clearance[:, link, obstacle]
+        enter = int(np.argmax(c < danger_distance))
+        deepest = int(np.argmin(c))
+        after = np.flatnonzero(c[deepest:] >= danger_distance)
+        rate = (c[enter - 1] - c[enter]) / (run.t[enter] - run.t[enter - 1]) if enter > 0 else 0.0
+        events.append(
+            {
+                "link": int(link) + 1,
+                "obstacle": int(obstacle) + 1,
+                "t_enter": float(run.t[enter]),
+                "approach_speed": float(rate),
+                "t_deepest": float(run.t[deepest]),
+                "depth": float(danger_distance - c[deepest]),
+                "approach_after_entry": float(run.t[deepest] - run.t[enter]),
+                "t_leave": float(run.t[deepest + after[0]]) if len(after) else None,
+            }
+        )
+    return events
+
+
+def _formulation(scheme: str, feedback_gain: float = 0.0) -> Formulation:
+    return Formulation(
+        scheme, FormulationOptions(danger_distance=DANGER_DISTANCE, feedback_gain=feedback_gain), PA10_7C
+    )
+
+
+def _ode(scenario, network: AnnealingNetwork, scheme: str = "halfspace") -> ScenarioRun:
+    return run_network_ode(
+        scenario, network, _formulation(scheme), method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL, samples=ODE_SAMPLES
+    )
+
+
+def _stepped_controller(key: str, settings: EnvSettings, feedback_gain: float):
+    if key == "eq4-weighted":
+        return WeightedEscapeController(_formulation("escape", feedback_gain))
+    name = {"dann-step": "dann", "dann-floor-step": "dann-floor", "dann-step-k0": "dann"}.get(key, key)
+    return make_controller(name, settings, feedback_gain=feedback_gain)
+
+
+def _stepped(key: str, scenario, feedback_gain: float = DISCRETE_FEEDBACK_GAIN) -> ScenarioRun:
+    settings = EnvSettings(dt=ENV_PERIOD, danger_distance=DANGER_DISTANCE)
+    controller = _stepped_controller(key, settings, feedback_gain)
+    return run_controller(controller, scenario, ENV_PERIOD, danger_distance=DANGER_DISTANCE)
+
+
+# ----------------------------------------------------------------------------------------------
+# Along a run: the exact optimum and the network's slow mode
+# ----------------------------------------------------------------------------------------------
+def _states(run: ScenarioRun, scenario, stride: int) -> tuple[np.ndarray, Any]:
     idx = np.arange(1, len(run.t), stride)  # t = 0 is u(0) = 0 by construction
-    distance, ratio, violation, active = [], [], [], []
-    for i in idx:
-        problem = formulation(scenario_state(scenario, run.q[i], run.t[i]))
-        sol = solve_velocity_qp(problem)
-        u = run.joint_velocity[i]
-        distance.append(np.linalg.norm(u - sol.x))
-        best = float(sol.x @ sol.x)
-        ratio.append(float(u @ u) / best if best >= 1e-4 else np.nan)
-        res = problem.residuals(u)
-        violation.append(max(float(res.equality), float(res.inequality), float(res.bounds)))
-        active.append(int(np.sum(problem.inequality_active)))
-    distance, ratio, violation, active = map(np.asarray, (distance, ratio, violation, active))
-    zone = active > 0
+    return idx, scenario_state(scenario, run.q[idx], run.t[idx])
+
+
+def distance_to_optimum(
+    run: ScenarioRun, scenario, feedback_gain: float, window: tuple[float, float], stride: int = 2
+) -> dict[str, Any]:
+    """The run's ``u(t)`` against the exact optimum ``x*(t)`` of eq. (9) at the same states (quadprog).
+
+    Args:
+        run: the run.
+        scenario: its scenario.
+        feedback_gain: ``K`` [1/s] of the run (enters ``r_dot`` of eq. 9).
+        window: the encounter ``(t_enter, t_leave)`` [s]: "pre" is before it, "post" after it.
+        stride: sample stride.
+
+    Returns:
+        ``pre/during/post`` mean and max of ``||u - x*||`` [rad/s]; the objective ratio
+        ``||u||^2 / ||x*||^2`` over the states with ``||x*|| >= 0.01 rad/s`` (median, max, and the
+        median after the encounter); constraint violations of ``u`` per row kind: tracking [m/s],
+        obstacle rows [m^2/s] and the approach speed they imply (row / ``||O C||``) [m/s], bounds
+        [rad/s]; ``||x*(T)||``; and the series ``t, distance, u_norm, optimum_norm``.
+    """
+    formulation = _formulation("halfspace", feedback_gain)
+    idx, states = _states(run, scenario, stride)
+    problems = formulation(states)
+    u = run.joint_velocity[idx]
+    x = np.array([solve_velocity_qp(problems[i]).x for i in range(len(idx))])
+    distance = np.linalg.norm(u - x, axis=-1)
+    best = np.einsum("ij,ij->i", x, x)
+    ratio = np.where(best >= 1e-4, np.einsum("ij,ij->i", u, u) / np.maximum(best, 1e-300), np.nan)
+    res = problems.residuals(u)
+    rows = np.maximum(np.einsum("...ij,...j->...i", problems.inequality_matrix, u) - problems.inequality_bound, 0.0)
+    rows = np.where(problems.inequality_active, rows, 0.0)
+    pair_distance = problems.critical.distance.reshape(len(idx), -1)[:, problems.inequality_pair]
+    speed = rows / np.maximum(pair_distance, 1e-12)
+    t = run.t[idx]
+    parts = {"pre": t < window[0], "during": (t >= window[0]) & (t <= window[1]), "post": t > window[1]}
+
+    def stats(mask: np.ndarray) -> dict[str, float | None]:
+        if not mask.any():
+            return {"mean": None, "max": None}
+        return {"mean": float(distance[mask].mean()), "max": float(distance[mask].max())}
+
+    post_ratio = ratio[parts["post"]]
     return {
         "samples": len(idx),
-        "samples_with_obstacle_rows": int(zone.sum()),
-        "distance_max": float(distance.max()),
-        "distance_mean": float(distance.mean()),
-        "distance_max_with_obstacle_rows": float(distance[zone].max()) if zone.any() else None,
+        "window": list(window),
+        **{name: stats(mask) for name, mask in parts.items()},
         "objective_ratio_states": int(np.sum(np.isfinite(ratio))),
         "objective_ratio_median": float(np.nanmedian(ratio)),
         "objective_ratio_max": float(np.nanmax(ratio)),
-        "constraint_violation_max": float(violation.max()),
-        "series": {"t": run.t[idx].tolist(), "distance": distance.tolist(), "objective_ratio": ratio.tolist()},
+        "objective_ratio_median_post": float(np.nanmedian(post_ratio)) if np.isfinite(post_ratio).any() else None,
+        "tracking_residual_max": float(np.max(res.equality)),
+        "obstacle_row_violation_max": float(np.max(rows)),
+        "obstacle_approach_speed_max": float(np.max(speed)),
+        "bound_violation_max": float(np.max(res.bounds)),
+        "final_optimum_norm": float(np.sqrt(best[-1])),
+        "series": {
+            "t": t.tolist(),
+            "distance": distance.tolist(),
+            "u_norm": np.linalg.norm(u, axis=-1).tolist(),
+            "optimum_norm": np.sqrt(best).tolist(),
+        },
     }
 
 
+def slow_mode(run: ScenarioRun, scenario, network: AnnealingNetwork, stride: int = 2) -> dict[str, Any]:
+    """The network's slowest modes along a run (ODE, ``K = 0``).
+
+    The linearisation of eq. (10)/(11) at ``u`` is ``dF/du = -alpha ((p + f) I + u grad p^T) - H`` with
+    ``H = J^T J + sum_i w_i L_i^T L_i`` over the rows whose penalty acts. Two rates set how fast
+    ``u`` settles: the smallest nonzero eigenvalue ``lambda`` of ``H`` with every obstacle row in the
+    zone counted (how fast a violated obstacle row is corrected), and ``alpha (p(u) + f)``, the rate
+    of the null space of ``H`` (zero on the feasible set for the paper's ``f = 0``: self-motion never
+    decays). Time constants are ``epsilon / rate`` [s].
+
+    Returns:
+        Over the samples with obstacle rows in the zone: the range of ``lambda`` and its time
+        constant, of ``||L_i||`` [m^2/rad] and of the part of ``L_i`` outside the row space of
+        ``J`` [m^2/rad]; and the series ``t, lambda, tau, null_rate`` (``null_rate`` at every sample).
+    """
+    formulation = _formulation("halfspace")
+    idx, states = _states(run, scenario, stride)
+    problems = formulation(states)
+    rows = penalty_rows(problems, network)
+    ev = network_field(rows, run.joint_velocity[idx], network.alpha, network.floor)
+    null_rate = network.alpha * (ev.energy + network.floor)
+    n_track = problems.n_tracking
+    obstacle = rows.weight[:, n_track:] > 0.0
+    zone = obstacle.any(axis=-1)
+    out: dict[str, Any] = {"samples": len(idx), "samples_in_zone": int(zone.sum()), "epsilon": network.epsilon}
+    lam, l_norm, l_perp = [], [], []
+    for i in np.flatnonzero(zone):
+        keep = np.concatenate([np.ones(n_track, bool), obstacle[i]])
+        a, w = rows.matrix[i][keep], rows.weight[i][keep]
+        eig = np.linalg.eigvalsh((a.T * w) @ a)
+        lam.append(eig[-len(w)])  # the smallest of the rank(H) nonzero eigenvalues
+        jac = a[:n_track]
+        projector = np.eye(a.shape[1]) - np.linalg.pinv(jac) @ jac
+        l_norm.extend(np.linalg.norm(a[n_track:], axis=-1))
+        l_perp.extend(np.linalg.norm(a[n_track:] @ projector, axis=-1))
+    lam = np.asarray(lam)
+    if len(lam):
+        tau = network.epsilon / np.maximum(lam, 1e-300)
+        out.update(
+            {
+                "lambda_min": float(lam.min()),
+                "lambda_max": float(lam.max()),
+                "tau_min": float(tau.min()),
+                "tau_max": float(tau.max()),
+                "row_norm_min": float(min(l_norm)),
+                "row_norm_max": float(max(l_norm)),
+                "row_perp_min": float(min(l_perp)),
+                "row_perp_max": float(max(l_perp)),
+            }
+        )
+    out["series"] = {
+        "t": run.t[idx][zone].tolist(),
+        "lambda": lam.tolist(),
+        "tau": (network.epsilon / np.maximum(lam, 1e-300)).tolist(),
+        "t_all": run.t[idx].tolist(),
+        "null_rate": null_rate.tolist(),
+    }
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Beyond the paper: random states
+# ----------------------------------------------------------------------------------------------
 def feasible_sets(count: int, seed: int = 0) -> dict[str, Any]:
     """Eq. (7)/(9) half-space rows against eq. (8) octant rows over random states near the links."""
     states = sample_states(np.random.default_rng(seed), count, RandomTask())
@@ -210,9 +470,13 @@ def feasible_sets(count: int, seed: int = 0) -> dict[str, Any]:
 
 
 def neurons_and_time(count: int, seed: int = 1) -> dict[str, Any]:
-    """Network sizes and time per solve of the DANN (n neurons), the dual network (m + n + p) and quadprog."""
+    """Network sizes and cold-start time per solve (network reset before each state) on random states.
+
+    The DANN has ``n`` neurons; the dual network ``m + n + p`` with ``p`` its eq. (8) rows, three
+    per critical point in the zone (the octant rows; eq. 7 would have one per point).
+    """
     states = sample_states(np.random.default_rng(seed), count, RandomTask())
-    settings = EnvSettings(dt=0.01, danger_distance=DANGER_DISTANCE)
+    settings = EnvSettings(dt=ENV_PERIOD, danger_distance=DANGER_DISTANCE)
     octant = Formulation("octant", FormulationOptions(DANGER_DISTANCE, DISCRETE_FEEDBACK_GAIN), PA10_7C)
     out: dict[str, Any] = {}
     for name in ("dann", "dual-net", "qp"):
@@ -228,111 +492,164 @@ def neurons_and_time(count: int, seed: int = 1) -> dict[str, Any]:
             "seconds_per_solve_mean": float(np.mean(times)),
         }
     m = 3
-    p = [int(np.sum(octant(states[i]).inequality_active)) for i in range(count)]
+    rows = np.array([int(np.sum(octant(states[i]).inequality_active)) for i in range(count)])
+    points = np.array([int(np.sum(octant(states[i]).critical.in_danger_zone)) for i in range(count)])
     out["dann"]["neurons"] = PA10_7C.n_joints
-    out["dual-net"]["neurons_mean"] = float(m + PA10_7C.n_joints + np.mean(p))
-    out["dual-net"]["neurons_max"] = int(m + PA10_7C.n_joints + np.max(p))
+    out["dual-net"]["neurons_mean"] = float(m + PA10_7C.n_joints + np.mean(rows))
+    out["dual-net"]["neurons_max"] = int(m + PA10_7C.n_joints + np.max(rows))
+    out["dual-net"]["critical_points_mean"] = float(np.mean(points))
     out["states"] = count
     return out
 
 
 # ----------------------------------------------------------------------------------------------
-# Figures
+# The study
 # ----------------------------------------------------------------------------------------------
-def _distance_figure(path: Path, run: ScenarioRun, link: int) -> None:
-    fig = new_figure(6.0, 3.6)
-    ax = fig.subplots()
-    for k in range(run.clearance.shape[2]):
-        ax.plot(run.t, run.clearance[:, link, k], label=f"obstacle {k + 1}")
-    ax.axhline(DANGER_DISTANCE, color="tab:red", linestyle="--", linewidth=1, label="$d_T$")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("d (m)")
-    ax.set_title(f"Link {link + 1}: distance to the obstacles (DANN eq. 11)")
-    ax.set_ylim(bottom=0)
-    ax.legend()
-    ax.grid(alpha=0.3)
-    fig.savefig(path)
+@dataclass(frozen=True, eq=False)
+class Study:
+    """Everything the study computed.
+
+    Attributes:
+        runs: ``{key: (label, mode, run, feedback_gain)}`` of the runs shown in the figures.
+        metrics: what ``metrics.json`` holds.
+    """
+
+    runs: dict[str, tuple[str, str, ScenarioRun, float]]
+    metrics: dict[str, Any]
 
 
-def write_figures(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> list[str]:
-    """Figures 2-7 and the controller comparison; returns the file names."""
+def _sweep_entry(run: ScenarioRun, **keys: float) -> dict[str, Any]:
+    s = summarize_run("", "ode", run)
+    return {
+        **keys,
+        "min_distance": s.min_clearance_pairs,
+        "min_clearance": s.min_clearance,
+        "max_penetration": s.max_penetration,
+        "max_tracking_error": s.max_tracking_error,
+        "final_joint_speed": s.final_joint_speed,
+        "joint_travel": s.joint_travel,
+        "joint_limit_exceeded": s.joint_limit_exceeded,
+        "rhs_evaluations": run.evaluations,
+    }
+
+
+def _encounter(run: ScenarioRun) -> tuple[float, float]:
+    """The first zone entry and the last exit of a run [s] (the whole run if it never leaves)."""
+    events = zone_events(run)
+    if not events:
+        raise ConfigurationError("the paper run must enter the danger zone to define the encounter")
+    enter = min(e["t_enter"] for e in events)
+    leave = max(e["t_leave"] if e["t_leave"] is not None else float(run.t[-1]) for e in events)
+    return enter, leave
+
+
+def run_study(config: ReproductionConfig | None = None) -> Study:
+    """Run every simulation and measurement of the study (no files written)."""
+    config = ReproductionConfig() if config is None else config
     scenario = PaperTask().sample(np.random.default_rng(0))
-    run = runs["dann"][2]
-    names = []
-    # Fig. 2: motion in 3-D.
-    fig = new_figure(6.0, 6.0)
-    ax = fig.add_subplot(projection="3d")
-    kin = PA10_7C.forward(run.q[:: max(1, len(run.t) // 20)])
-    for origins in kin.origins:
-        pts = origins[[0, 1, 3, 5, 7]]
-        ax.plot(*pts.T, color="tab:blue", alpha=0.35, linewidth=1.2)
-    ax.plot(*run.desired.T, color="0.4", linestyle="--", linewidth=1, label="desired path")
-    ax.plot(*run.end_effector.T, color="tab:green", linewidth=1.5, label="end effector")
-    centres = scenario.obstacles.centers
-    ax.scatter(*centres.T, color="tab:red", s=30, label="obstacles", depthshade=False)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    ax.set_box_aspect((1, 1, 1.4))
-    ax.view_init(20, 40)
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("Fig. 2: motion of the PA10 tracking the circle")
-    fig.savefig(out / "fig2_motion.png")
-    names.append("fig2_motion.png")
-    # Fig. 3: position error components.
-    fig = new_figure(6.0, 3.6)
-    ax = fig.subplots()
-    err = run.desired - run.end_effector
-    for j, axis in enumerate("xyz"):
-        ax.plot(run.t, 1e3 * err[:, j], label=f"{axis}$_d$ - {axis}$_E$")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("error (mm)")
-    ax.set_title("Fig. 3: end-effector position error (DANN eq. 11, ODE)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    fig.savefig(out / "fig3_position_error.png")
-    names.append("fig3_position_error.png")
-    # Figs. 4-6: distances of links 1-3.
-    for link, number in ((0, 4), (1, 5), (2, 6)):
-        name = f"fig{number}_link{link + 1}.png"
-        _distance_figure(out / name, run, link)
-        names.append(name)
-    # Fig. 7: link 2 / obstacle 2 with and without the scheme.
-    fig = new_figure(6.0, 3.6)
-    ax = fig.subplots()
-    ax.plot(run.t, run.clearance[:, 1, 1], label="with obstacle avoidance")
-    free = runs["dann-no-avoidance"][2]
-    ax.plot(free.t, free.clearance[:, 1, 1], linestyle=":", label="without obstacle avoidance")
-    ax.axhline(DANGER_DISTANCE, color="tab:red", linestyle="--", linewidth=1, label="$d_T$")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("d (m)")
-    ax.set_ylim(bottom=0)
-    ax.set_title("Fig. 7: link 2 to obstacle 2")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    fig.savefig(out / "fig7_link2_obstacle2.png")
-    names.append("fig7_link2_obstacle2.png")
-    # Every controller on the scenario.
-    fig = new_figure(9.0, 6.0)
-    ax_d, ax_e = fig.subplots(2, 1, sharex=True)
-    for _key, (label, _mode, r) in runs.items():
-        ax_d.plot(r.t, r.clearance[:, 1, 1], label=label, linewidth=1)
-        ax_e.semilogy(r.t[1:], np.maximum(r.tracking_error[1:], 1e-9), linewidth=1)
-    ax_d.axhline(DANGER_DISTANCE, color="tab:red", linestyle="--", linewidth=1)
-    ax_d.set_ylabel("link 2 / obstacle 2 (m)")
-    ax_d.legend(fontsize=7, ncol=2)
-    ax_e.set_ylabel("tracking error (m)")
-    ax_e.set_xlabel("t (s)")
-    for a in (ax_d, ax_e):
-        a.grid(alpha=0.3)
-    fig.savefig(out / "controllers.png")
-    names.append("controllers.png")
-    return names
+    eq11 = AnnealingNetwork(weighting="eq11")
+    floor_net = AnnealingNetwork(weighting="eq11", **DANN_FLOOR)
+    runs: dict[str, tuple[str, str, ScenarioRun, float]] = {
+        "dann": ("DANN eq. (11), ODE", "ode", _ode(scenario, eq11), 0.0),
+        "dann-no-avoidance": (
+            "DANN eq. (11) without obstacle terms, ODE",
+            "ode",
+            _ode(scenario, eq11, "tracking"),
+            0.0,
+        ),
+        "dann-eq10": ("DANN eq. (10), ODE", "ode", _ode(scenario, AnnealingNetwork(weighting="eq10")), 0.0),
+        "dann-floor": ("DANN eq. (11) + floor, ODE", "ode", _ode(scenario, floor_net), 0.0),
+    }
+    for key in config.stepped:
+        runs[key] = (STEPPED[key], "stepped", _stepped(key, scenario), DISCRETE_FEEDBACK_GAIN)
+    runs["dann-step-k0"] = ("DANN eq. (11), step mode, K = 0", "stepped", _stepped("dann-step-k0", scenario, 0.0), 0.0)
+    window = _encounter(runs["dann"][2])
+    summaries = {
+        key: summarize_run(
+            label, mode, run, gain, optimum=distance_to_optimum(run, scenario, gain, window, config.stride)
+        )
+        for key, (label, mode, run, gain) in runs.items()
+    }
+    gamma_sweep = [
+        _sweep_entry(runs["dann"][2] if g == eq11.gamma else _ode(scenario, replace(eq11, gamma=g)), gamma=g)
+        for g in config.gammas
+    ]
+    floor_sweep = [
+        _sweep_entry(
+            runs["dann-floor"][2]
+            if (f, g) == (floor_net.floor, floor_net.gamma)
+            else _ode(scenario, replace(eq11, gamma=g, floor=f)),
+            floor=f,
+            gamma=g,
+        )
+        for g in config.floor_gammas
+        for f in config.floors
+    ]
+    metrics: dict[str, Any] = {
+        "scenario": "PaperTask(): theta(0) = [0, -pi/4, 0, pi/2, 0, -pi/4, 0], circle r = 0.2 m tilted pi/6, T = 10 s",
+        "network": {
+            "epsilon": eq11.epsilon,
+            "alpha": eq11.alpha,
+            "gamma": eq11.gamma,
+            "feedback_gain_ode": 0.0,
+            "ode_method": ODE_METHOD,
+            "ode_rtol": ODE_RTOL,
+            "ode_atol": ODE_ATOL,
+            "ode_samples": ODE_SAMPLES,
+            "ode_sample_period": float(runs["dann"][2].t[1] - runs["dann"][2].t[0]),
+            "floor_variant": dict(DANN_FLOOR),
+        },
+        "stepped": {"period": ENV_PERIOD, "feedback_gain": DISCRETE_FEEDBACK_GAIN},
+        "danger_distance": DANGER_DISTANCE,
+        "zone_tolerance": ZONE_TOLERANCE,
+        "encounter": list(window),
+        "runs": {key: asdict(s) for key, s in summaries.items()},
+        "zone_events": {key: zone_events(runs[key][2]) for key in ("dann", "dann-eq10", "dann-floor")},
+        "gamma_sweep": gamma_sweep,
+        "floor_sweep": floor_sweep,
+        "scenario_readings": _readings(scenario, runs, eq11) if config.readings else [],
+        "env_rate": {
+            key: asdict(summaries[k]) for key, k in (("K=0", "dann-step-k0"), ("K=20", "dann-step")) if k in summaries
+        },
+        "slow_mode": {
+            key: slow_mode(runs[key][2], scenario, net, config.stride)
+            for key, net in (
+                ("dann", eq11),
+                ("dann-eq10", AnnealingNetwork(weighting="eq10")),
+                ("dann-floor", floor_net),
+            )
+        },
+        "feasible_sets": feasible_sets(config.feasible_states),
+        "neurons_and_time": neurons_and_time(config.timing_states),
+    }
+    return Study(runs, metrics)
 
 
-# ----------------------------------------------------------------------------------------------
-def _write_trajectories(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> None:
-    for key, (_label, _mode, r) in runs.items():
+def _readings(scenario, runs: dict[str, tuple[str, str, ScenarioRun, float]], eq11: AnnealingNetwork) -> list[dict]:
+    """The four readings of the scenario, with and without the obstacle terms (eq. 11, ODE)."""
+    out = []
+    for tilt, timing in READINGS:
+        if (tilt, timing) == READINGS[0]:
+            without, with_ = runs["dann-no-avoidance"][2], runs["dann"][2]
+        else:
+            reading = PaperTask(tilt=tilt, timing=timing).sample(np.random.default_rng(0))
+            without, with_ = _ode(reading, eq11, "tracking"), _ode(reading, eq11)
+        out.append(
+            {
+                "tilt": float(tilt),
+                "timing": timing,
+                "min_distance_without": without.min_clearance.tolist(),
+                "min_clearance_without": float(without.min_clearance.min()),
+                "min_distance_with": with_.min_clearance.tolist(),
+                "min_clearance_with": float(with_.min_clearance.min()),
+                "max_tracking_error_with": float(with_.tracking_error.max()),
+            }
+        )
+    return out
+
+
+def _write_trajectories(out: Path, runs: dict[str, tuple[str, str, ScenarioRun, float]]) -> None:
+    for key, (_label, _mode, r, _gain) in runs.items():
         np.savez(
             out / f"trajectories_{key}.npz",
             t=r.t,
@@ -344,44 +661,32 @@ def _write_trajectories(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]
         )
 
 
-def run_reproduction(out: Path, docs: Path | None = None, quick: bool = False) -> dict[str, Any]:
+def run_reproduction(
+    out: Path, docs: Path | None = None, quick: bool = False, config: ReproductionConfig | None = None
+) -> dict[str, Any]:
     """Run the study and write figures, ``metrics.json`` and trajectories to ``out``.
 
     Args:
         out: output folder (created).
         docs: if given, also write ``paper-reproduction.md`` there, with the figures in
             ``docs/figures/reproduction/``.
-        quick: fewer random states in the measurements beyond the paper.
+        quick: fewer random states in the measurements beyond the paper (:meth:`ReproductionConfig.quick`).
+        config: what to compute (overrides ``quick``).
 
     Returns:
         The metrics written to ``metrics.json``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    runs = paper_runs()
-    summaries = {key: summarize_run(label, mode, r) for key, (label, mode, r) in runs.items()}
-    count = 40 if quick else 300
-    metrics: dict[str, Any] = {
-        "scenario": "PaperTask(): theta(0) = [0, -pi/4, 0, pi/2, 0, -pi/4, 0], circle r = 0.2 m tilted pi/6, T = 10 s",
-        "network": {
-            "epsilon": 1e-6,
-            "alpha": 1.0,
-            "gamma": 10.0,
-            "feedback_gain_ode": 0.0,
-            "ode_method": ODE_METHOD,
-            "ode_rtol": ODE_RTOL,
-            "ode_atol": ODE_ATOL,
-        },
-        "stepped": {"period": STEP_PERIOD, "feedback_gain": DISCRETE_FEEDBACK_GAIN},
-        "runs": {key: s.__dict__ for key, s in summaries.items()},
-        "optimality_along_run": optimality_along_run(runs["dann"][2]),
-        "feasible_sets": feasible_sets(count),
-        "neurons_and_time": neurons_and_time(min(count, 100)),
-    }
-    _write_trajectories(out, runs)
-    figures = write_figures(out, runs)
+    config = config if config is not None else (ReproductionConfig.quick() if quick else ReproductionConfig())
+    start, cpu = time.perf_counter(), time.process_time()
+    study = run_study(config)
+    _write_trajectories(out, study.runs)
+    figures = write_figures(out, study.runs, study.metrics)
+    metrics = study.metrics
+    metrics["figures"] = figures
     metrics["wall_time_total"] = time.perf_counter() - start
+    metrics["cpu_time_total"] = time.process_time() - cpu
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
     if docs is not None:
         docs = Path(docs)
@@ -389,175 +694,5 @@ def run_reproduction(out: Path, docs: Path | None = None, quick: bool = False) -
         fig_dir.mkdir(parents=True, exist_ok=True)
         for name in figures:
             shutil.copyfile(out / name, fig_dir / name)
-        (docs / "paper-reproduction.md").write_text(render_document(metrics, quick))
+        (docs / "paper-reproduction.md").write_text(render_document(metrics, quick=quick))
     return metrics
-
-
-def _mm(x: float) -> str:
-    return f"{1e3 * x:.3f}"
-
-
-def render_document(metrics: dict[str, Any], quick: bool) -> str:
-    """The results document, every number taken from ``metrics``."""
-    runs = metrics["runs"]
-    dann, free = runs["dann"], runs["dann-no-avoidance"]
-    pair = (1, 1)  # link 2, obstacle 2
-    with_d, without_d = dann["min_clearance"][1][1], free["min_clearance"][1][1]
-    tracking_ok = dann["max_tracking_error"] < PAPER_ERROR_BOUND
-    entered = [
-        (link, k)
-        for link in range(len(dann["min_clearance"]))
-        for k in range(len(dann["min_clearance"][0]))
-        if dann["min_clearance"][link][k] < DANGER_DISTANCE
-    ]
-    opt = metrics["optimality_along_run"]
-    fs = metrics["feasible_sets"]
-    ratio = fs["objective_ratio_eq8_over_eq7"]
-    nt = metrics["neurons_and_time"]
-    zone_distance = _fmt(opt["distance_max_with_obstacle_rows"], ".3e")
-    command = "pa10-gym reproduce --out outputs/reproduction --docs docs" + (" --quick" if quick else "")
-    lines = [
-        "# Reproducing Liu & Wang (2005), Sec. 4",
-        "",
-        f"Produced by `{command}` (total wall time {metrics['wall_time_total']:.0f} s on the machine that ran it);",
-        "every number and figure below comes from that command. Scenario: "
-        + metrics["scenario"]
-        + "; obstacles O1, O2 as points; d_T = 0.05 m.",
-        "The faithful runs integrate the coupled network (theta, u) of eq. (10)/(11) with scipy's "
-        f"{metrics['network']['ode_method']} (analytic Jacobian, "
-        f"rtol {metrics['network']['ode_rtol']:g}), epsilon = 1e-6, alpha = 1, gamma = 10, "
-        "no task-space feedback (K = 0). "
-        f"The other controllers are stepped every {1e3 * STEP_PERIOD:.0f} ms with feedback gain "
-        f"K = {DISCRETE_FEEDBACK_GAIN:g} 1/s, as they would run in the env.",
-        "",
-        "## The paper's claims",
-        "",
-        "| claim | this reproduction | agrees |",
-        "| --- | --- | --- |",
-        f"| {PAPER_CLAIMS['tracking']} | max {_mm(dann['max_tracking_error'])} mm, RMS "
-        f"{_mm(dann['rms_tracking_error'])} mm | {'yes' if tracking_ok else 'no'} |",
-        f"| {PAPER_CLAIMS['escape']} | pairs entering the zone: "
-        + (", ".join(f"link {link + 1}/obstacle {k + 1}" for link, k in entered) or "none")
-        + f"; smallest clearance {min(min(r) for r in dann['min_clearance']):.4f} m; "
-        f"time in the zone {dann['danger_time']:.2f} s | see Figs. 4-6 |",
-        f"| {PAPER_CLAIMS['without']} | link 2/obstacle 2 minimum {with_d:.4f} m with the scheme, "
-        f"{without_d:.4f} m without | {'yes' if without_d < with_d else 'no'} |",
-        "",
-        "![Fig. 2](figures/reproduction/fig2_motion.png)",
-        "![Fig. 3](figures/reproduction/fig3_position_error.png)",
-        "",
-        "![Fig. 4](figures/reproduction/fig4_link1.png)",
-        "![Fig. 5](figures/reproduction/fig5_link2.png)",
-        "![Fig. 6](figures/reproduction/fig6_link3.png)",
-        "![Fig. 7](figures/reproduction/fig7_link2_obstacle2.png)",
-        "",
-        "Where it differs from the paper: the figures' shapes depend on readings the extracted text",
-        "leaves open (the circle's tilt sign and timing law, `docs/paper-notes.md`), so the curves",
-        "are not expected to overlay the paper's; the claims above are what can be checked. The",
-        "paper's Fig. 7 shows link 2 colliding without the scheme; here the minimum without the",
-        f"scheme is {without_d:.4f} m"
-        + (" (a near miss of a point obstacle, not a collision)." if without_d > 1e-9 else " (a collision)."),
-        "",
-        "## Every controller on the paper's scenario",
-        "",
-        penetration_sentence(runs),
-        "",
-        "| run | mode | max error (mm) | RMS error (mm) | min clearance link 2/obstacle 2 (m) | "
-        "min clearance all (m) | time in zone (s) | s per call | wall (s) |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for s in runs.values():
-        lines.append(
-            f"| {s['label']} | {s['mode']} | {_mm(s['max_tracking_error'])} | {_mm(s['rms_tracking_error'])} | "
-            f"{s['min_clearance'][pair[0]][pair[1]]:.4f} | {min(min(r) for r in s['min_clearance']):.4f} | "
-            f"{s['danger_time']:.2f} | {s['seconds_per_call']:.2e} | {s['wall_time']:.2f} |"
-        )
-    lines += [
-        "",
-        "For ODE runs 's per call' is per right-hand-side evaluation; for stepped runs per controller call.",
-        *escape_velocity_note(runs),
-        "",
-        "![controllers](figures/reproduction/controllers.png)",
-        "",
-        "## Beyond the paper",
-        "",
-        "### How optimal is the network's answer?",
-        "",
-        f"Along the faithful eq. (11) run, at {opt['samples']} sampled states "
-        f"({opt['samples_with_obstacle_rows']} with obstacle rows), the network's u(t) against the exact",
-        "optimum x*(t) of eq. (9) at the same state (quadprog):",
-        "",
-        "| quantity | value |",
-        "| --- | --- |",
-        f"| max distance ||u - x*|| (rad/s) | {opt['distance_max']:.3e} |",
-        f"| mean distance ||u - x*|| (rad/s) | {opt['distance_mean']:.3e} |",
-        f"| max distance where obstacle rows are active (rad/s) | {zone_distance} |",
-        f"| median objective ratio ||u||^2 / ||x*||^2 ({opt['objective_ratio_states']} states with "
-        f"||x*|| >= 0.01 rad/s) | {opt['objective_ratio_median']:.3f} |",
-        f"| max objective ratio | {opt['objective_ratio_max']:.3f} |",
-        f"| max constraint violation of u | {opt['constraint_violation_max']:.3e} |",
-        "",
-        "Every feasible u is an equilibrium of eq. (10)/(11): the objective term alpha p(u) u vanishes on the",
-        "feasible set, so the network only moves u while u is infeasible and keeps whatever null-space",
-        "component it has gathered. The ratio above measures how much joint speed that costs against the",
-        "minimum-norm optimum the paper's eq. (9) asks for.",
-        "",
-        "### Eq. (7) against eq. (8): feasible sets",
-        "",
-        f"Over {fs['states']} random states (RandomTask scenarios at random times of their nominal motion,",
-        f"links near obstacles), {fs['states_with_obstacle_rows']} had critical points in the danger zone.",
-        f"Of those, eq. (8)'s QP was infeasible while eq. (7)'s was feasible in {fs['eq8_infeasible_eq7_feasible']},",
-        f"and both were infeasible in {fs['both_infeasible']}. Where both were feasible ({ratio['count']} states),",
-        f"the ratio of optimal objectives eq. (8) / eq. (7) had median {_fmt(ratio['median'])}, minimum",
-        f"{_fmt(ratio['min'])} and maximum {_fmt(ratio['max'])}. Each octant row implies the half-space row",
-        "(every component of the critical point's velocity points away from the obstacle, so their sum does),",
-        "so the ratio cannot be below 1 beyond solver round-off.",
-        "",
-        "### Neurons and time per solve",
-        "",
-        "| solver | neurons | median time per solve (ms) |",
-        "| --- | --- | ---: |",
-        f"| DANN eq. (11), step mode | {nt['dann']['neurons']} | {1e3 * nt['dann']['seconds_per_solve_median']:.3f} |",
-        f"| dual network, eq. (8) | m + n + p: mean {nt['dual-net']['neurons_mean']:.1f}, max "
-        f"{nt['dual-net']['neurons_max']} | {1e3 * nt['dual-net']['seconds_per_solve_median']:.3f} |",
-        f"| quadprog, eq. (9) | - | {1e3 * nt['qp']['seconds_per_solve_median']:.3f} |",
-        "",
-        f"Measured on {nt['states']} random states, one state per call (the env's 10 ms period for the networks).",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def penetration_sentence(runs: dict[str, Any]) -> str:
-    """How deep link 2 goes into obstacle 2's danger zone under the penalty networks and the exact QP."""
-    d11, d10, dqp = (runs[k]["min_clearance"][1][1] for k in ("dann", "dann-eq10", "qp"))
-    text = (
-        f"Link 2 comes to {d11:.4f} m of obstacle 2 under the network of eq. (11), {d10:.4f} m under eq. (10) "
-        f"and {dqp:.4f} m under the exact optimum of eq. (9) (d_T = {DANGER_DISTANCE} m)."
-    )
-    if dqp >= DANGER_DISTANCE - 1e-4 and max(d11, d10) < dqp:
-        text += (
-            " The hard constraint stops the approach at the zone's edge; the networks' penalty "
-            "(weight gamma ln(d_T / d) for eq. 11, zero at the edge) needs some depth to build up."
-        )
-    return text
-
-
-def escape_velocity_note(runs: dict[str, Any]) -> list[str]:
-    """Why eq. (4) loses the path, when it does (as its first open question in the paper anticipates)."""
-    eq4 = runs.get("eq4")
-    if eq4 is None or eq4["max_tracking_error"] < 0.01:
-        return []
-    return [
-        "",
-        f"Eq. (4) leaves the path (max error {_mm(eq4['max_tracking_error'])} mm): it prescribes the escape",
-        "velocity of each critical point as an equality and has no velocity bounds. Link 2 moves with",
-        "joints 1-2 only, so its three escape equalities cannot all hold and the least-squares compromise",
-        "trades tracking away; where the stacked Jacobian is ill-conditioned it commands large joint",
-        "velocities. These are the paper's own objections to eq. (4) (the escape speed's magnitude, and",
-        "over-determined systems).",
-    ]
-
-
-def _fmt(x: float | None, spec: str = ".3f") -> str:
-    return "n/a" if x is None else format(x, spec)

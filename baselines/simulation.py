@@ -4,10 +4,13 @@
   ``d theta/dt = u``, ``epsilon du/dt = F(theta, u, t)``, with a stiff scipy integrator
   (``Radau``, ``BDF`` or ``LSODA``) and the analytic Jacobian
   ``[[0, I], [dF/dtheta / epsilon, dF/du / epsilon]]``.
-- :func:`run_controller` steps any controller at a fixed period with explicit joint integration
-  ``theta <- theta + dt q_dot``, as the env does.
+- :func:`run_controller` steps any controller at a fixed period through the env's own
+  :class:`pa10_gym.core.Simulation` (zero-order hold, the action box ``|q_dot| <= q_dot_max`` and
+  the joint position limits, reward and info as in the env).
 
-Both return a :class:`ScenarioRun` of time series.
+Both return a :class:`ScenarioRun` of time series measured by :func:`pa10_gym.core.measure`;
+:func:`episode_record` turns one into the env's :class:`~pa10_gym.scoring.EpisodeRecord`, so that
+:func:`pa10_gym.scoring.episode_metrics` scores reproduction runs and env suites alike.
 """
 
 from __future__ import annotations
@@ -28,14 +31,23 @@ from baselines.annealing import (
 )
 from baselines.formulations import Formulation, problem_derivatives
 from baselines.results import Controller
+from pa10_gym.core import Simulation, measure
 from pa10_gym.errors import ConfigurationError, check_positive
-from pa10_gym.geometry import proximity
 from pa10_gym.motion import nominal_motion
-from pa10_gym.observation import KinematicState
-from pa10_gym.robot import PA10_7C
+from pa10_gym.observation import KinematicState, ObservationLayout
+from pa10_gym.reward import Reward
+from pa10_gym.robot import PA10_7C, RobotModel
+from pa10_gym.scoring import EpisodeRecord
 from pa10_gym.tasks import RandomTask, Scenario, Task
 
-__all__ = ["ScenarioRun", "run_controller", "run_network_ode", "sample_states", "scenario_state"]
+__all__ = [
+    "ScenarioRun",
+    "episode_record",
+    "run_controller",
+    "run_network_ode",
+    "sample_states",
+    "scenario_state",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +66,11 @@ class ScenarioRun:
         evaluations: right-hand-side evaluations (ODE) or controller calls (stepped).
         success: whether the integrator reached the end.
         message: the integrator's message.
+        rewards: the env's reward of every step, ``(T - 1,)`` (stepped runs; ``None`` for the ODE).
+        joint_limit_hit: whether the env stopped a joint at its position limit, ``(T,)`` bool
+            (stepped runs; ``None`` for the ODE, which enforces no position limits).
+        action_clipped: action entries outside the env's box per step, ``(T - 1,)`` int (stepped runs).
+        compute_time: controller time of every step [s], ``(T - 1,)`` (stepped runs).
     """
 
     t: np.ndarray
@@ -66,6 +83,10 @@ class ScenarioRun:
     evaluations: int
     success: bool
     message: str
+    rewards: np.ndarray | None = None
+    joint_limit_hit: np.ndarray | None = None
+    action_clipped: np.ndarray | None = None
+    compute_time: np.ndarray | None = None
 
     @property
     def tracking_error(self) -> np.ndarray:
@@ -139,15 +160,54 @@ def sample_states(
 
 
 def _series(
-    scenario: Scenario, formulation: Formulation, t: np.ndarray, q: np.ndarray
+    scenario: Scenario, model: RobotModel, t: np.ndarray, q: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """End-effector positions, desired positions and clearances along a run."""
-    model = formulation.model
-    kin = model.forward(q)
-    centres, _ = scenario.obstacles.state(t)
-    starts, ends = model.link_segments(kin)
-    prox = proximity(starts, ends, model.link_radii, centres, scenario.obstacles.radii)
-    return kin.origins[..., -1, :], scenario.trajectory.position(t), prox.clearance
+    """End-effector positions, desired positions and clearances along a run (:func:`pa10_gym.core.measure`)."""
+    m = measure(model, q, t, scenario.trajectory, scenario.obstacles.padded(scenario.obstacles.count))
+    return m.ee_position, m.target_position, m.clearance
+
+
+def episode_record(run: ScenarioRun, danger_distance: float, model: RobotModel = PA10_7C) -> EpisodeRecord:
+    """The run as the env's :class:`~pa10_gym.scoring.EpisodeRecord` (``T - 1`` steps), for
+    :func:`~pa10_gym.scoring.episode_metrics`.
+
+    Samples must be equally spaced. The actions are ``joint_velocity / velocity_limits`` of the
+    samples before each step. An ODE run has no reward (zeros), no position limits (no hits) and no
+    per-step compute time (its wall time spread evenly over the steps).
+
+    Args:
+        run: the run.
+        danger_distance: ``d_T`` [m] of the safety cost ``min_clearance < d_T``.
+        model: robot model (velocity limits).
+
+    Raises:
+        ConfigurationError: if the samples are not equally spaced or fewer than two.
+    """
+    check_positive("danger_distance", danger_distance)
+    spacing = np.diff(run.t)
+    if len(spacing) == 0 or not np.allclose(spacing, spacing[0], rtol=1e-9, atol=1e-12):
+        raise ConfigurationError(f"run.t must hold >= 2 equally spaced samples, got spacings {spacing[:3]}...")
+    steps = len(spacing)
+    min_clearance = np.min(run.clearance, axis=(-2, -1))
+    return EpisodeRecord(
+        time=run.t,
+        q=run.q,
+        ee_position=run.end_effector,
+        target_position=run.desired,
+        tracking_error=run.tracking_error,
+        clearance=run.clearance,
+        actions=run.joint_velocity[:-1] / model.velocity_limits,
+        rewards=np.zeros(steps) if run.rewards is None else run.rewards,
+        reward_terms={},
+        cost=np.asarray(min_clearance < danger_distance, dtype=float),
+        collision=np.asarray(min_clearance <= 1e-9),
+        joint_limit_hit=np.zeros(steps + 1, bool) if run.joint_limit_hit is None else run.joint_limit_hit,
+        action_clipped=np.zeros(steps, int) if run.action_clipped is None else run.action_clipped,
+        compute_time=np.full(steps, run.wall_time / steps) if run.compute_time is None else run.compute_time,
+        terminated=False,
+        truncated=True,
+        dt=float(spacing[0]),
+    )
 
 
 def run_network_ode(
@@ -159,6 +219,7 @@ def run_network_ode(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     samples: int = 1001,
+    first_step: float | None = None,
 ) -> ScenarioRun:
     """The paper's continuous-time run: the coupled network ODE from ``theta(0)``, ``u(0) = 0``.
 
@@ -171,6 +232,7 @@ def run_network_ode(
         rtol: relative tolerance.
         atol: absolute tolerance [rad, rad/s].
         samples: number of equally spaced output samples, >= 2.
+        first_step: the integrator's first step [s] (default: its own choice).
 
     Returns:
         The :class:`ScenarioRun`; ``joint_velocity`` is ``u``.
@@ -193,7 +255,7 @@ def run_network_ode(
         problem = formulation(state)
         rows = penalty_rows(problem, network)
         u = x[None, n:]
-        return problem, rows, u, network_field(rows, u, alpha)
+        return problem, rows, u, network_field(rows, u, alpha, network.floor)
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         count["rhs"] += 1
@@ -204,7 +266,7 @@ def run_network_ode(
         problem, rows, u, ev = problem_at(t, x)
         derivatives = problem_derivatives(problem, formulation)
         rates = row_weight_rates(problem, derivatives, network, rows)
-        d_u, d_q = network_jacobian(rows, ev, u, alpha, derivatives, rates)
+        d_u, d_q = network_jacobian(rows, ev, u, alpha, derivatives, rates, network.floor)
         jac = np.zeros((2 * n, 2 * n))
         jac[:n, n:] = np.eye(n)
         jac[n:, :n] = d_q[0] / eps
@@ -214,10 +276,11 @@ def run_network_ode(
     x0 = np.concatenate([np.asarray(scenario.initial_configuration, dtype=float), np.zeros(n)])
     t_eval = np.linspace(0.0, end, samples)
     start = time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, end), x0, method=method, t_eval=t_eval, jac=jacobian, rtol=rtol, atol=atol)
+    extra = {} if first_step is None else {"first_step": check_positive("first_step", first_step)}
+    sol = solve_ivp(rhs, (0.0, end), x0, method=method, t_eval=t_eval, jac=jacobian, rtol=rtol, atol=atol, **extra)
     wall = time.perf_counter() - start
     q, u = sol.y[:n].T, sol.y[n:].T
-    ee, desired, clearance = _series(scenario, formulation, sol.t, q)
+    ee, desired, clearance = _series(scenario, formulation.model, sol.t, q)
     return ScenarioRun(sol.t, q, u, ee, desired, clearance, wall, count["rhs"], bool(sol.success), str(sol.message))
 
 
@@ -227,11 +290,15 @@ def run_controller(
     period: float,
     duration: float | None = None,
     max_obstacles: int | None = None,
+    model: RobotModel = PA10_7C,
+    danger_distance: float = 0.05,
 ) -> ScenarioRun:
-    """Step ``controller`` every ``period`` [s] with ``theta <- theta + period * q_dot``, from ``theta(0)``.
+    """Step ``controller`` every ``period`` [s] through the env's :class:`~pa10_gym.core.Simulation`.
 
-    The controller is reset first. At step ``k`` it sees the state at ``t_k = k period``; its
-    output is held over ``[t_k, t_k+1]``.
+    The controller is reset first. At step ``k`` it sees the exact state at ``t_k = k period``
+    (:func:`scenario_state`, float64, not the env's float32 observation); its joint velocity,
+    normalised by the velocity limits, is the env's action, which the simulation clips to
+    ``[-1, 1]`` and holds over ``[t_k, t_k+1]``, stopping joints at their position limits.
 
     Args:
         controller: any :class:`~baselines.results.Controller`.
@@ -239,27 +306,47 @@ def run_controller(
         period: control period [s], > 0.
         duration: end time [s] (default the trajectory's duration).
         max_obstacles: obstacle slots shown to the controller (default the scenario's count).
+        model: robot model of the simulation.
+        danger_distance: ``d_T`` [m] of the env's reward and safety cost.
 
     Returns:
-        The :class:`ScenarioRun` sampled at every step, ``T = steps + 1``.
+        The :class:`ScenarioRun` sampled at every step, ``T = steps + 1``; ``joint_velocity`` is the
+        velocity the simulation applied over the following period, and in the last sample the
+        controller's command at the end time (not applied).
     """
     period = check_positive("period", period)
     end = float(scenario.trajectory.duration) if duration is None else check_positive("duration", duration)
     steps = round(end / period)
+    count = scenario.obstacles.count if max_obstacles is None else max_obstacles
+    obstacles = scenario.obstacles.padded(count)
+    layout = ObservationLayout(model.n_joints, model.n_links, count)
+    simulation = Simulation(
+        robot=model,
+        reward=Reward(danger_distance=danger_distance),
+        layout=layout,
+        dt=period,
+        terminate_on_collision=False,
+    )
+    n = model.n_joints
+    qs, applied = np.empty((steps + 1, n)), np.zeros((steps + 1, n))
+    hit, clipped = np.zeros(steps + 1, bool), np.zeros(steps, int)
+    rewards, compute = np.zeros(steps), np.zeros(steps)
     q = np.array(scenario.initial_configuration, dtype=float)
-    n = q.shape[0]
-    qs = np.empty((steps + 1, n))
-    qdots = np.zeros((steps + 1, n))
-    qs[0] = q
+    qs[0] = simulation.start(q, scenario.trajectory, obstacles).q
     controller.reset()
     start = time.perf_counter()
     for k in range(steps):
+        t0 = time.perf_counter()
         qdot = controller(scenario_state(scenario, q, k * period, max_obstacles)).joint_velocity
-        qdots[k] = qdot
-        q = q + period * qdot
-        qs[k + 1] = q
+        compute[k] = time.perf_counter() - t0
+        step = simulation.step(q, qdot / model.velocity_limits, np.asarray(k + 1), scenario.trajectory, obstacles)
+        q = step.q
+        qs[k + 1], applied[k], rewards[k] = q, step.joint_velocity, float(step.reward)
+        hit[k + 1], clipped[k] = bool(step.info["joint_limit_hit"]), int(step.info["action_clipped"])
+    applied[steps] = controller(scenario_state(scenario, q, steps * period, max_obstacles)).joint_velocity
     wall = time.perf_counter() - start
     t = np.arange(steps + 1) * period
-    formulation = getattr(controller, "formulation", None) or Formulation()
-    ee, desired, clearance = _series(scenario, formulation, t, qs)
-    return ScenarioRun(t, qs, qdots, ee, desired, clearance, wall, steps, True, "completed")
+    ee, desired, clearance = _series(scenario, model, t, qs)
+    return ScenarioRun(
+        t, qs, applied, ee, desired, clearance, wall, steps, True, "completed", rewards, hit, clipped, compute
+    )

@@ -10,7 +10,7 @@ of their problem (asserted below):
 - ``qp``, ``jn``: hard constraints of the QP, also in the slack fallback.
 - ``dual-net``: its output is projected onto the bounds.
 - ``zero``: trivially.
-- ``dann``, ``dann-eq10``: only a penalty term of the energy, weighted like the tracking term, so
+- ``dann``, ``dann-eq10``, ``dann-floor``: only a penalty term of the energy, weighted like the tracking term, so
   a demanding target pushes the output past the bounds (hypothesis found 0.17 rad/s over the
   1 rad/s limit of joint 1 for a 2 m/s target velocity).
 - ``eq4`` (documented as unbounded) and ``pinv`` (no bounds in the scheme): unbounded.
@@ -38,7 +38,7 @@ from pa10_gym.observation import KinematicState
 from pa10_gym.robot import PA10_7C
 
 BOUNDED = ("qp", "jn", "dual-net", "zero")
-PENALISED = ("dann", "dann-eq10")
+PENALISED = ("dann", "dann-eq10", "dann-floor")
 UNBOUNDED = ("eq4", "pinv")
 #: Largest accepted violation of the velocity bounds by a bounded controller [rad/s].
 BOUND_TOLERANCE = 1e-6
