@@ -163,7 +163,9 @@ class RunSummary:
             which do not enforce them, can).
         max_velocity_ratio: largest ``|u_j| / q_dot_max_j`` over the run.
         max_joint_acceleration: largest ``||u(t_k+1) - u(t_k)|| / (t_k+1 - t_k)`` [rad/s^2].
-        seconds_per_call: wall time per right-hand-side evaluation (ODE) or controller time per call (stepped).
+        seconds_per_call: wall time per right-hand-side evaluation (ODE) or the median controller time
+            per call (stepped; the median resists the load of a shared machine).
+        iterations_per_call: mean controller iterations (Newton, QP) per call (stepped; ``None`` for the ODE).
         wall_time, calls, success: of the run.
         optimum: ``||u - x*||`` against the exact optimum of eq. (9) before, during and after the
             encounter (see :func:`distance_to_optimum`).
@@ -191,6 +193,7 @@ class RunSummary:
     max_velocity_ratio: float
     max_joint_acceleration: float
     seconds_per_call: float
+    iterations_per_call: float | None
     wall_time: float
     calls: int
     success: bool
@@ -238,7 +241,8 @@ def summarize_run(
         ),
         seconds_per_call=run.wall_time / max(run.evaluations, 1)
         if run.compute_time is None
-        else scores.compute_time_per_step,
+        else float(np.median(run.compute_time)),
+        iterations_per_call=None if run.iterations is None else float(np.mean(run.iterations)),
         wall_time=run.wall_time,
         calls=run.evaluations,
         success=run.success,

@@ -31,7 +31,7 @@ from baselines.annealing import (
 )
 from baselines.formulations import Formulation, problem_derivatives
 from baselines.results import Controller
-from pa10_gym.core import Simulation, measure
+from pa10_gym.core import CONTACT_TOLERANCE, Simulation, measure
 from pa10_gym.errors import ConfigurationError, check_positive
 from pa10_gym.motion import nominal_motion
 from pa10_gym.observation import KinematicState, ObservationLayout
@@ -71,6 +71,7 @@ class ScenarioRun:
             (stepped runs; ``None`` for the ODE, which enforces no position limits).
         action_clipped: action entries outside the env's box per step, ``(T - 1,)`` int (stepped runs).
         compute_time: controller time of every step [s], ``(T - 1,)`` (stepped runs).
+        iterations: the controller's iterations (Newton, QP) of every step, ``(T - 1,)`` (stepped runs).
     """
 
     t: np.ndarray
@@ -87,6 +88,7 @@ class ScenarioRun:
     joint_limit_hit: np.ndarray | None = None
     action_clipped: np.ndarray | None = None
     compute_time: np.ndarray | None = None
+    iterations: np.ndarray | None = None
 
     @property
     def tracking_error(self) -> np.ndarray:
@@ -200,7 +202,7 @@ def episode_record(run: ScenarioRun, danger_distance: float, model: RobotModel =
         rewards=np.zeros(steps) if run.rewards is None else run.rewards,
         reward_terms={},
         cost=np.asarray(min_clearance < danger_distance, dtype=float),
-        collision=np.asarray(min_clearance <= 1e-9),
+        collision=np.asarray(min_clearance <= CONTACT_TOLERANCE),
         joint_limit_hit=np.zeros(steps + 1, bool) if run.joint_limit_hit is None else run.joint_limit_hit,
         action_clipped=np.zeros(steps, int) if run.action_clipped is None else run.action_clipped,
         compute_time=np.full(steps, run.wall_time / steps) if run.compute_time is None else run.compute_time,
@@ -219,7 +221,6 @@ def run_network_ode(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     samples: int = 1001,
-    first_step: float | None = None,
 ) -> ScenarioRun:
     """The paper's continuous-time run: the coupled network ODE from ``theta(0)``, ``u(0) = 0``.
 
@@ -232,7 +233,6 @@ def run_network_ode(
         rtol: relative tolerance.
         atol: absolute tolerance [rad, rad/s].
         samples: number of equally spaced output samples, >= 2.
-        first_step: the integrator's first step [s] (default: its own choice).
 
     Returns:
         The :class:`ScenarioRun`; ``joint_velocity`` is ``u``.
@@ -276,8 +276,7 @@ def run_network_ode(
     x0 = np.concatenate([np.asarray(scenario.initial_configuration, dtype=float), np.zeros(n)])
     t_eval = np.linspace(0.0, end, samples)
     start = time.perf_counter()
-    extra = {} if first_step is None else {"first_step": check_positive("first_step", first_step)}
-    sol = solve_ivp(rhs, (0.0, end), x0, method=method, t_eval=t_eval, jac=jacobian, rtol=rtol, atol=atol, **extra)
+    sol = solve_ivp(rhs, (0.0, end), x0, method=method, t_eval=t_eval, jac=jacobian, rtol=rtol, atol=atol)
     wall = time.perf_counter() - start
     q, u = sol.y[:n].T, sol.y[n:].T
     ee, desired, clearance = _series(scenario, formulation.model, sol.t, q)
@@ -330,15 +329,16 @@ def run_controller(
     n = model.n_joints
     qs, applied = np.empty((steps + 1, n)), np.zeros((steps + 1, n))
     hit, clipped = np.zeros(steps + 1, bool), np.zeros(steps, int)
-    rewards, compute = np.zeros(steps), np.zeros(steps)
+    rewards, compute, iterations = np.zeros(steps), np.zeros(steps), np.zeros(steps, int)
     q = np.array(scenario.initial_configuration, dtype=float)
     qs[0] = simulation.start(q, scenario.trajectory, obstacles).q
     controller.reset()
     start = time.perf_counter()
     for k in range(steps):
         t0 = time.perf_counter()
-        qdot = controller(scenario_state(scenario, q, k * period, max_obstacles)).joint_velocity
+        result = controller(scenario_state(scenario, q, k * period, max_obstacles))
         compute[k] = time.perf_counter() - t0
+        qdot, iterations[k] = result.joint_velocity, int(np.sum(result.iterations))
         step = simulation.step(q, qdot / model.velocity_limits, np.asarray(k + 1), scenario.trajectory, obstacles)
         q = step.q
         qs[k + 1], applied[k], rewards[k] = q, step.joint_velocity, float(step.reward)
@@ -348,5 +348,19 @@ def run_controller(
     t = np.arange(steps + 1) * period
     ee, desired, clearance = _series(scenario, model, t, qs)
     return ScenarioRun(
-        t, qs, applied, ee, desired, clearance, wall, steps, True, "completed", rewards, hit, clipped, compute
+        t,
+        qs,
+        applied,
+        ee,
+        desired,
+        clearance,
+        wall,
+        steps,
+        True,
+        "completed",
+        rewards,
+        hit,
+        clipped,
+        compute,
+        iterations,
     )

@@ -111,6 +111,7 @@ def test_stepped_runs_go_through_the_env_dynamics():
     np.testing.assert_allclose(np.diff(run.q, axis=0), 0.1 * run.joint_velocity[:-1], atol=1e-12)
     s = summarize_run("const", "stepped", run, danger_distance=DANGER_DISTANCE)
     assert s.joint_limit_hits == int(run.joint_limit_hit.sum()) and s.actions_clipped == 2 * 40
+    assert s.iterations_per_call == 0.0  # finish() without iterations
     assert not s.joint_limit_exceeded and s.episode_return == pytest.approx(float(run.rewards.sum()))
 
 
@@ -221,6 +222,10 @@ def test_reproduction_writes_metrics_figures_and_document(study):
     assert (event["link"], event["obstacle"]) == (2, 2)
     assert dann["final_joint_speed"] > 10 * dann["optimum"]["final_optimum_norm"]
     assert dann["optimum"]["post"]["mean"] > dann["optimum"]["pre"]["mean"]
+    # The floor ends the self-motion.
+    floor = stored["runs"]["dann-floor"]
+    assert floor["final_joint_speed"] < 0.1 * dann["final_joint_speed"]
+    assert floor["optimum"]["post"]["mean"] < 0.1 * dann["optimum"]["post"]["mean"]
     doc = (docs / "paper-reproduction.md").read_text()
     assert f"{1e3 * dann['max_tracking_error']:.3f} mm" in doc
     assert f"||u(T)|| = {dann['final_joint_speed']:.3f} rad/s" in doc
@@ -265,8 +270,8 @@ def test_floor_verdict_checks_all_four(study):
         max_tracking_error=0.5 * runs["dann-step"]["max_tracking_error"],
         min_clearance=runs["dann-step"]["min_clearance"] + 1e-3,
         final_joint_speed=0.5 * runs["dann-step"]["final_joint_speed"],
-        seconds_per_call=runs["dann-step"]["seconds_per_call"],
+        iterations_per_call=runs["dann-step"]["iterations_per_call"],
     )
     assert floor_verdict(metrics) == (True, [])
-    runs["dann-floor-step"]["seconds_per_call"] = 2 * runs["dann-step"]["seconds_per_call"]
+    runs["dann-floor-step"]["iterations_per_call"] = 2 * runs["dann-step"]["iterations_per_call"]
     assert floor_verdict(metrics) == (False, ["cost per step"])
