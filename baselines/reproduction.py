@@ -214,7 +214,7 @@ def summarize_run(
     min_pairs = run.min_clearance
     inside = np.min(run.clearance[1:], axis=(-2, -1)) < danger_distance - ZONE_TOLERANCE
     spacing = float(run.t[1] - run.t[0])
-    exceeded = np.any(np.abs(run.q) > model.position_limits)
+    exceeded = np.any((run.q > model.position_limits) | (run.q < model.lower_position_limits))
     return RunSummary(
         label=label,
         mode=mode,
