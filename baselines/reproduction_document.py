@@ -581,6 +581,11 @@ def _beyond(metrics: dict[str, Any]) -> list[str]:
     ]
 
 
+def _markdown(text: str) -> str:
+    """Norms as ``‖x‖`` (a ``|`` would split a table cell) and ``x*`` escaped (not emphasis)."""
+    return text.replace("||", "\u2016").replace("x*", "x\\*")
+
+
 def render_document(metrics: dict[str, Any], quick: bool = False) -> str:
     """The results document, every number taken from ``metrics`` (the study's ``metrics.json``)."""
     lines = [
@@ -595,4 +600,4 @@ def render_document(metrics: dict[str, Any], quick: bool = False) -> str:
         *_floor(metrics),
         *_beyond(metrics),
     ]
-    return "\n".join(lines)
+    return _markdown("\n".join(lines))

@@ -228,7 +228,8 @@ def test_reproduction_writes_metrics_figures_and_document(study):
     assert floor["optimum"]["post"]["mean"] < 0.1 * dann["optimum"]["post"]["mean"]
     doc = (docs / "paper-reproduction.md").read_text()
     assert f"{1e3 * dann['max_tracking_error']:.3f} mm" in doc
-    assert f"||u(T)|| = {dann['final_joint_speed']:.3f} rad/s" in doc
+    assert f"\u2016u(T)\u2016 = {dann['final_joint_speed']:.3f} rad/s" in doc
+    assert "||" not in doc and "x*" not in doc  # norms must not split table cells
     for claim, _measured, verdict in claim_rows(stored):
         assert f"| {claim} |" in doc and f"**{verdict}**" in doc
 
