@@ -14,18 +14,20 @@ them (e.g. ``NormalizeObservation``).
 
 Named controllers (:data:`POLICY_NAMES`), built by :func:`make_controller` / :func:`make_policy`:
 
-=============  ===============================================================================
-name           controller
-=============  ===============================================================================
-``dann``       annealing network, eq. (11), on eq. (9) rows, stepped once per env period
-``dann-eq10``  annealing network, eq. (10)
-``qp``         exact optimum of eq. (9) (quadprog, slack fallback)
-``eq4``        eq. (4), escape-velocity equalities solved exactly (least squares if conflicting)
-``jn``         exact optimum of eq. (8), the octant rows of ref. [4] (quadprog)
-``dual-net``   eq. (8) by the dual neural network of ref. [4]
-``pinv``       damped pseudo-inverse tracking with null-space escape
-``zero``       zero joint velocity
-=============  ===============================================================================
+==============  ===============================================================================
+name            controller
+==============  ===============================================================================
+``dann``        annealing network, eq. (11), on eq. (9) rows, stepped once per env period
+``dann-eq10``   annealing network, eq. (10)
+``dann-floor``  annealing network, eq. (11) with a floor on the annealing term and a larger gamma
+                (:data:`DANN_FLOOR`): feasible ``u`` decays toward the minimum-norm optimum
+``qp``          exact optimum of eq. (9) (quadprog, slack fallback)
+``eq4``         eq. (4), escape-velocity equalities solved exactly (least squares if conflicting)
+``jn``          exact optimum of eq. (8), the octant rows of ref. [4] (quadprog)
+``dual-net``    eq. (8) by the dual neural network of ref. [4]
+``pinv``        damped pseudo-inverse tracking with null-space escape
+``zero``        zero joint velocity
+==============  ===============================================================================
 
 Options of :func:`make_controller` are routed by where they are given, never by their name:
 ``formulation={...}`` holds fields of :class:`~baselines.formulations.FormulationOptions`,
@@ -56,6 +58,7 @@ from pa10_gym.observation import ObservationLayout
 from pa10_gym.robot import PA10_7C, RobotModel
 
 __all__ = [
+    "DANN_FLOOR",
     "POLICY_NAMES",
     "ControllerPolicy",
     "EnvSettings",
@@ -209,10 +212,14 @@ class _Entry:
     takes_network: bool = False
 
 
-def _dann(weighting: str) -> _Entry:
+#: Network parameters of ``dann-floor`` (docs/paper-reproduction.md, "A floor on the annealing term").
+DANN_FLOOR: dict[str, float] = {"gamma": 1e5, "floor": 1e-5}
+
+
+def _dann(weighting: str, **defaults: float) -> _Entry:
     def build(settings: EnvSettings, options: FormulationOptions, network: dict[str, Any], kwargs: dict[str, Any]):
         formulation = Formulation("halfspace", options, settings.model)
-        annealing = AnnealingNetwork(**{"weighting": weighting, **network})
+        annealing = AnnealingNetwork(**{"weighting": weighting, **defaults, **network})
         return AnnealingController(formulation, annealing, **{"period": settings.dt, **kwargs})
 
     return _Entry(AnnealingController, build, takes_network=True)
@@ -244,6 +251,7 @@ def _plain(cls: type, scheme: Scheme) -> _Entry:
 _REGISTRY: dict[str, _Entry] = {
     "dann": _dann("eq11"),
     "dann-eq10": _dann("eq10"),
+    "dann-floor": _dann("eq11", **DANN_FLOOR),
     "qp": _qp("halfspace"),
     "eq4": _plain(EqualityController, "escape"),
     "jn": _qp("octant"),
