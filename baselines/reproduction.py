@@ -297,7 +297,7 @@ def _stepped_controller(key: str, settings: EnvSettings, feedback_gain: float):
     if key == "eq4-weighted":
         return WeightedEscapeController(_formulation("escape", feedback_gain))
     name = {"dann-step": "dann", "dann-floor-step": "dann-floor", "dann-step-k0": "dann"}.get(key, key)
-    return make_controller(name, settings, feedback_gain=feedback_gain)
+    return make_controller(name, settings, formulation={"feedback_gain": feedback_gain})
 
 
 def _stepped(key: str, scenario, feedback_gain: float = DISCRETE_FEEDBACK_GAIN) -> ScenarioRun:
