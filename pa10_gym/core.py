@@ -21,6 +21,7 @@ from pa10_gym.trajectories import Trajectory
 __all__ = [
     "CONTACT_TOLERANCE",
     "INFO_KEYS",
+    "STATE_INFO_KEYS",
     "JointStep",
     "Measurement",
     "Simulation",
@@ -32,8 +33,8 @@ __all__ = [
 ]
 
 
-#: The env's ``info`` keys (besides the nested ``reward_terms``); scoring relies on them, keep them stable.
-INFO_KEYS = (
+#: The env's ``info`` keys of the state and events; scoring relies on them, keep them stable.
+STATE_INFO_KEYS = (
     "q",
     "ee_position",
     "target_position",
@@ -46,6 +47,10 @@ INFO_KEYS = (
     "action_clipped",
     "time",
 )
+
+#: Every key of the env's flat ``info``: the state keys, then one float ``reward_<name>`` per
+#: reward term (they sum to the step's reward). The one public list of info keys.
+INFO_KEYS = STATE_INFO_KEYS + tuple(f"reward_{name}" for name in REWARD_TERMS)
 
 #: Clearances at or below this [m] count as contact: a point obstacle placed on a link computes
 #: to a distance of order 1e-17 m, not exactly zero.
@@ -139,6 +144,10 @@ def measure(
 ) -> Measurement:
     """Evaluate kinematics, target and proximity at joint positions ``q`` and time ``t``.
 
+    The task ends at its duration ``T``: after ``T`` the target rests at the path's end and the
+    obstacles rest where they are at ``T`` (zero velocity), so the scene stays inside the
+    bounds checked at reset however long an episode runs.
+
     Args:
         model: robot model.
         q: joint positions [rad], ``B + (n,)``.
@@ -149,7 +158,9 @@ def measure(
     kin = model.forward(q)
     ee = kin.origins[..., -1, :]
     target, target_velocity = trajectory.evaluate(t)
-    positions, velocities = obstacles.state(t)
+    duration = trajectory.duration
+    positions, velocities = obstacles.state(np.minimum(t, duration))
+    velocities = np.where((np.asarray(t) > duration)[..., None, None], 0.0, velocities)
     starts, ends = model.link_segments(kin)
     prox = proximity(starts, ends, model.link_radii, positions, obstacles.radii)
     clearance = np.where(obstacles.mask[..., None, :], prox.clearance, np.inf)
@@ -203,7 +214,7 @@ def step_info(
     action_clipped: np.ndarray,
     time: np.ndarray,
 ) -> dict[str, np.ndarray]:
-    """The env's ``info`` entries as arrays of batch shape ``B`` (``reward_terms`` added by the env)."""
+    """The env's state ``info`` entries (:data:`STATE_INFO_KEYS`) as arrays of batch shape ``B``."""
     return {
         "q": q,
         "ee_position": m.ee_position,
@@ -230,7 +241,7 @@ class Transition:
         observation: float32 observations, ``B + (D,)``.
         reward: rewards, ``B`` (zero at reset).
         terminated: whether the episode terminates, ``B``.
-        info: the env's ``info`` entries as arrays, ``reward_terms`` included (name -> ``B``).
+        info: the env's ``info`` entries (:data:`INFO_KEYS`) as arrays of batch shape ``B``.
     """
 
     q: np.ndarray
@@ -239,7 +250,7 @@ class Transition:
     observation: np.ndarray
     reward: np.ndarray
     terminated: np.ndarray
-    info: dict[str, np.ndarray | dict[str, np.ndarray]]
+    info: dict[str, np.ndarray]
 
 
 @dataclass(frozen=True, eq=False)
@@ -256,6 +267,9 @@ class Simulation:
         layout: observation layout.
         dt: control period [s].
         terminate_on_collision: whether a collision terminates the episode.
+
+    The horizon of an episode is ``H = round(T / dt)`` steps (``T`` the task duration); a
+    collision at step ``k`` forfeits ``max(H - k + 1, 1)`` steps of it when it terminates.
     """
 
     robot: RobotModel
@@ -272,12 +286,13 @@ class Simulation:
         joint_velocity = np.zeros_like(q0)
         obs = observe(self.layout, q0, joint_velocity, m, obstacles, zeros)
         info = step_info(q0, m, self.reward.danger_distance, np.zeros(batch, bool), np.zeros(batch, int), zeros)
-        info["reward_terms"] = {name: zeros for name in REWARD_TERMS}
+        info.update({f"reward_{name}": zeros for name in REWARD_TERMS})
         return Transition(q0, joint_velocity, m, obs, zeros, np.zeros(batch, bool), info)
 
     def step(
         self,
         q: np.ndarray,
+        joint_velocity: np.ndarray,
         action: np.ndarray,
         steps: np.ndarray,
         trajectory: Trajectory,
@@ -287,6 +302,7 @@ class Simulation:
 
         Args:
             q: joint positions [rad], ``B + (n,)``.
+            joint_velocity: joint velocity applied over the previous step [rad/s], ``B + (n,)``.
             action: finite normalised actions, ``B + (n,)``.
             steps: number of steps taken after this one, ``B`` (time is ``steps * dt``).
             trajectory: trajectories, batch ``B``.
@@ -295,10 +311,19 @@ class Simulation:
         js = integrate_joints(self.robot, q, action, self.dt)
         time = steps * self.dt
         m = measure(self.robot, js.q, time, trajectory, obstacles)
-        obs = observe(self.layout, js.q, js.joint_velocity, m, obstacles, time / trajectory.duration)
-        terms = self.reward.terms(m.tracking_error, m.clearance, js.action, m.collision)
+        duration = trajectory.duration
+        obs = observe(self.layout, js.q, js.joint_velocity, m, obstacles, np.minimum(time, duration) / duration)
+        if self.terminate_on_collision:
+            horizon = np.rint(duration / self.dt)
+            forfeited = np.maximum(horizon - steps + 1.0, 1.0)
+        else:
+            forfeited = np.zeros_like(np.asarray(steps, dtype=float))
+        previous = joint_velocity / self.robot.velocity_limits
+        terms = self.reward.terms(
+            m.tracking_error, m.min_clearance, js.action, previous, js.joint_limit_hit, m.collision, forfeited
+        )
         reward = sum(terms.values())
         info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, time)
-        info["reward_terms"] = terms
+        info.update({f"reward_{name}": value for name, value in terms.items()})
         terminated = m.collision & self.terminate_on_collision
         return Transition(js.q, js.joint_velocity, m, obs, reward, terminated, info)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -9,35 +11,143 @@ import numpy as np
 from gymnasium import spaces
 
 from pa10_gym.core import Measurement, Simulation, Transition
-from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
+from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import ObstacleSet, PaddedObstacles
 from pa10_gym.reward import Reward
 from pa10_gym.robot import PA10_7C, RobotModel
+from pa10_gym.scene import DEFAULT_SCENE, SceneBox
 from pa10_gym.tasks import Scenario, Task, make_task
 from pa10_gym.trajectories import Trajectory
 
-__all__ = ["RESET_OPTIONS", "PA10AvoidEnv", "validate_action"]
+__all__ = [
+    "DEFAULT_REWARD",
+    "RESET_OPTIONS",
+    "EnvCore",
+    "PA10AvoidEnv",
+    "apply_options",
+    "make_core",
+    "scenario_from_options",
+    "validate_action",
+]
 
 #: Keys accepted in ``reset(options=...)``.
 RESET_OPTIONS = ("initial_configuration", "trajectory", "obstacles")
 
+#: The reward of every registered id.
+DEFAULT_REWARD = Reward()
+
+_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(Reward))
+
 
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """The action as a float64 array, or a ``ValueError`` saying what is wrong with it.
+    """The action as a float64 array, or an error saying what is wrong with it.
 
     Args:
         action: the action given to ``step``.
         shape: the expected shape, ``(n,)`` or ``(N, n)``.
+
+    Raises:
+        ShapeError: for a dtype that is not floating point or a wrong shape.
+        NonFiniteError: for NaN or inf entries.
     """
     arr = np.asarray(action)
     if arr.dtype.kind != "f":
-        raise ValueError(f"action must be a floating-point array of shape {shape}, got dtype {arr.dtype}")
+        raise ShapeError(f"action must be a floating-point array of shape {shape}, got dtype {arr.dtype}")
     if arr.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {arr.shape}")
+        raise ShapeError(f"action must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"action must be finite, got {arr}")
+        raise NonFiniteError(f"action must be finite, got {arr}")
     return arr.astype(np.float64, copy=False)
+
+
+@dataclass(frozen=True, eq=False)
+class EnvCore:
+    """The validated configuration of an env, shared by the single and the vector env.
+
+    Attributes:
+        task: the task scenarios are drawn from.
+        simulation: dynamics, reward, observation and info.
+        scene: the scene box bounding the observations.
+        action_space, observation_space: the spaces of one env.
+    """
+
+    task: Task
+    simulation: Simulation
+    scene: SceneBox
+    action_space: spaces.Box
+    observation_space: spaces.Box
+
+    @property
+    def layout(self) -> ObservationLayout:
+        """The observation layout."""
+        return self.simulation.layout
+
+    @property
+    def robot(self) -> RobotModel:
+        """The robot model."""
+        return self.simulation.robot
+
+
+def make_core(
+    task: str | Task = "paper",
+    *,
+    reward: Reward = DEFAULT_REWARD,
+    dt: float = 0.01,
+    terminate_on_collision: bool = True,
+    max_obstacles: int = 4,
+    robot: RobotModel = PA10_7C,
+    scene: SceneBox = DEFAULT_SCENE,
+    **reward_settings: float,
+) -> EnvCore:
+    """Validate an env's configuration and build its simulation and spaces (see :class:`PA10AvoidEnv`).
+
+    Raises:
+        ConfigurationError: naming the argument, the expected and the given value.
+        TypeError: for a keyword that is neither an argument nor a :class:`Reward` field.
+    """
+    unknown = sorted(set(reward_settings) - set(_REWARD_FIELDS))
+    if unknown:
+        raise TypeError(
+            f"unexpected keyword argument {unknown[0]!r}; "
+            f"the reward settings are the fields of Reward: {_REWARD_FIELDS}"
+        )
+    if not isinstance(reward, Reward):
+        raise ConfigurationError(f"reward must be a Reward, got {type(reward).__name__}")
+    reward = dataclasses.replace(reward, **reward_settings) if reward_settings else reward
+    if not isinstance(robot, RobotModel):
+        raise ConfigurationError(f"robot must be a RobotModel, got {type(robot).__name__}")
+    if not isinstance(scene, SceneBox):
+        raise ConfigurationError(f"scene must be a SceneBox, got {type(scene).__name__}")
+    reach = float(np.sum(robot.dh_d)) + float(np.max(robot.link_radii, initial=0.0))
+    if not scene.contains_ball(reach):
+        raise ConfigurationError(
+            f"scene must contain the arm's reach, a ball of {reach:.3f} m about the base, got {scene.low}, {scene.high}"
+        )
+    if isinstance(max_obstacles, bool) or not isinstance(max_obstacles, (int, np.integer)) or max_obstacles < 0:
+        raise ConfigurationError(f"max_obstacles must be an integer >= 0, got {max_obstacles!r}")
+    if not isinstance(terminate_on_collision, (bool, np.bool_)):
+        raise ConfigurationError(f"terminate_on_collision must be a bool, got {terminate_on_collision!r}")
+    task = make_task(task)
+    dt = check_positive("dt", dt)
+    layout = ObservationLayout(robot.n_joints, robot.n_links, int(max_obstacles))
+    simulation = Simulation(robot, reward, layout, dt, bool(terminate_on_collision))
+    low, high = layout.bounds(robot.position_limits, robot.velocity_limits, scene, float(np.max(robot.link_radii)))
+    return EnvCore(
+        task=task,
+        simulation=simulation,
+        scene=scene,
+        action_space=spaces.Box(-1.0, 1.0, (robot.n_joints,), np.float32),
+        observation_space=spaces.Box(low, high, dtype=np.float32),
+    )
+
+
+def check_render_size(width: int, height: int) -> tuple[int, int]:
+    """``(width, height)`` as ints, or a :class:`ConfigurationError` below 16 px."""
+    size = (int(width), int(height))
+    if min(size) < 16:
+        raise ConfigurationError(f"render_width and render_height must be >= 16 px, got {size}")
+    return size
 
 
 class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -53,69 +163,86 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Action space
     ``Box(-1, 1, (7,), float32)``: joint velocity as a fraction of each joint's velocity limit
     (1, 1, 2, 2, 2, 2 pi, 2 pi rad/s). Entries outside [-1, 1] are clipped (``info["action_clipped"]``
-    counts them); NaN, inf, integer dtypes and wrong shapes raise ``ValueError``. Positions integrate
+    counts them); integer dtypes and wrong shapes raise ``ShapeError``, NaN and inf ``NonFiniteError``
+    (both ``ValueError``). Positions integrate
     exactly under a zero-order hold, ``q <- q + dt * q_dot``; a joint that would pass its position
     limit stops there (``info["joint_limit_hit"]``).
 
     ## Observation space
-    A flat float32 ``Box`` of length ``27 + 20 K`` (``K = max_obstacles``, default 4, so 107):
+    A flat float32 ``Box`` of length ``27 + 20 K`` (``K = max_obstacles``, default 4, so 107),
+    every bound finite (``S`` the :class:`~pa10_gym.scene.SceneBox`, default the cube
+    ``[-1.5, 1.5]^3`` m, speeds up to 2 m/s, radii up to 0.5 m):
 
     =================  ==========================  =====================  ================
     index              meaning                     min                    max
     =================  ==========================  =====================  ================
     0-6                joint positions [rad]       -position limit        +position limit
     7-13               previous joint velocity     -velocity limit        +velocity limit
-    14-16              end-effector position [m]   -inf                   inf
-    17-19              desired position [m]        -inf                   inf
-    20-22              desired velocity [m/s]      -inf                   inf
-    23-25              tracking error r_d - r [m]  -inf                   inf
-    26 + 20 j + 0-2    obstacle j centre [m]       -inf                   inf
-    26 + 20 j + 3-5    obstacle j velocity [m/s]   -inf                   inf
-    26 + 20 j + 6      obstacle j radius [m]       0                      inf
+    14-16              end-effector position [m]   S.low                  S.high
+    17-19              desired position [m]        S.low                  S.high
+    20-22              desired velocity [m/s]      -S.max_speed           S.max_speed
+    23-25              tracking error r_d - r [m]  S.low - S.high         S.high - S.low
+    26 + 20 j + 0-2    obstacle j centre [m]       S.low                  S.high
+    26 + 20 j + 3-5    obstacle j velocity [m/s]   -S.max_speed           S.max_speed
+    26 + 20 j + 6      obstacle j radius [m]       0                      S.max_radius
     26 + 20 j + 7      obstacle j mask (1=present) 0                      1
-    26 + 20 j + 8-19   clearance vector from each  -inf                   inf
+    26 + 20 j + 8-19   clearance vector from each  -c                     c
                        of the 4 links [m]
-    last               task phase t / T            0                      inf
+    last               task phase min(t, T) / T    0                      1
     =================  ==========================  =====================  ================
 
-    The clearance vector of a link is its clearance times the unit vector from the obstacle's
-    centre to the link's critical point. Empty obstacle slots are all zeros.
-    :meth:`ObservationLayout.decode` (``env.unwrapped.layout``) names the fields of one
-    observation or a batch.
+    with ``c = S.diagonal + max link radius + S.max_radius``. The clearance vector of a link is
+    its clearance times the unit vector from the obstacle's centre to the link's critical point.
+    Empty obstacle slots are all zeros. :meth:`ObservationLayout.decode` (``env.unwrapped.layout``)
+    names the fields of one observation or a batch. The arm cannot leave the scene box (it holds
+    the ball of the arm's reach); every reset checks that the target and the obstacles stay in it
+    over ``[0, T]`` (closed-form bounds), and after ``T`` both rest, so no observation leaves its
+    bounds. A reset option outside the box raises a ``ConfigurationError`` naming the option,
+    the bound and the value.
 
     ## Rewards
-    ``tracking + clearance + action + collision`` (see :class:`~pa10_gym.reward.Reward`):
-    ``-tracking_weight * ||r_d - r||``, ``-clearance_weight * sum max(0, 1 - d/d_T)^2`` over all
-    link-obstacle pairs, ``-action_weight * mean(a^2)``, and ``-collision_penalty`` on collision.
-    Each term is in ``info["reward_terms"]``.
+    ``tracking + clearance + action + smoothness + joint_limit + collision``, each reported as
+    ``info["reward_<name>"]`` (see :class:`~pa10_gym.reward.Reward` for the definitions and the
+    proof): ``tracking_weight * (1 - tanh(||r_d - r|| / tracking_scale))`` in [0, 1] by default,
+    a squared barrier on the smallest clearance inside the danger zone ``d_T = 0.05`` m, small
+    costs of action, of action change and of joint-limit stops, and a collision that ends the
+    episode is worth ``F * r_min - collision_penalty`` with ``F`` the steps it forfeits and
+    ``r_min`` the worst reward of any other step. Every collision-free continuation of any
+    history earns more than colliding, so no policy gains by ending an episode early.
+    ``info["cost"]`` is the safety signal (1 inside the danger zone); pass
+    ``clearance_weight=0`` to keep reward and cost apart for constrained RL.
 
     ## Starting state
     The task's initial configuration (the paper's ``[0, -pi/4, 0, pi/2, 0, -pi/4, 0]`` for
-    ``task="paper"``, perturbed for random tasks), zero joint velocity, ``t = 0``.
+    ``task="paper"``, perturbed for random tasks), zero joint velocity, ``t = 0``. Random and
+    moving scenarios start safe: every link at least ``d_T`` from every obstacle surface.
 
     ## Episode end
     - Termination: a link touches or overlaps an obstacle (clearance <= 1e-9 m), when
       ``terminate_on_collision`` is true.
     - Truncation: not by the env; registration's ``max_episode_steps`` (1000 = 10 s at the default
-      ``dt``) ends the episode at the task's end. With another ``dt`` pass
-      ``max_episode_steps=round(T / dt)`` to ``gym.make``. After ``T`` the target rests at the
-      path's end.
+      ``dt``) ends the episode at the task's end, the horizon ``H = round(T / dt)`` the collision
+      term counts on. With another ``dt`` pass ``max_episode_steps=round(T / dt)`` to
+      ``gym.make``. After ``T`` the target rests at the path's end and the obstacles where they are.
 
     ## Info
-    ``q``, ``ee_position``, ``target_position``, ``tracking_error`` [m], ``clearance`` (links x
-    obstacle slots [m], ``inf`` for empty slots), ``min_clearance``, ``collision``, ``cost``
-    (1.0 while any link is inside the danger zone or colliding, else 0.0), ``joint_limit_hit``,
-    ``action_clipped``, ``time`` [s], ``reward_terms``.
+    Flat, only scalars and arrays (:data:`pa10_gym.core.INFO_KEYS`): ``q``, ``ee_position``,
+    ``target_position``, ``tracking_error`` [m], ``clearance`` (links x obstacle slots [m],
+    ``inf`` for empty slots), ``min_clearance``, ``collision``, ``cost`` (1.0 while any link is
+    inside the danger zone or colliding, else 0.0), ``joint_limit_hit``, ``action_clipped``,
+    ``time`` [s], and ``reward_tracking``, ``reward_clearance``, ``reward_action``,
+    ``reward_smoothness``, ``reward_joint_limit``, ``reward_collision`` (floats summing to the reward).
 
     ## Arguments
     - ``task``: ``"paper"``, ``"random"``, ``"moving"`` or a :class:`~pa10_gym.tasks.Task`.
+    - ``reward``: the :class:`~pa10_gym.reward.Reward` (default :data:`DEFAULT_REWARD`); any of its
+      fields (``danger_distance``, ``tracking_weight``, ``clearance_weight``, ...) may also be
+      given as a keyword and replaces that field.
     - ``dt``: control period [s], > 0 (default 0.01).
-    - ``danger_distance``: ``d_T`` [m], > 0 (default 0.05, the paper's).
-    - ``tracking_weight``, ``clearance_weight``, ``action_weight``, ``collision_penalty``: reward
-      weights, >= 0.
     - ``terminate_on_collision``: end the episode on collision (default True).
     - ``max_obstacles``: obstacle slots in the observation (default 4).
     - ``robot``: the :class:`~pa10_gym.robot.RobotModel` (default the PA10-7C, point links).
+    - ``scene``: the :class:`~pa10_gym.scene.SceneBox` bounding the observations.
     - ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"``; ``render_width``, ``render_height`` [px].
 
     ``reset(options=...)`` accepts ``initial_configuration`` (shape (7,), within limits),
@@ -125,7 +252,16 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     moved to start at the new end-effector position.
 
     ## Version history
-    - v0: initial version.
+    - v0: initial version. Every reward term <= 0 with a collision penalty of 100 made crashing
+      pay (a policy driving a link into its obstacle scored -116 on the random suite, better than
+      learned agents); most random scenarios started inside the danger zone; observation bounds
+      were infinite; ``info["reward_terms"]`` was a nested dict.
+    - v1: reward with a bounded positive tracking term, a bounded clearance barrier, action,
+      smoothness and joint-limit costs, and a collision worth the worst case of the steps it
+      forfeits (no policy gains by ending early); random and moving scenarios start with every
+      link outside the danger zone; finite observation bounds from the scene box (``check_env``
+      silent) and reset options checked against it; flat info (``reward_<name>``); phase and
+      obstacles rest after ``T``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -134,46 +270,45 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self,
         task: str | Task = "paper",
         *,
+        reward: Reward = DEFAULT_REWARD,
         dt: float = 0.01,
-        danger_distance: float = 0.05,
-        tracking_weight: float = 10.0,
-        clearance_weight: float = 1.0,
-        action_weight: float = 0.01,
-        collision_penalty: float = 100.0,
         terminate_on_collision: bool = True,
         max_obstacles: int = 4,
         robot: RobotModel = PA10_7C,
+        scene: SceneBox = DEFAULT_SCENE,
         render_mode: str | None = None,
         render_width: int = 480,
         render_height: int = 480,
+        **reward_settings: float,
     ) -> None:
-        self.task = make_task(task)
-        self.dt = check_positive("dt", dt)
-        self.reward = Reward(danger_distance, tracking_weight, clearance_weight, action_weight, collision_penalty)
-        if not isinstance(robot, RobotModel):
-            raise ConfigurationError(f"robot must be a RobotModel, got {type(robot).__name__}")
-        self.robot = robot
-        if isinstance(max_obstacles, bool) or not isinstance(max_obstacles, (int, np.integer)) or max_obstacles < 0:
-            raise ConfigurationError(f"max_obstacles must be an integer >= 0, got {max_obstacles!r}")
-        if not isinstance(terminate_on_collision, (bool, np.bool_)):
-            raise ConfigurationError(f"terminate_on_collision must be a bool, got {terminate_on_collision!r}")
-        self.terminate_on_collision = bool(terminate_on_collision)
+        self.core = make_core(
+            task,
+            reward=reward,
+            dt=dt,
+            terminate_on_collision=terminate_on_collision,
+            max_obstacles=max_obstacles,
+            robot=robot,
+            scene=scene,
+            **reward_settings,
+        )
+        self.simulation = self.core.simulation
+        self.task = self.core.task
+        self.reward = self.simulation.reward
+        self.robot = self.simulation.robot
+        self.layout = self.simulation.layout
+        self.scene = self.core.scene
+        self.dt = self.simulation.dt
+        self.terminate_on_collision = self.simulation.terminate_on_collision
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.render_size = (int(render_width), int(render_height))
-        if min(self.render_size) < 16:
-            raise ConfigurationError(f"render_width and render_height must be >= 16 px, got {self.render_size}")
+        self.render_size = check_render_size(render_width, render_height)
         self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.dt))}
-
-        self.layout = ObservationLayout(robot.n_joints, robot.n_links, int(max_obstacles))
-        self.simulation = Simulation(robot, self.reward, self.layout, self.dt, self.terminate_on_collision)
-        n = robot.n_joints
-        self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
-        low, high = self.layout.bounds(robot.position_limits, robot.velocity_limits)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = self.core.action_space
+        self.observation_space = self.core.observation_space
+        n = self.robot.n_joints
 
         self._scenario: Scenario | None = None
         self._trajectory: Trajectory | None = None
@@ -208,7 +343,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode: draw a scenario from the task (or take it from ``options``)."""
         super().reset(seed=seed)
-        scenario = scenario_from_options(self.task, self.robot, self.layout.max_obstacles, self.np_random, options)
+        scenario = scenario_from_options(self.core, self.np_random, options)
         self._scenario = scenario
         self._trajectory = scenario.trajectory
         self._obstacles = scenario.obstacles.padded(self.layout.max_obstacles)
@@ -228,7 +363,9 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         action = validate_action(action, self.action_space.shape)
         self._steps += 1
-        tr = self.simulation.step(self._q, action, np.float64(self._steps), self._trajectory, self._obstacles)
+        tr = self.simulation.step(
+            self._q, self._joint_velocity, action, np.float64(self._steps), self._trajectory, self._obstacles
+        )
         self._accept(tr)
         if self.render_mode is not None:  # the trail is drawn, not observed: keep it only when rendering
             self._trail.append(tr.measurement.ee_position.copy())
@@ -282,38 +419,48 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._time = self._steps * self.dt
 
 
-def _scalar_info(info: dict[str, Any]) -> dict[str, Any]:
-    """Info of one env: 0-d arrays as Python scalars, nested dicts likewise."""
-    out = {}
-    for key, value in info.items():
-        if type(value) is dict:
-            out[key] = _scalar_info(value)
-        elif value.ndim == 0:
-            out[key] = value.item()
-        else:
-            out[key] = value
-    return out
+def _scalar_info(info: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Info of one env: 0-d arrays as Python scalars, others as they are."""
+    return {key: value.item() if value.ndim == 0 else value for key, value in info.items()}
 
 
-def scenario_from_options(
-    task: Task, robot: RobotModel, max_obstacles: int, rng: np.random.Generator, options: dict[str, Any] | None
-) -> Scenario:
-    """The scenario of a reset: drawn from ``task`` with ``rng``, then overridden by ``options``.
+def scenario_from_options(core: EnvCore, rng: np.random.Generator, options: dict[str, Any] | None) -> Scenario:
+    """The scenario of a reset: drawn from the task with ``rng``, then overridden by ``options``.
 
     The task is always sampled (so the generator advances the same way whatever the options).
-    Given an initial configuration but no trajectory, the task's trajectory is moved to start at
-    the new end-effector position.
 
     Raises:
-        ConfigurationError, ShapeError: for unknown keys or invalid values, naming the key.
+        ConfigurationError, ShapeError, NonFiniteError: for unknown keys or invalid values, naming the key.
     """
-    options = {} if options is None else options
+    check_options(options)
+    return apply_options(core, core.task.sample(rng), options)
+
+
+def check_options(options: dict[str, Any] | None) -> None:
+    """Raise a :class:`ConfigurationError` for options that are not a dict of known keys."""
+    if options is None:
+        return
     if not isinstance(options, dict):
         raise ConfigurationError(f"options must be a dict with keys from {RESET_OPTIONS}, got {type(options).__name__}")
     unknown = set(options) - set(RESET_OPTIONS)
     if unknown:
         raise ConfigurationError(f"options keys must be among {RESET_OPTIONS}, got unknown {sorted(unknown)}")
-    base = task.sample(rng)
+
+
+def apply_options(core: EnvCore, base: Scenario, options: dict[str, Any] | None) -> Scenario:
+    """``base`` (a scenario of the task) overridden by ``options``, validated against ``core``.
+
+    Given an initial configuration but no trajectory, the task's trajectory is moved to start at
+    the new end-effector position. Every scenario, drawn or given, must fit the robot and the
+    obstacle slots and keep its target and obstacles inside the scene box over ``[0, T]``.
+
+    Raises:
+        ConfigurationError, ShapeError, NonFiniteError: naming the option (or the task), the
+            bound and the value.
+    """
+    check_options(options)
+    options = {} if options is None else options
+    robot = core.robot
     q0 = base.initial_configuration
     trajectory = base.trajectory
     if "initial_configuration" in options:
@@ -328,8 +475,28 @@ def scenario_from_options(
         trajectory = options["trajectory"]
     obstacles = _as_obstacles(options["obstacles"]) if "obstacles" in options else base.obstacles
     scenario = Scenario(q0, trajectory, obstacles)
-    scenario.validate(robot, max_obstacles)
+    scenario.validate(robot, core.layout.max_obstacles)
+    _check_scene(core.scene, scenario, options, core.task.name)
     return scenario
+
+
+def _check_scene(scene: SceneBox, scenario: Scenario, options: dict[str, Any], task_name: str) -> None:
+    """Raise a :class:`ConfigurationError` if the scenario leaves the scene box over ``[0, T]``."""
+
+    def name(key: str) -> str:
+        if key in options:
+            return f"options[{key!r}]"
+        if key == "trajectory" and "initial_configuration" in options:
+            return "the trajectory moved by options['initial_configuration']"
+        return f"the {task_name!r} task's {key}"
+
+    trajectory, obstacles = scenario.trajectory, scenario.obstacles
+    scene.check_positions(name("trajectory"), *trajectory.position_bounds())
+    scene.check_bound(name("trajectory"), "speed", trajectory.speed_bound(), scene.max_speed, "m/s")
+    if obstacles.count:
+        scene.check_positions(name("obstacles"), *obstacles.position_bounds(float(trajectory.duration)))
+        scene.check_bound(name("obstacles"), "speed", obstacles.speed_bound(), scene.max_speed, "m/s")
+        scene.check_bound(name("obstacles"), "radius", obstacles.radii, scene.max_radius, "m")
 
 
 def _as_obstacles(value: Any) -> ObstacleSet:

@@ -48,25 +48,25 @@ def nominal_motion(
 
     Args:
         model: robot model.
-        q0: initial joint positions [rad], shape ``(n,)``.
-        trajectory: a single (unbatched) trajectory.
+        q0: initial joint positions [rad], shape ``B + (n,)``.
+        trajectory: trajectories of batch shape ``B`` (``()`` for one).
         n_steps: number of integration steps.
         gain: task-space feedback gain [1/s].
         damping: damping factor of the least-squares solve [m].
 
     Returns:
-        ``(times, q)``: times [s] ``(n_steps + 1,)`` and joint positions ``(n_steps + 1, n)``.
+        ``(times, q)``: times [s] ``(n_steps + 1,) + B`` and joint positions ``(n_steps + 1,) + B + (n,)``.
     """
-    times = np.linspace(0.0, float(trajectory.duration), n_steps + 1)
+    q = np.array(q0, dtype=float)
+    times = np.linspace(0.0, trajectory.duration, n_steps + 1)
     dt = times[1] - times[0]
     target, target_velocity = trajectory.evaluate(times)
-    qs = np.empty((n_steps + 1, model.n_joints))
-    q = np.array(q0, dtype=float)
+    qs = np.empty((n_steps + 1,) + q.shape)
     qs[0] = q
     for i in range(n_steps):
         kin = model.forward(q)
-        error = target[i] - kin.origins[-1]
+        error = target[i] - kin.origins[..., -1, :]
         v = target_velocity[i] + gain * error
-        q = q + dt * damped_least_squares(model.end_effector_jacobian(kin), v, damping)
+        q = q + dt[..., None] * damped_least_squares(model.end_effector_jacobian(kin), v, damping)
         qs[i + 1] = q
     return times, qs

@@ -16,7 +16,7 @@ per obstacle ``j``     8 + 3L     ``position`` (3) [m], ``velocity`` (3) [m/s], 
                                   ``mask`` (1, 1.0 = present), ``clearance_vectors`` (L x 3) [m]:
                                   for each link, clearance times the unit vector from obstacle
                                   centre to critical point (zero for padding)
-``phase``              1          ``t / T``, task time over task duration
+``phase``              1          ``min(t, T) / T``, task time over task duration, in [0, 1]
 =====================  =========  ==============================================================
 
 :class:`ObservationLayout` encodes and decodes; :meth:`ObservationFields.kinematic_state` gives
@@ -29,7 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pa10_gym.arrays import map_arrays
 from pa10_gym.errors import ShapeError
+from pa10_gym.scene import SceneBox
 
 __all__ = ["KinematicState", "ObservationFields", "ObservationLayout"]
 
@@ -65,7 +67,7 @@ class KinematicState:
 
     def __getitem__(self, index) -> KinematicState:
         """The state (or sub-batch) at ``index`` of the batch."""
-        return KinematicState(**{name: getattr(self, name)[index] for name in KinematicState.__dataclass_fields__})
+        return map_arrays(lambda a: a[index], self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,19 +129,46 @@ class ObservationLayout:
         """Length of the observation vector."""
         return self._head + self.max_obstacles * self.obstacle_size + 1
 
-    def bounds(self, position_limits: np.ndarray, velocity_limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of every entry (float32), for the observation ``Box``."""
-        low = np.full(self.size, -np.inf, dtype=np.float32)
-        high = np.full(self.size, np.inf, dtype=np.float32)
-        n = self.n_joints
-        low[:n], high[:n] = -position_limits, position_limits
-        low[n : 2 * n], high[n : 2 * n] = -velocity_limits, velocity_limits
-        per = self._obstacle_block(np.arange(self.size))
-        radius_idx, mask_idx = per[..., 6], per[..., 7]
-        low[radius_idx], high[radius_idx] = 0.0, np.inf
-        low[mask_idx], high[mask_idx] = 0.0, 1.0
-        low[-1], high[-1] = 0.0, np.inf
-        return low, high
+    def bounds(
+        self, position_limits: np.ndarray, velocity_limits: np.ndarray, scene: SceneBox, max_link_radius: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Finite lower and upper bounds of every entry (float32), for the observation ``Box``.
+
+        Positions lie in the scene box, speeds are at most its ``max_speed``, the tracking error
+        is at most the box's extent per axis, and a clearance vector's entries are at most
+        ``diagonal + max_link_radius + max_radius`` in magnitude (clearance is a distance
+        inside the box less the two radii).
+
+        Args:
+            position_limits, velocity_limits: the joints' limits, ``(n,)`` [rad], [rad/s].
+            scene: the scene box.
+            max_link_radius: largest link radius [m].
+        """
+        low = np.empty(self.size)
+        high = np.empty(self.size)
+        box_low, box_high = np.array(scene.low), np.array(scene.high)
+        fields = {
+            "q": (-position_limits, position_limits),
+            "joint_velocity": (-velocity_limits, velocity_limits),
+            "ee_position": (box_low, box_high),
+            "target_position": (box_low, box_high),
+            "target_velocity": (-scene.max_speed, scene.max_speed),
+            "tracking_error": (box_low - box_high, box_high - box_low),
+        }
+        start = 0
+        for lo, hi in fields.values():
+            size = np.size(lo) if np.ndim(lo) else 3
+            low[start : start + size], high[start : start + size] = lo, hi
+            start += size
+        reach = scene.diagonal + max_link_radius + scene.max_radius
+        per_low, per_high = self._obstacle_block(low), self._obstacle_block(high)
+        per_low[..., 0:3], per_high[..., 0:3] = box_low, box_high
+        per_low[..., 3:6], per_high[..., 3:6] = -scene.max_speed, scene.max_speed
+        per_low[..., 6], per_high[..., 6] = 0.0, scene.max_radius
+        per_low[..., 7], per_high[..., 7] = 0.0, 1.0
+        per_low[..., 8:], per_high[..., 8:] = -reach, reach
+        low[-1], high[-1] = 0.0, 1.0
+        return low.astype(np.float32), high.astype(np.float32)
 
     def _obstacle_block(self, flat: np.ndarray) -> np.ndarray:
         """The obstacle part of ``flat`` as ``(..., K, 8 + 3L)``."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pa10_gym.arrays import map_arrays
 from pa10_gym.errors import ConfigurationError, ShapeError, check_finite
 
 __all__ = ["PADDING_CENTER", "PAPER_OBSTACLES", "PAPER_OBSTACLE_CENTERS", "ObstacleSet", "PaddedObstacles"]
@@ -61,19 +62,18 @@ class PaddedObstacles:
 
     def with_rows(self, index: np.ndarray, rows: PaddedObstacles) -> PaddedObstacles:
         """A copy of this batch ``(N,)`` with entries ``index`` replaced by the batch ``rows``."""
-        fields = {}
-        for name in PaddedObstacles.__dataclass_fields__:
-            arr = getattr(self, name).copy()
-            arr[index] = getattr(rows, name)
-            fields[name] = arr
-        return PaddedObstacles(**fields)
+
+        def put(arr: np.ndarray, new: np.ndarray) -> np.ndarray:
+            out = arr.copy()
+            out[index] = new
+            return out
+
+        return map_arrays(put, self, rows)
 
     @staticmethod
     def stack(items: list[PaddedObstacles]) -> PaddedObstacles:
         """Stack padded sets of equal ``K`` into a batch."""
-        return PaddedObstacles(
-            **{name: np.stack([getattr(it, name) for it in items]) for name in PaddedObstacles.__dataclass_fields__}
-        )
+        return map_arrays(lambda *arrays: np.stack(arrays), *items)
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,6 +133,22 @@ class ObstacleSet:
     def is_static(self) -> bool:
         """Whether no obstacle moves."""
         return not (np.any(self.velocities) or np.any(self.amplitudes * self.angular_frequencies[:, None]))
+
+    def position_bounds(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per-axis bounds of each centre over ``t in [0, duration]`` [m], each ``(K, 3)``.
+
+        ``c0 + v t`` is extreme at the ends of the interval; the periodic part
+        ``A (sin(w t + phi) - sin(phi))`` adds at most ``2 |A|`` per axis.
+        """
+        drift = self.velocities * duration
+        periodic = 2.0 * np.abs(self.amplitudes) * (self.angular_frequencies[:, None] > 0)
+        return self.centers + np.minimum(drift, 0.0) - periodic, self.centers + np.maximum(drift, 0.0) + periodic
+
+    def speed_bound(self) -> np.ndarray:
+        """An upper bound of each obstacle's speed, ``|v| + w |A|`` [m/s], ``(K,)``."""
+        return np.linalg.norm(self.velocities, axis=-1) + self.angular_frequencies * np.linalg.norm(
+            self.amplitudes, axis=-1
+        )
 
     def state(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centres [m] and velocities [m/s] at time(s) ``t``, each ``shape(t) + (K, 3)``."""

@@ -20,6 +20,7 @@ from pa10_gym.errors import ConfigurationError, ShapeError, check_finite
 from pa10_gym.geometry import proximity
 from pa10_gym.motion import nominal_motion
 from pa10_gym.obstacles import PAPER_OBSTACLES, ObstacleSet
+from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION, RobotModel
 from pa10_gym.trajectories import (
     PA10_WORKSPACE,
@@ -29,14 +30,19 @@ from pa10_gym.trajectories import (
     TimingLaw,
     Trajectory,
     Workspace,
-    circle,
-    figure_eight,
-    line,
     paper_circle,
-    random_closed_path,
 )
 
-__all__ = ["TASK_NAMES", "TRAJECTORY_KINDS", "PaperTask", "RandomTask", "Scenario", "Task", "make_task"]
+__all__ = [
+    "TASK_NAMES",
+    "TRAJECTORY_KINDS",
+    "PaperTask",
+    "RandomTask",
+    "Scenario",
+    "Task",
+    "make_task",
+    "sample_scenarios",
+]
 
 TRAJECTORY_KINDS = ("circle", "line", "figure_eight", "closed")
 
@@ -115,6 +121,10 @@ class PaperTask:
         start = PA10_7C.end_effector_position(q0)
         return Scenario(q0, paper_circle(start, self.radius, self.tilt, self.duration, self.timing), PAPER_OBSTACLES)
 
+    def sample_batch(self, rngs: list[np.random.Generator]) -> list[Scenario]:
+        """The paper's scenario once per generator."""
+        return [self.sample(rng) for rng in rngs]
+
 
 def _range(name: str, value: tuple[float, float], low: float = 0.0) -> tuple[float, float]:
     lo, hi = (float(v) for v in value)
@@ -123,16 +133,43 @@ def _range(name: str, value: tuple[float, float], low: float = 0.0) -> tuple[flo
     return lo, hi
 
 
+#: Random numbers one candidate start (configuration, trajectory, obstacle count) uses:
+#: uniforms (7 perturbations, kind, two sizes, count) and normals (two axes, closed-path harmonics).
+_START_UNIFORMS = 11
+_CLOSED_HARMONICS = 3
+_START_NORMALS = 6 + 6 * _CLOSED_HARMONICS
+#: Random numbers one candidate obstacle uses: uniforms (radius, time, link, gap, anchor, speed,
+#: frequency, phase) and normals (placement normal, motion direction).
+_OBSTACLE_UNIFORMS = 8
+_OBSTACLE_NORMALS = 6
+#: Samples of the nominal motion and of the path checks.
+_NOMINAL_STEPS = 50
+#: Rounds of obstacle draws for one start before the start itself is drawn again.
+_OBSTACLE_ROUNDS = 20
+_PATH_SAMPLES = 101
+_CLOSED_SAMPLES = 201
+
+
 @dataclass(frozen=True)
 class RandomTask:
-    """Random starts, trajectories and obstacles that matter.
+    """Random starts, trajectories and obstacles that matter, every scenario starting safe.
 
     The initial configuration is the paper's theta(0) plus a uniform perturbation. Each obstacle
     is placed at a random time of the arm's nominal (obstacle-free) motion next to a random point
     of link 2 or 3, at a surface distance drawn from ``placement_band``, so the nominal motion
-    brings that link into or near the danger zone. Placements are rejected if the obstacle lies
-    within ``initial_clearance`` of any link at ``t = 0`` or within ``path_clearance`` of the
-    desired end-effector path (which must stay reachable).
+    brings that link into or near the danger zone; a moving obstacle is placed so that it is
+    there at that time. Placements are rejected if the obstacle's surface lies within
+    ``initial_clearance`` (default ``d_T``) of any link at ``t = 0``, so every scenario starts
+    with every link outside the danger zone, or within ``path_clearance`` of the desired
+    end-effector path (which must stay reachable).
+
+    Sampling is rejection sampling vectorised over a batch of generators
+    (:meth:`sample_batch`): each env's scenario is a function of its own generator only, so a
+    batch gives the same scenarios as one :meth:`sample` per generator. Every candidate draws a
+    fixed block of random numbers from its generator, candidates are checked together, and
+    rejected ones draw again: first the start and trajectory (and their nominal motion), then
+    each obstacle (up to 20 rounds, after which the start is drawn again); ``max_tries``
+    bounds the rounds of each.
 
     Args:
         obstacle_count: ``(low, high)`` number of obstacles, inclusive.
@@ -142,18 +179,18 @@ class RandomTask:
         path_clearance: least clearance between obstacle and desired path [m].
         configuration_spread: half-width of the uniform perturbation of theta(0) [rad].
         trajectory_kinds: kinds drawn uniformly from ``TRAJECTORY_KINDS``.
-        moving: whether obstacles move (half at constant velocity, half periodically).
+        moving: whether obstacles move (even slots at constant velocity, odd ones periodically).
         max_speed: largest obstacle speed [m/s] for moving obstacles.
         duration: task time [s].
         timing: timing law of the trajectories.
         workspace: region every trajectory stays in.
-        max_tries: scenario draws before giving up.
+        max_tries: rounds of draws before giving up (for the start, and for each start's obstacles).
     """
 
     obstacle_count: tuple[int, int] = (1, 3)
     obstacle_radius: tuple[float, float] = (0.0, 0.04)
     placement_band: tuple[float, float] = (0.0, 0.04)
-    initial_clearance: float = 0.02
+    initial_clearance: float = DANGER_DISTANCE
     path_clearance: float = 0.06
     configuration_spread: float = 0.3
     trajectory_kinds: tuple[str, ...] = TRAJECTORY_KINDS
@@ -180,8 +217,10 @@ class RandomTask:
             raise ConfigurationError(
                 f"trajectory_kinds must be a non-empty subset of {TRAJECTORY_KINDS}, got {self.trajectory_kinds}"
             )
-        if self.max_tries < 1:
-            raise ConfigurationError(f"max_tries must be >= 1, got {self.max_tries}")
+        if self.timing not in ("smooth", "constant"):
+            raise ConfigurationError(f"timing must be 'smooth' or 'constant', got {self.timing!r}")
+        if isinstance(self.max_tries, bool) or not isinstance(self.max_tries, (int, np.integer)) or self.max_tries < 1:
+            raise ConfigurationError(f"max_tries must be an integer >= 1, got {self.max_tries!r}")
 
     @property
     def max_obstacles(self) -> int:
@@ -191,117 +230,241 @@ class RandomTask:
     # ------------------------------------------------------------------------------------------
     def sample(self, rng: np.random.Generator) -> Scenario:
         """A random scenario drawn with ``rng``."""
+        return self.sample_batch([rng])[0]
+
+    def sample_batch(self, rngs: list[np.random.Generator]) -> list[Scenario]:
+        """One random scenario per generator, each a function of its own generator only.
+
+        Raises:
+            ConfigurationError: if some generator finds no scenario in ``max_tries`` rounds.
+        """
+        n = len(rngs)
+        scenarios: list[Scenario | None] = [None] * n
+        pending = np.arange(n)
         for _ in range(self.max_tries):
-            scenario = self._try_sample(rng)
-            if scenario is not None:
-                return scenario
-        raise ConfigurationError(
-            f"RandomTask found no scenario in max_tries={self.max_tries} draws; widen placement_band "
-            f"or lower obstacle_count ({self.obstacle_count})"
-        )
+            if pending.size == 0:
+                break
+            starts = self._draw_starts([rngs[i] for i in pending])
+            q0, trajectory, count = starts
+            obstacles, placed = self._place_obstacles([rngs[i] for i in pending], q0, trajectory, count)
+            for row in np.flatnonzero(placed):
+                scenarios[pending[row]] = Scenario(q0[row], trajectory[row], obstacles[row])
+            pending = pending[~placed]
+        if pending.size:
+            raise ConfigurationError(
+                f"RandomTask found no scenario in max_tries={self.max_tries} rounds; widen placement_band, "
+                f"lower initial_clearance ({self.initial_clearance}) or lower obstacle_count ({self.obstacle_count})"
+            )
+        return scenarios  # type: ignore[return-value]
 
-    def _try_sample(self, rng: np.random.Generator) -> Scenario | None:
+    # ------------------------------------------------------------------------------------------
+    def _draw_starts(self, rngs: list[np.random.Generator]) -> tuple[np.ndarray, Trajectory, np.ndarray]:
+        """Accepted starts for every generator: ``q0 (M, n)``, trajectories ``(M,)``, counts ``(M,)``."""
+        m = len(rngs)
+        q0 = np.empty((m, PA10_7C.n_joints))
+        blocks: list[np.ndarray | None] = [None] * m
+        pending = np.arange(m)
+        for _ in range(self.max_tries):
+            if pending.size == 0:
+                break
+            uniforms = np.stack([rngs[i].random(_START_UNIFORMS) for i in pending])
+            normals = np.stack([rngs[i].standard_normal(_START_NORMALS) for i in pending])
+            candidate_q0, trajectory, ok = self._candidate_starts(uniforms, normals)
+            for row in np.flatnonzero(ok):
+                q0[pending[row]] = candidate_q0[row]
+                blocks[pending[row]] = np.concatenate([uniforms[row], normals[row]])
+            pending = pending[~ok]
+        if pending.size:
+            raise ConfigurationError(
+                f"RandomTask found no start and trajectory in max_tries={self.max_tries} draws; "
+                f"lower configuration_spread ({self.configuration_spread}) or widen the workspace"
+            )
+        block = np.stack(blocks)  # type: ignore[arg-type]
+        _, trajectory, _ = self._candidate_starts(block[:, :_START_UNIFORMS], block[:, _START_UNIFORMS:])
+        lo, hi = self.obstacle_count
+        count = lo + np.minimum((block[:, 10] * (hi - lo + 1)).astype(int), hi - lo)
+        return q0, trajectory, count
+
+    def _candidate_starts(self, uniforms: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, Trajectory, np.ndarray]:
+        """Start configurations, trajectories ``(M,)`` and whether each is acceptable, from random blocks."""
         model = PA10_7C
+        m = uniforms.shape[0]
         spread = self.configuration_spread
-        q0 = PAPER_INITIAL_CONFIGURATION + rng.uniform(-spread, spread, model.n_joints)
-        if not model.within_position_limits(q0):
-            return None
+        q0 = PAPER_INITIAL_CONFIGURATION + spread * (2.0 * uniforms[:, :7] - 1.0)
         start = model.end_effector_position(q0)
-        if not self.workspace.contains(start):
-            return None
-        trajectory = self._sample_trajectory(rng, start)
-        if trajectory is None:
-            return None
-        times, q_nominal = nominal_motion(model, q0, trajectory, n_steps=50)
-        n_obstacles = int(rng.integers(self.obstacle_count[0], self.obstacle_count[1] + 1))
-        obstacles = self._place_obstacles(rng, model, q0, trajectory, times, q_nominal, n_obstacles)
-        if obstacles is None:
-            return None
-        return Scenario(q0, trajectory, obstacles)
-
-    def _sample_trajectory(self, rng: np.random.Generator, start: np.ndarray) -> Trajectory | None:
-        kind = self.trajectory_kinds[int(rng.integers(len(self.trajectory_kinds)))]
-        args = {"duration": self.duration, "timing": self.timing}
-        if kind == "closed":
-            try:
-                return random_closed_path(rng, start, workspace=self.workspace, **args)
-            except ConfigurationError:
-                return None
-        u, v = _orthonormal_pair(rng)
-        if kind == "circle":
-            trajectory = circle(start, rng.uniform(0.08, 0.2), u, v, **args)
-        elif kind == "line":
-            trajectory = line(start, start + rng.uniform(0.1, 0.3) * u, **args)
-        else:
-            trajectory = figure_eight(start, rng.uniform(0.15, 0.35), rng.uniform(0.08, 0.2), u, v, **args)
-        path = trajectory.position(np.linspace(0.0, self.duration, 101))
-        return trajectory if np.all(self.workspace.contains(path)) else None
+        kinds = np.array(self.trajectory_kinds)[
+            np.minimum((uniforms[:, 7] * len(self.trajectory_kinds)).astype(int), len(self.trajectory_kinds) - 1)
+        ]
+        u = _unit_rows(normals[:, 0:3])
+        v = normals[:, 3:6] - np.sum(normals[:, 3:6] * u, axis=-1, keepdims=True) * u
+        v = _unit_rows(v)
+        size_a, size_b = uniforms[:, 8], uniforms[:, 9]
+        h = _CLOSED_HARMONICS
+        linear = np.zeros((m, 3))
+        cos_coeffs = np.zeros((m, h, 3))
+        sin_coeffs = np.zeros((m, h, 3))
+        circle_rows = kinds == "circle"
+        radius = 0.08 + 0.12 * size_a
+        cos_coeffs[circle_rows, 0] = (radius[:, None] * u)[circle_rows]
+        sin_coeffs[circle_rows, 0] = (radius[:, None] * v)[circle_rows]
+        line_rows = kinds == "line"
+        linear[line_rows] = ((0.1 + 0.2 * size_a)[:, None] * u)[line_rows]
+        eight_rows = kinds == "figure_eight"
+        width, height = 0.15 + 0.2 * size_a, 0.08 + 0.12 * size_b
+        sin_coeffs[eight_rows, 0] = (0.5 * width[:, None] * u)[eight_rows]
+        sin_coeffs[eight_rows, 1] = (0.5 * height[:, None] * v)[eight_rows]
+        closed_rows = kinds == "closed"
+        decay = 1.0 / np.arange(1, h + 1) ** 2
+        harmonics = normals[:, 6:].reshape(m, 2, h, 3) * decay[:, None]
+        s = np.linspace(0.0, 1.0, _CLOSED_SAMPLES)
+        unit = Trajectory(start, np.zeros((m, 3)), harmonics[:, 0], harmonics[:, 1], np.ones(m), np.ones(m, bool))
+        excursion = np.max(np.linalg.norm(unit.offset(s[:, None])[0], axis=-1), axis=0)  # (M,)
+        closed_ok = excursion > 1e-9
+        scale = (0.1 + 0.15 * size_a) / np.where(closed_ok, excursion, 1.0)
+        cos_coeffs[closed_rows] = (harmonics[:, 0] * scale[:, None, None])[closed_rows]
+        sin_coeffs[closed_rows] = (harmonics[:, 1] * scale[:, None, None])[closed_rows]
+        trajectory = Trajectory(
+            start, linear, cos_coeffs, sin_coeffs, np.full(m, self.duration), np.full(m, self.timing == "smooth")
+        )
+        path = trajectory.position(np.linspace(0.0, self.duration, _PATH_SAMPLES)[:, None])  # (S, M, 3)
+        ok = (
+            model.within_position_limits(q0)
+            & self.workspace.contains(start)
+            & np.all(self.workspace.contains(path), axis=0)
+            & (closed_ok | ~closed_rows)
+        )
+        return q0, trajectory, ok
 
     def _place_obstacles(
+        self, rngs: list[np.random.Generator], q0: np.ndarray, trajectory: Trajectory, count: np.ndarray
+    ) -> tuple[list[ObstacleSet], np.ndarray]:
+        """Obstacles for every start, and whether all of each start's obstacles were placed."""
+        model = PA10_7C
+        m, slots = len(rngs), self.obstacle_count[1]
+        times, q_nominal = nominal_motion(model, q0, trajectory, n_steps=_NOMINAL_STEPS)  # (S, M), (S, M, n)
+        path = trajectory.position(times)  # (S, M, 3)
+        fields = ("centers", "radii", "velocities", "amplitudes", "angular_frequencies", "phases")
+        chosen = {
+            "centers": np.zeros((m, slots, 3)),
+            "radii": np.zeros((m, slots)),
+            "velocities": np.zeros((m, slots, 3)),
+            "amplitudes": np.zeros((m, slots, 3)),
+            "angular_frequencies": np.zeros((m, slots)),
+            "phases": np.zeros((m, slots)),
+        }
+        filled = np.arange(slots) >= count[:, None]  # slots beyond the count need nothing
+        pending = np.flatnonzero(~np.all(filled, axis=1))
+        for _ in range(min(self.max_tries, _OBSTACLE_ROUNDS)):
+            if pending.size == 0:
+                break
+            uniforms = np.stack([rngs[i].random((slots, _OBSTACLE_UNIFORMS)) for i in pending])
+            normals = np.stack([rngs[i].standard_normal((slots, _OBSTACLE_NORMALS)) for i in pending])
+            candidate, ok = self._candidate_obstacles(
+                uniforms, normals, times[:, pending], q_nominal[:, pending], path[:, pending]
+            )
+            take = ok & ~filled[pending]
+            rows, cols = np.nonzero(take)
+            for name in fields:
+                chosen[name][pending[rows], cols] = candidate[name][rows, cols]
+            filled[pending] |= take
+            pending = pending[~np.all(filled[pending], axis=1)]
+        placed = np.all(filled, axis=1)
+        sets = [
+            ObstacleSet(**{name: chosen[name][i, : count[i]] for name in fields}) if placed[i] else None
+            for i in range(m)
+        ]
+        return sets, placed  # type: ignore[return-value]
+
+    def _candidate_obstacles(
         self,
-        rng: np.random.Generator,
-        model: RobotModel,
-        q0: np.ndarray,
-        trajectory: Trajectory,
+        uniforms: np.ndarray,
+        normals: np.ndarray,
         times: np.ndarray,
         q_nominal: np.ndarray,
-        n_obstacles: int,
-    ) -> ObstacleSet | None:
-        kin = model.forward(q_nominal)
-        starts, ends = model.link_segments(kin)  # (S, L, 3)
-        path = trajectory.position(times)  # (S, 3)
-        centers, radii, velocities, amplitudes, omegas, phases = [], [], [], [], [], []
-        for i in range(n_obstacles):
-            radius = rng.uniform(*self.obstacle_radius)
-            k = int(rng.integers(len(times)))
-            link = int(rng.choice([1, 2]))  # links 2 and 3 sweep the workspace
-            a, b = starts[k, link], ends[k, link]
-            axis = (b - a) / np.linalg.norm(b - a)
-            normal = rng.normal(size=3)
-            normal -= (normal @ axis) * axis
-            normal /= np.linalg.norm(normal)
-            gap = rng.uniform(*self.placement_band)
-            anchor = a + rng.uniform(0.2, 0.9) * (b - a)
-            target = anchor + normal * (model.link_radii[link] + radius + gap)
-            velocity, amplitude, omega, phase = np.zeros(3), np.zeros(3), 0.0, 0.0
-            if self.moving:
-                direction = rng.normal(size=3)
-                direction /= np.linalg.norm(direction)
-                if i % 2 == 0:
-                    velocity = direction * rng.uniform(0.2, 1.0) * self.max_speed
-                else:
-                    omega = 2 * np.pi * rng.uniform(0.1, 0.3)
-                    amplitude = direction * rng.uniform(0.2, 1.0) * self.max_speed / omega
-                    phase = rng.uniform(0.0, 2 * np.pi)
-            # Choose c0 so that the obstacle is at `target` when the arm passes there.
-            probe = ObstacleSet(target[None], [radius], velocity[None], amplitude[None], [omega], [phase])
-            displacement = probe.state(times[k])[0][0] - target
-            obstacle = ObstacleSet(
-                (target - displacement)[None], [radius], velocity[None], amplitude[None], [omega], [phase]
+        path: np.ndarray,
+    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Candidate obstacles ``(M, slots)`` from random blocks, and whether each is acceptable.
+
+        Args:
+            uniforms, normals: random blocks, ``(M, slots, 8)`` and ``(M, slots, 6)``.
+            times: nominal-motion times [s], ``(S, M)``.
+            q_nominal: nominal joint positions [rad], ``(S, M, n)``.
+            path: desired path at ``times`` [m], ``(S, M, 3)``.
+        """
+        model = PA10_7C
+        m, slots = uniforms.shape[:2]
+        n_samples = times.shape[0]
+        rows = np.arange(m)[:, None]
+        r_lo, r_hi = self.obstacle_radius
+        radius = r_lo + (r_hi - r_lo) * uniforms[..., 0]
+        k = np.minimum((uniforms[..., 1] * n_samples).astype(int), n_samples - 1)  # (M, slots)
+        link = 1 + (uniforms[..., 2] >= 0.5).astype(int)  # links 2 and 3 sweep the workspace
+        starts, ends = model.link_segments(model.forward(q_nominal[k, rows]))  # (M, slots, L, 3)
+        a = np.take_along_axis(starts, link[..., None, None], axis=-2)[..., 0, :]  # (M, slots, 3)
+        b = np.take_along_axis(ends, link[..., None, None], axis=-2)[..., 0, :]
+        axis = _unit_rows(b - a)
+        normal = normals[..., 0:3] - np.sum(normals[..., 0:3] * axis, axis=-1, keepdims=True) * axis
+        normal = _unit_rows(normal)
+        g_lo, g_hi = self.placement_band
+        gap = g_lo + (g_hi - g_lo) * uniforms[..., 3]
+        anchor = a + (0.2 + 0.7 * uniforms[..., 4])[..., None] * (b - a)
+        target = anchor + normal * (model.link_radii[link] + radius + gap)[..., None]
+        velocity = np.zeros((m, slots, 3))
+        amplitude = np.zeros((m, slots, 3))
+        omega = np.zeros((m, slots))
+        phase = np.zeros((m, slots))
+        if self.moving:
+            direction = _unit_rows(normals[..., 3:6])
+            speed = (0.2 + 0.8 * uniforms[..., 5]) * self.max_speed
+            constant = (np.arange(slots) % 2 == 0)[None, :]
+            velocity = np.where(constant[..., None], direction * speed[..., None], 0.0)
+            omega = np.where(constant, 0.0, 2.0 * np.pi * (0.1 + 0.2 * uniforms[..., 6]))
+            amplitude = np.where(
+                constant[..., None], 0.0, direction * (speed / np.where(constant, 1.0, omega))[..., None]
             )
-            moving_centers = obstacle.state(times)[0][:, 0]  # (S, 3)
-            start_prox = proximity(starts[0], ends[0], model.link_radii, moving_centers[:1], np.array([radius]))
-            if np.min(start_prox.clearance) < self.initial_clearance:
-                return None
-            if np.min(np.linalg.norm(moving_centers - path, axis=-1)) < radius + self.path_clearance:
-                return None
-            centers.append(obstacle.centers[0])
-            radii.append(radius)
-            velocities.append(velocity)
-            amplitudes.append(amplitude)
-            omegas.append(omega)
-            phases.append(phase)
-        if n_obstacles == 0:
-            return ObstacleSet(np.zeros((0, 3)))
-        return ObstacleSet(np.array(centers), radii, np.array(velocities), np.array(amplitudes), omegas, phases)
+            phase = np.where(constant, 0.0, 2.0 * np.pi * uniforms[..., 7])
+        # Choose c0 so that the obstacle is at `target` when the arm passes there.
+        t_k = times[k, rows]  # (M, slots)
+        placed_at = _obstacle_offset(velocity, amplitude, omega, phase, t_k)
+        centers = target - placed_at
+        moving_centers = centers + _obstacle_offset(
+            velocity[None], amplitude[None], omega[None], phase[None], times[:, :, None]
+        )  # (S, M, slots, 3)
+        start_links = model.link_segments(model.forward(q_nominal[0]))  # each (M, L, 3)
+        start_prox = proximity(*start_links, model.link_radii, centers, radius)  # (M, L, slots)
+        clear_at_start = np.min(start_prox.clearance, axis=-2) >= self.initial_clearance
+        path_gap = np.min(np.linalg.norm(moving_centers - path[:, :, None, :], axis=-1), axis=0)  # (M, slots)
+        clear_of_path = path_gap >= radius + self.path_clearance
+        candidate = {
+            "centers": centers,
+            "radii": radius,
+            "velocities": velocity,
+            "amplitudes": amplitude,
+            "angular_frequencies": omega,
+            "phases": phase,
+        }
+        return candidate, clear_at_start & clear_of_path
 
 
-def _orthonormal_pair(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    u = rng.normal(size=3)
-    u /= np.linalg.norm(u)
-    v = rng.normal(size=3)
-    v -= (v @ u) * u
-    return u, v / np.linalg.norm(v)
+def _obstacle_offset(
+    velocity: np.ndarray, amplitude: np.ndarray, omega: np.ndarray, phase: np.ndarray, t: np.ndarray
+) -> np.ndarray:
+    """``c(t) - c0`` of :class:`~pa10_gym.obstacles.ObstacleSet`'s motion law, ``(..., 3)``."""
+    return velocity * t[..., None] + amplitude * (np.sin(omega * t + phase) - np.sin(phase))[..., None]
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """Each row of ``v`` (``(..., 3)``) scaled to unit length (zero rows become ``+x``)."""
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(norm > 0.0, v / np.where(norm > 0.0, norm, 1.0), np.array([1.0, 0.0, 0.0]))
+
+
+def sample_scenarios(task: Task, rngs: list[np.random.Generator]) -> list[Scenario]:
+    """One scenario per generator: in one batch where the task can (``sample_batch``), else one by one."""
+    batch = getattr(task, "sample_batch", None)
+    if callable(batch):
+        return list(batch(rngs))
+    return [task.sample(rng) for rng in rngs]
 
 
 TASK_NAMES = ("paper", "random", "moving")

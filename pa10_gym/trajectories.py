@@ -21,6 +21,7 @@ from typing import Literal
 
 import numpy as np
 
+from pa10_gym.arrays import map_arrays
 from pa10_gym.errors import ConfigurationError, ShapeError, check_finite, check_positive
 
 __all__ = [
@@ -134,10 +135,12 @@ class Trajectory:
         s_col = s[..., None]
         if self.n_harmonics == 0:
             return self.linear * s_col, np.broadcast_to(self.linear, s_col.shape[:-1] + (3,))
-        # Harmonic sums as one contraction each over (cos, sin) pairs: (..., 2H) x (..., 2H, 3).
+        # Harmonic sums over (cos, sin) pairs: (..., 2H) x (..., 2H, 3), broadcast over the batch.
         coeffs = self._coefficients
-        pos = self.linear * s_col + np.einsum("...k,...ki->...i", np.concatenate([c - 1.0, sn], axis=-1), coeffs)
-        dpos = self.linear + np.einsum("...k,...ki->...i", np.concatenate([-sn * dk, c * dk], axis=-1), coeffs)
+        basis = np.concatenate([c - 1.0, sn], axis=-1)[..., None, :]
+        dbasis = np.concatenate([-sn * dk, c * dk], axis=-1)[..., None, :]
+        pos = self.linear * s_col + np.matmul(basis, coeffs)[..., 0, :]
+        dpos = self.linear + np.matmul(dbasis, coeffs)[..., 0, :]
         return pos, dpos
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -161,20 +164,35 @@ class Trajectory:
         """Desired velocity [m/s], ``broadcast(t, B) + (3,)``."""
         return self.evaluate(t)[1]
 
+    def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-axis lower and upper bounds of the position over all time [m], each ``B + (3,)``.
+
+        From the closed form: ``linear * s`` spans ``[min(0, linear), max(0, linear)]`` and each
+        harmonic adds at most ``2 |a_k| + |b_k|`` per axis (``cos - 1`` in [-2, 0], ``sin`` in [-1, 1]).
+        """
+        spread = np.sum(2.0 * np.abs(self.cos_coeffs) + np.abs(self.sin_coeffs), axis=-2)
+        low = self.start + np.minimum(self.linear, 0.0) - spread
+        high = self.start + np.maximum(self.linear, 0.0) + spread
+        return low, high
+
+    def speed_bound(self) -> np.ndarray:
+        """An upper bound of the speed over all time [m/s], ``B``.
+
+        ``|dr/ds| <= |linear| + sum_k 2 pi k (|a_k| + |b_k|)`` times the largest rate ``ds/dt``:
+        ``pi / (2T)`` for the smooth law, ``1 / T`` for constant speed.
+        """
+        norms = np.linalg.norm(self.cos_coeffs, axis=-1) + np.linalg.norm(self.sin_coeffs, axis=-1)
+        path = np.linalg.norm(self.linear, axis=-1) + np.sum(self._harmonic_rates * norms, axis=-1)
+        rate = np.where(self.smooth, 0.5 * np.pi, 1.0) / self.duration
+        return path * rate
+
     def translated(self, shift: np.ndarray) -> Trajectory:
         """The same trajectory moved by ``shift`` [m], broadcastable to ``B + (3,)``."""
         return Trajectory(self.start + shift, self.linear, self.cos_coeffs, self.sin_coeffs, self.duration, self.smooth)
 
     def __getitem__(self, index) -> Trajectory:
         """The trajectory (or sub-batch) at ``index`` of the batch."""
-        return Trajectory(
-            start=self.start[index],
-            linear=self.linear[index],
-            cos_coeffs=self.cos_coeffs[index],
-            sin_coeffs=self.sin_coeffs[index],
-            duration=self.duration[index],
-            smooth=self.smooth[index],
-        )
+        return map_arrays(lambda a: a[index], self)
 
     def with_rows(self, index: np.ndarray, rows: Trajectory) -> Trajectory:
         """A copy of this batch ``(N,)`` with entries ``index`` replaced by the batch ``rows``.
@@ -183,22 +201,25 @@ class Trajectory:
         """
         h = max(self.n_harmonics, rows.n_harmonics)
 
-        def grow(a: np.ndarray) -> np.ndarray:
-            pad = h - a.shape[-2]
-            return np.concatenate([a, np.zeros(a.shape[:-2] + (pad, 3))], axis=-2) if pad else a.copy()
+        def put(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            out = a.copy()
+            out[index] = b
+            return out
 
-        fields = {
-            "start": self.start.copy(),
-            "linear": self.linear.copy(),
-            "cos_coeffs": grow(self.cos_coeffs),
-            "sin_coeffs": grow(self.sin_coeffs),
-            "duration": self.duration.copy(),
-            "smooth": self.smooth.copy(),
-        }
-        new = {"cos_coeffs": grow(rows.cos_coeffs), "sin_coeffs": grow(rows.sin_coeffs)}
-        for name, arr in fields.items():
-            arr[index] = new.get(name, getattr(rows, name))
-        return Trajectory(**fields)
+        return map_arrays(put, self.with_harmonics(h), rows.with_harmonics(h))
+
+    def with_harmonics(self, count: int) -> Trajectory:
+        """The same trajectory with its harmonics zero-padded to ``count >= H``."""
+        pad = count - self.n_harmonics
+        if pad == 0:
+            return self
+
+        def grow(a: np.ndarray) -> np.ndarray:
+            return np.concatenate([a, np.zeros(a.shape[:-2] + (pad, 3))], axis=-2)
+
+        return Trajectory(
+            self.start, self.linear, grow(self.cos_coeffs), grow(self.sin_coeffs), self.duration, self.smooth
+        )
 
     @staticmethod
     def stack(trajectories: list[Trajectory]) -> Trajectory:
@@ -206,18 +227,7 @@ class Trajectory:
         if not trajectories:
             raise ConfigurationError("trajectories must hold at least one trajectory, got none")
         h = max(tr.n_harmonics for tr in trajectories)
-
-        def pad(a: np.ndarray) -> np.ndarray:
-            return np.concatenate([a, np.zeros((h - a.shape[0], 3))], axis=0)
-
-        return Trajectory(
-            start=np.stack([tr.start for tr in trajectories]),
-            linear=np.stack([tr.linear for tr in trajectories]),
-            cos_coeffs=np.stack([pad(tr.cos_coeffs) for tr in trajectories]),
-            sin_coeffs=np.stack([pad(tr.sin_coeffs) for tr in trajectories]),
-            duration=np.array([tr.duration for tr in trajectories]),
-            smooth=np.array([tr.smooth for tr in trajectories]),
-        )
+        return map_arrays(lambda *arrays: np.stack(arrays), *(tr.with_harmonics(h) for tr in trajectories))
 
 
 def _timing(timing: str) -> bool:

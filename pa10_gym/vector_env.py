@@ -1,8 +1,9 @@
 """``PA10AvoidVectorEnv``: ``num_envs`` copies of :class:`~pa10_gym.env.PA10AvoidEnv` in one batch.
 
 The dynamics, reward, observation and info come from the same :class:`~pa10_gym.core.Simulation`
-as the single env, called with batch shape ``(num_envs,)``; only resets (scenario sampling) loop
-over envs. Same seeds and actions give the same results as ``num_envs`` single envs under
+as the single env, called with batch shape ``(num_envs,)``. Resets keep one generator per env
+and let the task draw all their scenarios in one batch (each still a function of its env's
+generator). Same seeds and actions give the same results as ``num_envs`` single envs under
 ``TimeLimit`` with next-step autoreset (tested to 1e-12).
 """
 
@@ -16,12 +17,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from pa10_gym.arrays import map_arrays
 from pa10_gym.core import Transition
-from pa10_gym.env import PA10AvoidEnv, scenario_from_options, validate_action
+from pa10_gym.env import apply_options, check_options, check_render_size, make_core, validate_action
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.rendering import ArmRenderer
-from pa10_gym.tasks import Scenario
+from pa10_gym.tasks import Scenario, sample_scenarios
 from pa10_gym.trajectories import Trajectory
 
 __all__ = ["PA10AvoidVectorEnv"]
@@ -37,8 +39,8 @@ class PA10AvoidVectorEnv(VectorEnv):
     - Truncation: after ``max_episode_steps`` steps (set by ``gym.make_vec`` from the registration,
       1000), done here since vector envs get no ``TimeLimit`` wrapper.
     - Seeding: ``reset(seed=s)`` seeds env ``i`` with ``s + i``; a list gives one seed per env.
-    - Infos: a dict of arrays with a leading ``num_envs`` axis, each key ``k`` with its mask ``_k``;
-      ``reward_terms`` is a nested dict of the same form.
+    - Infos: a flat dict of arrays with a leading ``num_envs`` axis (the keys of
+      :data:`pa10_gym.core.INFO_KEYS`), each key ``k`` with its mask ``_k``.
     - Reset options: those of the single env, applied to every env reset, plus ``reset_mask``
       (``(num_envs,)`` bool) to reset only some envs.
     - Rendering: ``rgb_array`` renders the env ``render_env_index``.
@@ -48,9 +50,9 @@ class PA10AvoidVectorEnv(VectorEnv):
         task: as for the single env.
         max_episode_steps: truncation length, or ``None`` for none.
         render_env_index: which env ``render`` draws.
-        **env_kwargs: the single env's keyword arguments (``dt``, ``danger_distance``, reward
-            weights, ``terminate_on_collision``, ``max_obstacles``, ``robot``, ``render_mode``,
-            ``render_width``, ``render_height``); validated by its constructor.
+        **env_kwargs: the single env's keyword arguments (``reward`` and its fields, ``dt``,
+            ``terminate_on_collision``, ``max_obstacles``, ``robot``, ``scene``, ``render_mode``,
+            ``render_width``, ``render_height``); validated by :func:`~pa10_gym.env.make_core`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -79,20 +81,20 @@ class PA10AvoidVectorEnv(VectorEnv):
         render_mode = env_kwargs.pop("render_mode", None)
         if render_mode not in (None, "rgb_array"):
             raise ConfigurationError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
-        # The single env validates the configuration and defines the spaces; it is never stepped.
-        self._single = PA10AvoidEnv(task, **env_kwargs)
-        self.simulation = self._single.simulation
-        self.task = self._single.task
-        self.robot = self._single.robot
-        self.layout = self._single.layout
-        self.dt = self._single.dt
+        self.render_size = check_render_size(env_kwargs.pop("render_width", 480), env_kwargs.pop("render_height", 480))
+        self.core = make_core(task, **env_kwargs)
+        self.simulation = self.core.simulation
+        self.task = self.core.task
+        self.robot = self.core.robot
+        self.layout = self.core.layout
+        self.dt = self.simulation.dt
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.render_env_index = int(render_env_index)
-        self.metadata = {**type(self).metadata, "render_fps": self._single.metadata["render_fps"]}
-        self.single_observation_space = self._single.observation_space
-        self.single_action_space = self._single.action_space
+        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.dt))}
+        self.single_observation_space = self.core.observation_space
+        self.single_action_space = self.core.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
@@ -112,7 +114,7 @@ class PA10AvoidVectorEnv(VectorEnv):
     @property
     def danger_distance(self) -> float:
         """``d_T`` [m]."""
-        return self._single.danger_distance
+        return self.simulation.reward.danger_distance
 
     @property
     def scenarios(self) -> list[Scenario]:
@@ -145,7 +147,14 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         actions = validate_action(actions, self.action_space.shape)
         self._steps += 1
-        tr = self.simulation.step(self._q, actions, self._steps.astype(float), self._trajectory, self._obstacles)
+        tr = self.simulation.step(
+            self._q,
+            self._transition.joint_velocity,
+            actions,
+            self._steps.astype(float),
+            self._trajectory,
+            self._obstacles,
+        )
         self._accept(tr)
         terminated = tr.terminated.copy()
         truncated = (
@@ -174,7 +183,7 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("render() called before reset(); call reset() first")
         i = self.render_env_index
         if self._renderer is None:
-            self._renderer = ArmRenderer(*self._single.render_size, self.danger_distance)
+            self._renderer = ArmRenderer(*self.render_size, self.danger_distance)
         m = self._transition.measurement
         trajectory = self._scenarios[i].trajectory
         mask = self._obstacles.mask[i]
@@ -212,9 +221,9 @@ class PA10AvoidVectorEnv(VectorEnv):
     def _reset_envs(self, index: np.ndarray, options: dict[str, Any]) -> Transition:
         """Draw new scenarios for envs ``index`` and return the merged transition of all envs."""
         k = self.layout.max_obstacles
-        fresh = [
-            scenario_from_options(self.task, self.robot, k, self._rngs[i], options if options else None) for i in index
-        ]
+        check_options(options)
+        drawn = sample_scenarios(self.task, [self._rngs[i] for i in index])
+        fresh = [apply_options(self.core, scenario, options) for scenario in drawn]
         for i, sc in zip(index, fresh, strict=True):
             self._scenarios[i] = sc
         rows_traj = Trajectory.stack([sc.trajectory for sc in fresh])
@@ -244,59 +253,31 @@ class PA10AvoidVectorEnv(VectorEnv):
 
 
 def _take(obstacles: PaddedObstacles, order: np.ndarray) -> PaddedObstacles:
-    return PaddedObstacles(**{name: getattr(obstacles, name)[order] for name in PaddedObstacles.__dataclass_fields__})
+    return map_arrays(lambda a: a[order], obstacles)
 
 
 def _take_transition(tr: Transition, order: np.ndarray) -> Transition:
     """``tr`` with its batch reordered (the identity when ``order`` is sorted)."""
     if np.array_equal(order, np.arange(len(order))):
         return tr
-    return _merge_transition(tr, order, tr, take=True)
+    return map_arrays(lambda a: np.asarray(a)[order], tr)
 
 
-def _merge_transition(base: Transition, index: np.ndarray, rows: Transition, take: bool = False) -> Transition:
-    """``base`` with batch entries ``index`` replaced by ``rows`` (or, with ``take``, reordered)."""
+def _merge_transition(base: Transition, index: np.ndarray, rows: Transition) -> Transition:
+    """``base`` with batch entries ``index`` replaced by ``rows``."""
 
-    def put(a, b):
-        if isinstance(a, dict):
-            return {key: put(a[key], b[key]) for key in a}
-        if take:
-            return np.asarray(b)[index]
+    def put(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         out = np.array(a, copy=True)
         out[index] = b
         return out
 
-    m0, m1 = base.measurement, rows.measurement
-    kin = type(m0.kinematics)(
-        **{f: put(getattr(m0.kinematics, f), getattr(m1.kinematics, f)) for f in m0.kinematics.__dataclass_fields__}
-    )
-    prox = type(m0.proximity)(
-        **{f: put(getattr(m0.proximity, f), getattr(m1.proximity, f)) for f in m0.proximity.__dataclass_fields__}
-    )
-    measurement_fields = {
-        f: put(getattr(m0, f), getattr(m1, f)) for f in m0.__dataclass_fields__ if f not in ("kinematics", "proximity")
-    }
-    measurement = type(m0)(kinematics=kin, proximity=prox, **measurement_fields)
-    return Transition(
-        q=put(base.q, rows.q),
-        joint_velocity=put(base.joint_velocity, rows.joint_velocity),
-        measurement=measurement,
-        observation=put(base.observation, rows.observation),
-        reward=put(base.reward, rows.reward),
-        terminated=put(base.terminated, rows.terminated),
-        info=put(base.info, rows.info),
-    )
+    return map_arrays(put, base, rows)
 
 
-def _vector_info(info: dict[str, Any]) -> dict[str, Any]:
+def _vector_info(info: dict[str, np.ndarray]) -> dict[str, Any]:
     """Gymnasium's vector info form: every key ``k`` with a bool mask ``_k`` (all envs carry every key)."""
     out: dict[str, Any] = {}
     for key, value in info.items():
-        if isinstance(value, dict):
-            out[key] = _vector_info(value)
-            n = len(next(iter(value.values())))
-        else:
-            out[key] = np.array(value, copy=True)
-            n = len(out[key])
-        out[f"_{key}"] = np.ones(n, dtype=bool)
+        out[key] = np.array(value, copy=True)
+        out[f"_{key}"] = np.ones(len(out[key]), dtype=bool)
     return out

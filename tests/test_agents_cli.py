@@ -50,7 +50,9 @@ def test_evaluate_writes_episodes_and_summary_and_is_deterministic(tmp_path, cap
 
     assert without_timing(tmp_path / "a") == without_timing(tmp_path / "b")
     summary = json.loads((tmp_path / "a" / "summary.json").read_text())
-    assert summary["first_seed"] == 9 and summary["summary"]["episode_return"]["mean"] < 0
+    assert (
+        summary["first_seed"] == 9 and summary["summary"]["episode_return"]["mean"] > 0
+    )  # v1: standing still still earns tracking reward
 
 
 def test_evaluate_a_saved_agent_by_path(tmp_path):

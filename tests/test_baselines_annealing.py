@@ -28,7 +28,7 @@ PAPER = PaperTask().sample(np.random.default_rng(0))
 
 @pytest.fixture(scope="module")
 def states() -> KinematicState:
-    return sample_states(np.random.default_rng(2024), 60)
+    return sample_states(np.random.default_rng(2025), 60)
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from pa10_gym.observation import KinematicState
 
 @pytest.fixture(scope="module")
 def states() -> KinematicState:
-    return sample_states(np.random.default_rng(5), 30)
+    return sample_states(np.random.default_rng(5), 45)
 
 
 def test_equilibrium_condition_holds_exactly_at_the_qp_optimum(states):

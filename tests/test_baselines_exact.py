@@ -18,7 +18,7 @@ KKT_TOLERANCE = 1e-9
 
 @pytest.fixture(scope="module")
 def states() -> KinematicState:
-    return sample_states(np.random.default_rng(2024), 40)
+    return sample_states(np.random.default_rng(2024), 60)
 
 
 @pytest.mark.parametrize("scheme", ["halfspace", "octant", "tracking"])
@@ -26,7 +26,7 @@ def test_qp_solution_satisfies_kkt_conditions(states, scheme):
     formulation = Formulation(scheme, FormulationOptions(danger_distance=0.1, feedback_gain=2.0, joint_limit_gain=3.0))
     problem = formulation(states)
     solved = 0
-    for i in range(40):
+    for i in range(60):
         p = problem[i]
         sol = solve_velocity_qp(p)
         if sol.status != SolveStatus.SOLVED:

@@ -12,25 +12,20 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pa10_gym
 from pa10_gym.core import INFO_KEYS
-from pa10_gym.env import PA10AvoidEnv
-from pa10_gym.errors import ConfigurationError, ShapeError
+from pa10_gym.env import DEFAULT_REWARD, PA10AvoidEnv
+from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
 from pa10_gym.obstacles import ObstacleSet
-from pa10_gym.reward import REWARD_TERMS
+from pa10_gym.reward import REWARD_TERMS, Reward
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.trajectories import line
 
-# Obstacle and target positions come from tasks and reset options and are not bounded, so their
-# Box entries are infinite by design; that is the one checker warning expected here.
-INFINITE_BOUND = "A Box observation space (minimum|maximum) value is"
-
 
 def _checked(fn, *args, **kwargs):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    """Run a checker with every warning turned into an error (none is expected)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
         fn(*args, **kwargs)
-    import re
-
-    return [str(w.message) for w in caught if not re.search(INFINITE_BOUND, str(w.message))]
+    return []
 
 
 @pytest.mark.parametrize("env_id", pa10_gym.ENV_IDS)
@@ -111,20 +106,21 @@ def test_actions_outside_the_box_are_clipped_and_counted():
 
 
 @pytest.mark.parametrize(
-    ("action", "message"),
+    ("action", "error", "message"),
     [
-        (np.full(7, np.nan, np.float32), "action must be finite"),
-        (np.array([np.inf, 0, 0, 0, 0, 0, 0]), "action must be finite"),
-        (np.zeros(6, np.float32), r"action must have shape \(7,\), got \(6,\)"),
-        (np.zeros((1, 7), np.float32), r"action must have shape \(7,\), got \(1, 7\)"),
-        (np.zeros(7, int), "action must be a floating-point array"),
+        (np.full(7, np.nan, np.float32), NonFiniteError, "action must be finite"),
+        (np.array([np.inf, 0, 0, 0, 0, 0, 0]), NonFiniteError, "action must be finite"),
+        (np.zeros(6, np.float32), ShapeError, r"action must have shape \(7,\), got \(6,\)"),
+        (np.zeros((1, 7), np.float32), ShapeError, r"action must have shape \(7,\), got \(1, 7\)"),
+        (np.zeros(7, int), ShapeError, "action must be a floating-point array"),
     ],
 )
-def test_bad_actions_raise_value_errors_naming_the_problem(action, message):
+def test_bad_actions_raise_value_errors_naming_the_problem(action, error, message):
     env = gym.make("PA10Avoid-v1")
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(error, match=message) as caught:
         env.step(action)
+    assert isinstance(caught.value, ValueError)
     env.step(np.zeros(7, np.float32))  # still usable
 
 
@@ -152,32 +148,81 @@ def test_obstacle_on_a_link_reports_a_collision_and_terminates():
     _obs, info = env.reset(seed=0, options={"obstacles": on_link_2[None]})
     assert info["collision"] and info["min_clearance"] == pytest.approx(0.0, abs=1e-15)
     assert info["cost"] == 1.0
-    _, _reward, terminated, truncated, info = env.step(np.zeros(7, np.float32))
+    _, reward, terminated, truncated, info = env.step(np.zeros(7, np.float32))
     assert info["collision"] and terminated and not truncated
-    assert info["reward_terms"]["collision"] == -100.0
+    # The first step of the 1000-step horizon forfeits all 1000 steps at the worst step reward.
+    r = DEFAULT_REWARD
+    assert info["reward_collision"] == pytest.approx(1000 * r.min_step_reward - r.collision_penalty, abs=1e-9)
+    assert reward == info["reward_collision"]
+    assert all(info[f"reward_{name}"] == 0.0 for name in REWARD_TERMS if name != "collision")
 
 
 def test_collision_does_not_terminate_when_configured_so():
     env = gym.make("PA10Avoid-v1", terminate_on_collision=False)
     kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
     env.reset(seed=0, options={"obstacles": np.append(kin.origins[5], 0.02)[None]})
-    _, _, terminated, _, info = env.step(np.zeros(7, np.float32))
+    _, reward, terminated, _, info = env.step(np.zeros(7, np.float32))
     assert info["collision"] and not terminated
+    # Without termination a colliding step costs the penalty on top of the ordinary terms.
+    assert info["reward_collision"] == -DEFAULT_REWARD.collision_penalty
+    assert info["reward_clearance"] == -DEFAULT_REWARD.clearance_weight  # the barrier saturates at contact
+    assert reward == pytest.approx(sum(info[f"reward_{name}"] for name in REWARD_TERMS), abs=1e-12)
 
 
 def test_reward_terms_sum_to_the_reward_and_follow_their_definitions():
-    env = gym.make("PA10Avoid-v1")
-    env.reset(seed=0)
-    a = np.full(7, 0.2, np.float32)
+    env = gym.make("PA10AvoidRandom-v1")
+    env.reset(seed=3)
+    env.step(np.full(7, -0.3, np.float32))
+    a = np.array([0.2, -0.1, 0.4, 0.0, 0.3, -0.5, 1.5], np.float32)  # last entry clipped to 1
     _, reward, _, _, info = env.step(a)
-    terms = info["reward_terms"]
-    assert set(terms) == set(REWARD_TERMS)
+    r = DEFAULT_REWARD
+    terms = {name: info[f"reward_{name}"] for name in REWARD_TERMS}
+    assert all(isinstance(v, float) for v in terms.values())
     assert reward == pytest.approx(sum(terms.values()), abs=1e-12)
-    assert terms["tracking"] == pytest.approx(-10.0 * info["tracking_error"])
-    assert terms["action"] == pytest.approx(-0.01 * 0.04)
-    d = info["clearance"][np.isfinite(info["clearance"])]
-    assert terms["clearance"] == pytest.approx(-np.sum(np.maximum(0, 1 - d / 0.05) ** 2))
-    assert terms["collision"] == 0.0
+    assert terms["tracking"] == pytest.approx(1.0 - np.tanh(info["tracking_error"] / r.tracking_scale))
+    clipped = np.clip(a.astype(float), -1, 1)
+    assert terms["action"] == pytest.approx(-r.action_weight * np.mean(clipped**2))
+    previous = np.full(7, -0.3)  # the previous step's applied velocity over the limits
+    assert terms["smoothness"] == pytest.approx(-r.smoothness_weight * np.mean((clipped - previous) ** 2) / 4)
+    d = info["min_clearance"]
+    assert terms["clearance"] == pytest.approx(-r.clearance_weight * max(0.0, 1 - d / r.danger_distance) ** 2)
+    assert terms["joint_limit"] == 0.0 and terms["collision"] == 0.0
+
+
+def test_every_step_reward_lies_between_the_stated_bounds():
+    r = DEFAULT_REWARD
+    rng = np.random.default_rng(0)
+    for env_id in pa10_gym.ENV_IDS:
+        env = gym.make(env_id, terminate_on_collision=False, max_episode_steps=200)
+        env.reset(seed=1)
+        for _ in range(200):
+            _, reward, _, truncated, info = env.step(rng.uniform(-1.5, 1.5, 7).astype(np.float32))
+            ordinary = reward - info["reward_collision"]
+            assert r.min_step_reward - 1e-12 <= ordinary <= r.max_step_reward + 1e-12
+            if truncated:
+                break
+
+
+def test_reward_weights_can_be_given_as_a_reward_or_as_keywords():
+    custom = Reward(clearance_weight=0.0, collision_penalty=3.0)
+    a = PA10AvoidEnv("paper", reward=custom)
+    b = PA10AvoidEnv("paper", clearance_weight=0.0, collision_penalty=3.0)
+    assert a.reward == b.reward == custom
+    assert PA10AvoidEnv("paper", reward=custom, collision_penalty=4.0).reward.collision_penalty == 4.0
+    assert PA10AvoidEnv().reward == DEFAULT_REWARD
+    with pytest.raises(TypeError, match="unexpected keyword argument 'speed'"):
+        PA10AvoidEnv(speed=1.0)
+    with pytest.raises(ConfigurationError, match="reward must be a Reward, got dict"):
+        PA10AvoidEnv(reward={"tracking_weight": 1.0})
+
+
+def test_clearance_weight_zero_keeps_reward_and_cost_apart():
+    env = gym.make("PA10Avoid-v1", clearance_weight=0.0)
+    kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
+    mid = 0.5 * (kin.origins[2] + kin.origins[3])
+    env.reset(seed=0, options={"obstacles": (mid + [0, 0.02, 0])[None]})
+    _, _, _, _, info = env.step(np.zeros(7, np.float32))
+    assert info["cost"] == 1.0 and info["reward_clearance"] == 0.0
 
 
 def test_clearance_term_grows_as_a_link_enters_the_danger_zone():
@@ -187,7 +232,7 @@ def test_clearance_term_grows_as_a_link_enters_the_danger_zone():
     values = []
     for gap in (0.08, 0.04, 0.02, 0.01):
         env.reset(seed=0, options={"obstacles": (mid + [0, gap, 0])[None]})
-        values.append(env.step(np.zeros(7, np.float32))[4]["reward_terms"]["clearance"])
+        values.append(env.step(np.zeros(7, np.float32))[4]["reward_clearance"])
     assert values[0] == 0.0
     assert values[0] > values[1] > values[2] > values[3]
 
@@ -196,7 +241,8 @@ def test_info_has_the_stable_keys_with_the_documented_shapes():
     env = gym.make("PA10AvoidRandom-v1")
     _, info = env.reset(seed=0)
     _, _, _, _, info = env.step(np.zeros(7, np.float32))
-    assert set(info) == {*INFO_KEYS, "reward_terms"}
+    assert tuple(info) == INFO_KEYS
+    assert all(np.isscalar(v) or isinstance(v, np.ndarray) for v in info.values())  # flat: no nested dicts
     assert info["clearance"].shape == (4, 4)
     n = env.unwrapped.scenario.obstacles.count
     assert np.all(np.isfinite(info["clearance"][:, :n])) and np.all(np.isinf(info["clearance"][:, n:]))

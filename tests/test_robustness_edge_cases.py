@@ -18,6 +18,7 @@ import pa10_gym  # noqa: F401  (registers the env ids)
 from baselines.policy import POLICY_NAMES, make_policy
 from baselines.results import ControlResult, SolveStatus
 from pa10_gym.robot import PA10_7C
+from pa10_gym.scene import SceneBox
 from pa10_gym.trajectories import line
 
 Q0 = np.array([0.0, -np.pi / 4, 0.0, np.pi / 2, 0.0, -np.pi / 4, 0.0])
@@ -37,8 +38,8 @@ class Rollout:
     actions: list[np.ndarray]
 
 
-def _rollout(name: str, options: dict, max_obstacles: int = 4) -> Rollout:
-    env = gym.make("PA10Avoid-v1", terminate_on_collision=False, max_obstacles=max_obstacles)
+def _rollout(name: str, options: dict, max_obstacles: int = 4, **env_kwargs) -> Rollout:
+    env = gym.make("PA10Avoid-v1", terminate_on_collision=False, max_obstacles=max_obstacles, **env_kwargs)
     obs, reset_info = env.reset(seed=0, options=options)
     policy = make_policy(name, env)
     out = Rollout(reset_info, [], [], [])
@@ -80,7 +81,8 @@ def test_singular_straight_up_pose(name):
 def test_target_outside_the_reachable_workspace(name):
     far = line(EE0 + [3.0, 0.0, 0.0], EE0 + [3.1, 0.0, 0.0], 2.0)
     assert np.linalg.norm(far.start - KIN0.origins[1]) > PA10_7C.reach
-    run = _rollout(name, {"initial_configuration": Q0, "trajectory": far})
+    wide = SceneBox(low=(-4.0, -4.0, -4.0), high=(4.0, 4.0, 4.0))  # the default box refuses such a target
+    run = _rollout(name, {"initial_configuration": Q0, "trajectory": far}, scene=wide)
     assert run.infos[-1]["tracking_error"] > PA10_7C.reach
     statuses = _statuses(run)
     if name in ("qp", "jn"):

@@ -38,11 +38,7 @@ def _compare_info(vector_info, single_infos, atol=1e-12):
         expected = np.array([info[key] for info in single_infos])
         np.testing.assert_allclose(vector_info[key], expected, rtol=0, atol=atol, err_msg=key)
         assert vector_info[f"_{key}"].all()
-    if "reward_terms" in single_infos[0]:
-        for name, values in vector_info["reward_terms"].items():
-            if not name.startswith("_"):
-                expected = [info["reward_terms"][name] for info in single_infos]
-                np.testing.assert_allclose(values, expected, rtol=0, atol=atol, err_msg=name)
+    assert set(vector_info) == {*INFO_KEYS, *(f"_{key}" for key in INFO_KEYS)}  # flat, as the single env
 
 
 @pytest.mark.parametrize("env_id", pa10_gym.ENV_IDS)
