@@ -60,6 +60,16 @@ class PaddedObstacles:
         vel = self.velocities + self.amplitudes * (self.angular_frequencies * np.cos(arg))[..., None]
         return pos, vel
 
+    def position_bounds(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per-axis bounds of each centre over ``t in [0, duration]`` [m], each ``B + (K, 3)``.
+
+        ``c0 + v t`` is extreme at the ends of the interval; the periodic part
+        ``A (sin(w t + phi) - sin(phi))`` adds at most ``2 |A|`` per axis.
+        """
+        drift = self.velocities * duration
+        periodic = 2.0 * np.abs(self.amplitudes) * (self.angular_frequencies[..., None] > 0)
+        return self.centers + np.minimum(drift, 0.0) - periodic, self.centers + np.maximum(drift, 0.0) + periodic
+
     def with_rows(self, index: np.ndarray, rows: PaddedObstacles) -> PaddedObstacles:
         """A copy of this batch ``(N,)`` with entries ``index`` replaced by the batch ``rows``."""
 
@@ -135,14 +145,8 @@ class ObstacleSet:
         return not (np.any(self.velocities) or np.any(self.amplitudes * self.angular_frequencies[:, None]))
 
     def position_bounds(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
-        """Per-axis bounds of each centre over ``t in [0, duration]`` [m], each ``(K, 3)``.
-
-        ``c0 + v t`` is extreme at the ends of the interval; the periodic part
-        ``A (sin(w t + phi) - sin(phi))`` adds at most ``2 |A|`` per axis.
-        """
-        drift = self.velocities * duration
-        periodic = 2.0 * np.abs(self.amplitudes) * (self.angular_frequencies[:, None] > 0)
-        return self.centers + np.minimum(drift, 0.0) - periodic, self.centers + np.maximum(drift, 0.0) + periodic
+        """Per-axis bounds of each centre over ``t in [0, duration]`` [m], each ``(K, 3)``."""
+        return self.padded(self.count).position_bounds(duration)
 
     def speed_bound(self) -> np.ndarray:
         """An upper bound of each obstacle's speed, ``|v| + w |A|`` [m/s], ``(K,)``."""

@@ -33,8 +33,8 @@ class SceneBox:
         max_radius: largest obstacle radius [m], > 0.
     """
 
-    low: tuple[float, float, float] = (-1.5, -1.5, -1.5)
-    high: tuple[float, float, float] = (1.5, 1.5, 1.5)
+    low: tuple[float, float, float] = (-2.0, -2.0, -2.0)
+    high: tuple[float, float, float] = (2.0, 2.0, 2.0)
     max_speed: float = 2.0
     max_radius: float = 0.5
 
@@ -58,6 +58,10 @@ class SceneBox:
     def contains_ball(self, radius: float) -> bool:
         """Whether the ball of ``radius`` [m] about the origin lies inside the box."""
         return bool(min(-max(self.low), min(self.high)) >= radius)
+
+    def contains_bounds(self, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+        """Whether each box ``[low, high]`` (shape ``(..., 3)``) lies inside the scene box, ``(...)``."""
+        return np.all((low >= np.array(self.low)) & (high <= np.array(self.high)), axis=-1)
 
     def check_positions(self, name: str, low: np.ndarray, high: np.ndarray) -> None:
         """Raise :class:`ConfigurationError` unless every position bound lies inside the box.
@@ -88,5 +92,5 @@ class SceneBox:
             )
 
 
-#: The scene of every registered id: a 3 m cube about the base, speeds up to 2 m/s, radii up to 0.5 m.
+#: The scene of every registered id: a 4 m cube about the base, speeds up to 2 m/s, radii up to 0.5 m.
 DEFAULT_SCENE = SceneBox()

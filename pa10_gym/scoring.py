@@ -2,18 +2,63 @@
 
 Everything that scores a policy lives here, on the lowest floor, so that controllers,
 trained agents and the command line are all measured by the same code.
+
+Every per-episode metric is defined over the full horizon of ``H = round(T / dt)`` steps (1000
+for the registered ids), so that no early ending can flatter it: when a collision ends the
+episode at step ``k < H``, the ``H - k`` steps it forfeits count as in danger and at the
+**worst tracking error**, the diagonal of the env's scene box (the largest distance between two
+points of the scene, 5.196 m by default, hence above any error an episode can have). Steps
+are the ones after the reset (index 1..); ``dt`` is the control period.
+
+=========================  ========  ==========================================================
+metric                     unit      definition
+=========================  ========  ==========================================================
+``episode_return``                   sum of the rewards of the steps taken (the env's reward
+                                     already charges a collision for the steps it forfeits)
+``length``                 steps     steps taken
+``max_tracking_error``     m         largest tracking error over the horizon (the worst error
+                                     after a collision)
+``rms_tracking_error``     m         root mean square of the tracking error over the ``H``
+                                     steps, the forfeited ones at the worst error
+``min_clearance``          m         smallest link-obstacle clearance of the episode, reset
+                                     included (``inf`` without obstacles)
+``collision``                        whether any link touched an obstacle, reset included
+``collision_time``         s         time of the first collision; ``H dt`` (the horizon's end)
+                                     when there is none
+``danger_time``            s         ``dt`` times the steps with a link inside the danger zone
+                                     (``info["cost"]``), the forfeited steps all counted
+``success``                          no collision, ``rms_tracking_error <=``
+                                     :data:`SUCCESS_RMS_ERROR` (5 mm) and ``danger_time <=``
+                                     :data:`SUCCESS_DANGER_TIME` (2 s, a fifth of the paper's
+                                     10 s task)
+``joint_limit_hits``       steps     steps that stopped a joint at its position limit
+``actions_clipped``        entries   action entries outside [-1, 1] clipped by the env
+``action_smoothness``                mean norm of the change of action between steps taken
+``compute_time_per_step``  s         mean time in ``predict`` per step taken (per env when
+                                     batched)
+=========================  ========  ==========================================================
+
+:func:`summarize` gives each metric's mean, standard deviation and worst value over episodes
+(the minimum for ``episode_return``, ``min_clearance``, ``collision_time`` and ``success``,
+the maximum for the others); the mean of ``success`` is the success rate.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
 
+from pa10_gym.reward import REWARD_TERMS
+from pa10_gym.scene import DEFAULT_SCENE
+
 __all__ = [
+    "LOWER_IS_WORSE",
+    "SUCCESS_DANGER_TIME",
+    "SUCCESS_RMS_ERROR",
     "EpisodeMetrics",
     "EpisodeRecord",
     "PredictPolicy",
@@ -21,8 +66,14 @@ __all__ = [
     "ZeroPolicy",
     "episode_metrics",
     "run_episode",
+    "run_vector_episodes",
     "summarize",
 ]
+
+#: Largest RMS tracking error of a successful episode [m].
+SUCCESS_RMS_ERROR = 0.005
+#: Largest danger time of a successful episode [s].
+SUCCESS_DANGER_TIME = 2.0
 
 
 @runtime_checkable
@@ -85,7 +136,8 @@ class EpisodeRecord:
         actions: ``(T, n)`` as given to ``step``; rewards: ``(T,)``; reward_terms: name -> ``(T,)``;
         cost: ``(T + 1,)``; collision, joint_limit_hit: ``(T + 1,)`` bool; action_clipped: ``(T,)`` int;
         compute_time: ``(T,)`` seconds spent in ``predict``; terminated, truncated: how it ended;
-        dt: control period [s].
+        dt: control period [s]; horizon: the task's ``H = round(T / dt)`` steps (``None``: the
+        steps taken); worst_tracking_error: the error the steps a collision forfeits count at [m].
     """
 
     time: np.ndarray
@@ -105,10 +157,13 @@ class EpisodeRecord:
     terminated: bool
     truncated: bool
     dt: float
+    horizon: int | None = None
+    worst_tracking_error: float = field(default=DEFAULT_SCENE.diagonal)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """All series as a flat dict of arrays (for ``np.savez``)."""
-        out = {k: np.asarray(v) for k, v in asdict(self).items() if k != "reward_terms"}
+        out = {k: np.asarray(v) for k, v in asdict(self).items() if k not in ("reward_terms", "horizon")}
+        out["horizon"] = np.asarray(len(self.rewards) if self.horizon is None else self.horizon)
         out.update({f"reward_{k}": v for k, v in self.reward_terms.items()})
         return out
 
@@ -155,43 +210,130 @@ def run_episode(
         if frame_every > 0 and step % frame_every == 0:
             frames.append(env.render())
 
+    horizon, worst = _horizon(env)
+    record = _record(infos, actions, rewards, compute, bool(terminated), bool(truncated), env, horizon, worst)
+    return record, frames
+
+
+def _horizon(env: Any) -> tuple[int | None, float]:
+    """The env's horizon ``round(T / dt)`` of the current scenario and its scene's diagonal."""
+    base = getattr(env, "unwrapped", env)
+    scenarios = getattr(base, "scenarios", None)
+    scenario = scenarios[0] if scenarios is not None else getattr(base, "scenario", None)
+    horizon = None if scenario is None else round(float(scenario.trajectory.duration) / float(base.dt))
+    scene = getattr(base, "scene", getattr(getattr(base, "core", None), "scene", DEFAULT_SCENE))
+    return horizon, scene.diagonal
+
+
+def _record(
+    infos: list[dict[str, Any]],
+    actions: list[np.ndarray],
+    rewards: list[float],
+    compute: list[float],
+    terminated: bool,
+    truncated: bool,
+    env: Any,
+    horizon: int | None,
+    worst_tracking_error: float,
+) -> EpisodeRecord:
+    """An :class:`EpisodeRecord` from the reset info and the steps' infos, actions and rewards."""
+
     def col(key: str, dtype=float) -> np.ndarray:
         return np.array([inf[key] for inf in infos], dtype=dtype)
 
-    names = list(infos[-1].get("reward_terms", {})) if len(infos) > 1 else []
-    record = EpisodeRecord(
+    return EpisodeRecord(
         time=col("time"),
         q=col("q"),
         ee_position=col("ee_position"),
         target_position=col("target_position"),
         tracking_error=col("tracking_error"),
         clearance=col("clearance"),
-        actions=np.array(actions).reshape(len(actions), -1),
+        actions=np.array(actions, dtype=float).reshape(len(actions), -1),
         rewards=np.array(rewards, dtype=float),
-        reward_terms={k: np.array([inf["reward_terms"][k] for inf in infos[1:]]) for k in names},
+        reward_terms={k: np.array([inf[f"reward_{k}"] for inf in infos[1:]], dtype=float) for k in REWARD_TERMS},
         cost=col("cost"),
         collision=col("collision", bool),
         joint_limit_hit=col("joint_limit_hit", bool),
         action_clipped=np.array([inf["action_clipped"] for inf in infos[1:]], dtype=int),
-        compute_time=np.array(compute),
-        terminated=bool(terminated),
-        truncated=bool(truncated),
-        dt=float(env.unwrapped.dt),
+        compute_time=np.array(compute, dtype=float),
+        terminated=terminated,
+        truncated=truncated,
+        dt=float(getattr(env, "unwrapped", env).dt),
+        horizon=horizon,
+        worst_tracking_error=worst_tracking_error,
     )
-    return record, frames
+
+
+def run_vector_episodes(vector_env: Any, policy: PredictPolicy, seeds: list[int]) -> list[EpisodeRecord]:
+    """The first episode of every env of a vector env, one seed per env, with a batched policy.
+
+    Gives the same records as :func:`run_episode` on single envs with the same seeds (for a
+    policy whose actions do not depend on the batch), at the cost of one batched ``predict``
+    per step; the policy's compute time is split evenly over the envs.
+
+    Args:
+        vector_env: a :class:`~pa10_gym.vector_env.PA10AvoidVectorEnv` (or ``gym.make_vec`` of one)
+            with ``len(seeds)`` envs.
+        policy: any :class:`PredictPolicy`, called on the ``(N, D)`` batch.
+        seeds: one reset seed per env.
+    """
+    n = vector_env.num_envs
+    if len(seeds) != n:
+        raise ValueError(f"seeds must hold one seed per env ({n}), got {len(seeds)}")
+    obs, info = vector_env.reset(seed=list(seeds))
+    _, worst = _horizon(vector_env)
+    scenarios = vector_env.unwrapped.scenarios
+    horizons = [round(float(sc.trajectory.duration) / float(vector_env.unwrapped.dt)) for sc in scenarios]
+    infos: list[list[dict[str, Any]]] = [[_row(info, i)] for i in range(n)]
+    actions: list[list[np.ndarray]] = [[] for _ in range(n)]
+    rewards: list[list[float]] = [[] for _ in range(n)]
+    compute: list[list[float]] = [[] for _ in range(n)]
+    ended = np.zeros(n, dtype=bool)
+    flags = [(False, False)] * n
+    state, episode_start = None, np.ones(n, dtype=bool)
+    while not ended.all():
+        t0 = time.perf_counter()
+        action, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
+        share = (time.perf_counter() - t0) / n
+        episode_start = np.zeros(n, dtype=bool)
+        obs, reward, terminated, truncated, info = vector_env.step(action)
+        for i in np.flatnonzero(~ended):
+            actions[i].append(np.asarray(action[i], dtype=float))
+            rewards[i].append(float(reward[i]))
+            compute[i].append(share)
+            infos[i].append(_row(info, i))
+            if terminated[i] or truncated[i]:
+                ended[i] = True
+                flags[i] = (bool(terminated[i]), bool(truncated[i]))
+    return [
+        _record(infos[i], actions[i], rewards[i], compute[i], *flags[i], vector_env, horizons[i], worst)
+        for i in range(n)
+    ]
+
+
+def _row(info: dict[str, np.ndarray], i: int) -> dict[str, Any]:
+    """Env ``i``'s entries of a vector info (masks dropped), scalars as Python numbers."""
+    out = {}
+    for key, value in info.items():
+        if not key.startswith("_"):
+            entry = value[i]
+            out[key] = entry.item() if np.ndim(entry) == 0 else entry
+    return out
 
 
 @dataclass(frozen=True)
 class EpisodeMetrics:
-    """Scores of one episode.
+    """Scores of one episode, over the full horizon (see the module's table for each definition).
 
     Attributes:
         episode_return: sum of rewards.
-        length: number of steps.
-        max_tracking_error, rms_tracking_error: over the steps after the reset [m].
+        length: number of steps taken.
+        max_tracking_error, rms_tracking_error: over the horizon, forfeited steps at the worst error [m].
         min_clearance: smallest link-obstacle clearance over the episode [m] (``inf`` without obstacles).
-        collision: whether any step ended in collision.
-        danger_time: time with any link inside the danger zone (safety cost times ``dt``) [s].
+        collision: whether any link touched an obstacle.
+        collision_time: time of the first collision, ``H dt`` without one [s].
+        danger_time: time with a link inside the danger zone, forfeited steps included [s].
+        success: no collision, RMS error <= :data:`SUCCESS_RMS_ERROR`, danger time <= :data:`SUCCESS_DANGER_TIME`.
         joint_limit_hits: steps that stopped a joint at its limit.
         actions_clipped: action entries clipped by the env.
         action_smoothness: mean norm of the change of action between steps.
@@ -204,7 +346,9 @@ class EpisodeMetrics:
     rms_tracking_error: float
     min_clearance: float
     collision: bool
+    collision_time: float
     danger_time: float
+    success: bool
     joint_limit_hits: int
     actions_clipped: int
     action_smoothness: float
@@ -212,17 +356,28 @@ class EpisodeMetrics:
 
 
 def episode_metrics(record: EpisodeRecord) -> EpisodeMetrics:
-    """The :class:`EpisodeMetrics` of a record."""
+    """The :class:`EpisodeMetrics` of a record, over its full horizon."""
+    steps = len(record.rewards)
+    horizon = steps if record.horizon is None else max(int(record.horizon), steps)
     err = record.tracking_error[1:] if len(record.tracking_error) > 1 else record.tracking_error
+    collided = bool(np.any(record.collision))
+    # Steps a collision forfeits: only when the collision ended the episode before the horizon.
+    forfeited = horizon - steps if (record.terminated and collided) else 0
+    full_err = np.concatenate([err, np.full(forfeited, record.worst_tracking_error)])
+    first = int(np.argmax(record.collision)) if collided else None
     da = np.diff(record.actions, axis=0)
+    danger_time = float((np.sum(record.cost[1:]) + forfeited) * record.dt)
+    rms = float(np.sqrt(np.mean(full_err**2)))
     return EpisodeMetrics(
         episode_return=float(np.sum(record.rewards)),
-        length=len(record.rewards),
-        max_tracking_error=float(np.max(err)),
-        rms_tracking_error=float(np.sqrt(np.mean(err**2))),
+        length=steps,
+        max_tracking_error=float(np.max(full_err)),
+        rms_tracking_error=rms,
         min_clearance=float(np.min(record.clearance)) if record.clearance.size else float("inf"),
-        collision=bool(np.any(record.collision)),
-        danger_time=float(np.sum(record.cost[1:]) * record.dt),
+        collision=collided,
+        collision_time=float(record.time[first]) if first is not None else float(horizon * record.dt),
+        danger_time=danger_time,
+        success=(not collided) and rms <= SUCCESS_RMS_ERROR and danger_time <= SUCCESS_DANGER_TIME,
         joint_limit_hits=int(np.sum(record.joint_limit_hit)),
         actions_clipped=int(np.sum(record.action_clipped)),
         action_smoothness=float(np.mean(np.linalg.norm(da, axis=-1))) if len(da) else 0.0,
@@ -230,18 +385,21 @@ def episode_metrics(record: EpisodeRecord) -> EpisodeMetrics:
     )
 
 
+#: Metrics whose smallest value over episodes is the worst.
+LOWER_IS_WORSE = ("episode_return", "min_clearance", "collision_time", "success")
+
+
 def summarize(metrics: list[EpisodeMetrics]) -> dict[str, dict[str, float]]:
     """Mean, standard deviation and worst value of each metric over episodes.
 
-    "Worst" is the minimum for return and clearance, the maximum for everything else.
+    "Worst" is the minimum for the metrics in :data:`LOWER_IS_WORSE`, the maximum for the others.
     """
     if not metrics:
         raise ValueError("metrics must hold at least one episode, got none")
     rows = [asdict(m) for m in metrics]
-    lower_is_worse = {"episode_return", "min_clearance"}
     out = {}
     for key in rows[0]:
         values = np.array([r[key] for r in rows], dtype=float)
-        worst = np.min(values) if key in lower_is_worse else np.max(values)
+        worst = np.min(values) if key in LOWER_IS_WORSE else np.max(values)
         out[key] = {"mean": float(np.mean(values)), "std": float(np.std(values)), "worst": float(worst)}
     return out

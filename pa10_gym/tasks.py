@@ -19,9 +19,10 @@ import numpy as np
 from pa10_gym.errors import ConfigurationError, ShapeError, check_finite
 from pa10_gym.geometry import proximity
 from pa10_gym.motion import nominal_motion
-from pa10_gym.obstacles import PAPER_OBSTACLES, ObstacleSet
+from pa10_gym.obstacles import PAPER_OBSTACLES, ObstacleSet, PaddedObstacles
 from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION, RobotModel
+from pa10_gym.scene import DEFAULT_SCENE, SceneBox
 from pa10_gym.trajectories import (
     PA10_WORKSPACE,
     PAPER_CIRCLE_RADIUS,
@@ -158,7 +159,8 @@ class RandomTask:
     is placed at a random time of the arm's nominal (obstacle-free) motion next to a random point
     of link 2 or 3, at a surface distance drawn from ``placement_band``, so the nominal motion
     brings that link into or near the danger zone; a moving obstacle is placed so that it is
-    there at that time. Placements are rejected if the obstacle's surface lies within
+    there at that time, moving mostly toward the link (along the placement normal, tilted by a
+    random quarter), so that it comes into the arm's way. Placements are rejected if the obstacle's surface lies within
     ``initial_clearance`` (default ``d_T``) of any link at ``t = 0``, so every scenario starts
     with every link outside the danger zone, or within ``path_clearance`` of the desired
     end-effector path (which must stay reachable).
@@ -184,6 +186,8 @@ class RandomTask:
         duration: task time [s].
         timing: timing law of the trajectories.
         workspace: region every trajectory stays in.
+        scene: the scene box every obstacle stays in over ``[0, duration]`` (placements leaving
+            it are rejected).
         max_tries: rounds of draws before giving up (for the start, and for each start's obstacles).
     """
 
@@ -195,10 +199,11 @@ class RandomTask:
     configuration_spread: float = 0.3
     trajectory_kinds: tuple[str, ...] = TRAJECTORY_KINDS
     moving: bool = False
-    max_speed: float = 0.05
+    max_speed: float = 0.2
     duration: float = PAPER_TASK_DURATION
     timing: TimingLaw = "smooth"
     workspace: Workspace = field(default=PA10_WORKSPACE)
+    scene: SceneBox = field(default=DEFAULT_SCENE)
     max_tries: int = 100
     name: str = "random"
 
@@ -414,7 +419,8 @@ class RandomTask:
         omega = np.zeros((m, slots))
         phase = np.zeros((m, slots))
         if self.moving:
-            direction = _unit_rows(normals[..., 3:6])
+            # Mostly head-on: at the placement time the obstacle moves into the link's way.
+            direction = _unit_rows(-normal + 0.25 * _unit_rows(normals[..., 3:6]))
             speed = (0.2 + 0.8 * uniforms[..., 5]) * self.max_speed
             constant = (np.arange(slots) % 2 == 0)[None, :]
             velocity = np.where(constant[..., None], direction * speed[..., None], 0.0)
@@ -423,18 +429,30 @@ class RandomTask:
                 constant[..., None], 0.0, direction * (speed / np.where(constant, 1.0, omega))[..., None]
             )
             phase = np.where(constant, 0.0, 2.0 * np.pi * uniforms[..., 7])
-        # Choose c0 so that the obstacle is at `target` when the arm passes there.
+        # Choose c0 so that the obstacle is at `target` when the arm passes there: one obstacle
+        # per (start, slot), batch shape (M, slots).
         t_k = times[k, rows]  # (M, slots)
-        placed_at = _obstacle_offset(velocity, amplitude, omega, phase, t_k)
-        centers = target - placed_at
-        moving_centers = centers + _obstacle_offset(
-            velocity[None], amplitude[None], omega[None], phase[None], times[:, :, None]
-        )  # (S, M, slots, 3)
+
+        def motion(centers: np.ndarray) -> PaddedObstacles:
+            return PaddedObstacles(
+                centers[..., None, :],
+                radius[..., None],
+                velocity[..., None, :],
+                amplitude[..., None, :],
+                omega[..., None],
+                phase[..., None],
+                np.ones((m, slots, 1), dtype=bool),
+            )
+
+        centers = 2.0 * target - motion(target).state(t_k)[0][..., 0, :]
+        obstacles = motion(centers)
+        moving_centers = obstacles.state(times[:, :, None])[0][..., 0, :]  # (S, M, slots, 3)
         start_links = model.link_segments(model.forward(q_nominal[0]))  # each (M, L, 3)
         start_prox = proximity(*start_links, model.link_radii, centers, radius)  # (M, L, slots)
         clear_at_start = np.min(start_prox.clearance, axis=-2) >= self.initial_clearance
         path_gap = np.min(np.linalg.norm(moving_centers - path[:, :, None, :], axis=-1), axis=0)  # (M, slots)
         clear_of_path = path_gap >= radius + self.path_clearance
+        in_scene = self.scene.contains_bounds(*obstacles.position_bounds(self.duration))[..., 0]
         candidate = {
             "centers": centers,
             "radii": radius,
@@ -443,14 +461,7 @@ class RandomTask:
             "angular_frequencies": omega,
             "phases": phase,
         }
-        return candidate, clear_at_start & clear_of_path
-
-
-def _obstacle_offset(
-    velocity: np.ndarray, amplitude: np.ndarray, omega: np.ndarray, phase: np.ndarray, t: np.ndarray
-) -> np.ndarray:
-    """``c(t) - c0`` of :class:`~pa10_gym.obstacles.ObstacleSet`'s motion law, ``(..., 3)``."""
-    return velocity * t[..., None] + amplitude * (np.sin(omega * t + phase) - np.sin(phase))[..., None]
+        return candidate, clear_at_start & clear_of_path & in_scene
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:

@@ -167,12 +167,13 @@ class Trajectory:
     def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-axis lower and upper bounds of the position over all time [m], each ``B + (3,)``.
 
-        From the closed form: ``linear * s`` spans ``[min(0, linear), max(0, linear)]`` and each
-        harmonic adds at most ``2 |a_k| + |b_k|`` per axis (``cos - 1`` in [-2, 0], ``sin`` in [-1, 1]).
+        From the closed form: ``linear * s`` spans ``[min(0, linear), max(0, linear)]`` and, per
+        axis, harmonic ``k`` adds ``a_k (cos - 1) + b_k sin = R_k cos(.) - a_k`` with
+        ``R_k = sqrt(a_k^2 + b_k^2)``, which spans ``[-R_k - a_k, R_k - a_k]``.
         """
-        spread = np.sum(2.0 * np.abs(self.cos_coeffs) + np.abs(self.sin_coeffs), axis=-2)
-        low = self.start + np.minimum(self.linear, 0.0) - spread
-        high = self.start + np.maximum(self.linear, 0.0) + spread
+        amplitude = np.sqrt(self.cos_coeffs**2 + self.sin_coeffs**2)
+        low = self.start + np.minimum(self.linear, 0.0) + np.sum(-amplitude - self.cos_coeffs, axis=-2)
+        high = self.start + np.maximum(self.linear, 0.0) + np.sum(amplitude - self.cos_coeffs, axis=-2)
         return low, high
 
     def speed_bound(self) -> np.ndarray:
