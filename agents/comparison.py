@@ -21,6 +21,7 @@ import numpy as np
 from agents.config import ALGORITHMS, MODES, TEST_SEED, TrainConfig
 from agents.evaluation import SUITES, SuiteResult, evaluate_policy, write_suite_result
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.reward import DANGER_DISTANCE
 
 __all__ = ["AgentSpec", "ComparisonConfig", "parse_agent", "run_comparison"]
 
@@ -471,7 +472,8 @@ def _document(config: ComparisonConfig, scores: dict, figures: dict[str, str], w
         "## Results",
         "",
         "Return: mean ± std over episodes. Errors and clearances in mm; `worst` columns are the worst episode.",
-        "Danger time: time with any link inside the 0.05 m danger zone (the safety cost). Smoothness: mean norm",
+        f"Danger time: time with any link inside the {DANGER_DISTANCE} m danger zone (the safety cost). "
+        "Smoothness: mean norm",
         "of the change of action between steps. Compute: time in `predict` per step on this machine.",
         "",
     ]

@@ -38,6 +38,7 @@ import numpy as np
 from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
 from pa10_gym.geometry import critical_point_jacobians, proximity
 from pa10_gym.observation import KinematicState
+from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, FrameKinematics, RobotModel, cross
 
 __all__ = [
@@ -86,7 +87,7 @@ class FormulationOptions:
         obstacle_velocity: whether obstacle velocities enter the rows (moving obstacles).
     """
 
-    danger_distance: float = 0.05
+    danger_distance: float = DANGER_DISTANCE
     feedback_gain: float = 0.0
     joint_limit_gain: float | None = None
     velocity_bounds: bool = True

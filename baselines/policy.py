@@ -46,6 +46,7 @@ from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, Formulat
 from baselines.results import Controller, ControlResult
 from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
+from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, RobotModel
 
 __all__ = ["POLICY_NAMES", "ControllerPolicy", "EnvSettings", "make_controller", "make_policy"]
@@ -64,7 +65,7 @@ class EnvSettings:
 
     layout: ObservationLayout = field(default_factory=ObservationLayout)
     dt: float = 0.01
-    danger_distance: float = 0.05
+    danger_distance: float = DANGER_DISTANCE
     model: RobotModel = PA10_7C
 
     def __post_init__(self) -> None:

@@ -34,6 +34,7 @@ from baselines.policy import EnvSettings, make_controller
 from baselines.results import SolveStatus
 from baselines.simulation import ScenarioRun, run_controller, run_network_ode, sample_states, scenario_state
 from pa10_gym.plotting import new_figure
+from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C
 from pa10_gym.tasks import PaperTask, RandomTask
 
@@ -46,7 +47,6 @@ PAPER_CLAIMS = {
     "escape": "links move away from an obstacle once inside the danger zone (Figs. 4-6)",
     "without": "without the scheme, link 2 comes much closer to obstacle 2 (Fig. 7)",
 }
-DANGER_DISTANCE = 0.05
 STEP_PERIOD = 1e-3
 #: Stiff integrator of the faithful runs and its tolerances: 8e-4 mm from an LSODA run at
 #: rtol 1e-11 on the paper scenario, at about half the cost of rtol 1e-8 (BENCHMARKS.md).
@@ -422,7 +422,7 @@ def render_document(metrics: dict[str, Any], quick: bool) -> str:
         f"Produced by `{command}` (total wall time {metrics['wall_time_total']:.0f} s on the machine that ran it);",
         "every number and figure below comes from that command. Scenario: "
         + metrics["scenario"]
-        + "; obstacles O1, O2 as points; d_T = 0.05 m.",
+        + f"; obstacles O1, O2 as points; d_T = {DANGER_DISTANCE} m.",
         "The faithful runs integrate the coupled network (theta, u) of eq. (10)/(11) with scipy's "
         f"{metrics['network']['ode_method']} (analytic Jacobian, "
         f"rtol {metrics['network']['ode_rtol']:g}), epsilon = 1e-6, alpha = 1, gamma = 10, "

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pa10_gym.reward import DANGER_DISTANCE
+
 __all__ = ["ArmRenderer"]
 
 _SPHERE_U, _SPHERE_V = np.meshgrid(np.linspace(0, 2 * np.pi, 13), np.linspace(0, np.pi, 7))
@@ -33,7 +35,7 @@ class ArmRenderer:
         self,
         width: int = 480,
         height: int = 480,
-        danger_distance: float = 0.05,
+        danger_distance: float = DANGER_DISTANCE,
         human: bool = False,
         limits: tuple[tuple[float, float], ...] = ((-0.7, 0.7), (-0.7, 0.7), (0.0, 1.4)),
         elevation: float = 20.0,

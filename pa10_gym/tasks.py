@@ -319,15 +319,19 @@ class RandomTask:
         sin_coeffs[eight_rows, 0] = (0.5 * width[:, None] * u)[eight_rows]
         sin_coeffs[eight_rows, 1] = (0.5 * height[:, None] * v)[eight_rows]
         closed_rows = kinds == "closed"
-        decay = 1.0 / np.arange(1, h + 1) ** 2
-        harmonics = normals[:, 6:].reshape(m, 2, h, 3) * decay[:, None]
-        s = np.linspace(0.0, 1.0, _CLOSED_SAMPLES)
-        unit = Trajectory(start, np.zeros((m, 3)), harmonics[:, 0], harmonics[:, 1], np.ones(m), np.ones(m, bool))
-        excursion = np.max(np.linalg.norm(unit.offset(s[:, None])[0], axis=-1), axis=0)  # (M,)
-        closed_ok = excursion > 1e-9
-        scale = (0.1 + 0.15 * size_a) / np.where(closed_ok, excursion, 1.0)
-        cos_coeffs[closed_rows] = (harmonics[:, 0] * scale[:, None, None])[closed_rows]
-        sin_coeffs[closed_rows] = (harmonics[:, 1] * scale[:, None, None])[closed_rows]
+        closed_ok = np.ones(m, dtype=bool)
+        if np.any(closed_rows):
+            decay = 1.0 / np.arange(1, h + 1) ** 2
+            harmonics = normals[closed_rows, 6:].reshape(-1, 2, h, 3) * decay[:, None]
+            c = int(np.sum(closed_rows))
+            unit = Trajectory(start[closed_rows], np.zeros((c, 3)), harmonics[:, 0], harmonics[:, 1], np.ones(c),
+                              np.ones(c, bool))  # fmt: skip
+            s = np.linspace(0.0, 1.0, _CLOSED_SAMPLES)
+            excursion = np.max(np.linalg.norm(unit.offset(s[:, None])[0], axis=-1), axis=0)  # (C,)
+            closed_ok[closed_rows] = excursion > 1e-9
+            scale = (0.1 + 0.15 * size_a[closed_rows]) / np.where(excursion > 1e-9, excursion, 1.0)
+            cos_coeffs[closed_rows] = harmonics[:, 0] * scale[:, None, None]
+            sin_coeffs[closed_rows] = harmonics[:, 1] * scale[:, None, None]
         trajectory = Trajectory(
             start, linear, cos_coeffs, sin_coeffs, np.full(m, self.duration), np.full(m, self.timing == "smooth")
         )
@@ -444,9 +448,14 @@ class RandomTask:
                 np.ones((m, slots, 1), dtype=bool),
             )
 
-        centers = 2.0 * target - motion(target).state(t_k)[0][..., 0, :]
-        obstacles = motion(centers)
-        moving_centers = obstacles.state(times[:, :, None])[0][..., 0, :]  # (S, M, slots, 3)
+        if self.moving:
+            centers = 2.0 * target - motion(target).state(t_k)[0][..., 0, :]
+            obstacles = motion(centers)
+            moving_centers = obstacles.state(times[:, :, None])[0][..., 0, :]  # (S, M, slots, 3)
+        else:
+            centers = target
+            obstacles = motion(centers)
+            moving_centers = centers[None]
         start_links = model.link_segments(model.forward(q_nominal[0]))  # each (M, L, 3)
         start_prox = proximity(*start_links, model.link_radii, centers, radius)  # (M, L, slots)
         clear_at_start = np.min(start_prox.clearance, axis=-2) >= self.initial_clearance

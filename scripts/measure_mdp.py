@@ -14,6 +14,7 @@ random and moving suites (batched over a vector env), and prints Markdown tables
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import gymnasium as gym
@@ -95,13 +96,23 @@ def start_clearances(count: int) -> str:
 
 
 def reset_cost(count: int) -> str:
-    lines = ["| task | envs | batched draw [ms/env] |", "| --- | --- | --- |"]
+    """Wall and CPU time of one batched draw of ``count`` scenarios, per env (best of 3)."""
+    lines = [
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
+        "",
+        "| task | envs | batched draw, wall [ms/env] | CPU [ms/env] |",
+        "| --- | --- | --- | --- |",
+    ]
     for name in ("random", "moving"):
         task = make_task(name)
-        rngs = [np.random.default_rng(i) for i in range(count)]
-        t0 = time.perf_counter()
-        task.sample_batch(rngs)
-        lines.append(f"| {name} | {count} | {1e3 * (time.perf_counter() - t0) / count:.2f} |")
+        walls, cpus = [], []
+        for _ in range(3):
+            rngs = [np.random.default_rng(i) for i in range(count)]
+            t0, c0 = time.perf_counter(), time.process_time()
+            task.sample_batch(rngs)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+        lines.append(f"| {name} | {count} | {1e3 * min(walls) / count:.2f} | {1e3 * min(cpus) / count:.2f} |")
     return "\n".join(lines)
 
 
