@@ -215,7 +215,12 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Starting state
     The task's initial configuration (the paper's ``[0, -pi/4, 0, pi/2, 0, -pi/4, 0]`` for
     ``task="paper"``, perturbed for random tasks), zero joint velocity, ``t = 0``. Random and
-    moving scenarios start safe: every link at least ``d_T`` from every obstacle surface.
+    moving scenarios start safe: every link at least ``d_T`` from every obstacle surface. Moving
+    obstacles still come into the arm's way (placed next to a link of the nominal motion, moving
+    toward it, up to 0.2 m/s); with the DANN on the first 100 scenarios of each suite
+    (``python scripts/measure_mdp.py``) the moving suite is the harder test: collision rate 0.11
+    against 0.01, mean smallest clearance 33.3 mm against 43.1 mm, mean return 711 against 966
+    (danger time 1.54 s against 2.15 s: moving obstacles pass by rather than stay).
 
     ## Episode end
     - Termination: a link touches or overlaps an obstacle (clearance <= 1e-9 m), when
