@@ -1,6 +1,7 @@
 """pa10-gym: obstacle avoidance for the kinematically redundant PA10-7C arm.
 
-Importing the package registers the environments listed in :data:`ENV_IDS`:
+Importing the package registers the environments listed in :data:`ENV_IDS` (version 1 of the
+MDP; see :class:`~pa10_gym.env.PA10AvoidEnv` for its definition and version history):
 
 - ``PA10Avoid-v1``: the scenario of Liu & Wang (ISNN 2005);
 - ``PA10AvoidRandom-v1``: random starts, trajectories and static obstacles;
@@ -13,10 +14,13 @@ from gymnasium.envs.registration import register, registry
 
 from pa10_gym.env import PA10AvoidEnv
 from pa10_gym.observation import KinematicState, ObservationLayout
+from pa10_gym.reward import DANGER_DISTANCE, Reward
 from pa10_gym.robot import PA10_7C, RobotModel
+from pa10_gym.scene import SceneBox
 from pa10_gym.tasks import PaperTask, RandomTask, Scenario
 
 __all__ = [
+    "DANGER_DISTANCE",
     "ENV_IDS",
     "PA10_7C",
     "KinematicState",
@@ -24,8 +28,10 @@ __all__ = [
     "PA10AvoidEnv",
     "PaperTask",
     "RandomTask",
+    "Reward",
     "RobotModel",
     "Scenario",
+    "SceneBox",
 ]
 __version__ = "0.1.0"
 

@@ -85,7 +85,12 @@ class Scenario:
 
 @runtime_checkable
 class Task(Protocol):
-    """Samples scenarios. ``duration`` [s] is the same for every scenario of a task."""
+    """Samples scenarios. ``duration`` [s] is the same for every scenario of a task.
+
+    A task may also offer ``sample_batch(rngs) -> list[Scenario]``, one scenario per generator
+    equal to ``sample`` of each; :func:`sample_scenarios` (used by the vector env's resets)
+    calls it when present.
+    """
 
     name: str
     duration: float

@@ -122,23 +122,16 @@ def test_colliding_is_worth_less_than_any_collision_free_continuation():
     assert all(np.all(terms[k] == 0.0) for k in REWARD_TERMS if k != "collision")
 
 
-def test_collision_on_the_last_step_still_costs_the_penalty_and_one_step():
-    env = gym.make("PA10Avoid-v1", max_episode_steps=1000)
+@pytest.mark.parametrize(("steps", "forfeited"), [(1, 1000), (600, 401), (1000, 1), (1200, 1)])
+def test_a_collision_forfeits_the_rest_of_the_horizon_and_never_less_than_its_own_step(steps, forfeited):
+    env = PA10AvoidEnv("paper")
     kin = PA10_7C.forward(PAPER_INITIAL_CONFIGURATION)
-    env.reset(seed=0, options={"obstacles": (0.5 * (kin.origins[2] + kin.origins[3]) + [0, 0.004, 0])[None]})
-    sim = env.unwrapped.simulation
+    env.reset(seed=0, options={"obstacles": (0.5 * (kin.origins[2] + kin.origins[3]))[None]})
+    q = PAPER_INITIAL_CONFIGURATION.copy()
+    tr = env.simulation.step(q, np.zeros(7), np.zeros(7), np.float64(steps), env._trajectory, env._obstacles)
     r = DEFAULT_REWARD
-    # Step at k = 1000 (the horizon's last) from the same state: F = 1.
-    tr = sim.step(
-        env.unwrapped._q + 0.0,
-        np.zeros(7),
-        np.array([0, 0, 0, 0.4, 0, 0, 0]),
-        np.float64(1000),
-        env.unwrapped._trajectory,
-        env.unwrapped._obstacles,
-    )
-    if tr.measurement.collision:
-        assert tr.reward == pytest.approx(r.min_step_reward - r.collision_penalty)
+    assert tr.terminated and tr.measurement.collision
+    assert tr.reward == pytest.approx(forfeited * r.min_step_reward - r.collision_penalty, abs=1e-9)
 
 
 @pytest.mark.parametrize("name", ["random", "moving"])
