@@ -71,16 +71,16 @@ class SceneBox:
             low, high: per-item lower and upper bounds of positions over time [m], ``(K, 3)`` or ``(3,)``.
         """
         low2, high2 = np.atleast_2d(low), np.atleast_2d(high)
-        for k in range(low2.shape[0]):
-            for axis in range(3):
-                lo, hi = low2[k, axis], high2[k, axis]
-                if not (lo >= self.low[axis] and hi <= self.high[axis]):
-                    value = lo if not lo >= self.low[axis] else hi
-                    item = f" (entry {k})" if np.ndim(low) == 2 else ""
-                    raise ConfigurationError(
-                        f"{name}{item} must stay inside the scene box over the task, {_AXES[axis]} in "
-                        f"[{self.low[axis]}, {self.high[axis]}] m, got {_AXES[axis]} = {value:.6g} m"
-                    )
+        below, above = ~(low2 >= np.array(self.low)), ~(high2 <= np.array(self.high))
+        if not (below.any() or above.any()):
+            return
+        k, axis = np.argwhere(below | above)[0]
+        value = low2[k, axis] if below[k, axis] else high2[k, axis]
+        item = f" (entry {k})" if np.ndim(low) == 2 else ""
+        raise ConfigurationError(
+            f"{name}{item} must stay inside the scene box over the task, {_AXES[axis]} in "
+            f"[{self.low[axis]}, {self.high[axis]}] m, got {_AXES[axis]} = {value:.6g} m"
+        )
 
     def check_bound(self, name: str, what: str, values: np.ndarray, limit: float, unit: str) -> None:
         """Raise :class:`ConfigurationError` if any of ``values`` exceeds ``limit``."""

@@ -8,7 +8,8 @@ random and moving suites (batched over a vector env), and prints Markdown tables
 - the share of each reward term in the DANN's returns (``|sum of term| / sum over terms``);
 - the DANN's scores on random and moving scenarios (how much harder moving obstacles are);
 - the smallest starting clearance over 1000 seeds of each random task;
-- the cost of drawing 1024 random scenarios in one batch, per env.
+- the cost of drawing 1024 random scenarios in one batch, and of resetting 1024 envs, per env
+  (best of three; wall time depends on the machine's load, printed with it).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pa10_gym.env import DEFAULT_REWARD
 from pa10_gym.reward import REWARD_TERMS
 from pa10_gym.scoring import episode_metrics, run_vector_episodes, summarize
 from pa10_gym.tasks import make_task
+from pa10_gym.vector_env import PA10AvoidVectorEnv
 
 SUITES = {"paper": "PA10Avoid-v1", "random": "PA10AvoidRandom-v1", "moving": "PA10AvoidMoving-v1"}
 
@@ -100,7 +102,7 @@ def reset_cost(count: int) -> str:
     lines = [
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
         "",
-        "| task | envs | batched draw, wall [ms/env] | CPU [ms/env] |",
+        "| what | envs | wall [ms/env] | CPU [ms/env] |",
         "| --- | --- | --- | --- |",
     ]
     for name in ("random", "moving"):
@@ -112,7 +114,19 @@ def reset_cost(count: int) -> str:
             task.sample_batch(rngs)
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
-        lines.append(f"| {name} | {count} | {1e3 * min(walls) / count:.2f} | {1e3 * min(cpus) / count:.2f} |")
+        lines.append(
+            f"| {name}: task draw | {count} | {1e3 * min(walls) / count:.2f} | {1e3 * min(cpus) / count:.2f} |"
+        )
+        vec = PA10AvoidVectorEnv(count, name)
+        walls, cpus = [], []
+        for seed in range(3):
+            t0, c0 = time.perf_counter(), time.process_time()
+            vec.reset(seed=seed * count)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+        lines.append(
+            f"| {name}: vector env reset | {count} | {1e3 * min(walls) / count:.2f} | {1e3 * min(cpus) / count:.2f} |"
+        )
     return "\n".join(lines)
 
 
