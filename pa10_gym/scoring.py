@@ -7,7 +7,7 @@ Every per-episode metric is defined over the full horizon of ``H = round(T / dt)
 for the registered ids), so that no early ending can flatter it: when a collision ends the
 episode at step ``k < H``, the ``H - k`` steps it forfeits count as in danger and at the
 **worst tracking error**, the diagonal of the env's scene box (the largest distance between two
-points of the scene, 5.196 m by default, hence above any error an episode can have). Steps
+points of the scene, 6.93 m by default, hence above any error an episode can have). Steps
 are the ones after the reset (index 1..); ``dt`` is the control period.
 
 =========================  ========  ==========================================================
