@@ -164,8 +164,8 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     ``Box(-1, 1, (7,), float32)``: joint velocity as a fraction of each joint's velocity limit
     (1, 1, 2, 2, 2, 2 pi, 2 pi rad/s). Entries outside [-1, 1] are clipped (``info["action_clipped"]``
     counts them); integer dtypes and wrong shapes raise ``ShapeError``, NaN and inf
-    ``NonFiniteError`` (both ``ValueError``). Positions integrate exactly under a zero-order hold, ``q <- q + dt * q_dot``; a joint that would pass its position
-    limit stops there (``info["joint_limit_hit"]``).
+    ``NonFiniteError`` (both ``ValueError``). Positions integrate exactly under a zero-order hold,
+    ``q <- q + dt * q_dot``; a joint that would pass its position limit stops there (``info["joint_limit_hit"]``).
 
     ## Observation space
     A flat float32 ``Box`` of length ``27 + 20 K`` (``K = max_obstacles``, default 4, so 107),
