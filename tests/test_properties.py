@@ -1,4 +1,4 @@
-"""Property-based tests (hypothesis) of the kinematics, the geometry and the env's step."""
+"""Property-based tests (hypothesis): kinematics, geometry, scene bounds, reward and the env step."""
 
 from __future__ import annotations
 
@@ -10,7 +10,10 @@ from hypothesis.extra.numpy import arrays
 
 import pa10_gym
 from pa10_gym.geometry import critical_point_jacobians, proximity
+from pa10_gym.obstacles import ObstacleSet
+from pa10_gym.reward import Reward
 from pa10_gym.robot import PA10_7C
+from pa10_gym.trajectories import Trajectory
 
 LIMITS = PA10_7C.position_limits
 configurations = arrays(np.float64, 7, elements=st.floats(-1.0, 1.0)).map(lambda u: u * LIMITS)
@@ -71,3 +74,64 @@ def test_env_steps_stay_finite_and_inside_the_spaces(env_id, seed, actions):
         assert info["action_clipped"] == np.count_nonzero(np.abs(a) > 1)
         if terminated:
             obs, _ = env.reset()
+
+
+coefficients = arrays(np.float64, (3, 3), elements=st.floats(-0.3, 0.3))
+
+
+@SETTINGS
+@given(
+    start=points,
+    linear=arrays(np.float64, (3,), elements=st.floats(-0.5, 0.5)),
+    a=coefficients,
+    b=coefficients,
+    duration=st.floats(0.5, 20.0),
+    smooth=st.booleans(),
+)
+def test_trajectory_bounds_contain_every_position_and_speed(start, linear, a, b, duration, smooth):
+    tr = Trajectory(start, linear, a, b, duration, smooth)
+    t = np.linspace(-1.0, duration + 1.0, 2001)
+    pos, vel = tr.evaluate(t)
+    low, high = tr.position_bounds()
+    assert np.all(pos >= low - 1e-12) and np.all(pos <= high + 1e-12)
+    assert np.all(np.linalg.norm(vel, axis=-1) <= tr.speed_bound() + 1e-12)
+    # A single harmonic is bounded exactly: the bound is reached on a fine grid.
+    one = Trajectory(start, np.zeros(3), a[:1], b[:1], duration, smooth)
+    grid = one.position(np.linspace(0.0, duration, 20001))
+    lo1, hi1 = one.position_bounds()
+    np.testing.assert_allclose(grid.min(axis=0), lo1, atol=1e-6)
+    np.testing.assert_allclose(grid.max(axis=0), hi1, atol=1e-6)
+
+
+@SETTINGS
+@given(
+    centers=arrays(np.float64, (2, 3), elements=st.floats(-1.0, 1.0)),
+    velocities=arrays(np.float64, (2, 3), elements=st.floats(-0.3, 0.3)),
+    amplitudes=arrays(np.float64, (2, 3), elements=st.floats(-0.3, 0.3)),
+    omegas=arrays(np.float64, (2,), elements=st.floats(0.0, 5.0)),
+    phases=arrays(np.float64, (2,), elements=st.floats(-3.2, 3.2)),
+    duration=st.floats(0.5, 20.0),
+)
+def test_obstacle_bounds_contain_every_centre_and_speed(centers, velocities, amplitudes, omegas, phases, duration):
+    obstacles = ObstacleSet(centers, velocities=velocities, amplitudes=amplitudes,
+                            angular_frequencies=omegas, phases=phases)  # fmt: skip
+    pos, vel = obstacles.state(np.linspace(0.0, duration, 2001))
+    low, high = obstacles.position_bounds(duration)
+    assert np.all(pos >= low - 1e-12) and np.all(pos <= high + 1e-12)
+    assert np.all(np.linalg.norm(vel, axis=-1) <= obstacles.speed_bound() + 1e-12)
+
+
+@SETTINGS
+@given(
+    error=st.floats(0.0, 10.0),
+    clearance=st.floats(-1.0, 1.0),
+    action=arrays(np.float64, 7, elements=st.floats(-1.0, 1.0)),
+    previous=arrays(np.float64, 7, elements=st.floats(-1.0, 1.0)),
+    hit=st.booleans(),
+)
+def test_every_ordinary_step_reward_lies_in_the_stated_interval(error, clearance, action, previous, hit):
+    reward = Reward()
+    terms = reward.terms(np.float64(error), np.float64(clearance), action, previous, hit, False, np.float64(0.0))
+    total = sum(terms.values())
+    assert reward.min_step_reward - 1e-12 <= total <= reward.max_step_reward + 1e-12
+    assert terms["collision"] == 0.0
