@@ -47,6 +47,7 @@ from baselines.simulation import (
     scenario_state,
 )
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C
 from pa10_gym.scoring import episode_metrics
 from pa10_gym.tasks import PAPER_CIRCLE_TILT, PaperTask, RandomTask
@@ -64,7 +65,6 @@ __all__ = [
     "zone_events",
 ]
 
-DANGER_DISTANCE = 0.05
 #: The env's control period [s]: every stepped run uses it.
 ENV_PERIOD = 0.01
 #: A link counts as inside the danger zone when its clearance is below ``d_T - ZONE_TOLERANCE`` [m]

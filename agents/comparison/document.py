@@ -13,6 +13,7 @@ import numpy as np
 from agents.comparison.compute import ComparisonResults, episodes_text, summary_value
 from agents.comparison.config import ComparisonConfig
 from agents.evaluation import SUITES
+from pa10_gym.reward import DANGER_DISTANCE
 
 __all__ = ["render_document", "table", "verdicts"]
 
@@ -178,7 +179,8 @@ def _results(config: ComparisonConfig, results: ComparisonResults) -> list[str]:
         "## Results",
         "",
         "Return: mean ± std over episodes. Errors and clearances in mm; `worst` columns are the worst episode.",
-        "Danger time: time with any link inside the 0.05 m danger zone (the safety cost). Smoothness: mean norm",
+        f"Danger time: time with any link inside the {DANGER_DISTANCE} m danger zone (the safety cost). "
+        "Smoothness: mean norm",
         "of the change of action between steps. Clipped action entries: entries of the policy's action beyond",
         "[-1, 1] that the env clipped, per episode (a controller's excursion past its velocity limits).",
         "Compute: time in `predict` per step on this machine.",
