@@ -35,7 +35,7 @@ from pa10_gym.core import CONTACT_TOLERANCE, Simulation, measure
 from pa10_gym.errors import ConfigurationError, check_positive
 from pa10_gym.motion import nominal_motion
 from pa10_gym.observation import KinematicState, ObservationLayout
-from pa10_gym.reward import Reward
+from pa10_gym.reward import DANGER_DISTANCE, Reward
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.scoring import EpisodeRecord
 from pa10_gym.tasks import RandomTask, Scenario, Task
@@ -290,7 +290,7 @@ def run_controller(
     duration: float | None = None,
     max_obstacles: int | None = None,
     model: RobotModel = PA10_7C,
-    danger_distance: float = 0.05,
+    danger_distance: float = DANGER_DISTANCE,
 ) -> ScenarioRun:
     """Step ``controller`` every ``period`` [s] through the env's :class:`~pa10_gym.core.Simulation`.
 
