@@ -331,7 +331,8 @@ def run_controller(
     hit, clipped = np.zeros(steps + 1, bool), np.zeros(steps, int)
     rewards, compute, iterations = np.zeros(steps), np.zeros(steps), np.zeros(steps, int)
     q = np.array(scenario.initial_configuration, dtype=float)
-    qs[0] = simulation.start(q, scenario.trajectory, obstacles).q
+    begin = simulation.start(q, scenario.trajectory, obstacles)
+    qs[0], joint_velocity = begin.q, begin.joint_velocity
     controller.reset()
     start = time.perf_counter()
     for k in range(steps):
@@ -339,8 +340,10 @@ def run_controller(
         result = controller(scenario_state(scenario, q, k * period, max_obstacles))
         compute[k] = time.perf_counter() - t0
         qdot, iterations[k] = result.joint_velocity, int(np.sum(result.iterations))
-        step = simulation.step(q, qdot / model.velocity_limits, np.asarray(k + 1), scenario.trajectory, obstacles)
-        q = step.q
+        step = simulation.step(
+            q, joint_velocity, qdot / model.velocity_limits, np.asarray(k + 1), scenario.trajectory, obstacles
+        )
+        q, joint_velocity = step.q, step.joint_velocity
         qs[k + 1], applied[k], rewards[k] = q, step.joint_velocity, float(step.reward)
         hit[k + 1], clipped[k] = bool(step.info["joint_limit_hit"]), int(step.info["action_clipped"])
     applied[steps] = controller(scenario_state(scenario, q, steps * period, max_obstacles)).joint_velocity

@@ -98,5 +98,5 @@ def test_dann_floor_is_registered_with_its_parameters():
     controller = make_controller("dann-floor")
     assert controller.network.floor == DANN_FLOOR["floor"] and controller.network.gamma == DANN_FLOOR["gamma"]
     assert controller.network.weighting == "eq11"
-    assert make_controller("dann-floor", floor=1e-4).network.floor == 1e-4
+    assert make_controller("dann-floor", network={"floor": 1e-4}).network.floor == 1e-4
     assert make_controller("dann").network.floor == 0.0
