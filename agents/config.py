@@ -10,6 +10,7 @@ was trained on:
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -18,16 +19,22 @@ from typing import Any, Literal
 
 import pa10_gym
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_json
 
 __all__ = [
     "ALGORITHMS",
     "ALGORITHM_DEFAULTS",
+    "MAX_HIDDEN_PARAMETERS",
+    "MAX_LAYER_WIDTH",
+    "MAX_N_ENVS",
+    "MAX_TORCH_THREADS",
     "MODES",
     "SEEDS_PER_RUN",
     "TEST_SEED",
     "TRAINING_SEED_LIMIT",
     "VALIDATION_SEED",
     "TrainConfig",
+    "hidden_parameter_count",
 ]
 
 Algorithm = Literal["ppo", "sac", "td3"]
@@ -88,10 +95,32 @@ NET_ARCH_DEFAULTS: dict[str, tuple[int, ...]] = {"ppo": (128, 128), "sac": (256,
 N_ENVS_DEFAULTS: dict[str, int] = {"ppo": 8, "sac": 4, "td3": 4}
 
 
-def _check_int(name: str, value: Any, low: int) -> int:
+#: Widest hidden layer a configuration may ask for (a configuration file is untrusted input).
+MAX_LAYER_WIDTH = 4096
+#: Cap on the weights between hidden layers plus ``MAX_IO_WIDTH`` per first/last hidden unit, per network.
+MAX_HIDDEN_PARAMETERS = 10_000_000
+#: Observation/action width assumed in :data:`MAX_HIDDEN_PARAMETERS` (the env's is below it).
+MAX_IO_WIDTH = 256
+#: Most torch threads (``torch.set_num_threads`` with 100000 crashes the process).
+MAX_TORCH_THREADS = 256
+#: Most parallel training envs.
+MAX_N_ENVS = 1024
+#: Caps of integer hyper-parameters that size buffers.
+_HYPERPARAMETER_CAPS = {"buffer_size": 10_000_000, "n_steps": 1_000_000, "batch_size": 1_000_000}
+
+
+def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ConfigurationError(f"{name} must be an integer >= {low}, got {value!r}")
+    if high is not None and value > high:
+        raise ConfigurationError(f"{name} must be at most {high} (cap), got {value!r}")
     return value
+
+
+def hidden_parameter_count(arch: tuple[int, ...]) -> int:
+    """Weights of an MLP with hidden layers ``arch`` and in/out widths :data:`MAX_IO_WIDTH` (a bound)."""
+    inner = sum(a * b for a, b in itertools.pairwise(arch))
+    return inner + MAX_IO_WIDTH * (arch[0] + arch[-1]) + sum(arch)
 
 
 #: Hyper-parameters that may be zero; every other one must be positive.
@@ -107,6 +136,9 @@ def _check_hyperparameter(algo: str, name: str, value: Any) -> None:
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ConfigurationError(f"hyperparameters[{name!r}] must be an integer >= {low}, got {value!r}")
+        cap = _HYPERPARAMETER_CAPS.get(name)
+        if cap is not None and value > cap:
+            raise ConfigurationError(f"hyperparameters[{name!r}] must be at most {cap} (cap), got {value!r}")
         return
     high = 1.0 if name in _FRACTIONS else math.inf
     ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
@@ -138,7 +170,9 @@ class TrainConfig:
         base_policy: controller name of the residual base (``baselines.policy``).
         residual_scale: residual factor (fraction of the velocity limits), in (0, 1].
         observe_base_action: in residual mode, append the base action to the observation.
-        net_arch: hidden layer sizes of actor and critic (``None``: the algorithm's default).
+        net_arch: hidden layer sizes of actor and critic (``None``: the algorithm's default), each
+            at most :data:`MAX_LAYER_WIDTH`, with at most :data:`MAX_HIDDEN_PARAMETERS` weights
+            (:func:`hidden_parameter_count`).
         residual_init_scale: in residual mode, factor on the initial weights of the policy's
             last layer, in (0, 1], so that the initial residual is near zero.
         log_std_init: initial log standard deviation of the Gaussian policy (PPO only);
@@ -147,8 +181,9 @@ class TrainConfig:
         normalize_reward: scale rewards by a running return std (``None``: on for PPO only).
         eval_every: env steps between periodic evaluations (0: only at the end).
         eval_episodes: episodes per evaluation, on validation seeds.
-        checkpoint_every: env steps between checkpoints (0: only at the end).
-        torch_threads: threads of torch, >= 1.
+        checkpoint_every: env steps between checkpoints (0: only at the end; ``None``: a tenth of
+            ``total_steps``, so a killed run loses at most 10 % of it).
+        torch_threads: threads of torch, in [1, :data:`MAX_TORCH_THREADS`].
         progress_bar: show a progress bar.
         hyperparameters: overrides of :data:`ALGORITHM_DEFAULTS`, each of its default's type (integer or
             finite number) and positive (``learning_starts``, ``ent_coef``: >= 0; ``gamma``, ``gae_lambda``,
@@ -172,7 +207,7 @@ class TrainConfig:
     normalize_reward: bool | None = None
     eval_every: int = 50_000
     eval_episodes: int = 4
-    checkpoint_every: int = 50_000
+    checkpoint_every: int | None = None
     torch_threads: int = 1
     progress_bar: bool = True
     hyperparameters: dict[str, Any] = field(default_factory=dict)
@@ -191,7 +226,7 @@ class TrainConfig:
                 f"seed must be < {TRAINING_SEED_LIMIT // SEEDS_PER_RUN} (training seeds stay below the "
                 f"validation range), got {self.seed}"
             )
-        n_envs = N_ENVS_DEFAULTS[self.algo] if self.n_envs is None else _check_int("n_envs", self.n_envs, 1)
+        n_envs = N_ENVS_DEFAULTS[self.algo] if self.n_envs is None else _check_int("n_envs", self.n_envs, 1, MAX_N_ENVS)
         object.__setattr__(self, "n_envs", n_envs)
         if not isinstance(self.out, str) or not self.out:
             raise ConfigurationError(f"out must be a non-empty path string, got {self.out!r}")
@@ -207,6 +242,13 @@ class TrainConfig:
         arch = NET_ARCH_DEFAULTS[self.algo] if self.net_arch is None else tuple(self.net_arch)
         if not arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in arch):
             raise ConfigurationError(f"net_arch must be a non-empty sequence of positive integers, got {self.net_arch}")
+        if max(arch) > MAX_LAYER_WIDTH:
+            raise ConfigurationError(f"net_arch layers must be at most {MAX_LAYER_WIDTH} wide (cap), got {list(arch)}")
+        if hidden_parameter_count(arch) > MAX_HIDDEN_PARAMETERS:
+            raise ConfigurationError(
+                f"net_arch must have at most {MAX_HIDDEN_PARAMETERS} weights (cap), got "
+                f"{hidden_parameter_count(arch)} for {list(arch)}"
+            )
         object.__setattr__(self, "net_arch", arch)
         if self.log_std_init is None:
             object.__setattr__(self, "log_std_init", -1.0 if self.mode == "residual" else 0.0)
@@ -218,8 +260,10 @@ class TrainConfig:
                 raise ConfigurationError(f"{name} must be a bool, got {getattr(self, name)!r}")
         _check_int("eval_every", self.eval_every, 0)
         _check_int("eval_episodes", self.eval_episodes, 1)
+        if self.checkpoint_every is None:
+            object.__setattr__(self, "checkpoint_every", max(1, self.total_steps // 10))
         _check_int("checkpoint_every", self.checkpoint_every, 0)
-        _check_int("torch_threads", self.torch_threads, 1)
+        _check_int("torch_threads", self.torch_threads, 1, MAX_TORCH_THREADS)
         if not isinstance(self.hyperparameters, dict):
             raise ConfigurationError(f"hyperparameters must be a dict, got {type(self.hyperparameters).__name__}")
         unknown = set(self.hyperparameters) - set(ALGORITHM_DEFAULTS[self.algo])
@@ -266,8 +310,8 @@ class TrainConfig:
         return data
 
     def save(self, path: Path) -> None:
-        """Write the configuration as JSON."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        """Write the configuration as JSON (atomically)."""
+        write_json(path, self.to_dict())
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
@@ -288,6 +332,8 @@ class TrainConfig:
         """Read a configuration written by :meth:`save`."""
         try:
             data = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as error:
+        except FileNotFoundError as error:
+            raise ConfigurationError(f"configuration file {path} does not exist") from error
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
             raise ConfigurationError(f"configuration file {path} must hold valid JSON: {error}") from error
         return cls.from_dict(data)

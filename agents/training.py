@@ -4,18 +4,24 @@
 
 - ``config.json``: the full configuration (``pa10-gym train --config`` reads it back);
 - ``model.zip`` and ``model.obs_norm.npz``: the final model and its observation statistics;
-- ``checkpoints/step_NNNNNNNNN.zip`` (+ ``.obs_norm.npz``), and for SAC/TD3 the latest replay
-  buffer as plain arrays (``checkpoints/replay_buffer.npz``), for ``--resume``;
+- ``checkpoints/step_NNNNNNNNN.zip`` (+ ``.obs_norm.npz``), and for the newest one the training
+  state (``.state.npz``: env actions to replay, normalisation, random generators) and for SAC/TD3
+  the replay buffer (``.replay.npz``), all plain arrays, for ``--resume``;
 - ``evaluations.csv``: the periodic evaluation on validation seeds (the learning curve);
-- ``tb/``: tensorboard logs; ``training.json``: steps and wall time.
+- ``tb/``: tensorboard logs; ``training.json``: steps, updates and wall time;
+- ``manifest.json``: ``"running"`` from the start, ``"complete"`` with every file's size and
+  SHA-256 once the run is done (written last).
+
+Every file is written under a temporary name and renamed into place (:mod:`pa10_gym.files`).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
-import os
 import re
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,8 +32,27 @@ import numpy as np
 
 from agents.config import TrainConfig
 from agents.envs import make_base_policy, make_training_env
-from agents.models import AgentPolicy, ObservationNormalizer, action_noise, algorithm_class, load_model, stats_path
+from agents.models import (
+    AgentPolicy,
+    ObservationNormalizer,
+    action_noise,
+    algorithm_class,
+    load_model,
+    load_policy,
+    policy_kwargs,
+    stats_path,
+)
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import (
+    MANIFEST,
+    OutputError,
+    atomic_write,
+    read_manifest,
+    write_json,
+    write_manifest,
+    write_npz,
+    write_text,
+)
 from pa10_gym.scoring import episode_metrics, run_episode, summarize
 
 __all__ = [
@@ -76,12 +101,6 @@ class TrainResult:
     policy: AgentPolicy | None = field(default=None, repr=False, compare=False)
 
 
-def latest_checkpoint(out: Path) -> Path | None:
-    """The checkpoint with the most steps in ``out/checkpoints``, or ``None``."""
-    found = sorted(p for p in (Path(out) / "checkpoints").glob("step_*.zip") if _CHECKPOINT.search(p.name))
-    return found[-1] if found else None
-
-
 def evaluate_agent(policy: AgentPolicy | Any, env_id: str, seeds: list[int]) -> dict[str, float]:
     """Score ``policy`` on ``env_id`` for the scenario ``seeds``; the columns of ``evaluations.csv``."""
     env = gym.make(env_id)
@@ -97,13 +116,6 @@ def evaluate_agent(policy: AgentPolicy | Any, env_id: str, seeds: list[int]) -> 
         "collision_rate": summary["collision"]["mean"],
         "danger_time_mean": summary["danger_time"]["mean"],
     }
-
-
-def _policy_kwargs(config: TrainConfig) -> dict[str, Any]:
-    arch = list(config.net_arch)
-    if config.algo == "ppo":
-        return {"net_arch": {"pi": arch, "vf": arch}, "log_std_init": config.log_std_init}
-    return {"net_arch": arch}
 
 
 def _shrink_last_layer(model, config: TrainConfig) -> None:
@@ -134,7 +146,7 @@ def build_model(config: TrainConfig, venv):
     model = cls(
         "MlpPolicy",
         venv,
-        policy_kwargs=_policy_kwargs(config),
+        policy_kwargs=policy_kwargs(config),
         tensorboard_log=str(Path(config.out) / "tb"),
         seed=config.seed,
         device="cpu",
@@ -146,39 +158,144 @@ def build_model(config: TrainConfig, venv):
     return model
 
 
-def _save_replay_buffer(model, path: Path) -> None:
+def _replay_buffer_arrays(model) -> dict[str, np.ndarray]:
     buffer = model.replay_buffer
     end = buffer.buffer_size if buffer.full else buffer.pos
-    np.savez(
-        path,
-        observations=buffer.observations[:end],
-        next_observations=buffer.next_observations[:end],
-        actions=buffer.actions[:end],
-        rewards=buffer.rewards[:end],
-        dones=buffer.dones[:end],
-        timeouts=buffer.timeouts[:end],
-        pos=buffer.pos,
-        full=buffer.full,
-    )
+    names = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+    arrays = {name: getattr(buffer, name)[:end] for name in names}
+    return {**arrays, "pos": np.array(buffer.pos), "full": np.array(buffer.full)}
 
 
 def _load_replay_buffer(model, path: Path) -> None:
     buffer = model.replay_buffer
     with np.load(path, allow_pickle=False) as data:
         end = data["observations"].shape[0]
+        if end > buffer.buffer_size:
+            raise ConfigurationError(
+                f"replay buffer {path} holds {end} transitions, over buffer_size {buffer.buffer_size}"
+            )
         for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
             getattr(buffer, name)[:end] = data[name]
         buffer.pos = int(data["pos"])
         buffer.full = bool(data["full"])
 
 
-def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: int):
+def _action_log(venv):
+    """A ``VecEnvWrapper`` that records every action batch sent to ``venv``, and replays them.
+
+    The training envs are deterministic given their reset seeds and actions, so replaying the
+    recorded actions into a fresh copy of the envs puts every env (scenario, arm, episode and
+    seed counters, the residual base's internal state) exactly where it was at a checkpoint.
+    """
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class ActionLog(VecEnvWrapper):
+        def __init__(self) -> None:
+            super().__init__(venv)
+            self.actions: list[np.ndarray] = []
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self.actions.append(np.array(actions, copy=True))
+            self.venv.step_async(actions)
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+        def history(self) -> np.ndarray:
+            """The recorded actions, ``(T, n_envs, n)``."""
+            if not self.actions:
+                return np.zeros((0, self.num_envs, self.action_space.shape[0]), dtype=np.float32)
+            return np.stack(self.actions)
+
+        def replay(self, seed: int, actions: np.ndarray) -> np.ndarray:
+            """Reset with ``seed`` as the model did at the start, step through ``actions``; the last raw observation."""
+            self.venv.seed(seed)
+            obs = self.venv.reset()
+            for batch in actions:
+                self.venv.step_async(batch)
+                obs = self.venv.step_wait()[0]
+            self.actions = list(actions)
+            return obs
+
+    return ActionLog()
+
+
+def _rng_state(model) -> dict[str, np.ndarray]:
+    """Every random generator that training draws from, as plain arrays: torch, numpy, Python, the action space."""
+    import random
+
+    import torch
+
+    _, keys, pos, has_gauss, cached = np.random.get_state()  # noqa: NPY002  (the global generator SB3 draws from)
+    _, internal, gauss_next = random.getstate()
+    space_state = model.action_space.np_random.bit_generator.state
+    return {
+        "rng_torch": torch.get_rng_state().numpy(),
+        "rng_numpy_keys": np.asarray(keys),
+        "rng_numpy_scalars": np.array([pos, has_gauss, cached], dtype=np.float64),
+        "rng_python": np.array(internal, dtype=np.uint64),
+        "rng_python_gauss": np.array(np.nan if gauss_next is None else gauss_next),
+        "rng_action_space": np.array(json.dumps(space_state, default=str)),
+    }
+
+
+def _set_rng_state(model, state) -> None:
+    import random
+
+    import torch
+
+    torch.set_rng_state(torch.from_numpy(np.array(state["rng_torch"], dtype=np.uint8)))
+    pos, has_gauss, cached = state["rng_numpy_scalars"]
+    np.random.set_state(  # noqa: NPY002
+        ("MT19937", np.array(state["rng_numpy_keys"], dtype=np.uint32), int(pos), int(has_gauss), cached)
+    )
+    gauss = float(state["rng_python_gauss"])
+    random.setstate((3, tuple(int(v) for v in state["rng_python"]), None if np.isnan(gauss) else gauss))
+    space_state = json.loads(str(state["rng_action_space"]))
+    inner = space_state["state"]
+    space_state["state"] = {k: int(v) for k, v in inner.items()}
+    model.action_space.np_random.bit_generator.state = space_state
+
+
+def _training_state(model, log) -> dict[str, np.ndarray]:
+    """What a checkpoint needs beyond the model zip to continue exactly: env replay, normalisation, RNGs."""
+    venv = model.get_vec_normalize_env()
+    state = {
+        "actions": log.history(),
+        "returns": np.asarray(venv.returns),
+        "old_obs": np.asarray(venv.old_obs),
+        "ret_mean": np.asarray(venv.ret_rms.mean),
+        "ret_var": np.asarray(venv.ret_rms.var),
+        "ret_count": np.array(venv.ret_rms.count),
+        "last_obs": np.asarray(model._last_obs),
+        "last_episode_starts": np.asarray(model._last_episode_starts),
+        **_rng_state(model),
+    }
+    if getattr(model, "_last_original_obs", None) is not None:
+        state["last_original_obs"] = np.asarray(model._last_original_obs)
+    return state
+
+
+def _state_path(checkpoint: Path, kind: str) -> Path:
+    return checkpoint.with_name(f"{checkpoint.stem}.{kind}.npz")
+
+
+def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: int, log, last_evaluation: int | None):
     """An SB3 callback for the periodic evaluation (``evaluations.csv``, tensorboard) and the checkpoints.
+
+    Checkpoints are saved at the start of a rollout, that is after the update of the previous
+    one (PPO) or after the gradient steps of the previous env step (SAC, TD3), so a resumed run
+    continues with exactly the state an uninterrupted one has there.
 
     Args:
         config: the run's configuration.
         start_time: ``time.time()`` when this invocation started.
         start_steps: env steps already trained (after a resume).
+        log: the training env's action log (:func:`_action_log`).
+        last_evaluation: env steps of the last evaluation row already written, if any.
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -191,17 +308,25 @@ def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: i
             self.next_eval = _next_multiple(start_steps, config.eval_every)
             self.next_checkpoint = _next_multiple(start_steps, config.checkpoint_every)
             self.wall_before = _previous_wall_time(curve)
-            self.last_evaluation: int | None = None
+            self.last_evaluation = last_evaluation
 
         def _on_step(self) -> bool:
             steps = self.num_timesteps
             if config.eval_every and steps >= self.next_eval:
                 self.evaluate()
                 self.next_eval = _next_multiple(steps, config.eval_every)
-            if config.checkpoint_every and steps >= self.next_checkpoint:
-                save_checkpoint(self.model, config, out / "checkpoints" / f"step_{steps:09d}.zip")
-                self.next_checkpoint = _next_multiple(steps, config.checkpoint_every)
             return True
+
+        def _on_rollout_start(self) -> None:
+            steps = self.num_timesteps
+            if config.checkpoint_every and steps >= self.next_checkpoint and steps > start_steps:
+                self.checkpoint()
+                self.next_checkpoint = _next_multiple(steps, config.checkpoint_every)
+
+        def checkpoint(self) -> Path:
+            path = out / "checkpoints" / f"step_{self.num_timesteps:09d}.zip"
+            save_checkpoint(self.model, config, path, _training_state(self.model, log))
+            return path
 
         def evaluate(self) -> dict[str, float]:
             self.last_evaluation = self.num_timesteps
@@ -210,15 +335,26 @@ def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: i
             row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
             for key, value in row.items():
                 self.logger.record(f"eval/{key}", value)
-            new = not curve.exists()
-            with curve.open("a", newline="") as handle:
-                writer = csv.DictWriter(handle, fieldnames=EVALUATION_FIELDS)
-                if new:
-                    writer.writeheader()
-                writer.writerow(row)
+            _write_rows(curve, [*_read_rows(curve), row])
             return row
 
     return Bookkeeping()
+
+
+def _read_rows(curve: Path) -> list[dict[str, str]]:
+    if not curve.exists():
+        return []
+    with curve.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _write_rows(curve: Path, rows: list[dict[str, Any]]) -> None:
+    """Rewrite ``evaluations.csv`` with ``rows`` (atomically)."""
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=EVALUATION_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(curve, text.getvalue())
 
 
 def _next_multiple(steps: int, every: int) -> int:
@@ -226,19 +362,16 @@ def _next_multiple(steps: int, every: int) -> int:
 
 
 def _previous_wall_time(curve: Path) -> float:
-    if not curve.exists():
-        return 0.0
-    with curve.open() as handle:
-        rows = list(csv.DictReader(handle))
+    rows = _read_rows(curve)
     return float(rows[-1]["wall_time_s"]) if rows else 0.0
 
 
 def normalized_training_env(config: TrainConfig, first_episode: int = 0):
-    """The run's training VecEnv (:func:`~agents.envs.make_training_env`) in SB3's ``VecNormalize``."""
+    """The run's training VecEnv (:func:`~agents.envs.make_training_env`) behind an action log, in ``VecNormalize``."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     return VecNormalize(
-        make_training_env(config, first_episode),
+        _action_log(make_training_env(config, first_episode)),
         norm_obs=config.normalize_observation,
         norm_reward=config.normalize_reward,
         clip_obs=10.0,
@@ -255,76 +388,126 @@ def live_policy(model, config: TrainConfig) -> AgentPolicy:
     return AgentPolicy(model, config, normalizer, base, env.action_space.low, env.action_space.high)
 
 
-def save_checkpoint(model, config: TrainConfig, path: Path) -> None:
-    """Save ``model`` at ``path`` with its observation statistics (and, off-policy, the replay buffer).
+def save_checkpoint(model, config: TrainConfig, path: Path, state: dict[str, np.ndarray] | None = None) -> None:
+    """Save ``model`` at ``path`` with its observation statistics, and the training ``state`` if given.
 
-    Each file is written under a temporary name and renamed into place, the model last, so a
-    process killed during the save never leaves a model file without its statistics, nor a
-    partial model file that :func:`latest_checkpoint` would pick.
+    ``state`` (see :func:`_training_state`) goes to ``<stem>.state.npz``; for SAC/TD3 the replay
+    buffer goes to ``<stem>.replay.npz``. Each file is written under a temporary name and renamed
+    into place, the model last, so a process killed during the save never leaves a model file
+    without the rest, nor a partial model file that :func:`latest_checkpoint` would pick. Once the
+    model is in place, the state and replay files of older checkpoints are removed (only the newest
+    is needed to resume; their models and statistics stay).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     venv = model.get_vec_normalize_env()
     if config.normalize_observation:
-        stats = stats_path(path)
-        _write_then_rename(stats, ObservationNormalizer.from_vec_normalize(venv).save)
-    if config.algo != "ppo" and path.parent.name == "checkpoints":
-        _write_then_rename(path.parent / "replay_buffer.npz", lambda tmp: _save_replay_buffer(model, tmp))
-    _write_then_rename(path, model.save)
+        stats = ObservationNormalizer.from_vec_normalize(venv)
+        atomic_write(stats_path(path), stats.save)
+    if state is not None:
+        write_npz(_state_path(path, "state"), **state)
+        if config.algo != "ppo":
+            write_npz(_state_path(path, "replay"), **_replay_buffer_arrays(model))
+    atomic_write(path, model.save)
+    if state is not None:
+        for older in path.parent.glob("step_*.*.npz"):
+            if older.name.split(".")[0] < path.stem and older.name.split(".")[1] in ("state", "replay"):
+                older.unlink()
 
 
-def _write_then_rename(path: Path, write) -> None:
-    """Call ``write`` on a temporary name next to ``path`` (same suffix), then rename it to ``path``."""
-    temporary = path.with_name(f".partial-{path.name}")
-    write(temporary)
-    os.replace(temporary, path)
+def latest_checkpoint(out: Path) -> Path | None:
+    """The checkpoint with the most steps in ``out/checkpoints`` that can be resumed from, or ``None``."""
+    found = sorted(p for p in (Path(out) / "checkpoints").glob("step_*.zip") if _CHECKPOINT.search(p.name))
+    resumable = [p for p in found if _state_path(p, "state").exists()]
+    return resumable[-1] if resumable else None
 
 
-def train(config: TrainConfig, resume: bool = False) -> TrainResult:
+#: Files and folders :func:`train` writes into its run folder (``--overwrite`` removes only these).
+RUN_FILES = ("config.json", "model.zip", "model.obs_norm.npz", "evaluations.csv", "training.json", MANIFEST,
+             "checkpoints", "tb")  # fmt: skip
+
+
+def _prepare_fresh_folder(out: Path, overwrite: bool) -> None:
+    """Refuse a non-empty run folder unless ``overwrite``; with it, remove an earlier run's files."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"out must be a folder, got the existing file {out}")
+    present = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    if not present:
+        return
+    if not overwrite:
+        raise OutputError(
+            f"out {out} is not empty (holds {present[:5]}); pass --resume to continue the run in it, "
+            "--overwrite to replace it, or choose another --out"
+        )
+    foreign = [name for name in present if name not in RUN_FILES]
+    if foreign:
+        raise OutputError(f"out {out} holds files that are not a run's ({foreign[:5]}); --overwrite leaves it alone")
+    for name in present:
+        target = out / name
+        shutil.rmtree(target) if target.is_dir() else target.unlink()
+
+
+def _finished_steps(out: Path) -> int | None:
+    """Steps of the finished run in ``out`` (its manifest says complete), else ``None``."""
+    manifest = read_manifest(out)
+    if manifest is None or manifest.get("status") != "complete" or not (out / "model.zip").is_file():
+        return None
+    return int(json.loads((out / "training.json").read_text())["timesteps"])
+
+
+def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) -> TrainResult:
     """Train an agent as ``config`` says; with ``resume``, continue from the last checkpoint.
+
+    A resumed run continues exactly as if it had never been interrupted: the checkpoint holds the
+    weights, optimisers, counters, normalisation statistics, the replay buffer (SAC, TD3), every
+    random generator, and the training envs' actions, which are replayed into fresh envs. Resuming
+    a finished run (``total_steps`` reached) changes nothing.
 
     Raises:
         ConfigurationError: on ``resume`` without a checkpoint, or with a configuration that
-            differs from the saved one in anything but ``total_steps`` and ``progress_bar``; on a
-            fresh run into a folder that holds checkpoints.
+            differs from the saved one in anything but ``total_steps`` and ``progress_bar``.
+        OutputError: on a fresh run into a non-empty folder without ``overwrite``.
     """
     import torch
 
     torch.set_num_threads(config.torch_threads)
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    checkpoint = latest_checkpoint(out) if resume else None
+    checkpoint = None
     if resume:
-        if checkpoint is None:
-            raise ConfigurationError(f"--resume needs a checkpoint in {out / 'checkpoints'}, found none")
-        saved = TrainConfig.load(out / "config.json")
+        saved_path = out / "config.json"
+        if not saved_path.is_file():
+            raise ConfigurationError(f"--resume needs a run in {out}, found no config.json there")
+        saved = TrainConfig.load(saved_path)
         ignored = {"total_steps", "progress_bar"}
         differ = {k for k, v in saved.to_dict().items() if k not in ignored and config.to_dict()[k] != v}
         if differ:
             raise ConfigurationError(f"--resume must keep the saved configuration; these differ: {sorted(differ)}")
-    elif latest_checkpoint(out) is not None:
-        raise ConfigurationError(
-            f"out {out} already holds checkpoints of a run; pass --resume to continue it or choose another --out"
-        )
-    elif (out / "evaluations.csv").exists():
-        (out / "evaluations.csv").unlink()
+        finished = _finished_steps(out)
+        if finished is not None and finished >= config.total_steps:
+            env = gym.make(config.env_id)
+            return TrainResult(out / "model.zip", finished, 0.0, load_policy(out / "model.zip", env, config))
+        checkpoint = latest_checkpoint(out)
+        if checkpoint is None:
+            raise ConfigurationError(f"--resume needs a checkpoint in {out / 'checkpoints'}, found none")
+    else:
+        _prepare_fresh_folder(out, overwrite)
+        out.mkdir(parents=True, exist_ok=True)
     config.save(out / "config.json")
+    write_manifest(out, status="running", files=["config.json"])
 
     start = time.time()
-    done_steps = int(_CHECKPOINT.search(checkpoint.name).group(1)) if checkpoint else 0
-    first_episode = done_steps // (config.n_envs * 1000)
-    venv = normalized_training_env(config, first_episode)
+    venv = normalized_training_env(config)
+    log = venv.venv
+    done_steps = 0
+    last_evaluation = None
     if checkpoint is None:
         model = build_model(config, venv)
     else:
-        model = load_model(checkpoint, config, env=venv)
-        model.tensorboard_log = str(out / "tb")
-        if config.normalize_observation:
-            ObservationNormalizer.load(stats_path(checkpoint)).copy_into(venv)
-        buffer = checkpoint.parent / "replay_buffer.npz"
-        if config.algo != "ppo" and buffer.exists():
-            _load_replay_buffer(model, buffer)
-    callback = _bookkeeping_callback(config, start, done_steps)
+        done_steps = int(_CHECKPOINT.search(checkpoint.name).group(1))
+        rows = [r for r in _read_rows(out / "evaluations.csv") if int(r["timesteps"]) <= done_steps]
+        _write_rows(out / "evaluations.csv", rows)  # rows of steps after the checkpoint are written again
+        last_evaluation = int(rows[-1]["timesteps"]) if rows else None
+        model = _restore(checkpoint, config, venv, log)
+    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation)
     remaining = max(0, config.total_steps - model.num_timesteps)
     model.learn(
         total_timesteps=remaining,
@@ -335,6 +518,8 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     )
     if callback.last_evaluation != model.num_timesteps:
         callback.evaluate()
+    if latest_checkpoint(out) is None or latest_checkpoint(out).name != f"step_{model.num_timesteps:09d}.zip":
+        callback.checkpoint()  # the final state, so that a longer run can continue from it
     model_path = out / "model.zip"
     save_checkpoint(model, config, model_path)
     wall = time.time() - start
@@ -342,10 +527,41 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     record = {
         "config": config.to_dict(),
         "timesteps": int(model.num_timesteps),
+        "updates": int(model._n_updates),
         "wall_time_s": float(previous.get("wall_time_s", 0.0)) + wall,
         "invocations": [*previous.get("invocations", []), {"resumed_from": str(checkpoint), "wall_time_s": wall}],
     }
-    (out / "training.json").write_text(json.dumps(record, indent=2) + "\n")
+    write_json(out / "training.json", record)
+    write_manifest(out, status="complete", extra={"timesteps": int(model.num_timesteps)})
     policy = live_policy(model, config)
     venv.close()
     return TrainResult(model_path, int(model.num_timesteps), wall, policy)
+
+
+def _restore(checkpoint: Path, config: TrainConfig, venv, log):
+    """The model of ``checkpoint`` on ``venv``, with envs, statistics, buffers and generators as they were."""
+    state_file = _state_path(checkpoint, "state")
+    with np.load(state_file, allow_pickle=False) as data:
+        state = {k: data[k] for k in data.files}
+    raw = log.replay(config.seed, state["actions"])
+    if not np.array_equal(raw, state["old_obs"]):
+        raise ConfigurationError(
+            f"replaying the actions of {state_file} did not reproduce the training envs' observations; "
+            "the envs are not deterministic, or the checkpoint belongs to another run"
+        )
+    model = load_model(checkpoint, config, env=venv)
+    model.tensorboard_log = str(Path(config.out) / "tb")
+    if config.normalize_observation:
+        ObservationNormalizer.load(stats_path(checkpoint)).copy_into(venv)
+    venv.returns = state["returns"].copy()
+    venv.old_obs = state["old_obs"].copy()
+    venv.ret_rms.mean, venv.ret_rms.var = state["ret_mean"].copy(), state["ret_var"].copy()
+    venv.ret_rms.count = float(state["ret_count"])
+    model._last_obs = state["last_obs"].copy()
+    model._last_episode_starts = state["last_episode_starts"].copy()
+    if "last_original_obs" in state:
+        model._last_original_obs = state["last_original_obs"].copy()
+    if config.algo != "ppo":
+        _load_replay_buffer(model, _state_path(checkpoint, "replay"))
+    _set_rng_state(model, state)
+    return model

@@ -97,16 +97,19 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path):
     config = small_config(tmp_path, "sac", "scratch", total_steps=200, checkpoint_every=100, eval_every=0)
     train(config)
     out = tmp_path / "sac-scratch"
-    assert latest_checkpoint(out).name == "step_000000200.zip" and (out / "checkpoints" / "replay_buffer.npz").exists()
+    assert (
+        latest_checkpoint(out).name == "step_000000200.zip"
+        and (out / "checkpoints" / "step_000000200.replay.npz").exists()
+    )
     result = train(config.with_overrides(total_steps=400), resume=True)
     assert result.timesteps == 400
     record = json.loads((out / "training.json").read_text())
     assert record["timesteps"] == 400 and len(record["invocations"]) == 2
     with pytest.raises(ConfigurationError, match=r"these differ: \['seed'\]"):
         train(config.with_overrides(seed=1), resume=True)
-    with pytest.raises(ConfigurationError, match="already holds checkpoints"):
+    with pytest.raises(ConfigurationError, match="is not empty"):
         train(config)
-    with pytest.raises(ConfigurationError, match="needs a checkpoint"):
+    with pytest.raises(ConfigurationError, match="--resume needs a run"):
         train(small_config(tmp_path, "ppo", "scratch"), resume=True)
 
 

@@ -1,48 +1,58 @@
-"""A training run killed mid-way resumes with ``--resume`` and keeps the logs written before the kill.
+"""A training run killed by SIGKILL and resumed with ``--resume`` ends exactly as an uninterrupted run.
 
-The killed run and an uninterrupted run of the same configuration are compared: the evaluation
-schedule, the final step count and every evaluation row written before the kill are identical;
-the rows after the resume are not required to be (the checkpoint holds the weights, optimiser and
-normalisation statistics but not the generators of torch and of the env, and the training envs
-restart their episodes at the resume), and wall times never are.
+The killed run and an uninterrupted run of the same configuration are compared: step and update
+counts, every evaluation row (wall times aside, which are measured), every weight and optimiser
+tensor of the final model, and the normalisation statistics are identical. A checkpoint holds,
+beyond the model, the training envs' actions (replayed into fresh envs, which are deterministic),
+the normalisation state, the replay buffer (SAC, TD3) and every random generator (torch, numpy,
+Python, the action space that draws the warm-up actions of SAC/TD3).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import signal
 import subprocess
 import sys
 import time
+import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
 
 from agents.config import TrainConfig
 from agents.models import ObservationNormalizer
 from agents.training import latest_checkpoint, train
+from pa10_gym.files import read_manifest
 
 ROOT = Path(__file__).resolve().parents[1]
 TOTAL = 512
 EVERY = 128
+OFF_POLICY = {"learning_starts": 64, "buffer_size": 1_000, "batch_size": 32}
 
 
-def _config(tmp_path: Path, name: str) -> Path:
-    config = TrainConfig(
-        algo="ppo",
-        mode="scratch",
-        env_id="PA10AvoidRandom-v1",
-        total_steps=TOTAL,
-        n_envs=2,
-        out=str(tmp_path / name),
-        net_arch=(16,),
-        eval_every=EVERY,
-        eval_episodes=1,
-        checkpoint_every=EVERY,
-        progress_bar=False,
-        hyperparameters={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
-    )
+def _config(tmp_path: Path, name: str, algo: str = "ppo", **changes) -> Path:
+    hyper = {"n_steps": 32, "batch_size": 64, "n_epochs": 1} if algo == "ppo" else OFF_POLICY
+    values = {
+        "algo": algo,
+        "mode": "scratch",
+        "env_id": "PA10AvoidRandom-v1",
+        "total_steps": TOTAL,
+        "n_envs": 2,
+        "out": str(tmp_path / name),
+        "net_arch": (16,),
+        "eval_every": EVERY,
+        "eval_episodes": 1,
+        "checkpoint_every": EVERY,
+        "progress_bar": False,
+        "hyperparameters": hyper,
+    }
+    config = TrainConfig(**{**values, **changes})
     path = tmp_path / f"{name}.json"
     config.save(path)
     return path
@@ -61,42 +71,115 @@ def _without_wall_time(rows: list[dict[str, str]]) -> list[dict[str, str]]:
     return [{k: v for k, v in row.items() if k != "wall_time_s"} for row in rows]
 
 
-def test_a_killed_run_resumes_and_keeps_its_earlier_logs(tmp_path):
-    reference = _config(tmp_path, "whole")
-    subprocess.run(_train_command(reference), cwd=ROOT, check=True, capture_output=True, timeout=300)
-    whole = _rows(tmp_path / "whole")
+def _tensors(model: Path) -> dict[str, torch.Tensor]:
+    """Every tensor of a model zip (weights and optimiser states), flattened by name."""
+    flat = {}
+    with zipfile.ZipFile(model) as archive:
+        for name in archive.namelist():
+            if name.endswith(".pth"):
+                _flatten(name, torch.load(io.BytesIO(archive.read(name)), weights_only=True), flat)
+    return flat
 
-    killed_config = _config(tmp_path, "killed")
-    out = tmp_path / "killed"
+
+def _flatten(prefix: str, value, flat: dict) -> None:
+    if isinstance(value, torch.Tensor):
+        flat[prefix] = value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(f"{prefix}/{key}", item, flat)
+    elif isinstance(value, (list, tuple)):
+        for key, item in enumerate(value):
+            _flatten(f"{prefix}/{key}", item, flat)
+    else:
+        flat[prefix] = value
+
+
+def _kill_when(config: Path, ready: Callable[[], bool]) -> None:
+    """Start training ``config`` (resuming if it has a run), SIGKILL it once ``ready()``."""
+    out = Path(TrainConfig.load(config).out)
+    extra = ("--resume",) if (out / "config.json").exists() else ()
     process = subprocess.Popen(
-        _train_command(killed_config), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        _train_command(config, *extra), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
-    first = out / "checkpoints" / f"step_{EVERY:09d}.zip"  # renamed into place last, once complete
-    deadline = time.monotonic() + 240
-    while not first.exists() and process.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)
+    deadline = time.monotonic() + 120
+    while not ready() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
     if process.poll() is not None:
-        pytest.fail(f"training ended (rc {process.returncode}) before it could be killed at its first checkpoint")
+        pytest.fail(f"training ended (rc {process.returncode}) before it could be killed")
     process.send_signal(signal.SIGKILL)
     process.wait(timeout=30)
-    assert not (out / "model.zip").exists() and not (out / "training.json").exists()
-    before = _rows(out)
-    tb_before = sorted(p.relative_to(out) for p in (out / "tb").rglob("*") if p.is_file())
-    assert before and int(before[-1]["timesteps"]) < TOTAL
 
-    resumed = subprocess.run(
-        _train_command(killed_config, "--resume"), cwd=ROOT, capture_output=True, text=True, timeout=300
-    )
+
+def _evaluated(out: Path, steps: int) -> Callable[[], bool]:
+    def ready() -> bool:
+        try:
+            return any(int(r["timesteps"]) >= steps for r in _rows(out))
+        except (FileNotFoundError, KeyError, ValueError):
+            return False
+
+    return ready
+
+
+def _assert_same_run(killed: Path, whole: Path) -> None:
+    record, reference = (json.loads((p / "training.json").read_text()) for p in (killed, whole))
+    assert record["timesteps"] == reference["timesteps"] == TOTAL
+    assert record["updates"] == reference["updates"] > 0
+    assert _without_wall_time(_rows(killed)) == _without_wall_time(_rows(whole))  # same rows, no duplicates
+    ours, theirs = _tensors(killed / "model.zip"), _tensors(whole / "model.zip")
+    assert ours.keys() == theirs.keys()
+    for name, value in theirs.items():
+        if isinstance(value, torch.Tensor):
+            assert torch.equal(ours[name], value), name  # bitwise
+        else:
+            assert ours[name] == value, name
+    a, b = (ObservationNormalizer.load(p / "model.obs_norm.npz") for p in (killed, whole))
+    assert np.array_equal(a.mean, b.mean) and np.array_equal(a.var, b.var) and a.count == b.count
+    assert read_manifest(killed)["status"] == "complete"
+
+
+def test_ppo_killed_at_three_points_ends_exactly_as_an_uninterrupted_run(tmp_path):
+    reference = _config(tmp_path, "whole")
+    subprocess.run(_train_command(reference), cwd=ROOT, check=True, capture_output=True, timeout=300)
+    whole = tmp_path / "whole"
+
+    config = _config(tmp_path, "killed")
+    out = tmp_path / "killed"
+    checkpoints = out / "checkpoints"
+    # 1: right after the first checkpoint is in place
+    _kill_when(config, lambda: (checkpoints / f"step_{EVERY:09d}.zip").exists())
+    assert not (out / "model.zip").exists() and read_manifest(out)["status"] == "running"
+    kept = _rows(out)
+    # 2: after the evaluation row of step 256, before (or just after) its checkpoint: the row is
+    # written again by the resumed run, not duplicated
+    _kill_when(config, _evaluated(out, 2 * EVERY))
+    assert _rows(out)[: len(kept)] == kept  # nothing written before a kill is lost or rewritten
+    # 3: later, after the third checkpoint
+    _kill_when(config, lambda: (checkpoints / f"step_{3 * EVERY:09d}.zip").exists())
+    resumed = subprocess.run(_train_command(config, "--resume"), cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    after = _rows(out)
-    assert after[: len(before)] == before  # nothing written before the kill is lost or rewritten
-    assert [r["timesteps"] for r in after] == [r["timesteps"] for r in whole]  # same schedule, no duplicates
-    assert _without_wall_time(before) == _without_wall_time(whole[: len(before)])  # same run up to the kill
-    assert set(tb_before) <= {p.relative_to(out) for p in (out / "tb").rglob("*") if p.is_file()}
-    record = json.loads((out / "training.json").read_text())
-    assert record["timesteps"] == TOTAL == json.loads((tmp_path / "whole" / "training.json").read_text())["timesteps"]
-    assert record["invocations"][-1]["resumed_from"].endswith(".zip")
-    assert TrainConfig.load(out / "config.json") == TrainConfig.load(killed_config)
+    _assert_same_run(out, whole)
+    assert TrainConfig.load(out / "config.json") == TrainConfig.load(config)
+    invocations = json.loads((out / "training.json").read_text())["invocations"]
+    assert invocations[-1]["resumed_from"].endswith(".zip")
+
+    # --resume of the finished run changes nothing and appends no row
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    again = subprocess.run(_train_command(config, "--resume"), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_off_policy_killed_mid_run_ends_exactly_as_an_uninterrupted_run(tmp_path, algo):
+    reference = _config(tmp_path, "whole", algo)
+    subprocess.run(_train_command(reference), cwd=ROOT, check=True, capture_output=True, timeout=300)
+    config = _config(tmp_path, "killed", algo)
+    out = tmp_path / "killed"
+    # after the second checkpoint: past the warm-up, with gradient steps, noise and a filled buffer
+    _kill_when(config, lambda: (out / "checkpoints" / f"step_{2 * EVERY:09d}.zip").exists())
+    resumed = subprocess.run(_train_command(config, "--resume"), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    _assert_same_run(out, tmp_path / "whole")
 
 
 class _Killed(Exception):
@@ -122,6 +205,7 @@ def test_a_run_killed_during_a_checkpoint_save_resumes_from_the_last_complete_on
     assert latest_checkpoint(out).name == f"step_{EVERY:09d}.zip"  # the interrupted one is not visible
     assert sorted(p.name for p in (out / "checkpoints").glob("step_*")) == [
         f"step_{EVERY:09d}.obs_norm.npz",
+        f"step_{EVERY:09d}.state.npz",
         f"step_{EVERY:09d}.zip",
     ]
     result = train(config, resume=True)
