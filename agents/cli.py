@@ -11,7 +11,6 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 from dataclasses import asdict
@@ -24,10 +23,22 @@ import numpy as np
 import pa10_gym
 from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
 from baselines.policy import make_policy
+from pa10_gym import files
+from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
 from pa10_gym.plotting import plot_timeseries
 from pa10_gym.scoring import PredictPolicy, RandomPolicy, ZeroPolicy, episode_metrics, run_episode
 
-__all__ = ["POLICY_NAMES", "main", "make_policy_by_name"]
+__all__ = ["POLICY_NAMES", "USER_ERRORS", "main", "make_policy_by_name"]
+
+#: Exceptions that are the user's mistake (bad option, bad or missing file, unusable destination):
+#: ``main`` prints them as one line ``pa10-gym: error: ...`` and exits with status 2.
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    ConfigurationError,
+    ShapeError,
+    NonFiniteError,
+    OSError,
+    gym.error.Error,
+)
 
 #: Policies built into the lowest floor; controller names come from :mod:`baselines`.
 BUILTIN_POLICIES = ("zero", "random")
@@ -51,30 +62,29 @@ def make_policy_by_name(name: str, env: gym.Env, seed: int | None = None) -> Pre
     raise SystemExit(f"--policy must be one of {POLICY_NAMES} or a path to a saved model (.zip), got {name!r}")
 
 
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json_ready(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if np.isfinite(v) else ("inf" if v > 0 else "-inf") if not np.isnan(v) else "nan"
-    if isinstance(value, (np.integer, np.bool_)):
-        return value.item()
-    return value
-
-
 def write_json(path: Path, data: Any) -> None:
-    """Write ``data`` as indented JSON (non-finite floats as strings)."""
-    path.write_text(json.dumps(_json_ready(data), indent=2) + "\n")
+    """Write ``data`` as indented JSON (non-finite floats as strings), atomically."""
+    files.write_json(path, data)
+
+
+#: The files ``rollout`` writes.
+ROLLOUT_FILES = ("rollout.png", "timeseries.png", "metrics.json")
+
+
+def _command(args: argparse.Namespace) -> str:
+    return "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
+
+
+def _start_output(args: argparse.Namespace) -> Path:
+    """Check ``--out`` before computing and mark it ``running`` (an earlier manifest no longer vouches for it)."""
+    out = files.check_output_folder(args.out, "--out")
+    files.write_manifest(out, status="running", command=_command(args), files=[])
+    return out
 
 
 def cmd_rollout(args: argparse.Namespace) -> int:
     """Run one episode and write ``rollout.png``, ``timeseries.png`` and ``metrics.json``."""
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _start_output(args)
     env = gym.make(args.env, render_mode="rgb_array")
     policy = make_policy_by_name(args.policy, env, seed=args.seed)
     record, _ = run_episode(env, policy, seed=args.seed, max_steps=args.max_steps)
@@ -82,9 +92,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     metrics = episode_metrics(record)
     import matplotlib.image
 
-    matplotlib.image.imsave(out / "rollout.png", frame)
+    files.atomic_write(out / "rollout.png", lambda tmp: matplotlib.image.imsave(tmp, frame, format="png"))
     danger = env.unwrapped.danger_distance
-    plot_timeseries(record, out / "timeseries.png", danger, title=f"{args.policy} on {args.env} (seed {args.seed})")
+    title = f"{args.policy} on {args.env} (seed {args.seed})"
+    files.atomic_write(out / "timeseries.png", lambda tmp: plot_timeseries(record, tmp, danger, title=title))
     clearance = record.clearance
     pair_min = np.where(np.isfinite(clearance).any(axis=0), np.min(clearance, axis=0), np.inf)
     write_json(
@@ -101,6 +112,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         },
     )
     env.close()
+    files.write_manifest(out, status="complete", command=_command(args), files=ROLLOUT_FILES)
     print(
         f"{args.policy} on {args.env}: {metrics.length} steps, return {metrics.episode_return:.2f}, "
         f"max tracking error {1e3 * metrics.max_tracking_error:.3f} mm, min clearance {metrics.min_clearance:.4f} m, "
@@ -113,7 +125,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction`)."""
     from baselines.reproduction import run_reproduction
 
-    run_reproduction(Path(args.out), docs=Path(args.docs) if args.docs else None, quick=args.quick)
+    docs = files.check_output_folder(args.docs, "--docs") if args.docs else None
+    out = _start_output(args)
+    run_reproduction(out, docs=docs, quick=args.quick)
+    files.write_manifest(out, status="complete", command=_command(args))
     return 0
 
 
@@ -148,7 +163,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         config = TrainConfig(**{k: v for k, v in given.items() if v is not None})
     if args.resume and not args.config and (Path(config.out) / "config.json").exists():
         config = TrainConfig.load(Path(config.out) / "config.json").with_overrides(**given)
-    result = train(config, resume=args.resume)
+    if args.resume and args.overwrite:
+        raise ConfigurationError("--resume and --overwrite exclude each other; give one")
+    result = train(config, resume=args.resume, overwrite=args.overwrite)
     print(
         f"trained {config.algo} ({config.mode}) on {config.env_id}: {result.timesteps} steps in "
         f"{result.wall_time_s:.0f} s; wrote {result.model_path}, {Path(config.out) / 'config.json'}"
@@ -160,8 +177,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """Score one policy on one suite; write ``episodes.csv`` and ``summary.json``; print the summary."""
     from agents.evaluation import evaluate_policy, write_suite_result
 
+    out = _start_output(args)
     result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
-    episodes_path, summary_path = write_suite_result(result, Path(args.out))
+    episodes_path, summary_path = write_suite_result(result, out)
+    files.write_manifest(out, status="complete", command=_command(args), files=[episodes_path, summary_path])
     print(f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}:")
     print(f"{'metric':<24}{'mean':>14}{'std':>14}{'worst':>14}")
     for key, stats in result.summary.items():
@@ -177,7 +196,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from agents.comparison import ComparisonConfig, parse_agent, run_comparison
 
     controllers = tuple(args.controllers) if args.controllers else CONTROLLER_NAMES
-    command = "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
+    unknown = [name for name in controllers if name not in CONTROLLER_NAMES]
+    if unknown:
+        raise ConfigurationError(f"--controllers must be among {CONTROLLER_NAMES}, got unknown {unknown}")
+    files.check_output_folder(args.runs, "--runs")
+    files.check_output_folder(args.docs, "--docs")
+    command = _command(args)
     config = ComparisonConfig(
         agents=tuple(parse_agent(a) for a in args.agents),
         controllers=controllers,
@@ -199,19 +223,38 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+class _OneLineErrors(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line ``pa10-gym: error: ...`` (exit status 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"pa10-gym: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``pa10-gym``."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineErrors(
         prog="pa10-gym",
         description="Obstacle avoidance for the PA10-7C: rollouts, the paper reproduction, training, evaluation.",
     )
     parser.add_argument("--version", action="version", version=f"pa10-gym {pa10_gym.__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error (any position)")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="run one policy on one env id; write a picture and metrics")
     p.add_argument("--env", default="PA10Avoid-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
     p.add_argument("--policy", default="zero", help=f"one of {POLICY_NAMES} or a saved model (.zip)")
     p.add_argument("--seed", type=int, default=0, help="reset seed")
-    p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
+    p.add_argument("--max-steps", type=_positive_int, default=None, help="stop after this many steps (>= 1)")
     p.add_argument("--out", default="outputs/rollout", help="output folder")
     p.set_defaults(func=cmd_rollout)
     p = sub.add_parser("reproduce", help="reproduce the paper's simulation study; write figures, metrics, data")
@@ -242,8 +285,11 @@ def _add_train(sub) -> None:
     p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (0: at the end)")
     p.add_argument("--eval-episodes", type=int, default=None, help="validation episodes per evaluation")
     p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
-    p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1)")
+    p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1, at most 256)")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier run in --out (a non-empty --out is refused)"
+    )
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 
@@ -255,7 +301,7 @@ def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="score a controller or a saved agent on a suite")
     p.add_argument("--policy", required=True, help=f"one of {POLICY_NAMES} or a saved model (.zip)")
     p.add_argument("--suite", choices=tuple(SUITES), default="random", help="paper, random or moving")
-    p.add_argument("--episodes", type=int, default=20, help="episodes (scenario seeds seed .. seed + N - 1)")
+    p.add_argument("--episodes", type=_positive_int, default=20, help="episodes (scenario seeds seed .. seed + N - 1)")
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"first scenario seed (default {TEST_SEED}, held out)")
     p.add_argument("--out", default="outputs/evaluate", help="output folder")
     p.set_defaults(func=cmd_evaluate)
@@ -289,11 +335,29 @@ def _add_compare(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``pa10-gym`` console script."""
+    """Entry point of the ``pa10-gym`` console script.
+
+    A user error (:data:`USER_ERRORS`, or a message-only ``SystemExit``) prints one line
+    ``pa10-gym: error: ...`` on stderr and returns 2; ``--debug`` (anywhere) lets it propagate
+    with its traceback.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     args = build_parser().parse_args(argv)
     args.argv = argv
-    return args.func(args)
+    if debug:
+        return args.func(args)
+    try:
+        return args.func(args)
+    except USER_ERRORS as error:
+        message = str(error) or type(error).__name__
+    except SystemExit as error:
+        if not isinstance(error.code, str):
+            raise
+        message = error.code
+    print(f"pa10-gym: error: {' '.join(message.split())}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

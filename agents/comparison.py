@@ -21,6 +21,7 @@ import numpy as np
 from agents.config import ALGORITHMS, MODES, TEST_SEED, TrainConfig
 from agents.evaluation import SUITES, SuiteResult, evaluate_policy, write_suite_result
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_figure, write_text
 
 __all__ = ["AgentSpec", "ComparisonConfig", "parse_agent", "run_comparison"]
 
@@ -154,7 +155,7 @@ def _ensure_agent(config: ComparisonConfig, spec: AgentSpec, log) -> Path:
         raise ConfigurationError(f"{spec.name}: no finished model in {out} and training is off (--no-train)")
     resume = latest_checkpoint(out) is not None and (out / "config.json").exists()
     log(f"{spec.name}: {'resuming' if resume else 'training'} to {spec.total_steps} steps in {out}")
-    result = train(train_config, resume=resume)
+    result = train(train_config, resume=resume, overwrite=not resume)  # a run that never reached a checkpoint
     log(f"{spec.name}: {result.timesteps} steps in {result.wall_time_s:.0f} s")
     return result.model_path
 
@@ -175,7 +176,7 @@ def _score(config: ComparisonConfig, label: str, policy_name: str, suite: str, l
     write_suite_result(result, folder)
     data = json.loads(summary_path.read_text())
     data["wall_time_s"] = wall
-    summary_path.write_text(json.dumps(data, indent=2) + "\n")
+    write_text(summary_path, json.dumps(data, indent=2) + "\n")
     log(f"scored {label} on {suite}: {_episodes(episodes)} in {wall:.0f} s")
     return data
 
@@ -196,8 +197,7 @@ def _validation_reference(config: ComparisonConfig, spec: AgentSpec, controller:
 
     env = gym.make(config.env_id)
     scores = evaluate_agent(make_named_policy(controller, env), config.env_id, seeds)
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    cache.write_text(json.dumps({"seeds": seeds, "env_id": config.env_id, "scores": scores}, indent=2) + "\n")
+    write_text(cache, json.dumps({"seeds": seeds, "env_id": config.env_id, "scores": scores}, indent=2) + "\n")
     return scores
 
 
@@ -217,7 +217,7 @@ def run_comparison(config: ComparisonConfig, log=print) -> Path:
     docs.mkdir(parents=True, exist_ok=True)
     figures = _write_figures(config, scores, references, docs)
     path = docs / "comparison.md"
-    path.write_text(_document(config, scores, figures, time.time() - start))
+    write_text(path, _document(config, scores, figures, time.time() - start))
     for suite in config.suites:
         log(f"\nsuite {suite} ({SUITES[suite]}, {_episodes(config.episodes_of(suite))})\n{_table(scores, suite)}")
     for line in _verdicts(config, scores):
@@ -306,7 +306,7 @@ def _write_figures(config: ComparisonConfig, scores: dict, references: dict, doc
             ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     bars = docs / "comparison_bars.png"
-    fig.savefig(bars, dpi=110)
+    write_figure(bars, fig, dpi=110)
     plt.close(fig)
     figures["bars"] = bars.name
 
@@ -334,7 +334,7 @@ def _write_figures(config: ComparisonConfig, scores: dict, references: dict, doc
         axes[0].legend(fontsize=7)
         fig.tight_layout()
         curves = docs / "learning_curves.png"
-        fig.savefig(curves, dpi=110)
+        write_figure(curves, fig, dpi=110)
         plt.close(fig)
         figures["curves"] = curves.name
     return figures

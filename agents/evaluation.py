@@ -8,6 +8,7 @@ seed ``S + k``, so the same seeds give the same scenarios for every policy. The 
 from __future__ import annotations
 
 import csv
+import io
 import json
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -18,6 +19,7 @@ import numpy as np
 
 from agents.config import TEST_SEED
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_text
 from pa10_gym.scoring import EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
 
 __all__ = [
@@ -106,15 +108,16 @@ def _finite(value: Any) -> Any:
 
 
 def write_suite_result(result: SuiteResult, out: Path) -> tuple[Path, Path]:
-    """Write ``episodes.csv`` (one row per episode) and ``summary.json`` into ``out``."""
+    """Write ``episodes.csv`` (one row per episode) and ``summary.json`` into ``out`` (each atomically)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     episodes_path = out / "episodes.csv"
-    with episodes_path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=("episode", "seed", *METRIC_NAMES))
-        writer.writeheader()
-        for k, (seed, metrics) in enumerate(zip(result.seeds, result.episodes, strict=True)):
-            writer.writerow({"episode": k, "seed": seed, **asdict(metrics)})
+    table = io.StringIO()
+    writer = csv.DictWriter(table, fieldnames=("episode", "seed", *METRIC_NAMES), lineterminator="\r\n")
+    writer.writeheader()
+    for k, (seed, metrics) in enumerate(zip(result.seeds, result.episodes, strict=True)):
+        writer.writerow({"episode": k, "seed": seed, **asdict(metrics)})
+    write_text(episodes_path, table.getvalue())
     summary_path = out / "summary.json"
     data = {
         "policy": result.policy,
@@ -124,5 +127,5 @@ def write_suite_result(result: SuiteResult, out: Path) -> tuple[Path, Path]:
         "first_seed": result.seeds[0],
         "summary": {k: {s: _finite(v) for s, v in stats.items()} for k, stats in result.summary.items()},
     }
-    summary_path.write_text(json.dumps(data, indent=2) + "\n")
+    write_text(summary_path, json.dumps(data, indent=2) + "\n")
     return episodes_path, summary_path

@@ -49,7 +49,7 @@ __all__ = [
 ]
 
 
-class ModelLoadError(ValueError):
+class ModelLoadError(ConfigurationError):
     """A saved model cannot be loaded safely or does not match its configuration."""
 
 

@@ -193,6 +193,7 @@ class EqualityController:
         problem = self.formulation(state)
         a = problem.equality_matrix * problem.equality_active[..., None]
         b = problem.equality_target * problem.equality_active
+        a, b = np.where(np.isfinite(a), a, 0.0), np.where(np.isfinite(b), b, 0.0)  # such states end FAILED
         u, sv, vt = np.linalg.svd(a, full_matrices=False)
         keep = sv > self.rank_tolerance * np.max(sv, axis=-1, keepdims=True)
         inv = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)

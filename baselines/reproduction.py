@@ -19,7 +19,6 @@ stepped every 1 ms with the discrete feedback gain (they have no continuous-time
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, Formulat
 from baselines.policy import EnvSettings, make_controller
 from baselines.results import SolveStatus
 from baselines.simulation import ScenarioRun, run_controller, run_network_ode, sample_states, scenario_state
+from pa10_gym.files import write_bytes, write_figure, write_npz, write_text
 from pa10_gym.plotting import new_figure
 from pa10_gym.robot import PA10_7C
 from pa10_gym.tasks import PaperTask, RandomTask
@@ -251,7 +251,7 @@ def _distance_figure(path: Path, run: ScenarioRun, link: int) -> None:
     ax.set_ylim(bottom=0)
     ax.legend()
     ax.grid(alpha=0.3)
-    fig.savefig(path)
+    write_figure(path, fig)
 
 
 def write_figures(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> list[str]:
@@ -277,7 +277,7 @@ def write_figures(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> l
     ax.view_init(20, 40)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title("Fig. 2: motion of the PA10 tracking the circle")
-    fig.savefig(out / "fig2_motion.png")
+    write_figure(out / "fig2_motion.png", fig)
     names.append("fig2_motion.png")
     # Fig. 3: position error components.
     fig = new_figure(6.0, 3.6)
@@ -290,7 +290,7 @@ def write_figures(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> l
     ax.set_title("Fig. 3: end-effector position error (DANN eq. 11, ODE)")
     ax.legend()
     ax.grid(alpha=0.3)
-    fig.savefig(out / "fig3_position_error.png")
+    write_figure(out / "fig3_position_error.png", fig)
     names.append("fig3_position_error.png")
     # Figs. 4-6: distances of links 1-3.
     for link, number in ((0, 4), (1, 5), (2, 6)):
@@ -310,7 +310,7 @@ def write_figures(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> l
     ax.set_title("Fig. 7: link 2 to obstacle 2")
     ax.legend()
     ax.grid(alpha=0.3)
-    fig.savefig(out / "fig7_link2_obstacle2.png")
+    write_figure(out / "fig7_link2_obstacle2.png", fig)
     names.append("fig7_link2_obstacle2.png")
     # Every controller on the scenario.
     fig = new_figure(9.0, 6.0)
@@ -325,7 +325,7 @@ def write_figures(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> l
     ax_e.set_xlabel("t (s)")
     for a in (ax_d, ax_e):
         a.grid(alpha=0.3)
-    fig.savefig(out / "controllers.png")
+    write_figure(out / "controllers.png", fig)
     names.append("controllers.png")
     return names
 
@@ -333,7 +333,7 @@ def write_figures(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> l
 # ----------------------------------------------------------------------------------------------
 def _write_trajectories(out: Path, runs: dict[str, tuple[str, str, ScenarioRun]]) -> None:
     for key, (_label, _mode, r) in runs.items():
-        np.savez(
+        write_npz(
             out / f"trajectories_{key}.npz",
             t=r.t,
             q=r.q,
@@ -382,14 +382,14 @@ def run_reproduction(out: Path, docs: Path | None = None, quick: bool = False) -
     _write_trajectories(out, runs)
     figures = write_figures(out, runs)
     metrics["wall_time_total"] = time.perf_counter() - start
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
+    write_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float) + "\n")
     if docs is not None:
         docs = Path(docs)
         fig_dir = docs / "figures" / "reproduction"
         fig_dir.mkdir(parents=True, exist_ok=True)
         for name in figures:
-            shutil.copyfile(out / name, fig_dir / name)
-        (docs / "paper-reproduction.md").write_text(render_document(metrics, quick))
+            write_bytes(fig_dir / name, (out / name).read_bytes())
+        write_text(docs / "paper-reproduction.md", render_document(metrics, quick))
     return metrics
 
 

@@ -12,7 +12,7 @@ from baselines.formulations import QPResiduals, VelocityQP
 from pa10_gym.errors import ShapeError
 from pa10_gym.observation import KinematicState
 
-__all__ = ["ControlResult", "Controller", "NeuronState", "SolveStatus", "finish"]
+__all__ = ["ControlResult", "Controller", "NeuronState", "SolveStatus", "finish", "non_finite_input"]
 
 
 class SolveStatus(IntEnum):
@@ -24,7 +24,8 @@ class SolveStatus(IntEnum):
         RELAXED: the problem was infeasible; a relaxation was solved instead (penalised slacks for
             the QP, least squares for eq. 4).
         NOT_CONVERGED: an iterative solve stopped at its iteration limit; the output is the last iterate.
-        FAILED: no usable answer; the output is zero velocity.
+        FAILED: no usable answer (the input held NaN or inf, or the output was not finite); the
+            output is zero velocity.
     """
 
     SOLVED = 0
@@ -83,6 +84,28 @@ class Controller(Protocol):
         ...
 
 
+def non_finite_input(problem: VelocityQP) -> np.ndarray:
+    """Where the state behind ``problem`` held NaN or inf (arm, target or obstacle slots), ``B`` bool.
+
+    Every quantity a controller reads is derived from the state: the tracking and obstacle rows,
+    their targets, the bounds and the obstacle centres and velocities; a non-finite entry in any
+    of them marks the state.
+    """
+    parts = (
+        (problem.equality_matrix, 2),
+        (problem.equality_target, 1),
+        (problem.inequality_matrix, 2),
+        (problem.inequality_bound, 1),
+        (problem.end_effector, 1),
+        (problem.critical.obstacle_positions, 2),
+        (problem.critical.obstacle_velocities, 2),
+    )
+    bad = np.zeros(problem.batch_shape, dtype=bool)
+    for values, trailing in parts:
+        bad |= ~np.all(np.isfinite(values), axis=tuple(range(-trailing, 0)))
+    return bad | np.any(np.isnan(problem.lower) | np.isnan(problem.upper), axis=-1)
+
+
 def finish(
     problem: VelocityQP,
     joint_velocity: np.ndarray,
@@ -93,7 +116,10 @@ def finish(
     network_residual: np.ndarray | None = None,
     degenerate: np.ndarray | None = None,
 ) -> ControlResult:
-    """Assemble a :class:`ControlResult`, replacing any non-finite output by zero with status ``FAILED``.
+    """Assemble a :class:`ControlResult`; zero velocity with status ``FAILED`` where input or output is not finite.
+
+    A state with a non-finite entry (:func:`non_finite_input`) is ``FAILED`` whatever the method
+    reported (a solver may return a finite answer, even "solved", from NaN data).
 
     Args:
         problem: the problem the controller solved, batch ``B``.
@@ -106,7 +132,7 @@ def finish(
     """
     batch = problem.batch_shape
     x = np.asarray(joint_velocity, dtype=float)
-    bad = ~np.all(np.isfinite(x), axis=-1)
+    bad = ~np.all(np.isfinite(x), axis=-1) | non_finite_input(problem)
     status = np.asarray(status, dtype=int).copy()
     if np.any(bad):
         x = np.where(bad[..., None], 0.0, x)

@@ -130,6 +130,8 @@ class PA10AvoidVectorEnv(VectorEnv):
         mask = np.asarray(options.pop("reset_mask", np.ones(n, dtype=bool)))
         if mask.shape != (n,) or mask.dtype != bool:
             raise ConfigurationError(f"options['reset_mask'] must be a bool array of shape ({n},), got {mask!r}")
+        if not mask.any():
+            raise ConfigurationError(f"options['reset_mask'] must select at least one env, got {mask!r}")
         if self._transition is None and not mask.all():
             raise gym.error.ResetNeeded("the first reset must reset every env; drop options['reset_mask']")
         seeds = self._seeds(seed)
@@ -204,6 +206,8 @@ class PA10AvoidVectorEnv(VectorEnv):
             return [None] * n
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             return [int(seed) + i for i in range(n)]
+        if not isinstance(seed, (list, tuple, np.ndarray)):
+            raise ConfigurationError(f"seed must be None, an int or a list of {n} seeds, got {seed!r}")
         seeds = list(seed)
         if len(seeds) != n:
             raise ConfigurationError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from agents.cli import main
 from agents.config import TrainConfig
 
@@ -92,5 +90,5 @@ def test_compare_trains_scores_and_writes_the_document(tmp_path, capsys):
     assert main([*args, "--no-train"]) == 0
     log = capsys.readouterr().out
     assert "loading" in log and "scored" not in log  # the second run reuses the model and the cached scores
-    with pytest.raises(ValueError, match="ALGO-MODE:STEPS"):
-        main(["compare", "--agents", "ppo:64", "--runs", str(runs), "--docs", str(docs)])
+    assert main(["compare", "--agents", "ppo:64", "--runs", str(runs), "--docs", str(docs)]) == 2
+    assert "ALGO-MODE:STEPS" in capsys.readouterr().err

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from agents.cli import main
 
@@ -38,6 +37,7 @@ def test_rollout_writes_a_picture_and_metrics(tmp_path):
     assert len(data["min_clearance_per_pair"]) == 4
 
 
-def test_unknown_policy_is_a_clear_error(tmp_path):
-    with pytest.raises(SystemExit, match="--policy must be one of"):
-        main(["rollout", "--policy", "telepathy", "--out", str(tmp_path)])
+def test_unknown_policy_is_a_clear_error(tmp_path, capsys):
+    assert main(["rollout", "--policy", "telepathy", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pa10-gym: error: --policy must be one of") and err.count("\n") == 1
