@@ -4,15 +4,15 @@ A run folder holds ``config.json`` (:class:`~agents.config.TrainConfig`), ``mode
 stable-baselines3 model) and ``model.obs_norm.npz`` (the observation normalisation statistics);
 checkpoints are ``checkpoints/step_NNNNNNNNN.zip`` with their own ``.obs_norm.npz``.
 
-What loading executes: stable-baselines3 stores a model as a zip of a JSON ``data`` file, whose
-entries that JSON cannot express (classes, spaces, schedules, buffers) are ``cloudpickle``
-blobs, and of ``.pth`` tensor files. ``BaseAlgorithm.load`` unpickles the blobs (which can run
-arbitrary code) unless each is replaced by ``custom_objects``, and reads the tensors with
-``torch.load(weights_only=True)`` (tensors only, no code). :func:`load_model` replaces every
-pickled entry with an object rebuilt from the run's configuration and the env, and refuses a
-file with a pickled entry it does not know, so loading runs no code from the file; the
-normalisation statistics are plain arrays read with ``allow_pickle=False``; ``config.json`` is
-JSON.
+What loading executes: nothing from the file. stable-baselines3 stores a model as a zip of a
+JSON ``data`` entry (with ``cloudpickle`` blobs for what JSON cannot express) and ``.pth`` tensor
+files, and its own ``load`` would unpickle the blobs and pass a stored ``env`` to ``gym.make``
+(which imports the module the id names). :func:`load_model` instead reads the zip entry by entry
+with size caps, keeps only allow-listed entries (training counters, type-checked, and the
+algorithm's tensors, read with ``torch.load(weights_only=True)``), rebuilds everything else from
+the run's configuration and the env, and refuses any other entry. The normalisation statistics
+are plain arrays read with ``allow_pickle=False``; ``config.json`` is JSON, validated (with caps
+on network and buffer sizes and thread counts) by :class:`~agents.config.TrainConfig`.
 """
 
 from __future__ import annotations

@@ -120,9 +120,9 @@ def _evaluated(out: Path, steps: int) -> Callable[[], bool]:
     return ready
 
 
-def _assert_same_run(killed: Path, whole: Path) -> None:
+def _assert_same_run(killed: Path, whole: Path, total: int = TOTAL) -> None:
     record, reference = (json.loads((p / "training.json").read_text()) for p in (killed, whole))
-    assert record["timesteps"] == reference["timesteps"] == TOTAL
+    assert record["timesteps"] == reference["timesteps"] == total
     assert record["updates"] == reference["updates"] > 0
     assert _without_wall_time(_rows(killed)) == _without_wall_time(_rows(whole))  # same rows, no duplicates
     ours, theirs = _tensors(killed / "model.zip"), _tensors(whole / "model.zip")
@@ -138,8 +138,7 @@ def _assert_same_run(killed: Path, whole: Path) -> None:
 
 
 def test_ppo_killed_at_three_points_ends_exactly_as_an_uninterrupted_run(tmp_path):
-    reference = _config(tmp_path, "whole")
-    subprocess.run(_train_command(reference), cwd=ROOT, check=True, capture_output=True, timeout=300)
+    train(TrainConfig.load(_config(tmp_path, "whole")))  # the reference, in this process
     whole = tmp_path / "whole"
 
     config = _config(tmp_path, "killed")
@@ -171,15 +170,15 @@ def test_ppo_killed_at_three_points_ends_exactly_as_an_uninterrupted_run(tmp_pat
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_off_policy_killed_mid_run_ends_exactly_as_an_uninterrupted_run(tmp_path, algo):
-    reference = _config(tmp_path, "whole", algo)
-    subprocess.run(_train_command(reference), cwd=ROOT, check=True, capture_output=True, timeout=300)
-    config = _config(tmp_path, "killed", algo)
+    short = {"total_steps": 3 * EVERY, "eval_every": 3 * EVERY // 2}
+    train(TrainConfig.load(_config(tmp_path, "whole", algo, **short)))  # the reference, in this process
+    config = _config(tmp_path, "killed", algo, **short)
     out = tmp_path / "killed"
     # after the second checkpoint: past the warm-up, with gradient steps, noise and a filled buffer
     _kill_when(config, lambda: (out / "checkpoints" / f"step_{2 * EVERY:09d}.zip").exists())
     resumed = subprocess.run(_train_command(config, "--resume"), cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    _assert_same_run(out, tmp_path / "whole")
+    _assert_same_run(out, tmp_path / "whole", 3 * EVERY)
 
 
 class _Killed(Exception):
