@@ -117,9 +117,30 @@ class ObservationNormalizer:
 
     @classmethod
     def load(cls, path: Path) -> ObservationNormalizer:
-        """Read statistics written by :meth:`save` (no pickles)."""
-        with np.load(path, allow_pickle=False) as data:
-            return cls(data["mean"], data["var"], float(data["count"]), float(data["clip"]), float(data["epsilon"]))
+        """Read statistics written by :meth:`save` (no pickles; entries capped at :data:`MAX_STATS_BYTES`).
+
+        Raises:
+            ModelLoadError: if the file is not such statistics, holds a pickle, or an entry is too big.
+        """
+        names = {f"{k}.npy" for k in ("mean", "var", "count", "clip", "epsilon")}
+        try:
+            with zipfile.ZipFile(path) as archive:
+                sizes = {info.filename: info.file_size for info in archive.infolist()}
+            if set(sizes) != names:
+                raise ModelLoadError(f"{path} must hold exactly {sorted(names)}, got {sorted(sizes)}")
+            big = {name: size for name, size in sizes.items() if size > MAX_STATS_BYTES}
+            if big:
+                raise ModelLoadError(f"{path}: entries {big} decompress to over the cap of {MAX_STATS_BYTES} bytes")
+            with np.load(path, allow_pickle=False) as data:
+                mean, var = np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64)
+                scalars = [float(data[k]) for k in ("count", "clip", "epsilon")]
+        except (OSError, zipfile.BadZipFile, ValueError, TypeError) as error:
+            if isinstance(error, ModelLoadError):
+                raise
+            raise ModelLoadError(f"{path} is not readable observation statistics ({error})") from error
+        if mean.ndim != 1 or var.shape != mean.shape:
+            raise ModelLoadError(f"{path}: mean and var must be 1-D of one shape, got {mean.shape} and {var.shape}")
+        return cls(mean, var, *scalars)
 
     def copy_into(self, venv) -> None:
         """Set a ``VecNormalize``'s running statistics to these."""
@@ -146,6 +167,8 @@ def action_noise(config: TrainConfig, action_space: gym.spaces.Box):
     return NormalActionNoise(np.zeros(n), 0.1 * np.ones(n))
 
 
+#: Most bytes of one decompressed entry of an observation statistics ``.npz``.
+MAX_STATS_BYTES = 1024 * 1024
 #: Most bytes of the decompressed ``data`` entry of a model zip (a trained model's is ~20 kB).
 MAX_DATA_BYTES = 4 * 1024 * 1024
 #: Most bytes of one decompressed tensor entry: parameters and two Adam moments of the largest
@@ -450,5 +473,10 @@ def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = Non
         if not stats.is_file():
             raise ModelLoadError(f"observation statistics {stats} of {path} are missing")
         normalizer = ObservationNormalizer.load(stats)
+        expected = observation_space_of(config).shape
+        if normalizer.mean.shape != expected:
+            raise ModelLoadError(
+                f"observation statistics {stats} must have shape {expected}, got {normalizer.mean.shape}"
+            )
     base = make_base_policy(config.base_policy, env) if config.residual else None
     return AgentPolicy(model, config, normalizer, base, env.action_space.low, env.action_space.high)

@@ -407,3 +407,26 @@ def test_non_integer_seeds_and_an_empty_reset_mask_name_the_parameter():
     vector.reset(seed=0)
     with pytest.raises(ConfigurationError, match=r"options\['reset_mask'\] must select at least one env"):
         vector.reset(options={"reset_mask": np.zeros(2, dtype=bool)})
+
+
+def test_observation_statistics_are_capped_and_checked_against_the_observation(trained, tmp_path):
+    from agents.models import MAX_STATS_BYTES, ObservationNormalizer
+
+    config = trained["ppo"]
+    huge = tmp_path / "huge.obs_norm.npz"
+    zeros = np.zeros(MAX_STATS_BYTES // 8 + 1)
+    np.savez_compressed(huge, mean=zeros, var=zeros, count=1.0, clip=10.0, epsilon=1e-8)
+    assert huge.stat().st_size < MAX_STATS_BYTES // 10
+    with pytest.raises(ModelLoadError, match=f"over the cap of {MAX_STATS_BYTES} bytes"):
+        ObservationNormalizer.load(huge)
+    extra = tmp_path / "extra.obs_norm.npz"
+    np.savez(extra, mean=np.zeros(3), var=np.ones(3), count=1.0, clip=10.0, epsilon=1e-8, more=np.ones(1))
+    with pytest.raises(ModelLoadError, match="must hold exactly"):
+        ObservationNormalizer.load(extra)
+    folder = tmp_path / "short-stats"
+    folder.mkdir()
+    (folder / "config.json").write_text(json.dumps(config.to_dict()))
+    (folder / "model.zip").write_bytes((Path(config.out) / "model.zip").read_bytes())
+    ObservationNormalizer(np.zeros(3), np.ones(3), 1.0).save(folder / "model.obs_norm.npz")
+    with pytest.raises(ModelLoadError, match=r"must have shape \(\d+,\), got \(3,\)"):
+        load_policy(folder / "model.zip", gym.make(config.env_id))
