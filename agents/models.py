@@ -317,6 +317,36 @@ def _check_counter(path: Path, name: str, value: Any) -> int | float:
     return value
 
 
+#: Names stable-baselines3 may store in ``pytorch_variables.pth`` (it sets them on the model).
+_VARIABLES = {"ppo": set(), "sac": {"log_ent_coef"}, "td3": set()}
+
+
+def _load_tensors(path: Path, name: str, payload: bytes):
+    """The content of the tensor entry ``name``, read with ``torch.load(weights_only=True)`` (no code)."""
+    import torch
+
+    try:
+        return torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises many types for a malformed or pickling file
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ModelLoadError(f"{path}: entry {name!r} is not a plain tensor file ({first})") from error
+
+
+def _check_variables(path: Path, config: TrainConfig, variables) -> None:
+    """``pytorch_variables.pth`` must map allowed names to tensors (stable-baselines3 assigns them)."""
+    import torch
+
+    allowed = _VARIABLES[config.algo]
+    if not isinstance(variables, dict) or set(variables) - allowed:
+        names = sorted(variables) if isinstance(variables, dict) else type(variables).__name__
+        raise ModelLoadError(f"{path}: pytorch_variables.pth must hold only {sorted(allowed)}, got {names}")
+    for name, value in variables.items():
+        if not isinstance(value, torch.Tensor) or value.shape != (1,):
+            raise ModelLoadError(
+                f"{path}: pytorch_variables.pth[{name!r}] must be a tensor of shape (1,), got {value!r}"
+            )
+
+
 def _sanitized_archive(path: Path, config: TrainConfig, objects: dict[str, Any]) -> io.BytesIO:
     """A copy of the model zip ``path`` holding only what :func:`load_model` lets stable-baselines3 read.
 
@@ -338,6 +368,9 @@ def _sanitized_archive(path: Path, config: TrainConfig, objects: dict[str, Any])
         raise ModelLoadError(f"{path} holds entries {what} that a {config.algo} model does not have; not loaded")
     if "policy.pth" not in present:
         raise ModelLoadError(f"{path} holds no 'policy.pth' (the network weights)")
+    tensors_of = {name: _load_tensors(path, name, entries[name]) for name in sorted(present)}
+    if "pytorch_variables.pth" in tensors_of:
+        _check_variables(path, config, tensors_of["pytorch_variables.pth"])
     expected = {**config.algorithm_kwargs(), "policy_kwargs": policy_kwargs(config)}
     for name, want in expected.items():
         value = data.get(name)
@@ -387,7 +420,7 @@ def load_model(path: Path, config: TrainConfig, env=None):
     cls = algorithm_class(config.algo)
     try:
         return cls.load(archive, env=env, device="cpu", custom_objects=objects)
-    except (RuntimeError, ValueError, KeyError, EOFError, OSError) as error:
+    except (RuntimeError, ValueError, KeyError, EOFError, OSError, AttributeError, TypeError) as error:
         raise ModelLoadError(f"{path} does not fit its configuration's {config.algo} model ({error})") from error
 
 

@@ -66,9 +66,11 @@ def trained(tmp_path_factory) -> dict[str, TrainConfig]:
 
 
 def _tampered(source: Path, target: Path, change_data=None, extra: dict[str, bytes] | None = None) -> Path:
-    """A copy of the model zip ``source`` with its ``data`` changed by ``change_data`` and entries added."""
+    """A copy of the model zip ``source`` with its ``data`` changed by ``change_data`` and entries added or replaced."""
     with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.namelist():
+            if item in (extra or {}):
+                continue
             payload = src.read(item)
             if item == "data" and change_data is not None:
                 payload = change_data(payload)
@@ -430,3 +432,37 @@ def test_observation_statistics_are_capped_and_checked_against_the_observation(t
     ObservationNormalizer(np.zeros(3), np.ones(3), 1.0).save(folder / "model.obs_norm.npz")
     with pytest.raises(ModelLoadError, match=r"must have shape \(\d+,\), got \(3,\)"):
         load_policy(folder / "model.zip", gym.make(config.env_id))
+
+
+def _torch_bytes(value) -> bytes:
+    import io
+
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(value, buffer)
+    return buffer.getvalue()
+
+
+class _Boom:
+    def __reduce__(self):
+        return (print, ("unpickled",))
+
+
+def test_tensor_entries_hold_only_allowed_tensors(trained, tmp_path, capsys):
+    import torch
+
+    config = trained["ppo"]
+    source = Path(config.out) / "model.zip"
+    cases = {
+        "retarget": ({"policy.action_net.weight": torch.zeros(1)}, "must hold only \\[\\]"),
+        "pickle": ({"x": _Boom()}, "'pytorch_variables.pth' is not a plain tensor file"),
+    }
+    for name, (variables, message) in cases.items():
+        model = _tampered(source, tmp_path / f"{name}.zip", extra={"pytorch_variables.pth": _torch_bytes(variables)})
+        with pytest.raises(ModelLoadError, match=message):
+            load_model(model, config)
+    model = _tampered(source, tmp_path / "policy.zip", extra={"policy.pth": _torch_bytes({"w": _Boom()})})
+    with pytest.raises(ModelLoadError, match=r"'policy\.pth' is not a plain tensor file"):
+        load_model(model, config)
+    assert "unpickled" not in capsys.readouterr().out
