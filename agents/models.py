@@ -31,6 +31,7 @@ import numpy as np
 from agents.config import ALGORITHMS, MAX_HIDDEN_PARAMETERS, TrainConfig
 from agents.envs import make_base_policy, observation_space_of
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_npz
 from pa10_gym.scoring import PredictPolicy
 from pa10_gym.wrappers import append_base_action, residual_action
 
@@ -112,8 +113,8 @@ class ObservationNormalizer:
         return cls(mean, var, float(rms.count), float(venv.clip_obs), float(venv.epsilon))
 
     def save(self, path: Path) -> None:
-        """Write the statistics as a plain ``.npz``."""
-        np.savez(path, mean=self.mean, var=self.var, count=self.count, clip=self.clip, epsilon=self.epsilon)
+        """Write the statistics as a plain ``.npz`` (atomically)."""
+        write_npz(path, mean=self.mean, var=self.var, count=self.count, clip=self.clip, epsilon=self.epsilon)
 
     @classmethod
     def load(cls, path: Path) -> ObservationNormalizer:

@@ -402,7 +402,7 @@ def save_checkpoint(model, config: TrainConfig, path: Path, state: dict[str, np.
     venv = model.get_vec_normalize_env()
     if config.normalize_observation:
         stats = ObservationNormalizer.from_vec_normalize(venv)
-        atomic_write(stats_path(path), stats.save)
+        stats.save(stats_path(path))
     if state is not None:
         write_npz(_state_path(path, "state"), **state)
         if config.algo != "ppo":
