@@ -22,7 +22,6 @@ feedback gain ``K = 20 1/s``.
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -47,6 +46,7 @@ from baselines.simulation import (
     scenario_state,
 )
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_bytes, write_npz, write_text
 from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C
 from pa10_gym.scoring import episode_metrics
@@ -654,7 +654,7 @@ def _readings(scenario, runs: dict[str, tuple[str, str, ScenarioRun, float]], eq
 
 def _write_trajectories(out: Path, runs: dict[str, tuple[str, str, ScenarioRun, float]]) -> None:
     for key, (_label, _mode, r, _gain) in runs.items():
-        np.savez(
+        write_npz(
             out / f"trajectories_{key}.npz",
             t=r.t,
             q=r.q,
@@ -691,12 +691,12 @@ def run_reproduction(
     metrics["figures"] = figures
     metrics["wall_time_total"] = time.perf_counter() - start
     metrics["cpu_time_total"] = time.process_time() - cpu
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
+    write_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float) + "\n")
     if docs is not None:
         docs = Path(docs)
         fig_dir = docs / "figures" / "reproduction"
         fig_dir.mkdir(parents=True, exist_ok=True)
         for name in figures:
-            shutil.copyfile(out / name, fig_dir / name)
-        (docs / "paper-reproduction.md").write_text(render_document(metrics, quick=quick))
+            write_bytes(fig_dir / name, (out / name).read_bytes())
+        write_text(docs / "paper-reproduction.md", render_document(metrics, quick=quick))
     return metrics

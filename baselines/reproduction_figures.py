@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from baselines.simulation import ScenarioRun
+from pa10_gym.files import write_figure
 from pa10_gym.plotting import new_figure
 from pa10_gym.robot import PA10_7C
 from pa10_gym.tasks import PaperTask
@@ -25,7 +26,7 @@ JOINT_RUNS = (("dann", "eq. (11)"), ("dann-floor", "eq. (11) + floor"))
 
 
 def _save(fig, out: Path, name: str, names: list[str]) -> None:
-    fig.savefig(out / name)
+    write_figure(out / name, fig)
     names.append(name)
 
 

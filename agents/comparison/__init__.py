@@ -15,6 +15,7 @@ from agents.comparison.config import AgentSpec, ComparisonConfig, parse_agent
 from agents.comparison.document import render_document, table, verdicts
 from agents.comparison.figures import write_figures
 from agents.evaluation import SUITES
+from pa10_gym.files import write_text
 
 __all__ = ["AgentSpec", "ComparisonConfig", "parse_agent", "run_comparison"]
 
@@ -26,7 +27,7 @@ def run_comparison(config: ComparisonConfig, log=print) -> Path:
     docs.mkdir(parents=True, exist_ok=True)
     figures = write_figures(config, results, docs)
     path = docs / "comparison.md"
-    path.write_text(render_document(config, results, figures))
+    write_text(path, render_document(config, results, figures))
     for suite in config.suites:
         heading = f"suite {suite} ({SUITES[suite]}, {episodes_text(config.episodes_of(suite))})"
         log(f"\n{heading}\n{table(results.scores, suite)}")

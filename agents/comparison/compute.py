@@ -19,6 +19,7 @@ import numpy as np
 from agents.comparison.config import AgentSpec, ComparisonConfig
 from agents.evaluation import SuiteResult, evaluate_policy, write_suite_result
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_text
 
 __all__ = ["ComparisonResults", "TrainingRecord", "compute", "episodes_text", "summary_value"]
 
@@ -91,7 +92,7 @@ def _ensure_agent(config: ComparisonConfig, spec: AgentSpec, log) -> Path:
         raise ConfigurationError(f"{spec.name}: no finished model in {out} and training is off (--no-train)")
     resume = latest_checkpoint(out) is not None and (out / "config.json").exists()
     log(f"{spec.name}: {'resuming' if resume else 'training'} to {spec.total_steps} steps in {out}")
-    result = train(train_config, resume=resume)
+    result = train(train_config, resume=resume, overwrite=not resume)  # a run that never reached a checkpoint
     log(f"{spec.name}: {result.timesteps} steps in {result.wall_time_s:.0f} s")
     return result.model_path
 
@@ -112,7 +113,7 @@ def _score(config: ComparisonConfig, label: str, policy_name: str, suite: str, l
     write_suite_result(result, folder)
     data = json.loads(summary_path.read_text())
     data["wall_time_s"] = wall
-    summary_path.write_text(json.dumps(data, indent=2) + "\n")
+    write_text(summary_path, json.dumps(data, indent=2) + "\n")
     log(f"scored {label} on {suite}: {episodes_text(episodes)} in {wall:.0f} s")
     return data
 
@@ -133,8 +134,7 @@ def _validation_reference(config: ComparisonConfig, spec: AgentSpec, controller:
 
     env = gym.make(config.env_id)
     scores = evaluate_agent(make_named_policy(controller, env), config.env_id, seeds)
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    cache.write_text(json.dumps({"seeds": seeds, "env_id": config.env_id, "scores": scores}, indent=2) + "\n")
+    write_text(cache, json.dumps({"seeds": seeds, "env_id": config.env_id, "scores": scores}, indent=2) + "\n")
     return scores
 
 

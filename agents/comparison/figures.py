@@ -8,6 +8,7 @@ import numpy as np
 
 from agents.comparison.compute import ComparisonResults, summary_value
 from agents.comparison.config import ComparisonConfig
+from pa10_gym.files import write_figure
 
 __all__ = ["write_figures"]
 
@@ -53,7 +54,7 @@ def write_figures(config: ComparisonConfig, results: ComparisonResults, docs: Pa
             ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     bars = docs / "comparison_bars.png"
-    fig.savefig(bars, dpi=110)
+    write_figure(bars, fig, dpi=110)
     plt.close(fig)
     figures["bars"] = bars.name
 
@@ -81,7 +82,7 @@ def write_figures(config: ComparisonConfig, results: ComparisonResults, docs: Pa
         axes[0].legend(fontsize=7)
         fig.tight_layout()
         curves = docs / "learning_curves.png"
-        fig.savefig(curves, dpi=110)
+        write_figure(curves, fig, dpi=110)
         plt.close(fig)
         figures["curves"] = curves.name
     return figures
