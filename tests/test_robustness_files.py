@@ -327,7 +327,7 @@ def test_destinations_are_checked_before_anything_is_computed(tmp_path, monkeypa
     [
         (["rollout", "--max-steps", "0"], "argument --max-steps: must be an integer >= 1, got 0"),
         (["rollout", "--seed", "-1", "--max-steps", "1"], "Seed must be greater or equal to zero"),
-        (["compare", "--controllers", "nope"], "--controllers must be among"),
+        (["compare", "--controllers", "nope"], "argument --controllers: policy must be one of"),
         (["evaluate", "--policy", "missing.zip", "--episodes", "1"], "model file missing.zip does not exist"),
         (["evaluate", "--policy", "qp", "--episodes", "0"], "argument --episodes: must be an integer >= 1"),
         (["train", "--config", "nowhere.json"], "configuration file nowhere.json does not exist"),
