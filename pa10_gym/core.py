@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pa10_gym import kernels
 from pa10_gym.geometry import Proximity, proximity
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
@@ -84,18 +85,22 @@ def integrate_joints(model: RobotModel, q: np.ndarray, action: np.ndarray, dt: f
         action: normalised action, ``B + (n,)``; must be finite (checked by the caller).
         dt: control period [s].
     """
-    clipped = np.minimum(np.maximum(action, -1.0), 1.0)
-    n_clipped = np.count_nonzero(clipped != action, axis=-1)
-    commanded = clipped * model.velocity_limits
-    q_free = q + dt * commanded
-    q_next = np.minimum(np.maximum(q_free, model.lower_position_limits), model.position_limits)
-    stopped = q_next != q_free
+    n = model.n_joints
+    batch = np.shape(q)[:-1]
+    data = model.kernel_data
+    q_next, velocity, clipped, n_clipped, hit = kernels.integrate_joints(
+        kernels.as_float(q, (-1, n)),
+        kernels.as_float(action, (-1, n)),
+        data["velocity_limits"],
+        data["position_limits"],
+        float(dt),
+    )
     return JointStep(
-        q=q_next,
-        joint_velocity=np.where(stopped, (q_next - q) / dt, commanded),
-        action=clipped,
-        action_clipped=n_clipped,
-        joint_limit_hit=np.any(stopped, axis=-1),
+        q=q_next.reshape(batch + (n,)),
+        joint_velocity=velocity.reshape(batch + (n,)),
+        action=clipped.reshape(batch + (n,)),
+        action_clipped=n_clipped.reshape(batch),
+        joint_limit_hit=hit.reshape(batch),
     )
 
 

@@ -12,12 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pa10_gym.robot import FrameKinematics, RobotModel, cross
+from pa10_gym import kernels
+from pa10_gym.kernels import DEGENERATE_DISTANCE
+from pa10_gym.robot import FrameKinematics, RobotModel
 
-__all__ = ["Proximity", "closest_point_on_segments", "critical_point_jacobians", "proximity"]
-
-#: Below this centre distance [m] the direction O->C is taken perpendicular to the link.
-DEGENERATE_DISTANCE = 1e-12
+__all__ = ["DEGENERATE_DISTANCE", "Proximity", "closest_point_on_segments", "critical_point_jacobians", "proximity"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,6 +40,26 @@ class Proximity:
     direction: np.ndarray
 
 
+def _flat_pairs(
+    starts: np.ndarray, ends: np.ndarray, link_radii: np.ndarray, centers: np.ndarray, radii: np.ndarray
+) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
+    """The batch shape ``B`` and the kernel's flat, contiguous float64 inputs."""
+    starts, ends, centers = (np.asarray(a, dtype=float) for a in (starts, ends, centers))
+    n_links, n_obs = starts.shape[-2], centers.shape[-2]
+    batch = np.broadcast_shapes(starts.shape[:-2], ends.shape[:-2], centers.shape[:-2])
+
+    def flat(a: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
+        return kernels.as_float(np.broadcast_to(np.asarray(a, dtype=float), batch + tail), (-1,) + tail)
+
+    return batch, (
+        flat(starts, (n_links, 3)),
+        flat(ends, (n_links, 3)),
+        flat(link_radii, (n_links,)),
+        flat(centers, (n_obs, 3)),
+        flat(radii, (n_obs,)),
+    )
+
+
 def closest_point_on_segments(
     starts: np.ndarray, ends: np.ndarray, points: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -55,34 +74,18 @@ def closest_point_on_segments(
         ``(closest, s)``: closest points ``B + (L, K, 3)`` and their parameters
         ``s in [0, 1]`` along the segments, ``B + (L, K)``.
     """
-    axis = ends - starts  # B + (L, 3)
-    length_sq = np.einsum("...i,...i->...", axis, axis)  # B + (L,)
-    rel = points[..., None, :, :] - starts[..., :, None, :]  # B + (L, K, 3)
-    proj = np.einsum("...lki,...li->...lk", rel, axis)
-    safe_length_sq = np.where(length_sq > 0.0, length_sq, 1.0)
-    s = np.clip(proj / safe_length_sq[..., None], 0.0, 1.0)
-    closest = starts[..., :, None, :] + s[..., None] * axis[..., :, None, :]
-    return closest, s
-
-
-def _perpendicular(axis: np.ndarray) -> np.ndarray:
-    """A unit vector perpendicular to each ``axis`` (``+z`` for a zero axis), same shape."""
-    ex = np.array([1.0, 0.0, 0.0])
-    ey = np.array([0.0, 1.0, 0.0])
-    use_y = np.abs(axis[..., 0:1]) > np.abs(axis[..., 1:2])
-    perp = cross(axis, np.where(use_y, ey, ex))
-    norm = np.linalg.norm(perp, axis=-1, keepdims=True)
-    return np.where(norm > 0.0, perp / np.where(norm > 0.0, norm, 1.0), np.array([0.0, 0.0, 1.0]))
+    prox = proximity(starts, ends, 0.0, points, 0.0)
+    return prox.critical_points, prox.segment_parameter
 
 
 def proximity(
     starts: np.ndarray,
     ends: np.ndarray,
-    link_radii: np.ndarray,
+    link_radii: np.ndarray | float,
     centers: np.ndarray,
-    radii: np.ndarray,
+    radii: np.ndarray | float,
 ) -> Proximity:
-    """Critical points and clearances of every link-obstacle pair.
+    """Critical points and clearances of every link-obstacle pair (:func:`pa10_gym.kernels.segment_proximity`).
 
     Args:
         starts: link segment starts [m], ``B + (L, 3)``.
@@ -94,22 +97,16 @@ def proximity(
     Returns:
         The :class:`Proximity` of all ``L x K`` pairs.
     """
-    closest, s = closest_point_on_segments(starts, ends, centers)
-    offset = closest - centers[..., None, :, :]
-    distance = np.sqrt(np.einsum("...i,...i->...", offset, offset))
-    degenerate = distance <= DEGENERATE_DISTANCE
-    safe = np.where(degenerate, 1.0, distance)
-    direction = offset / safe[..., None]
-    if np.any(degenerate):
-        fallback = _perpendicular(ends - starts)[..., :, None, :]
-        direction = np.where(degenerate[..., None], fallback, direction)
-    clearance = distance - np.asarray(link_radii)[..., :, None] - np.asarray(radii)[..., None, :]
+    batch, args = _flat_pairs(starts, ends, link_radii, centers, radii)
+    n_links, n_obs = args[0].shape[1], args[3].shape[1]
+    closest, s, distance, clearance, direction = kernels.segment_proximity(*args)
+    pairs = batch + (n_links, n_obs)
     return Proximity(
-        critical_points=closest,
-        segment_parameter=s,
-        distance=distance,
-        clearance=clearance,
-        direction=direction,
+        critical_points=closest.reshape(pairs + (3,)),
+        segment_parameter=s.reshape(pairs),
+        distance=distance.reshape(pairs),
+        clearance=clearance.reshape(pairs),
+        direction=direction.reshape(pairs + (3,)),
     )
 
 

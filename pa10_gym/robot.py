@@ -6,7 +6,8 @@ frame ``i`` is reached from frame ``i - 1`` by ``Rz(theta_i) Tz(d_i) Rx(alpha_i)
 origins (base + 7) and the joint axes follow from one cumulative product of rotations.
 
 Every function takes joint positions of shape ``(..., 7)``: a single configuration is
-``(7,)`` and a batch is any number of leading axes. The same code serves both.
+``(7,)`` and a batch is any number of leading axes. The same code serves both: the
+numerics are the compiled kernels of :mod:`pa10_gym.kernels`, called on the flattened batch.
 
 The parameters, limits and the reading of the paper behind them are in ``docs/paper-notes.md``.
 """
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pa10_gym import kernels
 from pa10_gym.errors import ConfigurationError, ShapeError
 
 __all__ = [
@@ -49,10 +51,6 @@ PAPER_INITIAL_CONFIGURATION = np.array([0.0, -np.pi / 4, 0.0, np.pi / 2, 0.0, -n
 
 for _arr in (PA10_DH_ALPHA, PA10_DH_D, PA10_POSITION_LIMITS, PA10_VELOCITY_LIMITS, PAPER_INITIAL_CONFIGURATION):
     _arr.setflags(write=False)
-
-
-_IDENTITY = np.eye(3)
-_IDENTITY.setflags(write=False)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -112,6 +110,8 @@ class RobotModel:
         link_frames: frame each link is attached to, shape ``(L,)``.
         link_radii: capsule radius of each link [m], shape ``(L,)``, >= 0.
         joint_names: one name per joint.
+
+    ``kernel_data`` holds writable float64/int64 copies of the arrays the compiled kernels take.
     """
 
     name: str
@@ -127,6 +127,7 @@ class RobotModel:
     _cos_alpha: np.ndarray = field(init=False, repr=False)
     _sin_alpha: np.ndarray = field(init=False, repr=False)
     lower_position_limits: np.ndarray = field(init=False, repr=False)
+    kernel_data: dict[str, np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         n = len(np.atleast_1d(self.dh_alpha))
@@ -158,6 +159,11 @@ class RobotModel:
         set_(self, "_cos_alpha", _frozen(np.cos(self.dh_alpha), "cos_alpha", n))
         set_(self, "_sin_alpha", _frozen(np.sin(self.dh_alpha), "sin_alpha", n))
         set_(self, "lower_position_limits", _frozen(-self.position_limits, "lower_position_limits", n))
+        names = ("dh_d", "velocity_limits", "position_limits", "link_radii")
+        data = {name: kernels.as_float(getattr(self, name)) for name in names}
+        data["cos_alpha"], data["sin_alpha"] = kernels.as_float(self._cos_alpha), kernels.as_float(self._sin_alpha)
+        data.update({name: kernels.as_index(getattr(self, name)) for name in ("link_start", "link_end", "link_frames")})
+        set_(self, "kernel_data", data)
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -181,7 +187,7 @@ class RobotModel:
         return float(np.sum(self.dh_d[1:]))
 
     def forward(self, q: np.ndarray) -> FrameKinematics:
-        """Forward kinematics of all frames.
+        """Forward kinematics of all frames (compiled: :func:`pa10_gym.kernels.forward_kinematics`).
 
         Args:
             q: joint positions [rad], shape ``(..., n)``.
@@ -193,28 +199,17 @@ class RobotModel:
         n = self.n_joints
         if q.shape[-1:] != (n,):
             raise ShapeError(f"q must have shape (..., {n}), got {q.shape}")
-        c, s = np.cos(q), np.sin(q)
-        ca, sa = self._cos_alpha, self._sin_alpha
-        # Local rotations Rz(theta_i) Rx(alpha_i), shape (..., n, 3, 3).
-        local = np.empty(q.shape + (3, 3))
-        local[..., 0, 0] = c
-        local[..., 0, 1] = -s * ca
-        local[..., 0, 2] = s * sa
-        local[..., 1, 0] = s
-        local[..., 1, 1] = c * ca
-        local[..., 1, 2] = -c * sa
-        local[..., 2, 0] = 0.0
-        local[..., 2, 1] = sa
-        local[..., 2, 2] = ca
         batch = q.shape[:-1]
-        rotations = np.empty(batch + (n + 1, 3, 3))
-        rotations[..., 0, :, :] = _IDENTITY
-        for i in range(n):
-            np.matmul(rotations[..., i, :, :], local[..., i, :, :], out=rotations[..., i + 1, :, :])
-        axes = rotations[..., :, 2]  # z-axis = third column, shape (..., n + 1, 3)
-        origins = np.zeros(batch + (n + 1, 3))
-        np.cumsum(self.dh_d[:, None] * axes[..., :n, :], axis=-2, out=origins[..., 1:, :])
-        return FrameKinematics(q=q, origins=origins, axes=axes, rotations=rotations)
+        data = self.kernel_data
+        origins, axes, rotations = kernels.forward_kinematics(
+            kernels.as_float(q, (-1, n)), data["cos_alpha"], data["sin_alpha"], data["dh_d"]
+        )
+        return FrameKinematics(
+            q=q,
+            origins=origins.reshape(batch + (n + 1, 3)),
+            axes=axes.reshape(batch + (n + 1, 3)),
+            rotations=rotations.reshape(batch + (n + 1, 3, 3)),
+        )
 
     def end_effector_position(self, q: np.ndarray) -> np.ndarray:
         """Flange position [m], shape ``(..., 3)``, for joint positions of shape ``(..., n)``."""
@@ -236,13 +231,20 @@ class RobotModel:
         """
         n = self.n_joints
         points = np.asarray(points, dtype=float)
-        frames = np.asarray(frames)
-        # lever arms p - p_j for j = 0..n-1, shape B + (P, n, 3)
-        lever = points[..., :, None, :] - kin.origins[..., None, :n, :]
-        cols = cross(kin.axes[..., None, :n, :], lever)
-        active = np.arange(n) < frames[..., None]  # (..., P, n)
-        cols = cols * active[..., None]
-        return np.swapaxes(cols, -1, -2)
+        if points.shape[-1:] != (3,) or points.ndim < 2:
+            raise ShapeError(f"points must have shape (..., P, 3), got {points.shape}")
+        batch = np.broadcast_shapes(kin.origins.shape[:-2], points.shape[:-2])
+        n_points = points.shape[-2]
+        frames = np.broadcast_to(np.asarray(frames, dtype=np.int64), batch + (n_points,))
+        origins = np.broadcast_to(kin.origins, batch + kin.origins.shape[-2:]).reshape(-1, n + 1, 3)
+        axes = np.broadcast_to(kin.axes, batch + kin.axes.shape[-2:]).reshape(-1, n + 1, 3)
+        jac = kernels.point_jacobians(
+            kernels.as_float(origins),
+            kernels.as_float(axes),
+            kernels.as_float(np.broadcast_to(points, batch + (n_points, 3)), (-1, n_points, 3)),
+            kernels.as_index(frames, (-1, n_points)),
+        )
+        return jac.reshape(batch + (n_points, 3, n))
 
     def end_effector_jacobian(self, kin: FrameKinematics) -> np.ndarray:
         """Flange position Jacobian [m/rad], shape ``(..., 3, n)``."""

@@ -1,0 +1,227 @@
+"""Compiled kernels of the per-step work: kinematics, proximity, Jacobians, joint integration.
+
+Every kernel works on a flat batch: a leading axis ``N`` of states, float64 C-contiguous arrays
+and int64 indices, so that each compiles once (``cache=True`` keeps the machine code on disk).
+The batched public functions of :mod:`pa10_gym.robot`, :mod:`pa10_gym.geometry` and
+:mod:`pa10_gym.core` reshape their inputs to this form and call these kernels; the single
+env, the vector env and the controllers share them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "DEGENERATE_DISTANCE",
+    "as_float",
+    "as_index",
+    "forward_kinematics",
+    "integrate_joints",
+    "point_jacobians",
+    "segment_proximity",
+]
+
+#: Below this centre distance [m] the direction O->C is taken perpendicular to the link.
+DEGENERATE_DISTANCE = 1e-12
+
+
+def as_float(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``a`` as a writable C-contiguous float64 array (reshaped to ``shape`` if given), copied only
+    where needed: the kernels then see one array type and compile once."""
+    a = np.asarray(a, dtype=np.float64)
+    if shape is not None:
+        a = a.reshape(shape)
+    if not (a.flags.c_contiguous and a.flags.writeable):
+        a = np.array(a, dtype=np.float64, order="C")
+    return a
+
+
+def as_index(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``a`` as a writable C-contiguous int64 array, like :func:`as_float`."""
+    a = np.asarray(a, dtype=np.int64)
+    if shape is not None:
+        a = a.reshape(shape)
+    if not (a.flags.c_contiguous and a.flags.writeable):
+        a = np.array(a, dtype=np.int64, order="C")
+    return a
+
+
+@njit(cache=True)
+def fk_into(q, cos_alpha, sin_alpha, dh_d, origins, axes, rotations):
+    """Forward kinematics of one configuration ``q`` ``(n,)`` into ``origins``, ``axes`` ``(n + 1, 3)``
+    and ``rotations`` ``(n + 1, 3, 3)`` (DH ``Rz(theta) Tz(d) Rx(alpha)``, all ``a_i = 0``)."""
+    n = q.shape[0]
+    for r in range(3):
+        for c in range(3):
+            rotations[0, r, c] = 1.0 if r == c else 0.0
+        origins[0, r] = 0.0
+    for i in range(n):
+        c, s = np.cos(q[i]), np.sin(q[i])
+        ca, sa = cos_alpha[i], sin_alpha[i]
+        # local = [[c, -s ca, s sa], [s, c ca, -c sa], [0, sa, ca]]
+        for r in range(3):
+            r0, r1, r2 = rotations[i, r, 0], rotations[i, r, 1], rotations[i, r, 2]
+            rotations[i + 1, r, 0] = r0 * c + r1 * s
+            rotations[i + 1, r, 1] = r0 * (-s * ca) + r1 * (c * ca) + r2 * sa
+            rotations[i + 1, r, 2] = r0 * (s * sa) + r1 * (-c * sa) + r2 * ca
+    for i in range(n + 1):
+        for r in range(3):
+            axes[i, r] = rotations[i, r, 2]
+    for i in range(n):
+        for r in range(3):
+            origins[i + 1, r] = origins[i, r] + dh_d[i] * axes[i, r]
+
+
+@njit(cache=True)
+def forward_kinematics(q, cos_alpha, sin_alpha, dh_d):
+    """Frame origins ``(N, n + 1, 3)``, z-axes ``(N, n + 1, 3)`` and rotations ``(N, n + 1, 3, 3)``
+    of joint positions ``q`` ``(N, n)`` [rad]."""
+    count, n = q.shape
+    origins = np.empty((count, n + 1, 3))
+    axes = np.empty((count, n + 1, 3))
+    rotations = np.empty((count, n + 1, 3, 3))
+    for b in range(count):
+        fk_into(q[b], cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
+    return origins, axes, rotations
+
+
+@njit(cache=True)
+def point_jacobian_into(origins, axes, point, frame, out):
+    """Jacobian ``(3, n)`` of a point ``(3,)`` on ``frame`` into ``out``: column ``j < frame`` is
+    ``z_j x (p - p_j)``, the others zero."""
+    n = out.shape[1]
+    for j in range(n):
+        if j < frame:
+            lx = point[0] - origins[j, 0]
+            ly = point[1] - origins[j, 1]
+            lz = point[2] - origins[j, 2]
+            ax, ay, az = axes[j, 0], axes[j, 1], axes[j, 2]
+            out[0, j] = ay * lz - az * ly
+            out[1, j] = az * lx - ax * lz
+            out[2, j] = ax * ly - ay * lx
+        else:
+            out[0, j] = 0.0
+            out[1, j] = 0.0
+            out[2, j] = 0.0
+
+
+@njit(cache=True)
+def point_jacobians(origins, axes, points, frames):
+    """Jacobians ``(N, P, 3, n)`` of points ``(N, P, 3)`` attached to ``frames`` ``(N, P)``, from
+    frame origins and axes ``(N, n + 1, 3)``."""
+    count, n_points = points.shape[0], points.shape[1]
+    n = origins.shape[1] - 1
+    out = np.empty((count, n_points, 3, n))
+    for b in range(count):
+        for p in range(n_points):
+            point_jacobian_into(origins[b], axes[b], points[b, p], frames[b, p], out[b, p])
+    return out
+
+
+@njit(cache=True)
+def pair_proximity_into(start, end, link_radius, center, radius, closest, out):
+    """Closest point of segment ``start``-``end`` to ``center`` into ``closest`` ``(3,)``; writes
+    ``(s, distance, clearance, nx, ny, nz)`` into ``out`` ``(6,)``, ``n`` the unit vector O->C."""
+    ax, ay, az = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+    length_sq = ax * ax + ay * ay + az * az
+    rx, ry, rz = center[0] - start[0], center[1] - start[1], center[2] - start[2]
+    proj = rx * ax + ry * ay + rz * az
+    s = proj / (length_sq if length_sq > 0.0 else 1.0)
+    s = min(max(s, 0.0), 1.0)
+    closest[0] = start[0] + s * ax
+    closest[1] = start[1] + s * ay
+    closest[2] = start[2] + s * az
+    ox, oy, oz = closest[0] - center[0], closest[1] - center[1], closest[2] - center[2]
+    distance = np.sqrt(ox * ox + oy * oy + oz * oz)
+    if distance <= DEGENERATE_DISTANCE:
+        # A unit vector perpendicular to the link: axis x e_y where |a_x| > |a_y|, else axis x e_x.
+        if abs(ax) > abs(ay):
+            px, py, pz = -az, 0.0, ax
+        else:
+            px, py, pz = 0.0, az, -ay
+        norm = np.sqrt(px * px + py * py + pz * pz)
+        if norm > 0.0:
+            nx, ny, nz = px / norm, py / norm, pz / norm
+        else:
+            nx, ny, nz = 0.0, 0.0, 1.0
+    else:
+        nx, ny, nz = ox / distance, oy / distance, oz / distance
+    out[0] = s
+    out[1] = distance
+    out[2] = distance - link_radius - radius
+    out[3] = nx
+    out[4] = ny
+    out[5] = nz
+
+
+@njit(cache=True)
+def segment_proximity(starts, ends, link_radii, centers, radii):
+    """Critical points of links ``(N, L, 3)``-``(N, L, 3)`` (radii ``(N, L)``) against spheres
+    ``(N, K, 3)`` (radii ``(N, K)``).
+
+    Returns:
+        ``(closest (N, L, K, 3), s (N, L, K), distance, clearance, direction (N, L, K, 3))``.
+    """
+    count, n_links, n_obs = starts.shape[0], starts.shape[1], centers.shape[1]
+    closest = np.empty((count, n_links, n_obs, 3))
+    s = np.empty((count, n_links, n_obs))
+    distance = np.empty((count, n_links, n_obs))
+    clearance = np.empty((count, n_links, n_obs))
+    direction = np.empty((count, n_links, n_obs, 3))
+    buf = np.empty(6)
+    for b in range(count):
+        for link in range(n_links):
+            for k in range(n_obs):
+                pair_proximity_into(
+                    starts[b, link],
+                    ends[b, link],
+                    link_radii[b, link],
+                    centers[b, k],
+                    radii[b, k],
+                    closest[b, link, k],
+                    buf,
+                )
+                s[b, link, k] = buf[0]
+                distance[b, link, k] = buf[1]
+                clearance[b, link, k] = buf[2]
+                direction[b, link, k, 0] = buf[3]
+                direction[b, link, k, 1] = buf[4]
+                direction[b, link, k, 2] = buf[5]
+    return closest, s, distance, clearance, direction
+
+
+@njit(cache=True)
+def integrate_joints(q, action, velocity_limits, position_limits, dt):
+    """Zero-order hold over ``dt`` [s] of normalised actions ``(N, n)`` from ``q`` ``(N, n)`` [rad].
+
+    The action is clipped to [-1, 1] and scaled by ``velocity_limits``; the joints then stop at
+    ``+-position_limits``.
+
+    Returns:
+        ``(q_next, joint_velocity, clipped_action, n_clipped (N,) int64, limit_hit (N,) bool)``.
+    """
+    count, n = q.shape
+    q_next = np.empty((count, n))
+    velocity = np.empty((count, n))
+    clipped = np.empty((count, n))
+    n_clipped = np.zeros(count, dtype=np.int64)
+    hit = np.zeros(count, dtype=np.bool_)
+    for b in range(count):
+        for j in range(n):
+            a = action[b, j]
+            c = min(max(a, -1.0), 1.0)
+            if c != a:
+                n_clipped[b] += 1
+            clipped[b, j] = c
+            commanded = c * velocity_limits[j]
+            free = q[b, j] + dt * commanded
+            limit = position_limits[j]
+            nxt = min(max(free, -limit), limit)
+            q_next[b, j] = nxt
+            if nxt != free:
+                hit[b] = True
+                velocity[b, j] = (nxt - q[b, j]) / dt
+            else:
+                velocity[b, j] = commanded
+    return q_next, velocity, clipped, n_clipped, hit

@@ -1,0 +1,98 @@
+"""The compiled kernels against the independent numpy oracle (to 1e-12), single and batched."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy_oracle as oracle
+import pytest
+from conftest import random_configurations
+
+from pa10_gym.core import integrate_joints
+from pa10_gym.geometry import critical_point_jacobians, proximity
+from pa10_gym.robot import PA10_7C
+
+TOL = 1e-12
+
+
+@pytest.mark.parametrize("batch", [(), (5,), (3, 4)])
+def test_forward_kinematics_equals_the_numpy_oracle(rng, batch):
+    q = random_configurations(rng, int(np.prod(batch, dtype=int))).reshape(batch + (7,))
+    kin = PA10_7C.forward(q)
+    origins, axes, rotations = oracle.forward(PA10_7C, q)
+    np.testing.assert_allclose(kin.origins, origins, rtol=0, atol=TOL)
+    np.testing.assert_allclose(kin.axes, axes, rtol=0, atol=TOL)
+    np.testing.assert_allclose(kin.rotations, rotations, rtol=0, atol=TOL)
+    assert kin.origins.shape == batch + (8, 3) and kin.rotations.shape == batch + (8, 3, 3)
+
+
+@pytest.mark.parametrize("batch", [(), (6,)])
+def test_point_and_end_effector_jacobians_equal_the_oracle(rng, batch):
+    count = int(np.prod(batch, dtype=int))
+    q = random_configurations(rng, count).reshape(batch + (7,))
+    kin = PA10_7C.forward(q)
+    points = rng.uniform(-1, 1, size=batch + (5, 3))
+    frames = np.array([0, 2, 4, 6, 7])
+    origins, axes, _ = oracle.forward(PA10_7C, q)
+    expected = oracle.point_jacobian(origins, axes, points, frames)
+    np.testing.assert_allclose(PA10_7C.point_jacobian(kin, points, frames), expected, rtol=0, atol=TOL)
+    flange = oracle.point_jacobian(origins, axes, origins[..., -1:, :], np.array([7]))[..., 0, :, :]
+    np.testing.assert_allclose(PA10_7C.end_effector_jacobian(kin), flange, rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("batch", [(), (8,)])
+def test_proximity_and_critical_point_jacobians_equal_the_oracle(rng, batch):
+    count = int(np.prod(batch, dtype=int))
+    q = random_configurations(rng, count).reshape(batch + (7,))
+    kin = PA10_7C.forward(q)
+    starts, ends = PA10_7C.link_segments(kin)
+    centers = rng.uniform([-0.8, -0.8, 0.0], [0.8, 0.8, 1.4], size=batch + (5, 3))
+    centers[..., 0, :] = 0.5 * (starts[..., 2, :] + ends[..., 2, :])  # one centre on a link: the fallback direction
+    radii = rng.uniform(0.0, 0.1, size=batch + (5,))
+    prox = proximity(starts, ends, PA10_7C.link_radii, centers, radii)
+    closest, s, distance, clearance, direction = oracle.proximity(starts, ends, PA10_7C.link_radii, centers, radii)
+    for got, want in (
+        (prox.critical_points, closest),
+        (prox.segment_parameter, s),
+        (prox.distance, distance),
+        (prox.clearance, clearance),
+    ):
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+    far = distance > 1e-9  # the direction is only defined off the link (the on-link centre lies within rounding)
+    np.testing.assert_allclose(prox.direction[far], direction[far], rtol=0, atol=TOL)
+    np.testing.assert_allclose(np.linalg.norm(prox.direction, axis=-1), 1.0, atol=TOL)
+    origins, axes, _ = oracle.forward(PA10_7C, q)
+    flat = closest.reshape(batch + (-1, 3))
+    expected = oracle.point_jacobian(origins, axes, flat, np.repeat(PA10_7C.link_frames, 5)).reshape(
+        batch + (4, 5, 3, 7)
+    )
+    np.testing.assert_allclose(critical_point_jacobians(PA10_7C, kin, prox), expected, rtol=0, atol=TOL)
+
+
+def test_degenerate_direction_equals_the_oracle_on_an_exact_hit():
+    starts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    ends = np.array([[0.0, 0.0, 1.0], [1.0, 0.2, 0.0], [0.0, 0.0, 0.0]])
+    centers = np.array([[0.0, 0.0, 0.5], [0.5, 0.1, 0.0], [0.0, 0.0, 0.0]])
+    prox = proximity(starts, ends, np.zeros(3), centers, np.zeros(3))
+    *_, direction = oracle.proximity(starts, ends, np.zeros(3), centers, np.zeros(3))
+    np.testing.assert_array_equal(prox.direction, direction)
+
+
+@pytest.mark.parametrize("batch", [(), (50,)])
+def test_joint_integration_equals_the_oracle(rng, batch):
+    count = int(np.prod(batch, dtype=int))
+    q = rng.uniform(-1.05, 1.05, size=batch + (7,)) * PA10_7C.position_limits  # some beyond the limits
+    action = rng.uniform(-1.5, 1.5, size=batch + (7,))
+    js = integrate_joints(PA10_7C, q, action, 0.25)
+    expected = oracle.integrate(PA10_7C, q, action, 0.25)
+    np.testing.assert_array_equal(js.q, expected[0])
+    np.testing.assert_allclose(js.joint_velocity, expected[1], rtol=0, atol=TOL)
+    np.testing.assert_array_equal(js.action, expected[2])
+    np.testing.assert_array_equal(js.action_clipped, expected[3])
+    np.testing.assert_array_equal(js.joint_limit_hit, expected[4])
+    assert js.joint_limit_hit.shape == batch and count == max(1, js.q.size // 7)
+
+
+def test_kernels_accept_read_only_and_strided_inputs(rng):
+    q = random_configurations(rng, 6)[::2]
+    q.setflags(write=False)
+    np.testing.assert_allclose(PA10_7C.forward(q).origins, oracle.forward(PA10_7C, q)[0], rtol=0, atol=TOL)
