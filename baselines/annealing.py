@@ -9,18 +9,19 @@ with ``h(x) = max(x, 0)``, row weights ``w_i = 1`` (eq. 10) or ``w_i = gamma ln(
 ``c_i`` the clearance of the row's critical point, inside the danger zone ``c_i < d_T``), and the
 network is
 
-    epsilon du/dt = F(u) = -alpha p(u) u - grad p(u),     d theta/dt = u.
+    epsilon du/dt = F(u) = -alpha (p(u) + floor) u - grad p(u),     d theta/dt = u
 
-``F`` is piecewise smooth; its generalized Jacobian is
-``dF/du = -alpha (p I + u grad p^T) - (A^T A + G^T W_act G + D_bounds)``.
+(``floor = 0`` in the paper). ``F`` is piecewise smooth; its generalized Jacobian is
+``dF/du = -alpha ((p + floor) I + u grad p^T) - (A^T A + G^T W_act G + D_bounds)``.
 
 Two ways to run it:
 
 - :class:`AnnealingController` (mode ``step``): the joint positions are held over one control
   period ``dt`` and ``u`` is advanced over the scaled time ``tau = t / epsilon`` in ``[0, dt/epsilon]``
   by implicit substeps of geometrically growing size (variable-step BDF2 started by implicit Euler,
-  or implicit Euler throughout), each solved by semismooth Newton. It keeps
-  ``u`` between calls, batched over a leading axis without a Python loop over states.
+  or implicit Euler throughout), each solved by semismooth Newton
+  (:func:`baselines.kernels.advance_annealing`, compiled). It keeps ``u`` between calls, batched
+  over a leading axis.
 - :func:`baselines.simulation.run_network_ode` (mode ``ode``): the coupled system ``(theta, u)``
   integrated by a stiff scipy integrator with the analytic Jacobian of :func:`network_jacobian`.
 """
@@ -31,11 +32,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.linalg import lapack
 
+from baselines import kernels
 from baselines.formulations import Formulation, FormulationOptions, ProblemDerivatives, VelocityQP
 from baselines.results import ControlResult, NeuronState, SolveStatus, finish
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
+from pa10_gym.kernels import as_bool, as_float
 from pa10_gym.observation import KinematicState
 
 __all__ = [
@@ -44,13 +46,13 @@ __all__ = [
     "NetworkField",
     "PenaltyRows",
     "check_substep_settings",
+    "coefficient_array",
     "network_field",
     "network_jacobian",
     "obstacle_weights",
     "penalty_rows",
     "row_weight_rates",
     "schedule_coefficients",
-    "solve_systems",
     "substep_schedule",
 ]
 
@@ -69,6 +71,8 @@ class AnnealingNetwork:
         weighting: ``"eq11"`` (weights ``gamma ln(d_T / c_i)``) or ``"eq10"`` (weights 1).
         min_clearance: clearance [m] > 0 at which eq. (11)'s logarithm is capped (an obstacle
             touching or inside a link would otherwise get an infinite weight).
+        floor: ``>= 0`` added to the energy in the objective term: the field becomes
+            ``-alpha (p(u) + floor) u - grad p(u)`` (0 is the paper's network).
     """
 
     epsilon: float = 1e-6
@@ -76,9 +80,11 @@ class AnnealingNetwork:
     gamma: float = 10.0
     weighting: Weighting = "eq11"
     min_clearance: float = 1e-6
+    floor: float = 0.0
 
     def __post_init__(self) -> None:
         check_positive("epsilon", self.epsilon)
+        check_non_negative("floor", self.floor)
         check_non_negative("alpha", self.alpha)
         check_positive("gamma", self.gamma)
         check_positive("min_clearance", self.min_clearance)
@@ -113,13 +119,43 @@ class PenaltyRows:
 
 def obstacle_weights(problem: VelocityQP, network: AnnealingNetwork) -> np.ndarray:
     """Weights of the inequality rows, ``B + (I,)``: 1 (eq. 10) or ``gamma ln(d_T / c)`` (eq. 11)."""
-    active = problem.inequality_active
-    if network.weighting == "eq10":
-        return active.astype(float)
     batch = problem.batch_shape
-    clearance = problem.critical.clearance.reshape(batch + (-1,))[..., problem.inequality_pair]
-    ratio = problem.options.danger_distance / np.maximum(clearance, network.min_clearance)
-    return np.where(active, network.gamma * np.log(np.maximum(ratio, 1.0)), 0.0)
+    n_in = problem.inequality_active.shape[-1]
+    weights = kernels.obstacle_row_weights(
+        as_bool(problem.inequality_active, (-1, n_in)), *_weight_arguments(problem, network)
+    )
+    return weights.reshape(batch + (n_in,))
+
+
+def _weight_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
+    """The clearance of each inequality row's pair ``(N, I)`` and the weighting parameters."""
+    n_in = problem.inequality_active.shape[-1]
+    n_pairs = problem.critical.n_pairs
+    clearance = problem.critical.clearance.reshape(problem.batch_shape + (n_pairs,))[..., problem.inequality_pair]
+    return (
+        as_float(clearance, (-1, n_in)),
+        network.weighting == "eq11",
+        float(network.gamma),
+        float(problem.options.danger_distance),
+        float(network.min_clearance),
+    )
+
+
+def _stacked_rows(problem: VelocityQP, network: AnnealingNetwork) -> tuple[np.ndarray, ...]:
+    """All rows ``[A; G]`` of a problem for the network, flat batch ``N``: ``(matrix, target, weight, always)``."""
+    n = problem.n_variables
+    n_eq, n_in = problem.equality_matrix.shape[-2], problem.inequality_matrix.shape[-2]
+    matrix, target, weight = kernels.stack_penalty_rows(
+        as_float(problem.equality_matrix, (-1, n_eq, n)),
+        as_float(problem.equality_target, (-1, n_eq)),
+        as_bool(problem.equality_active, (-1, n_eq)),
+        as_float(problem.inequality_matrix, (-1, n_in, n)),
+        as_float(problem.inequality_bound, (-1, n_in)),
+        as_bool(problem.inequality_active, (-1, n_in)),
+        *_weight_arguments(problem, network),
+    )
+    always = np.arange(n_eq + n_in) < n_eq
+    return matrix, target, weight, always
 
 
 def penalty_rows(problem: VelocityQP, network: AnnealingNetwork) -> PenaltyRows:
@@ -130,23 +166,15 @@ def penalty_rows(problem: VelocityQP, network: AnnealingNetwork) -> PenaltyRows:
     n = problem.n_variables
     n_eq = problem.equality_matrix.shape[-2]
     n_in = problem.inequality_matrix.shape[-2]
-    n_states = int(np.prod(problem.batch_shape, dtype=int))
+    matrix, target, weight, always = _stacked_rows(problem, network)
+    n_states = matrix.shape[0]
     eq_active = problem.equality_active.reshape(n_states, n_eq)
     in_active = problem.inequality_active.reshape(n_states, n_in)
     eq_keep = np.flatnonzero(eq_active.any(axis=0) | (np.arange(n_eq) < problem.n_tracking))
     in_keep = np.flatnonzero(in_active.any(axis=0))
-    matrix = problem.equality_matrix.reshape(n_states, n_eq, n)
-    target = problem.equality_target.reshape(n_states, n_eq)
-    weight = eq_active.astype(float)
-    if len(eq_keep) < n_eq:
-        matrix, target, weight = matrix[:, eq_keep], target[:, eq_keep], weight[:, eq_keep]
-    always = np.ones(len(eq_keep), dtype=bool)
-    if len(in_keep):
-        in_weight = obstacle_weights(problem, network).reshape(n_states, n_in)[:, in_keep]
-        matrix = np.concatenate([matrix, problem.inequality_matrix.reshape(n_states, n_in, n)[:, in_keep]], axis=1)
-        target = np.concatenate([target, problem.inequality_bound.reshape(n_states, n_in)[:, in_keep]], axis=1)
-        weight = np.concatenate([weight, in_weight], axis=1)
-        always = np.concatenate([always, np.zeros(len(in_keep), dtype=bool)])
+    columns = np.concatenate([eq_keep, n_eq + in_keep])
+    if len(columns) < n_eq + n_in:
+        matrix, target, weight, always = matrix[:, columns], target[:, columns], weight[:, columns], always[columns]
     return PenaltyRows(
         matrix=matrix,
         weighted_transposed=np.ascontiguousarray(np.swapaxes(matrix, -1, -2) * weight[:, None, :]),
@@ -155,7 +183,7 @@ def penalty_rows(problem: VelocityQP, network: AnnealingNetwork) -> PenaltyRows:
         always=always,
         lower=problem.lower.reshape(n_states, n),
         upper=problem.upper.reshape(n_states, n),
-        columns=np.concatenate([eq_keep, n_eq + in_keep]),
+        columns=columns,
     )
 
 
@@ -170,6 +198,7 @@ class NetworkField:
         violation: ``rows u - target``, ``(N, P)``.
         row_active: rows whose penalty is active, ``(N, P)`` bool.
         bound_offset: ``h(u - eta+) - h(eta- - u)``, the distance of ``u`` from its box [rad/s], ``(N, n)``.
+        stiffness: ``-dF/du``, the generalized Jacobian with its sign turned, ``(N, n, n)``.
     """
 
     energy: np.ndarray
@@ -178,6 +207,7 @@ class NetworkField:
     violation: np.ndarray
     row_active: np.ndarray
     bound_offset: np.ndarray
+    stiffness: np.ndarray
 
     @property
     def bound_active(self) -> np.ndarray:
@@ -185,39 +215,20 @@ class NetworkField:
         return self.bound_offset != 0.0
 
 
-def network_field(rows: PenaltyRows, u: np.ndarray, alpha: float) -> NetworkField:
-    """Evaluate ``p``, ``grad p`` and ``F`` at ``u`` (``(N, n)``)."""
-    violation = (rows.matrix @ u[..., None])[..., 0]
-    violation -= rows.target
-    active = violation > 0.0
-    active |= rows.always
-    weighted = rows.weight * violation
-    weighted *= active
-    offset = u - np.minimum(np.maximum(u, rows.lower), rows.upper)
-    energy = 0.5 * (np.einsum("np,np->n", weighted, violation) + np.einsum("ni,ni->n", offset, offset))
-    gradient = (weighted[:, None, :] @ rows.matrix)[:, 0, :]
-    gradient += offset
-    field = (-alpha * energy)[:, None] * u
-    field -= gradient
-    return NetworkField(energy, gradient, field, violation, active, offset)
-
-
-def _newton_matrix(
-    rows: PenaltyRows, ev: NetworkField, u: np.ndarray, alpha: float, dtau: float, index: np.ndarray | None = None
-) -> np.ndarray:
-    """``I - dtau dF/du`` at ``u`` for the states ``index`` (all if ``None``), ``(N', n, n)``."""
-    if index is None:
-        mat = (rows.weighted_transposed * ev.row_active[:, None, :]) @ rows.matrix
-        mat += (alpha * u)[:, :, None] * ev.gradient[:, None, :]
-        diag = alpha * ev.energy[:, None] + ev.bound_active
-    else:
-        mat = (rows.weighted_transposed[index] * ev.row_active[index, None, :]) @ rows.matrix[index]
-        mat += (alpha * u[index])[:, :, None] * ev.gradient[index, None, :]
-        diag = alpha * ev.energy[index, None] + ev.bound_active[index]
-    mat *= dtau
-    n = u.shape[-1]
-    mat.reshape(mat.shape[0], n * n)[:, :: n + 1] += 1.0 + dtau * diag
-    return mat
+def network_field(rows: PenaltyRows, u: np.ndarray, alpha: float, floor: float = 0.0) -> NetworkField:
+    """``p``, ``grad p``, ``F`` and ``-dF/du`` at ``u`` (``(N, n)``), by :func:`baselines.kernels.network_fields`."""
+    out = kernels.network_fields(
+        as_float(rows.matrix),
+        as_float(rows.target),
+        as_float(rows.weight),
+        as_bool(rows.always),
+        as_float(rows.lower),
+        as_float(rows.upper),
+        as_float(u),
+        float(alpha),
+        float(floor),
+    )
+    return NetworkField(*out)
 
 
 def network_jacobian(
@@ -232,7 +243,7 @@ def network_jacobian(
 
     Args:
         rows: the stacked rows (flat batch ``N``).
-        ev: :func:`network_field` at ``u``.
+        ev: :func:`network_field` at ``u`` (it carries ``dF/du``, floor included).
         u: ``(N, n)``.
         alpha: ``alpha``.
         derivatives: derivatives of the (unflattened) problem data by ``q``; ``None`` skips ``dF/dq``.
@@ -242,9 +253,7 @@ def network_jacobian(
         ``(dF/du, dF/dq)``, each ``(N, n, n)`` (the second ``None`` without ``derivatives``).
     """
     n_states, n = u.shape
-    hess = (rows.weighted_transposed * ev.row_active[:, None, :]) @ rows.matrix
-    d_u = -(alpha * (ev.energy[:, None, None] * np.eye(n) + u[:, :, None] * ev.gradient[:, None, :]) + hess)
-    d_u[:, np.arange(n), np.arange(n)] -= ev.bound_active
+    d_u = -ev.stiffness
     if derivatives is None:
         return d_u, None
     d_rows = np.concatenate(
@@ -343,66 +352,9 @@ def schedule_coefficients(schedule: np.ndarray, method: StepMethod) -> list[tupl
     return coefficients
 
 
-def solve_systems(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve ``(N, n, n) x = (N, n)``; one system goes straight to LAPACK. Singular systems get the
-    minimum-norm least-squares solution."""
-    if matrix.shape[0] == 1:
-        _, _, x, info = lapack.dgesv(matrix[0], rhs[0])
-        return x[None] if info == 0 else (np.linalg.pinv(matrix) @ rhs[..., None])[..., 0]
-    try:
-        return np.linalg.solve(matrix, rhs[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        return (np.linalg.pinv(matrix) @ rhs[..., None])[..., 0]
-
-
-def _advance_single(
-    rows: PenaltyRows,
-    u: np.ndarray,
-    coefficients: list[tuple[float, float, float]],
-    alpha: float,
-    tol: float,
-    max_iterations: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:meth:`AnnealingController.advance` for one state, on unbatched arrays (the same equations
-    as :func:`network_field` and :func:`_newton_matrix`, without the batch overhead)."""
-    matrix, weighted_t, target, weight = rows.matrix[0], rows.weighted_transposed[0], rows.target[0], rows.weight[0]
-    lower, upper, always = rows.lower[0], rows.upper[0], rows.always
-    n = u.shape[0]
-
-    def field(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
-        violation = matrix @ u - target
-        active = (violation > 0.0) | always
-        weighted = np.where(active, weight * violation, 0.0)
-        offset = u - np.minimum(np.maximum(u, lower), upper)
-        energy = 0.5 * float(weighted @ violation + offset @ offset)
-        gradient = weighted @ matrix + offset
-        return -alpha * energy * u - gradient, gradient, energy, active, offset
-
-    f, gradient, energy, active, offset = field(u)
-    iterations, converged = 0, True
-    u_previous = u
-    for implicit, a_now, a_previous in coefficients:
-        known = u if a_previous == 0.0 else a_now * u - a_previous * u_previous
-        u_previous = u
-        residual = u - known - implicit * f
-        pending = not np.abs(residual).max() <= tol
-        for _ in range(max_iterations):
-            if not pending:
-                break
-            mat = (weighted_t * active) @ matrix
-            mat += np.multiply.outer(alpha * u, gradient)
-            mat *= implicit
-            mat.flat[:: n + 1] += 1.0 + implicit * (alpha * energy + (offset != 0.0))
-            _, _, step, info = lapack.dgesv(mat, residual)
-            if info != 0:
-                step = np.linalg.pinv(mat) @ residual
-            u = u - step
-            iterations += 1
-            f, gradient, energy, active, offset = field(u)
-            residual = u - known - implicit * f
-            pending = not np.abs(residual).max() <= tol
-        converged &= not pending
-    return u[None], np.array([iterations]), np.array([converged]), np.abs(f).max(keepdims=True)
+def coefficient_array(schedule: np.ndarray, method: StepMethod) -> np.ndarray:
+    """:func:`schedule_coefficients` as a float64 array ``(S, 3)`` of rows ``(c, a, b)``, for the kernels."""
+    return np.array(schedule_coefficients(schedule, method), dtype=np.float64).reshape(-1, 3)
 
 
 class AnnealingController:
@@ -516,40 +468,20 @@ class AnnealingController:
             ``(u, iterations, converged, residual)``: final neurons ``(N, n)``, Newton iterations
             ``(N,)``, whether every substep converged ``(N,)`` and ``max |F(u)|`` at the end ``(N,)``.
         """
-        alpha, tol = self.network.alpha, self.newton_tolerance
-        rows = penalty_rows(problem, self.network)
-        u = np.array(u, dtype=float)
-        n_states = u.shape[0]
-        if n_states == 1:
-            return _advance_single(
-                rows, u[0], schedule_coefficients(schedule, self.method), alpha, tol, self.max_newton_iterations
-            )
-        iterations = np.zeros(n_states, dtype=int)
-        converged = np.ones(n_states, dtype=bool)
-        ev = network_field(rows, u, alpha)
-        u_previous = u
-        for implicit, a_now, a_previous in schedule_coefficients(schedule, self.method):
-            # Solve u - implicit F(u) = a_now u_n - a_previous u_{n-1} from the guess u = u_n.
-            known = u if a_previous == 0.0 else a_now * u - a_previous * u_previous
-            u_previous = u
-            residual = u - known
-            residual -= implicit * ev.field
-            pending = ~(np.abs(residual).max(axis=-1) <= tol)
-            for _ in range(self.max_newton_iterations):
-                count = np.count_nonzero(pending)
-                if count == 0:
-                    break
-                if 2 * count > n_states:
-                    step = solve_systems(_newton_matrix(rows, ev, u, alpha, implicit), residual)
-                    u = u - step * pending[:, None]
-                else:
-                    index = np.flatnonzero(pending)
-                    u = u.copy()
-                    u[index] -= solve_systems(_newton_matrix(rows, ev, u, alpha, implicit, index), residual[index])
-                iterations += pending
-                ev = network_field(rows, u, alpha)
-                residual = u - known
-                residual -= implicit * ev.field
-                pending = ~(np.abs(residual).max(axis=-1) <= tol)
-            converged &= ~pending
-        return u, iterations, converged, np.max(np.abs(ev.field), axis=-1)
+        network = self.network
+        matrix, target, weight, always = _stacked_rows(problem, network)
+        n = problem.n_variables
+        return kernels.advance_annealing(
+            matrix,
+            target,
+            weight,
+            always,
+            as_float(problem.lower, (-1, n)),
+            as_float(problem.upper, (-1, n)),
+            as_float(u, (-1, n)),
+            coefficient_array(schedule, self.method),
+            float(network.alpha),
+            float(network.floor),
+            float(self.newton_tolerance),
+            int(self.max_newton_iterations),
+        )

@@ -14,7 +14,8 @@ and ``-y`` lies in the normal cone of ``Omega`` at ``E x``, i.e. ``y = -lambda``
 As the annealing network, it is advanced over one control period per call in the scaled time
 ``tau = t / Lambda`` by implicit (BDF2, implicit-Euler start) substeps solved with semismooth Newton,
 using the generalized Jacobian ``-((I - D) E E^T + D)``, ``D`` the rows where ``E E^T y - y`` lies
-strictly inside ``Omega``. Rows inactive in the whole batch are left out of the solve (their
+strictly inside ``Omega`` (the same substep scheme as the annealing network, compiled in
+:func:`baselines.kernels.advance_dual`). Rows inactive in the whole batch are left out of the solve (their
 neurons decay as ``dy/dtau = -y``, exactly integrated).
 """
 
@@ -22,16 +23,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.annealing import (
-    StepMethod,
-    check_substep_settings,
-    schedule_coefficients,
-    solve_systems,
-    substep_schedule,
-)
+from baselines import kernels
+from baselines.annealing import StepMethod, check_substep_settings, coefficient_array, substep_schedule
 from baselines.formulations import Formulation, VelocityQP
 from baselines.results import ControlResult, NeuronState, SolveStatus, finish
 from pa10_gym.errors import ConfigurationError, check_positive
+from pa10_gym.kernels import as_float
 from pa10_gym.observation import KinematicState
 
 __all__ = ["DualNetworkController", "dual_network_system"]
@@ -155,36 +152,15 @@ class DualNetworkController:
     def _advance(
         self, matrix: np.ndarray, lower: np.ndarray, upper: np.ndarray, y: np.ndarray, total: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Integrate ``dy/dtau = P(G y - y) - G y`` over ``total`` scaled time, ``G = E E^T``."""
-        gram = matrix @ np.swapaxes(matrix, -1, -2)  # (N, M, M)
-        n_states, n_rows = y.shape
-        iterations = np.zeros(n_states, dtype=int)
-        converged = np.ones(n_states, dtype=bool)
-        tol = self.newton_tolerance
-
-        def field(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            gy = (gram @ y[..., None])[..., 0]
-            z = gy - y
-            inside = (z > lower) & (z < upper)
-            return np.clip(z, lower, upper) - gy, inside
-
-        phi, inside = field(y)
-        y_previous = y
+        """Integrate ``dy/dtau = P(G y - y) - G y`` over ``total`` scaled time, ``G = E E^T``
+        (:func:`baselines.kernels.advance_dual`)."""
         schedule = substep_schedule(total, self.substeps, self.substep_ratio)
-        for implicit, a_now, a_previous in schedule_coefficients(schedule, self.method):
-            known = y if a_previous == 0.0 else a_now * y - a_previous * y_previous
-            y_previous = y
-            residual = y - known - implicit * phi
-            pending = ~(np.abs(residual).max(axis=-1) <= tol)
-            for _ in range(self.max_newton_iterations):
-                if not pending.any():
-                    break
-                jac = implicit * ((~inside)[:, :, None] * gram)
-                jac.reshape(n_states, n_rows * n_rows)[:, :: n_rows + 1] += 1.0 + implicit * inside
-                y = y - solve_systems(jac, residual) * pending[:, None]
-                iterations += pending
-                phi, inside = field(y)
-                residual = y - known - implicit * phi
-                pending = ~(np.abs(residual).max(axis=-1) <= tol)
-            converged &= ~pending
-        return y, iterations, converged, np.abs(phi).max(axis=-1)
+        return kernels.advance_dual(
+            as_float(matrix),
+            as_float(lower),
+            as_float(upper),
+            as_float(y),
+            coefficient_array(schedule, self.method),
+            float(self.newton_tolerance),
+            int(self.max_newton_iterations),
+        )

@@ -35,8 +35,9 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from baselines import kernels
+from pa10_gym import kernels as pa10_kernels
 from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
-from pa10_gym.geometry import critical_point_jacobians, proximity
 from pa10_gym.observation import KinematicState
 from pa10_gym.robot import PA10_7C, FrameKinematics, RobotModel, cross
 
@@ -51,7 +52,6 @@ __all__ = [
     "QPResiduals",
     "Scheme",
     "VelocityQP",
-    "critical_points",
     "problem_derivatives",
 ]
 
@@ -139,44 +139,6 @@ class CriticalPoints:
     def n_pairs(self) -> int:
         """Number of link-obstacle pairs ``L K``."""
         return self.distance.shape[-1] * self.distance.shape[-2]
-
-
-def critical_points(
-    model: RobotModel, kin: FrameKinematics, state: KinematicState, danger_distance: float, obstacle_velocity: bool
-) -> CriticalPoints:
-    """Critical points, clearances and Jacobians of the state's link-obstacle pairs.
-
-    Args:
-        model: robot model.
-        kin: forward kinematics of ``state.q``, batch shape ``B``.
-        state: the controller's view, batch shape ``B``.
-        danger_distance: ``d_T`` [m].
-        obstacle_velocity: whether to keep the obstacle velocities (else zero).
-
-    Returns:
-        The :class:`CriticalPoints` of all ``L x K`` pairs.
-    """
-    starts, ends = model.link_segments(kin)
-    prox = proximity(starts, ends, model.link_radii, state.obstacle_positions, state.obstacle_radii)
-    jac = critical_point_jacobians(model, kin, prox)
-    escape_gain = np.linalg.norm(np.einsum("...i,...ij->...j", prox.direction, jac), axis=-1)
-    present = np.broadcast_to(state.obstacle_mask[..., None, :], prox.distance.shape)
-    in_zone = present & (prox.clearance < danger_distance)
-    immovable = in_zone & (escape_gain < MIN_ESCAPE_GAIN)
-    velocities = state.obstacle_velocities if obstacle_velocity else np.zeros_like(state.obstacle_velocities)
-    return CriticalPoints(
-        points=prox.critical_points,
-        segment_parameter=prox.segment_parameter,
-        direction=prox.direction,
-        distance=prox.distance,
-        clearance=prox.clearance,
-        jacobians=jac,
-        obstacle_positions=np.asarray(state.obstacle_positions, dtype=float),
-        obstacle_velocities=velocities * state.obstacle_mask[..., None],
-        in_danger_zone=in_zone & ~immovable,
-        degenerate=in_zone & (prox.distance < MIN_DISTANCE),
-        immovable=immovable,
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -325,68 +287,90 @@ class Formulation:
         if not isinstance(self.options, FormulationOptions):
             raise ConfigurationError(f"options must be FormulationOptions, got {type(self.options).__name__}")
 
+    @property
+    def _bounds_mode(self) -> int:
+        opts = self.options
+        if not opts.velocity_bounds:
+            return kernels.BOUNDS_NONE
+        return kernels.BOUNDS_VELOCITY if opts.joint_limit_gain is None else kernels.BOUNDS_FOLDED
+
     def __call__(self, state: KinematicState) -> VelocityQP:
-        """The problem of ``state`` (batch shape ``B``)."""
+        """The problem of ``state`` (batch shape ``B``), built by :func:`baselines.kernels.velocity_qp_data`."""
         model, opts = self.model, self.options
         n = model.n_joints
         q = np.asarray(state.q, dtype=float)
         if q.shape[-1:] != (n,):
             raise ShapeError(f"state.q must have shape (..., {n}), got {q.shape}")
         batch = q.shape[:-1]
-        kin = model.forward(q)
-        end_effector = kin.origins[..., -1, :]
-        jac_e = model.end_effector_jacobian(kin)
-        r_dot = state.target_velocity + opts.feedback_gain * (state.target_position - end_effector)
-        crit = critical_points(model, kin, state, opts.danger_distance, opts.obstacle_velocity)
-        n_pairs = crit.n_pairs
-        zone = crit.in_danger_zone.reshape(batch + (n_pairs,))
-        jc = crit.jacobians.reshape(batch + (n_pairs, 3, n))
-        direction = crit.direction.reshape(batch + (n_pairs, 3))
-        v_obs = np.broadcast_to(crit.obstacle_velocities[..., None, :, :], crit.points.shape).reshape(
-            batch + (n_pairs, 3)
+        n_obs = np.shape(state.obstacle_positions)[-2]
+        f64, data = pa10_kernels.as_float, model.kernel_data
+        out = kernels.velocity_qp_data(
+            SCHEME_CODES[self.scheme],
+            f64(q, (-1, n)),
+            f64(np.broadcast_to(state.target_position, batch + (3,)), (-1, 3)),
+            f64(np.broadcast_to(state.target_velocity, batch + (3,)), (-1, 3)),
+            f64(np.broadcast_to(state.obstacle_positions, batch + (n_obs, 3)), (-1, n_obs, 3)),
+            f64(np.broadcast_to(state.obstacle_velocities, batch + (n_obs, 3)), (-1, n_obs, 3)),
+            f64(np.broadcast_to(state.obstacle_radii, batch + (n_obs,)), (-1, n_obs)),
+            pa10_kernels.as_bool(np.broadcast_to(state.obstacle_mask, batch + (n_obs,)), (-1, n_obs)),
+            data["cos_alpha"],
+            data["sin_alpha"],
+            data["dh_d"],
+            data["link_start"],
+            data["link_end"],
+            data["link_frames"],
+            data["link_radii"],
+            data["velocity_limits"],
+            data["position_limits"],
+            float(opts.danger_distance),
+            float(opts.feedback_gain),
+            float(opts.escape_speed),
+            bool(opts.obstacle_velocity),
+            self._bounds_mode,
+            float(opts.joint_limit_gain or 0.0),
+            MIN_DISTANCE,
+            MIN_ESCAPE_GAIN,
         )
-        eq_matrix, eq_target, eq_active = jac_e, r_dot, np.ones(batch + (3,), dtype=bool)
-        eq_pair = np.full(3, -1)
-        empty = np.arange(0)
-        in_matrix, in_bound, in_active, in_pair = np.zeros(batch + (0, n)), np.zeros(batch + (0,)), None, empty
-        if self.scheme == "escape":
-            target = opts.escape_speed * direction + v_obs  # (P, 3)
-            rows = (jc * zone[..., None, None]).reshape(batch + (3 * n_pairs, n))
-            targets = (target * zone[..., None]).reshape(batch + (3 * n_pairs,))
-            eq_matrix = np.concatenate([jac_e, rows], axis=-2)
-            eq_target = np.concatenate([r_dot, targets], axis=-1)
-            eq_active = np.concatenate([eq_active, np.repeat(zone, 3, axis=-1)], axis=-1)
-            eq_pair = np.concatenate([eq_pair, np.repeat(np.arange(n_pairs), 3)])
-        elif self.scheme == "halfspace":
-            scale = np.maximum(crit.distance, MIN_DISTANCE).reshape(batch + (n_pairs,))
-            offset = -scale[..., None] * direction  # O - C
-            in_matrix = np.einsum("...pi,...pij->...pj", offset, jc) * zone[..., None]
-            in_bound = np.einsum("...pi,...pi->...p", offset, v_obs) * zone
-            in_active, in_pair = zone, np.arange(n_pairs)
-        elif self.scheme == "octant":
-            sign = -np.sign(direction) * zone[..., None]  # -sgn(OC), zero outside the zone
-            in_matrix = (sign[..., None] * jc).reshape(batch + (3 * n_pairs, n))
-            in_bound = (sign * v_obs).reshape(batch + (3 * n_pairs,))
-            in_active = np.repeat(zone, 3, axis=-1) & (in_matrix != 0.0).any(axis=-1)
-            in_pair = np.repeat(np.arange(n_pairs), 3)
-        if in_active is None:
-            in_active = np.zeros(batch + (0,), dtype=bool)
-        lower, upper = self.velocity_bounds(q)
+        (origins, axes, rotations, _jac_e, points, s, distance, clearance, direction, jac_c,
+         in_zone, degenerate, immovable, v_obs, eq_matrix, eq_target, eq_active, in_matrix,
+         in_bound, in_active, lower, upper) = out  # fmt: skip
+        pairs = batch + (model.n_links, n_obs)
+        kin = FrameKinematics(
+            q=q,
+            origins=origins.reshape(batch + (n + 1, 3)),
+            axes=axes.reshape(batch + (n + 1, 3)),
+            rotations=rotations.reshape(batch + (n + 1, 3, 3)),
+        )
+        crit = CriticalPoints(
+            points=points.reshape(pairs + (3,)),
+            segment_parameter=s.reshape(pairs),
+            direction=direction.reshape(pairs + (3,)),
+            distance=distance.reshape(pairs),
+            clearance=clearance.reshape(pairs),
+            jacobians=jac_c.reshape(pairs + (3, n)),
+            obstacle_positions=np.asarray(state.obstacle_positions, dtype=float),
+            obstacle_velocities=v_obs.reshape(batch + (n_obs, 3)),
+            in_danger_zone=in_zone.reshape(pairs),
+            degenerate=degenerate.reshape(pairs),
+            immovable=immovable.reshape(pairs),
+        )
+        eq_pair, in_pair = _row_pairs(self.scheme, model.n_links * n_obs)
+        n_eq, n_in = eq_matrix.shape[1], in_matrix.shape[1]
         return VelocityQP(
             scheme=self.scheme,
-            equality_matrix=eq_matrix,
-            equality_target=eq_target,
-            equality_active=eq_active,
+            equality_matrix=eq_matrix.reshape(batch + (n_eq, n)),
+            equality_target=eq_target.reshape(batch + (n_eq,)),
+            equality_active=eq_active.reshape(batch + (n_eq,)),
             equality_pair=eq_pair,
-            inequality_matrix=in_matrix,
-            inequality_bound=in_bound,
-            inequality_active=in_active,
+            inequality_matrix=in_matrix.reshape(batch + (n_in, n)),
+            inequality_bound=in_bound.reshape(batch + (n_in,)),
+            inequality_active=in_active.reshape(batch + (n_in,)),
             inequality_pair=in_pair,
-            lower=lower,
-            upper=upper,
+            lower=lower.reshape(batch + (n,)),
+            upper=upper.reshape(batch + (n,)),
             kinematics=kin,
             critical=crit,
-            end_effector=end_effector,
+            end_effector=kin.origins[..., -1, :],
             options=opts,
         )
 
@@ -397,16 +381,32 @@ class Formulation:
         ``eta- <= eta+`` still holds (the bound then only lets the joint move back).
         """
         model, opts = self.model, self.options
-        vlim = model.velocity_limits
-        if not opts.velocity_bounds:
-            inf = np.full(q.shape, np.inf)
-            return -inf, inf
-        if opts.joint_limit_gain is None:
-            return np.broadcast_to(-vlim, q.shape).copy(), np.broadcast_to(vlim, q.shape).copy()
-        k, plim = opts.joint_limit_gain, model.position_limits
-        upper = np.clip(k * (plim - q), -vlim, vlim)
-        lower = np.clip(k * (-plim - q), -vlim, vlim)
-        return np.minimum(lower, upper), np.maximum(lower, upper)
+        q = np.asarray(q, dtype=float)
+        data = model.kernel_data
+        lower, upper = kernels.velocity_bounds(
+            pa10_kernels.as_float(q, (-1, model.n_joints)),
+            data["velocity_limits"],
+            data["position_limits"],
+            self._bounds_mode,
+            float(opts.joint_limit_gain or 0.0),
+        )
+        return lower.reshape(q.shape), upper.reshape(q.shape)
+
+
+#: Scheme code of the kernel.
+SCHEME_CODES = kernels.SCHEME_CODES
+
+
+def _row_pairs(scheme: Scheme, n_pairs: int) -> tuple[np.ndarray, np.ndarray]:
+    """The flat pair index of each equality row (-1 for tracking) and each inequality row of a scheme."""
+    tracking, pairs = np.full(3, -1), np.arange(n_pairs)
+    if scheme == "escape":
+        return np.concatenate([tracking, np.repeat(pairs, 3)]), np.arange(0)
+    if scheme == "halfspace":
+        return tracking, pairs
+    if scheme == "octant":
+        return tracking, np.repeat(pairs, 3)
+    return tracking, np.arange(0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -435,33 +435,6 @@ class ProblemDerivatives:
     upper: np.ndarray
 
 
-def _point_hessian(
-    kin: FrameKinematics, points: np.ndarray, frames: np.ndarray, n: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Jacobians and their derivatives of material points.
-
-    For a point ``p`` on frame ``f`` the Jacobian column ``j < f`` is ``a_j x (p - o_j)``; its
-    derivative by ``q_k`` is ``a_min(j,k) x J_max(j,k)`` (zero where ``max(j, k) >= f``).
-
-    Args:
-        kin: kinematics, batch ``B``.
-        points: ``B + (P, 3)``.
-        frames: ``(P,)`` frame of each point.
-        n: number of joints.
-
-    Returns:
-        ``(columns, hessian)``: columns ``B + (P, n, 3)`` and ``B + (P, 3, n, n)`` with
-        ``hessian[..., :, j, k] = d J_j / d q_k``.
-    """
-    axes = kin.axes[..., :n, :]
-    lever = points[..., :, None, :] - kin.origins[..., None, :n, :]
-    cols = cross(axes[..., None, :, :], lever) * (np.arange(n) < frames[:, None])[..., None]  # B + (P, n, 3)
-    idx = np.arange(n)
-    lo, hi = np.minimum.outer(idx, idx), np.maximum.outer(idx, idx)
-    hess = cross(axes[..., None, lo, :], cols[..., hi, :])  # B + (P, n, n, 3)
-    return cols, np.moveaxis(hess, -1, -3)
-
-
 def problem_derivatives(problem: VelocityQP, formulation: Formulation) -> ProblemDerivatives:
     """Derivatives of the rows, targets, bounds and clearances of ``problem`` by the joint positions.
 
@@ -481,9 +454,7 @@ def problem_derivatives(problem: VelocityQP, formulation: Formulation) -> Proble
     n_links, n_obs = crit.distance.shape[-2:]
     n_pairs = n_links * n_obs
     # End effector: d J_E / dq and d r_dot / dq = -K J_E.
-    ee = kin.origins[..., -1:, :]
-    _, hess_e = _point_hessian(kin, ee, np.array([n]), n)
-    d_eq_matrix = hess_e[..., 0, :, :, :]
+    d_eq_matrix = model.point_hessian(kin, kin.origins[..., -1:, :], n)[..., 0, :, :, :]
     d_eq_target = -opts.feedback_gain * problem.tracking_matrix
     # Critical points: C = b + s (e - b) with b, e material points of the link's frame.
     frames = np.repeat(model.link_frames, n_obs)
@@ -491,8 +462,9 @@ def problem_derivatives(problem: VelocityQP, formulation: Formulation) -> Proble
     starts, ends = model.link_segments(kin)
     seg_start = np.repeat(starts, n_obs, axis=-2)
     seg = np.repeat(ends - starts, n_obs, axis=-2)  # a = e - b, B + (P, 3)
-    cols_c, hess_c = _point_hessian(kin, pts, frames, n)
-    cols_b, _ = _point_hessian(kin, seg_start, frames, n)
+    cols_c = np.swapaxes(crit.jacobians.reshape(batch + (n_pairs, 3, n)), -1, -2)  # B + (P, n, 3)
+    hess_c = model.point_hessian(kin, pts, frames)
+    cols_b = np.swapaxes(model.point_jacobian(kin, seg_start, frames), -1, -2)
     moves = np.arange(n) < frames[:, None]  # (P, n)
     axis_rate = cross(kin.axes[..., None, :n, :], seg[..., None, :]) * moves[..., None]  # da/dq_k, B + (P, n, 3)
     s = crit.segment_parameter.reshape(batch + (n_pairs,))

@@ -14,10 +14,12 @@ from numba import njit
 
 __all__ = [
     "DEGENERATE_DISTANCE",
+    "as_bool",
     "as_float",
     "as_index",
     "forward_kinematics",
     "integrate_joints",
+    "point_hessians",
     "point_jacobians",
     "segment_proximity",
 ]
@@ -27,23 +29,30 @@ DEGENERATE_DISTANCE = 1e-12
 
 
 def as_float(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    """``a`` as a writable C-contiguous float64 array (reshaped to ``shape`` if given), copied only
-    where needed: the kernels then see one array type and compile once."""
-    a = np.asarray(a, dtype=np.float64)
-    if shape is not None:
-        a = a.reshape(shape)
-    if not (a.flags.c_contiguous and a.flags.writeable):
-        a = np.array(a, dtype=np.float64, order="C")
-    return a
+    """``a`` as a writable C-contiguous float64 array, copied only where needed: the kernels then see
+    one array type and compile once. ``shape = (-1, *tail)`` flattens the axes before ``tail``."""
+    return _as_array(a, np.float64, shape)
 
 
 def as_index(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """``a`` as a writable C-contiguous int64 array, like :func:`as_float`."""
-    a = np.asarray(a, dtype=np.int64)
+    return _as_array(a, np.int64, shape)
+
+
+def as_bool(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``a`` as a writable C-contiguous bool array, like :func:`as_float`."""
+    return _as_array(a, np.bool_, shape)
+
+
+def _as_array(a, dtype, shape: tuple[int, ...] | None) -> np.ndarray:
+    a = np.asarray(a, dtype=dtype)
     if shape is not None:
+        if shape and shape[0] == -1:  # flatten the leading axes, also where the array is empty
+            tail = tuple(shape[1:])
+            shape = (int(np.prod(a.shape[: a.ndim - len(tail)], dtype=int)), *tail)
         a = a.reshape(shape)
     if not (a.flags.c_contiguous and a.flags.writeable):
-        a = np.array(a, dtype=np.int64, order="C")
+        a = np.array(a, dtype=dtype, order="C")
     return a
 
 
@@ -116,6 +125,28 @@ def point_jacobians(origins, axes, points, frames):
     for b in range(count):
         for p in range(n_points):
             point_jacobian_into(origins[b], axes[b], points[b, p], frames[b, p], out[b, p])
+    return out
+
+
+@njit(cache=True)
+def point_hessians(origins, axes, points, frames):
+    """Derivatives ``(N, P, 3, n, n)`` of the point Jacobians of :func:`point_jacobians`:
+    ``d J_j / d q_k = z_min(j,k) x J_max(j,k)`` (zero where ``max(j, k) >= frame``)."""
+    count, n_points = points.shape[0], points.shape[1]
+    n = origins.shape[1] - 1
+    out = np.empty((count, n_points, 3, n, n))
+    jac = np.empty((3, n))
+    for b in range(count):
+        for p in range(n_points):
+            point_jacobian_into(origins[b], axes[b], points[b, p], frames[b, p], jac)
+            for j in range(n):
+                for k in range(n):
+                    lo, hi = min(j, k), max(j, k)
+                    ax, ay, az = axes[b, lo, 0], axes[b, lo, 1], axes[b, lo, 2]
+                    cx, cy, cz = jac[0, hi], jac[1, hi], jac[2, hi]
+                    out[b, p, 0, j, k] = ay * cz - az * cy
+                    out[b, p, 1, j, k] = az * cx - ax * cz
+                    out[b, p, 2, j, k] = ax * cy - ay * cx
     return out
 
 

@@ -229,6 +229,31 @@ class RobotModel:
         Returns:
             Jacobians d(point)/d(q) [m/rad], shape ``B + (P, 3, n)``.
         """
+        args, batch = self._point_arguments(kin, points, frames)
+        return kernels.point_jacobians(*args).reshape(batch + (args[2].shape[1], 3, self.n_joints))
+
+    def point_hessian(self, kin: FrameKinematics, points: np.ndarray, frames: np.ndarray | int) -> np.ndarray:
+        """Derivatives of :meth:`point_jacobian` by the joint positions, the points held on their frames.
+
+        For a point on frame ``f``, ``d J_j / d q_k = z_min(j,k) x J_max(j,k)`` (zero where
+        ``max(j, k) >= f``).
+
+        Args:
+            kin: forward kinematics, batch shape ``B``.
+            points: point positions [m], ``B + (P, 3)``.
+            frames: frame of each point, int or ``(P,)`` (or broadcastable to ``B + (P,)``).
+
+        Returns:
+            ``H`` [m/rad^2], shape ``B + (P, 3, n, n)`` with ``H[..., :, j, k] = d J_j / d q_k``.
+        """
+        args, batch = self._point_arguments(kin, points, frames)
+        n_points = args[2].shape[1]
+        return kernels.point_hessians(*args).reshape(batch + (n_points, 3, self.n_joints, self.n_joints))
+
+    def _point_arguments(
+        self, kin: FrameKinematics, points: np.ndarray, frames: np.ndarray | int
+    ) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
+        """The flat kernel arguments of :meth:`point_jacobian` and :meth:`point_hessian`, and ``B``."""
         n = self.n_joints
         points = np.asarray(points, dtype=float)
         if points.shape[-1:] != (3,) or points.ndim < 2:
@@ -236,15 +261,13 @@ class RobotModel:
         batch = np.broadcast_shapes(kin.origins.shape[:-2], points.shape[:-2])
         n_points = points.shape[-2]
         frames = np.broadcast_to(np.asarray(frames, dtype=np.int64), batch + (n_points,))
-        origins = np.broadcast_to(kin.origins, batch + kin.origins.shape[-2:]).reshape(-1, n + 1, 3)
-        axes = np.broadcast_to(kin.axes, batch + kin.axes.shape[-2:]).reshape(-1, n + 1, 3)
-        jac = kernels.point_jacobians(
-            kernels.as_float(origins),
-            kernels.as_float(axes),
+        args = (
+            kernels.as_float(np.broadcast_to(kin.origins, batch + (n + 1, 3)), (-1, n + 1, 3)),
+            kernels.as_float(np.broadcast_to(kin.axes, batch + (n + 1, 3)), (-1, n + 1, 3)),
             kernels.as_float(np.broadcast_to(points, batch + (n_points, 3)), (-1, n_points, 3)),
             kernels.as_index(frames, (-1, n_points)),
         )
-        return jac.reshape(batch + (n_points, 3, n))
+        return args, batch
 
     def end_effector_jacobian(self, kin: FrameKinematics) -> np.ndarray:
         """Flange position Jacobian [m/rad], shape ``(..., 3, n)``."""

@@ -85,3 +85,105 @@ def integrate(model: RobotModel, q: np.ndarray, action: np.ndarray, dt: float):
     q_next = np.minimum(np.maximum(q_free, -model.position_limits), model.position_limits)
     stopped = q_next != q_free
     return q_next, np.where(stopped, (q_next - q) / dt, commanded), clipped, n_clipped, np.any(stopped, axis=-1)
+
+
+def qp_data(scheme: str, state, options, model: RobotModel) -> dict[str, np.ndarray]:
+    """The rows and bounds of a scheme's velocity QP (the numpy construction the kernel replaced)."""
+    n = model.n_joints
+    q = np.asarray(state.q, dtype=float)
+    batch = q.shape[:-1]
+    origins, axes, _ = forward(model, q)
+    ee = origins[..., -1, :]
+    jac_e = point_jacobian(origins, axes, ee[..., None, :], np.array([n]))[..., 0, :, :]
+    r_dot = state.target_velocity + options.feedback_gain * (state.target_position - ee)
+    starts, ends = origins[..., model.link_start, :], origins[..., model.link_end, :]
+    closest, _, distance, clearance, direction = proximity(
+        starts, ends, model.link_radii, state.obstacle_positions, state.obstacle_radii
+    )
+    n_links, n_obs = distance.shape[-2:]
+    n_pairs = n_links * n_obs
+    flat = closest.reshape(batch + (n_pairs, 3))
+    jc = point_jacobian(origins, axes, flat, np.repeat(model.link_frames, n_obs))
+    escape_gain = np.linalg.norm(np.einsum("...i,...ij->...j", direction.reshape(batch + (n_pairs, 3)), jc), axis=-1)
+    present = np.broadcast_to(state.obstacle_mask[..., None, :], distance.shape).reshape(batch + (n_pairs,))
+    zone = present & (clearance.reshape(batch + (n_pairs,)) < options.danger_distance) & (escape_gain >= 1e-9)
+    direction = direction.reshape(batch + (n_pairs, 3))
+    velocities = state.obstacle_velocities if options.obstacle_velocity else np.zeros_like(state.obstacle_velocities)
+    velocities = velocities * state.obstacle_mask[..., None]
+    v_obs = np.broadcast_to(velocities[..., None, :, :], closest.shape).reshape(batch + (n_pairs, 3))
+    out = {"clearance": clearance, "jacobians": jc, "in_danger_zone": zone}
+    eq_matrix, eq_target = jac_e, r_dot
+    in_matrix, in_bound = np.zeros(batch + (0, n)), np.zeros(batch + (0,))
+    in_active = np.zeros(batch + (0,), dtype=bool)
+    eq_active = np.ones(batch + (3,), dtype=bool)
+    if scheme == "escape":
+        target = options.escape_speed * direction + v_obs
+        eq_matrix = np.concatenate([jac_e, (jc * zone[..., None, None]).reshape(batch + (3 * n_pairs, n))], axis=-2)
+        eq_target = np.concatenate([r_dot, (target * zone[..., None]).reshape(batch + (3 * n_pairs,))], axis=-1)
+        eq_active = np.concatenate([eq_active, np.repeat(zone, 3, axis=-1)], axis=-1)
+    elif scheme == "halfspace":
+        offset = -np.maximum(distance.reshape(batch + (n_pairs,)), 1e-6)[..., None] * direction
+        in_matrix = np.einsum("...pi,...pij->...pj", offset, jc) * zone[..., None]
+        in_bound = np.einsum("...pi,...pi->...p", offset, v_obs) * zone
+        in_active = zone
+    elif scheme == "octant":
+        sign = -np.sign(direction) * zone[..., None]
+        in_matrix = (sign[..., None] * jc).reshape(batch + (3 * n_pairs, n))
+        in_bound = (sign * v_obs).reshape(batch + (3 * n_pairs,))
+        in_active = np.repeat(zone, 3, axis=-1) & (in_matrix != 0.0).any(axis=-1)
+    vlim, plim = model.velocity_limits, model.position_limits
+    if not options.velocity_bounds:
+        lower, upper = np.full(q.shape, -np.inf), np.full(q.shape, np.inf)
+    elif options.joint_limit_gain is None:
+        lower, upper = np.broadcast_to(-vlim, q.shape), np.broadcast_to(vlim, q.shape)
+    else:
+        k = options.joint_limit_gain
+        hi, lo = np.clip(k * (plim - q), -vlim, vlim), np.clip(k * (-plim - q), -vlim, vlim)
+        lower, upper = np.minimum(lo, hi), np.maximum(lo, hi)
+    out.update(
+        equality_matrix=eq_matrix,
+        equality_target=eq_target,
+        equality_active=eq_active,
+        inequality_matrix=in_matrix,
+        inequality_bound=in_bound,
+        inequality_active=in_active,
+        lower=lower,
+        upper=upper,
+    )
+    return out
+
+
+def annealing_advance(matrix, target, weight, always, lower, upper, u, coefficients, alpha, tol, max_iterations):
+    """The annealing network's implicit substeps by batched numpy semismooth Newton, ``(u, iterations)``."""
+    n_states, n = u.shape
+
+    def field(u):
+        violation = np.einsum("npj,nj->np", matrix, u) - target
+        active = (violation > 0.0) | always
+        weighted = weight * violation * active
+        offset = u - np.minimum(np.maximum(u, lower), upper)
+        energy = 0.5 * (np.einsum("np,np->n", weighted, violation) + np.einsum("ni,ni->n", offset, offset))
+        gradient = np.einsum("np,npj->nj", weighted, matrix) + offset
+        return -alpha * energy[:, None] * u - gradient, gradient, energy, active, offset
+
+    f, gradient, energy, active, offset = field(u)
+    iterations = np.zeros(n_states, dtype=int)
+    u_previous = u
+    for implicit, a_now, a_previous in coefficients:
+        known = u if a_previous == 0.0 else a_now * u - a_previous * u_previous
+        u_previous = u
+        residual = u - known - implicit * f
+        pending = ~(np.abs(residual).max(axis=-1) <= tol)
+        for _ in range(max_iterations):
+            if not pending.any():
+                break
+            hess = np.einsum("npi,np,npj->nij", matrix, weight * active, matrix)
+            mat = implicit * (hess + alpha * u[:, :, None] * gradient[:, None, :])
+            diag = 1.0 + implicit * (alpha * energy[:, None] + (offset != 0.0))
+            mat[:, np.arange(n), np.arange(n)] += diag
+            u = u - np.linalg.solve(mat, residual[..., None])[..., 0] * pending[:, None]
+            iterations += pending
+            f, gradient, energy, active, offset = field(u)
+            residual = u - known - implicit * f
+            pending = ~(np.abs(residual).max(axis=-1) <= tol)
+    return u, iterations

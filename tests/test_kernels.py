@@ -96,3 +96,63 @@ def test_kernels_accept_read_only_and_strided_inputs(rng):
     q = random_configurations(rng, 6)[::2]
     q.setflags(write=False)
     np.testing.assert_allclose(PA10_7C.forward(q).origins, oracle.forward(PA10_7C, q)[0], rtol=0, atol=TOL)
+
+
+# ----------------------------------------------------------------------------------------------
+# Controllers: QP data, the annealing network, the dual network
+# ----------------------------------------------------------------------------------------------
+from baselines.annealing import AnnealingController, AnnealingNetwork, _stacked_rows, coefficient_array  # noqa: E402
+from baselines.formulations import SCHEMES, Formulation, FormulationOptions  # noqa: E402
+from baselines.simulation import sample_states  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def controller_states():
+    return sample_states(np.random.default_rng(7), 40)
+
+
+OPTIONS = [
+    FormulationOptions(),
+    FormulationOptions(feedback_gain=20.0, joint_limit_gain=5.0, obstacle_velocity=False),
+    FormulationOptions(velocity_bounds=False, escape_speed=0.2),
+]
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("options", OPTIONS)
+def test_qp_data_of_every_scheme_equals_the_numpy_oracle(controller_states, scheme, options):
+    states = controller_states
+    problem = Formulation(scheme, options)(states)
+    expected = oracle.qp_data(scheme, states, options, PA10_7C)
+    for name in ("equality_matrix", "equality_target", "inequality_matrix", "inequality_bound", "lower", "upper"):
+        np.testing.assert_allclose(getattr(problem, name), expected[name], rtol=0, atol=TOL, err_msg=name)
+    np.testing.assert_array_equal(problem.equality_active, expected["equality_active"])
+    np.testing.assert_array_equal(problem.inequality_active, expected["inequality_active"])
+    crit = problem.critical
+    np.testing.assert_allclose(crit.clearance, expected["clearance"], rtol=0, atol=TOL)
+    np.testing.assert_allclose(crit.jacobians.reshape(expected["jacobians"].shape), expected["jacobians"], atol=TOL)
+    np.testing.assert_array_equal(crit.in_danger_zone.reshape(40, -1), expected["in_danger_zone"])
+    assert problem.critical.in_danger_zone.any()  # the states exercise the obstacle rows
+    single = Formulation(scheme, options)(states[3])
+    np.testing.assert_array_equal(single.equality_matrix, problem.equality_matrix[3])
+    np.testing.assert_array_equal(single.inequality_bound, problem.inequality_bound[3])
+
+
+@pytest.mark.parametrize("weighting", ["eq10", "eq11"])
+def test_annealing_advance_equals_the_numpy_oracle_to_the_newton_tolerance(controller_states, weighting):
+    problem = Formulation("halfspace", FormulationOptions(feedback_gain=20.0))(controller_states)
+    controller = AnnealingController(Formulation("halfspace"), AnnealingNetwork(weighting=weighting))
+    schedule = controller._schedule
+    u0 = np.random.default_rng(1).normal(scale=0.3, size=(40, 7))
+    u, iterations, converged, _ = controller.advance(problem, u0, schedule)
+    matrix, target, weight, always = _stacked_rows(problem, controller.network)
+    n = 7
+    u_ref, it_ref = oracle.annealing_advance(
+        matrix, target, weight, always, problem.lower.reshape(-1, n), problem.upper.reshape(-1, n), u0,
+        coefficient_array(schedule, "bdf2"), 1.0, controller.newton_tolerance, controller.max_newton_iterations,
+    )  # fmt: skip
+    assert converged.all()
+    np.testing.assert_allclose(u, u_ref, rtol=0, atol=10 * controller.newton_tolerance)
+    assert np.abs(iterations - it_ref).max() <= 1  # a rounding-level difference may cost one iteration
+    one, *_ = controller.advance(problem[5], u0[5:6], schedule)  # one state, same kernel
+    np.testing.assert_array_equal(one[0], u[5])

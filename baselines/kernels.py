@@ -1,0 +1,587 @@
+"""Compiled kernels of the controllers: the QP data of every scheme, the annealing network and the
+dual network, each advanced by implicit substeps solved with semismooth Newton.
+
+As in :mod:`pa10_gym.kernels`, every kernel takes a flat batch (leading axis ``N``) of
+C-contiguous float64 / int64 / bool arrays so that it compiles once. The Python classes of
+:mod:`baselines.formulations`, :mod:`baselines.annealing` and :mod:`baselines.dual_network`
+reshape their data to this form and call these kernels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from pa10_gym.kernels import fk_into, pair_proximity_into, point_jacobian_into
+
+__all__ = [
+    "BOUNDS_FOLDED",
+    "BOUNDS_NONE",
+    "BOUNDS_VELOCITY",
+    "SCHEME_CODES",
+    "advance_annealing",
+    "advance_dual",
+    "network_fields",
+    "obstacle_row_weights",
+    "solve_linear",
+    "stack_penalty_rows",
+    "velocity_bounds",
+    "velocity_qp_data",
+]
+
+#: Integer code of each scheme in :func:`velocity_qp_data`.
+SCHEME_CODES = {"tracking": 0, "escape": 1, "halfspace": 2, "octant": 3}
+#: Velocity-bound modes of :func:`velocity_qp_data`: none, the velocity limits, limits folded in.
+BOUNDS_NONE, BOUNDS_VELOCITY, BOUNDS_FOLDED = 0, 1, 2
+
+
+# ----------------------------------------------------------------------------------------------
+# QP data
+# ----------------------------------------------------------------------------------------------
+@njit(cache=True)
+def joint_bounds(q, velocity_limit, position_limit, mode, gain):
+    """``(eta-, eta+)`` of one joint at position ``q`` [rad] under a bounds ``mode``: none (infinite),
+    the velocity limit, or the position limit folded in with ``gain`` (``eta+ = min(v+, k (q+ - q))``,
+    ``eta- = max(v-, k (q- - q))``, ordered so that ``eta- <= eta+`` beyond a limit)."""
+    if mode == BOUNDS_NONE:
+        return -np.inf, np.inf
+    if mode == BOUNDS_VELOCITY:
+        return -velocity_limit, velocity_limit
+    hi = min(max(gain * (position_limit - q), -velocity_limit), velocity_limit)
+    lo = min(max(gain * (-position_limit - q), -velocity_limit), velocity_limit)
+    return min(lo, hi), max(lo, hi)
+
+
+@njit(cache=True)
+def velocity_bounds(q, velocity_limits, position_limits, mode, gain):
+    """:func:`joint_bounds` of configurations ``(N, n)``: ``(lower, upper)``, each ``(N, n)``."""
+    count, n = q.shape
+    lower = np.empty((count, n))
+    upper = np.empty((count, n))
+    for b in range(count):
+        for j in range(n):
+            lower[b, j], upper[b, j] = joint_bounds(q[b, j], velocity_limits[j], position_limits[j], mode, gain)
+    return lower, upper
+
+
+@njit(cache=True)
+def velocity_qp_data(
+    scheme,
+    q,
+    target_position,
+    target_velocity,
+    obstacle_positions,
+    obstacle_velocities,
+    obstacle_radii,
+    obstacle_mask,
+    cos_alpha,
+    sin_alpha,
+    dh_d,
+    link_start,
+    link_end,
+    link_frames,
+    link_radii,
+    velocity_limits,
+    position_limits,
+    danger_distance,
+    feedback_gain,
+    escape_speed,
+    use_obstacle_velocity,
+    bounds_mode,
+    joint_limit_gain,
+    min_distance,
+    min_escape_gain,
+):
+    """Kinematics, critical points and the rows of a scheme's QP for ``N`` states.
+
+    Args:
+        scheme: a code of :data:`SCHEME_CODES`.
+        q: ``(N, n)`` [rad]; target_position, target_velocity: ``(N, 3)``.
+        obstacle_positions, obstacle_velocities: ``(N, K, 3)``; obstacle_radii: ``(N, K)``;
+            obstacle_mask: ``(N, K)`` bool.
+        cos_alpha, sin_alpha, dh_d: DH data ``(n,)``; link_start, link_end, link_frames: ``(L,)``
+            int64; link_radii: ``(L,)``; velocity_limits, position_limits: ``(n,)``.
+        danger_distance, feedback_gain, escape_speed: as in ``FormulationOptions``.
+        use_obstacle_velocity: whether obstacle velocities enter the rows.
+        bounds_mode: :data:`BOUNDS_NONE`, :data:`BOUNDS_VELOCITY` or :data:`BOUNDS_FOLDED`.
+        joint_limit_gain: ``k`` [1/s] of the folded bounds.
+        min_distance, min_escape_gain: the formulation's thresholds.
+
+    Returns:
+        A tuple ``(origins, axes, rotations, jac_e, closest, s, distance, clearance, direction,
+        jac_c, in_zone, degenerate, immovable, v_obs, eq_matrix, eq_target, eq_active, in_matrix,
+        in_bound, in_active, lower, upper)`` with the shapes of ``VelocityQP`` flattened to ``N``.
+    """
+    count, n = q.shape
+    n_links, n_obs = link_start.shape[0], obstacle_positions.shape[1]
+    n_pairs = n_links * n_obs
+    origins = np.empty((count, n + 1, 3))
+    axes = np.empty((count, n + 1, 3))
+    rotations = np.empty((count, n + 1, 3, 3))
+    jac_e = np.empty((count, 3, n))
+    closest = np.empty((count, n_links, n_obs, 3))
+    s = np.empty((count, n_links, n_obs))
+    distance = np.empty((count, n_links, n_obs))
+    clearance = np.empty((count, n_links, n_obs))
+    direction = np.empty((count, n_links, n_obs, 3))
+    jac_c = np.empty((count, n_links, n_obs, 3, n))
+    in_zone = np.zeros((count, n_links, n_obs), dtype=np.bool_)
+    degenerate = np.zeros((count, n_links, n_obs), dtype=np.bool_)
+    immovable = np.zeros((count, n_links, n_obs), dtype=np.bool_)
+    v_obs = np.zeros((count, n_obs, 3))
+    n_eq = 3 + (3 * n_pairs if scheme == 1 else 0)
+    n_in = n_pairs if scheme == 2 else (3 * n_pairs if scheme == 3 else 0)
+    eq_matrix = np.zeros((count, n_eq, n))
+    eq_target = np.zeros((count, n_eq))
+    eq_active = np.zeros((count, n_eq), dtype=np.bool_)
+    in_matrix = np.zeros((count, n_in, n))
+    in_bound = np.zeros((count, n_in))
+    in_active = np.zeros((count, n_in), dtype=np.bool_)
+    lower = np.empty((count, n))
+    upper = np.empty((count, n))
+    buf = np.empty(6)
+    for b in range(count):
+        fk_into(q[b], cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
+        point_jacobian_into(origins[b], axes[b], origins[b, n], n, jac_e[b])
+        for i in range(3):
+            ee = origins[b, n, i]
+            eq_target[b, i] = target_velocity[b, i] + feedback_gain * (target_position[b, i] - ee)
+            eq_active[b, i] = True
+            for j in range(n):
+                eq_matrix[b, i, j] = jac_e[b, i, j]
+        for k in range(n_obs):
+            if obstacle_mask[b, k] and use_obstacle_velocity:
+                for i in range(3):
+                    v_obs[b, k, i] = obstacle_velocities[b, k, i]
+        for link in range(n_links):
+            start, end = origins[b, link_start[link]], origins[b, link_end[link]]
+            frame = link_frames[link]
+            for k in range(n_obs):
+                point = closest[b, link, k]
+                pair_proximity_into(
+                    start, end, link_radii[link], obstacle_positions[b, k], obstacle_radii[b, k], point, buf
+                )
+                s[b, link, k] = buf[0]
+                distance[b, link, k] = buf[1]
+                clearance[b, link, k] = buf[2]
+                nx, ny, nz = buf[3], buf[4], buf[5]
+                direction[b, link, k, 0] = nx
+                direction[b, link, k, 1] = ny
+                direction[b, link, k, 2] = nz
+                jac = jac_c[b, link, k]
+                point_jacobian_into(origins[b], axes[b], point, frame, jac)
+                zone = obstacle_mask[b, k] and buf[2] < danger_distance
+                if not zone:
+                    continue
+                gain_sq = 0.0
+                for j in range(n):
+                    g = nx * jac[0, j] + ny * jac[1, j] + nz * jac[2, j]
+                    gain_sq += g * g
+                if np.sqrt(gain_sq) < min_escape_gain:
+                    immovable[b, link, k] = True
+                else:
+                    in_zone[b, link, k] = True
+                degenerate[b, link, k] = buf[1] < min_distance
+                if not in_zone[b, link, k]:
+                    continue
+                p = link * n_obs + k
+                vx, vy, vz = v_obs[b, k, 0], v_obs[b, k, 1], v_obs[b, k, 2]
+                if scheme == 1:
+                    tx, ty, tz = escape_speed * nx + vx, escape_speed * ny + vy, escape_speed * nz + vz
+                    for i in range(3):
+                        row = 3 + 3 * p + i
+                        eq_active[b, row] = True
+                        for j in range(n):
+                            eq_matrix[b, row, j] = jac[i, j]
+                    eq_target[b, 3 + 3 * p] = tx
+                    eq_target[b, 3 + 3 * p + 1] = ty
+                    eq_target[b, 3 + 3 * p + 2] = tz
+                elif scheme == 2:
+                    scale = max(buf[1], min_distance)
+                    ox, oy, oz = -scale * nx, -scale * ny, -scale * nz  # O - C
+                    in_active[b, p] = True
+                    for j in range(n):
+                        in_matrix[b, p, j] = ox * jac[0, j] + oy * jac[1, j] + oz * jac[2, j]
+                    in_bound[b, p] = ox * vx + oy * vy + oz * vz
+                elif scheme == 3:
+                    for i in range(3):
+                        sign = -np.sign(direction[b, link, k, i])
+                        row = 3 * p + i
+                        nonzero = False
+                        for j in range(n):
+                            value = sign * jac[i, j]
+                            in_matrix[b, row, j] = value
+                            nonzero |= value != 0.0
+                        in_bound[b, row] = sign * v_obs[b, k, i]
+                        in_active[b, row] = nonzero
+        for j in range(n):
+            lower[b, j], upper[b, j] = joint_bounds(
+                q[b, j], velocity_limits[j], position_limits[j], bounds_mode, joint_limit_gain
+            )
+    return (
+        origins,
+        axes,
+        rotations,
+        jac_e,
+        closest,
+        s,
+        distance,
+        clearance,
+        direction,
+        jac_c,
+        in_zone,
+        degenerate,
+        immovable,
+        v_obs,
+        eq_matrix,
+        eq_target,
+        eq_active,
+        in_matrix,
+        in_bound,
+        in_active,
+        lower,
+        upper,
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Linear algebra
+# ----------------------------------------------------------------------------------------------
+@njit(cache=True)
+def nan_max(worst, x):
+    """``max(worst, |x|)`` that propagates NaN (as :func:`numpy.max` does)."""
+    a = abs(x)
+    return a if (a > worst or a != a) else worst
+
+
+@njit(cache=True)
+def solve_linear(matrix, rhs):
+    """``matrix^-1 rhs`` by Gaussian elimination with partial pivoting (``matrix`` ``(m, m)`` is
+    left untouched); a system with an exactly zero pivot gets the minimum-norm least-squares solution."""
+    m = rhs.shape[0]
+    a = matrix.copy()
+    x = rhs.copy()
+    for col in range(m):
+        pivot = col
+        best = abs(a[col, col])
+        for r in range(col + 1, m):
+            v = abs(a[r, col])
+            if v > best:
+                best, pivot = v, r
+        if best == 0.0:
+            return np.linalg.pinv(matrix) @ rhs
+        if pivot != col:
+            for c in range(m):
+                a[col, c], a[pivot, c] = a[pivot, c], a[col, c]
+            x[col], x[pivot] = x[pivot], x[col]
+        inv = 1.0 / a[col, col]
+        for r in range(col + 1, m):
+            f = a[r, col] * inv
+            if f != 0.0:
+                for c in range(col + 1, m):
+                    a[r, c] -= f * a[col, c]
+                x[r] -= f * x[col]
+    for r in range(m - 1, -1, -1):
+        acc = x[r]
+        for c in range(r + 1, m):
+            acc -= a[r, c] * x[c]
+        x[r] = acc / a[r, r]
+    return x
+
+
+# ----------------------------------------------------------------------------------------------
+# The annealing network
+# ----------------------------------------------------------------------------------------------
+@njit(cache=True)
+def row_weight(active, clearance, eq11, gamma, danger_distance, min_clearance):
+    """Weight of one inequality row: 1 (eq. 10) or ``gamma ln(d_T / max(c, c_min))`` floored at 0 (eq. 11)."""
+    if not active:
+        return 0.0
+    if not eq11:
+        return 1.0
+    ratio = danger_distance / max(clearance, min_clearance)
+    return gamma * np.log(max(ratio, 1.0))
+
+
+@njit(cache=True)
+def obstacle_row_weights(active, clearance, eq11, gamma, danger_distance, min_clearance):
+    """:func:`row_weight` of rows ``(N, I)``."""
+    out = np.zeros(active.shape)
+    for b in range(active.shape[0]):
+        for i in range(active.shape[1]):
+            out[b, i] = row_weight(active[b, i], clearance[b, i], eq11, gamma, danger_distance, min_clearance)
+    return out
+
+
+@njit(cache=True)
+def stack_penalty_rows(
+    eq_matrix, eq_target, eq_active, in_matrix, in_bound, in_active, in_clearance, eq11, gamma, d_t, c_min
+):
+    """Rows ``[A; G]`` ``(N, E + I, n)``, right-hand sides and weights ``(N, E + I)`` of the network."""
+    count, n_eq, n = eq_matrix.shape
+    n_in = in_matrix.shape[1]
+    matrix = np.empty((count, n_eq + n_in, n))
+    target = np.empty((count, n_eq + n_in))
+    weight = np.empty((count, n_eq + n_in))
+    for b in range(count):
+        for r in range(n_eq):
+            matrix[b, r] = eq_matrix[b, r]
+            target[b, r] = eq_target[b, r]
+            weight[b, r] = 1.0 if eq_active[b, r] else 0.0
+        for r in range(n_in):
+            matrix[b, n_eq + r] = in_matrix[b, r]
+            target[b, n_eq + r] = in_bound[b, r]
+            weight[b, n_eq + r] = row_weight(in_active[b, r], in_clearance[b, r], eq11, gamma, d_t, c_min)
+    return matrix, target, weight
+
+
+@njit(cache=True)
+def field_into(matrix, target, weight, always, lower, upper, u, alpha, floor, violation, active, weighted, offset, out):
+    """The network's field at ``u`` ``(n,)`` for one state's rows ``(P, n)``.
+
+    Writes ``violation``, ``active``, ``weighted`` (``w h(violation)``, ``(P,)``), ``offset``
+    (``h(u - eta+) - h(eta- - u)``, ``(n,)``) and ``out[:n] = grad p``, ``out[n:] = F(u)``;
+    returns ``p(u)``.
+    """
+    n_rows, n = matrix.shape
+    energy_rows = 0.0
+    for j in range(n):
+        out[j] = 0.0
+    for r in range(n_rows):
+        w = weight[r]
+        v = -target[r]
+        for j in range(n):
+            v += matrix[r, j] * u[j]
+        violation[r] = v
+        act = v > 0.0 or always[r]
+        active[r] = act
+        wv = w * v if act else 0.0
+        weighted[r] = wv
+        energy_rows += wv * v
+        if wv != 0.0:
+            for j in range(n):
+                out[j] += wv * matrix[r, j]
+    energy_box = 0.0
+    for j in range(n):
+        o = u[j] - min(max(u[j], lower[j]), upper[j])
+        offset[j] = o
+        energy_box += o * o
+        out[j] += o
+    energy = 0.5 * (energy_rows + energy_box)
+    scale = -alpha * (energy + floor)
+    for j in range(n):
+        out[n + j] = scale * u[j] - out[j]
+    return energy
+
+
+@njit(cache=True)
+def stiffness_into(matrix, weight, active, offset, u, gradient, energy, alpha, floor, out):
+    """``-dF/du = alpha ((p + floor) I + u grad p^T) + sum_active w_r a_r a_r^T + D_bounds`` into ``out`` ``(n, n)``."""
+    n_rows, n = matrix.shape
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = alpha * u[i] * gradient[j]
+        out[i, i] += alpha * (energy + floor) + (1.0 if offset[i] != 0.0 else 0.0)
+    for r in range(n_rows):
+        w = weight[r]
+        if w == 0.0 or not active[r]:
+            continue
+        for i in range(n):
+            wi = w * matrix[r, i]
+            if wi != 0.0:
+                for j in range(n):
+                    out[i, j] += wi * matrix[r, j]
+
+
+@njit(cache=True)
+def network_fields(matrix, target, weight, always, lower, upper, u, alpha, floor):
+    """Batched :func:`field_into` and :func:`stiffness_into` for ``N`` states.
+
+    Returns:
+        ``(energy (N,), gradient (N, n), field (N, n), violation (N, P), active (N, P),
+        offset (N, n), stiffness (N, n, n))``.
+    """
+    count, n_rows, n = matrix.shape
+    energy = np.empty(count)
+    gradient = np.empty((count, n))
+    field = np.empty((count, n))
+    violation = np.empty((count, n_rows))
+    active = np.empty((count, n_rows), dtype=np.bool_)
+    weighted = np.empty(n_rows)
+    offset = np.empty((count, n))
+    stiffness = np.empty((count, n, n))
+    out = np.empty(2 * n)
+    for b in range(count):
+        energy[b] = field_into(
+            matrix[b], target[b], weight[b], always, lower[b], upper[b], u[b], alpha, floor,
+            violation[b], active[b], weighted, offset[b], out,
+        )  # fmt: skip
+        gradient[b] = out[:n]
+        field[b] = out[n:]
+        stiffness_into(
+            matrix[b], weight[b], active[b], offset[b], u[b], gradient[b], energy[b], alpha, floor, stiffness[b]
+        )
+    return energy, gradient, field, violation, active, offset, stiffness
+
+
+@njit(cache=True)
+def advance_annealing(
+    matrix, target, weight, always, lower, upper, u0, coefficients, alpha, floor, tol, max_iterations
+):
+    """Integrate ``du/dtau = F(u)`` over implicit substeps for ``N`` fixed problems.
+
+    Substep ``k`` solves ``u - c F(u) = a u_k - b u_{k-1}`` (``coefficients[k] = (c, a, b)``) by
+    semismooth Newton with the generalized Jacobian, stopping when ``max |residual| <= tol``.
+
+    Returns:
+        ``(u (N, n), iterations (N,) int64, converged (N,) bool, max |F(u)| (N,))``.
+    """
+    count, n_rows, n = matrix.shape
+    u_out = np.empty((count, n))
+    iterations = np.zeros(count, dtype=np.int64)
+    converged = np.ones(count, dtype=np.bool_)
+    final = np.empty(count)
+    violation = np.empty(n_rows)
+    active = np.empty(n_rows, dtype=np.bool_)
+    weighted = np.empty(n_rows)
+    offset = np.empty(n)
+    out = np.empty(2 * n)
+    newton = np.empty((n, n))
+    known = np.empty(n)
+    residual = np.empty(n)
+    for b in range(count):
+        a_mat, a_tgt, a_w, lo, hi = matrix[b], target[b], weight[b], lower[b], upper[b]
+        u = u0[b].copy()
+        u_previous = u.copy()
+        energy = field_into(
+            a_mat, a_tgt, a_w, always, lo, hi, u, alpha, floor, violation, active, weighted, offset, out
+        )
+        for k in range(coefficients.shape[0]):
+            implicit, a_now, a_previous = coefficients[k, 0], coefficients[k, 1], coefficients[k, 2]
+            for j in range(n):
+                known[j] = u[j] if a_previous == 0.0 else a_now * u[j] - a_previous * u_previous[j]
+                u_previous[j] = u[j]
+            worst = 0.0
+            for j in range(n):
+                residual[j] = u[j] - known[j] - implicit * out[n + j]
+                worst = nan_max(worst, residual[j])
+            pending = not worst <= tol
+            for _ in range(max_iterations):
+                if not pending:
+                    break
+                stiffness_into(a_mat, a_w, active, offset, u, out[:n], energy, alpha, floor, newton)
+                for i in range(n):
+                    for j in range(n):
+                        newton[i, j] *= implicit
+                    newton[i, i] += 1.0
+                step = solve_linear(newton, residual)
+                for j in range(n):
+                    u[j] -= step[j]
+                iterations[b] += 1
+                energy = field_into(
+                    a_mat, a_tgt, a_w, always, lo, hi, u, alpha, floor, violation, active, weighted, offset, out
+                )
+                worst = 0.0
+                for j in range(n):
+                    residual[j] = u[j] - known[j] - implicit * out[n + j]
+                    worst = nan_max(worst, residual[j])
+                pending = not worst <= tol
+            if pending:
+                converged[b] = False
+        u_out[b] = u
+        worst = 0.0
+        for j in range(n):
+            worst = nan_max(worst, out[n + j])
+        final[b] = worst
+    return u_out, iterations, converged, final
+
+
+# ----------------------------------------------------------------------------------------------
+# The dual network
+# ----------------------------------------------------------------------------------------------
+@njit(cache=True)
+def dual_field_into(gram, lower, upper, y, gy, inside, out):
+    """``out = P_Omega(G y - y) - G y`` at ``y`` ``(M,)``; ``inside`` marks rows strictly inside ``Omega``."""
+    m = y.shape[0]
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += gram[i, j] * y[j]
+        gy[i] = acc
+    for i in range(m):
+        z = gy[i] - y[i]
+        inside[i] = z > lower[i] and z < upper[i]
+        out[i] = min(max(z, lower[i]), upper[i]) - gy[i]
+
+
+@njit(cache=True)
+def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
+    """Integrate the dual network ``dy/dtau = P(G y - y) - G y``, ``G = E E^T``, over implicit
+    substeps solved by semismooth Newton with the Jacobian ``-((I - D) G + D)``.
+
+    Args:
+        matrix: ``E``, ``(N, M, n)``; lower, upper: the box ``Omega``, ``(N, M)``; y0: ``(N, M)``.
+        coefficients: ``(S, 3)`` substep coefficients ``(c, a, b)``.
+
+    Returns:
+        ``(y (N, M), iterations (N,) int64, converged (N,) bool, max |dy/dtau| (N,))``.
+    """
+    count, m, n = matrix.shape
+    y_out = np.empty((count, m))
+    iterations = np.zeros(count, dtype=np.int64)
+    converged = np.ones(count, dtype=np.bool_)
+    final = np.empty(count)
+    gram = np.empty((m, m))
+    gy = np.empty(m)
+    inside = np.empty(m, dtype=np.bool_)
+    phi = np.empty(m)
+    jac = np.empty((m, m))
+    known = np.empty(m)
+    residual = np.empty(m)
+    for b in range(count):
+        e = matrix[b]
+        for i in range(m):
+            for j in range(i, m):
+                acc = 0.0
+                for c in range(n):
+                    acc += e[i, c] * e[j, c]
+                gram[i, j] = acc
+                gram[j, i] = acc
+        y = y0[b].copy()
+        y_previous = y.copy()
+        dual_field_into(gram, lower[b], upper[b], y, gy, inside, phi)
+        for k in range(coefficients.shape[0]):
+            implicit, a_now, a_previous = coefficients[k, 0], coefficients[k, 1], coefficients[k, 2]
+            for i in range(m):
+                known[i] = y[i] if a_previous == 0.0 else a_now * y[i] - a_previous * y_previous[i]
+                y_previous[i] = y[i]
+            worst = 0.0
+            for i in range(m):
+                residual[i] = y[i] - known[i] - implicit * phi[i]
+                worst = nan_max(worst, residual[i])
+            pending = not worst <= tol
+            for _ in range(max_iterations):
+                if not pending:
+                    break
+                for i in range(m):
+                    for j in range(m):
+                        jac[i, j] = 0.0 if inside[i] else implicit * gram[i, j]
+                    jac[i, i] += 1.0 + (implicit if inside[i] else 0.0)
+                step = solve_linear(jac, residual)
+                for i in range(m):
+                    y[i] -= step[i]
+                iterations[b] += 1
+                dual_field_into(gram, lower[b], upper[b], y, gy, inside, phi)
+                worst = 0.0
+                for i in range(m):
+                    residual[i] = y[i] - known[i] - implicit * phi[i]
+                    worst = nan_max(worst, residual[i])
+                pending = not worst <= tol
+            if pending:
+                converged[b] = False
+        y_out[b] = y
+        worst = 0.0
+        for i in range(m):
+            worst = nan_max(worst, phi[i])
+        final[b] = worst
+    return y_out, iterations, converged, final
