@@ -303,34 +303,7 @@ class Formulation:
             raise ShapeError(f"state.q must have shape (..., {n}), got {q.shape}")
         batch = q.shape[:-1]
         n_obs = np.shape(state.obstacle_positions)[-2]
-        f64, data = pa10_kernels.as_float, model.kernel_data
-        out = kernels.velocity_qp_data(
-            SCHEME_CODES[self.scheme],
-            f64(q, (-1, n)),
-            f64(np.broadcast_to(state.target_position, batch + (3,)), (-1, 3)),
-            f64(np.broadcast_to(state.target_velocity, batch + (3,)), (-1, 3)),
-            f64(np.broadcast_to(state.obstacle_positions, batch + (n_obs, 3)), (-1, n_obs, 3)),
-            f64(np.broadcast_to(state.obstacle_velocities, batch + (n_obs, 3)), (-1, n_obs, 3)),
-            f64(np.broadcast_to(state.obstacle_radii, batch + (n_obs,)), (-1, n_obs)),
-            pa10_kernels.as_bool(np.broadcast_to(state.obstacle_mask, batch + (n_obs,)), (-1, n_obs)),
-            data["cos_alpha"],
-            data["sin_alpha"],
-            data["dh_d"],
-            data["link_start"],
-            data["link_end"],
-            data["link_frames"],
-            data["link_radii"],
-            data["velocity_limits"],
-            data["position_limits"],
-            float(opts.danger_distance),
-            float(opts.feedback_gain),
-            float(opts.escape_speed),
-            bool(opts.obstacle_velocity),
-            self._bounds_mode,
-            float(opts.joint_limit_gain or 0.0),
-            MIN_DISTANCE,
-            MIN_ESCAPE_GAIN,
-        )
+        out = kernels.velocity_qp_data(*self.kernel_arguments(state))
         (origins, axes, rotations, _jac_e, points, s, distance, clearance, direction, jac_c,
          in_zone, degenerate, immovable, v_obs, eq_matrix, eq_target, eq_active, in_matrix,
          in_bound, in_active, lower, upper) = out  # fmt: skip
@@ -374,6 +347,42 @@ class Formulation:
             options=opts,
         )
 
+    def kernel_arguments(self, state: KinematicState) -> tuple:
+        """The arguments of :func:`baselines.kernels.velocity_qp_data` for ``state``, batch flattened."""
+        model, opts = self.model, self.options
+        n = model.n_joints
+        q = np.asarray(state.q, dtype=float)
+        batch = q.shape[:-1]
+        n_obs = np.shape(state.obstacle_positions)[-2]
+        f64, data = pa10_kernels.as_float, model.kernel_data
+        return (
+            SCHEME_CODES[self.scheme],
+            f64(q, (-1, n)),
+            f64(_batched(state.target_position, batch + (3,)), (-1, 3)),
+            f64(_batched(state.target_velocity, batch + (3,)), (-1, 3)),
+            f64(_batched(state.obstacle_positions, batch + (n_obs, 3)), (-1, n_obs, 3)),
+            f64(_batched(state.obstacle_velocities, batch + (n_obs, 3)), (-1, n_obs, 3)),
+            f64(_batched(state.obstacle_radii, batch + (n_obs,)), (-1, n_obs)),
+            pa10_kernels.as_bool(_batched(state.obstacle_mask, batch + (n_obs,)), (-1, n_obs)),
+            data["cos_alpha"],
+            data["sin_alpha"],
+            data["dh_d"],
+            data["link_start"],
+            data["link_end"],
+            data["link_frames"],
+            data["link_radii"],
+            data["velocity_limits"],
+            data["position_limits"],
+            float(opts.danger_distance),
+            float(opts.feedback_gain),
+            float(opts.escape_speed),
+            bool(opts.obstacle_velocity),
+            self._bounds_mode,
+            float(opts.joint_limit_gain or 0.0),
+            MIN_DISTANCE,
+            MIN_ESCAPE_GAIN,
+        )
+
     def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(eta-, eta+)`` [rad/s] at joint positions ``q`` [rad], each ``q.shape``.
 
@@ -395,6 +404,12 @@ class Formulation:
 
 #: Scheme code of the kernel.
 SCHEME_CODES = kernels.SCHEME_CODES
+
+
+def _batched(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` broadcast to ``shape`` (no copy where it has that shape already)."""
+    a = np.asarray(a)
+    return a if a.shape == shape else np.broadcast_to(a, shape)
 
 
 def _row_pairs(scheme: Scheme, n_pairs: int) -> tuple[np.ndarray, np.ndarray]:

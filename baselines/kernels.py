@@ -21,6 +21,7 @@ __all__ = [
     "SCHEME_CODES",
     "advance_annealing",
     "advance_dual",
+    "annealing_field_of_state",
     "network_fields",
     "obstacle_row_weights",
     "solve_linear",
@@ -494,6 +495,36 @@ def advance_annealing(
             worst = nan_max(worst, out[n + j])
         final[b] = worst
     return u_out, iterations, converged, final
+
+
+@njit(cache=True)
+def annealing_field_of_state(qp_arguments, u, eq11, gamma, min_clearance, alpha, floor):
+    """``F(u)`` ``(n,)`` of the network for one state: :func:`velocity_qp_data` (its arguments as a
+    tuple, batch of one), :func:`stack_penalty_rows` and :func:`field_into` in one call (the
+    right-hand side of the coupled ODE)."""
+    data = velocity_qp_data(*qp_arguments)
+    clearance, eq_matrix, eq_target, eq_active = data[7], data[14], data[15], data[16]
+    in_matrix, in_bound, in_active, lower, upper = data[17], data[18], data[19], data[20], data[21]
+    n_eq, n_in = eq_matrix.shape[1], in_matrix.shape[1]
+    flat_clearance = clearance.reshape(1, -1)
+    n_pairs = flat_clearance.shape[1]
+    per_row = n_in // n_pairs if n_pairs > 0 else 1
+    in_clearance = np.empty((1, n_in))
+    for r in range(n_in):
+        in_clearance[0, r] = flat_clearance[0, r // per_row]
+    matrix, target, weight = stack_penalty_rows(
+        eq_matrix, eq_target, eq_active, in_matrix, in_bound, in_active, in_clearance, eq11, gamma,
+        qp_arguments[17], min_clearance,
+    )  # fmt: skip
+    n_rows, n = matrix.shape[1], matrix.shape[2]
+    always = np.zeros(n_rows, dtype=np.bool_)
+    always[:n_eq] = True
+    out = np.empty(2 * n)
+    field_into(
+        matrix[0], target[0], weight[0], always, lower[0], upper[0], u, alpha, floor,
+        np.empty(n_rows), np.empty(n_rows, dtype=np.bool_), np.empty(n_rows), np.empty(n), out,
+    )  # fmt: skip
+    return out[n:]
 
 
 # ----------------------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from baselines import kernels
 from baselines.annealing import (
     AnnealingNetwork,
     network_field,
@@ -30,6 +31,7 @@ from baselines.formulations import Formulation, problem_derivatives
 from baselines.results import Controller
 from pa10_gym.errors import ConfigurationError, check_positive
 from pa10_gym.geometry import proximity
+from pa10_gym.kernels import as_float
 from pa10_gym.motion import nominal_motion
 from pa10_gym.observation import KinematicState
 from pa10_gym.robot import PA10_7C
@@ -193,12 +195,24 @@ def run_network_ode(
         problem = formulation(state)
         rows = penalty_rows(problem, network)
         u = x[None, n:]
-        return problem, rows, u, network_field(rows, u, alpha)
+        return problem, rows, u, network_field(rows, u, alpha, network.floor)
+
+    padded = scenario.obstacles.padded(scenario.obstacles.count)
+    radii, mask = padded.radii, padded.mask
+    weights = (network.weighting == "eq11", float(network.gamma), float(network.min_clearance))
+    out = np.empty(2 * n)
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         count["rhs"] += 1
-        ev = problem_at(t, x)[3]
-        return np.concatenate([x[n:], ev.field[0] / eps])
+        position, velocity = scenario.trajectory.evaluate(t)
+        centres, obstacle_velocity = padded.state(t)
+        state = KinematicState(x[:n], position, velocity, centres, obstacle_velocity, radii, mask)
+        field = kernels.annealing_field_of_state(
+            formulation.kernel_arguments(state), as_float(x[n:]), *weights, alpha, float(network.floor)
+        )
+        out[:n] = x[n:]
+        out[n:] = field / eps
+        return out.copy()
 
     def jacobian(t: float, x: np.ndarray) -> np.ndarray:
         problem, rows, u, ev = problem_at(t, x)

@@ -45,13 +45,18 @@ def as_bool(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
 
 
 def _as_array(a, dtype, shape: tuple[int, ...] | None) -> np.ndarray:
-    a = np.asarray(a, dtype=dtype)
+    if type(a) is not np.ndarray or a.dtype != dtype:
+        a = np.asarray(a, dtype=dtype)
     if shape is not None:
-        if shape and shape[0] == -1:  # flatten the leading axes, also where the array is empty
-            tail = tuple(shape[1:])
-            shape = (int(np.prod(a.shape[: a.ndim - len(tail)], dtype=int)), *tail)
-        a = a.reshape(shape)
-    if not (a.flags.c_contiguous and a.flags.writeable):
+        if shape[0] == -1:  # flatten the leading axes, also where the array is empty
+            count = 1
+            for size in a.shape[: a.ndim - len(shape) + 1]:
+                count *= size
+            shape = (count, *shape[1:])
+        if a.shape != shape:
+            a = a.reshape(shape)
+    flags = a.flags
+    if not (flags.c_contiguous and flags.writeable):
         a = np.array(a, dtype=dtype, order="C")
     return a
 
