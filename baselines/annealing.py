@@ -141,11 +141,11 @@ def _weight_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
     )
 
 
-def _stacked_rows(problem: VelocityQP, network: AnnealingNetwork) -> tuple[np.ndarray, ...]:
-    """All rows ``[A; G]`` of a problem for the network, flat batch ``N``: ``(matrix, target, weight, always)``."""
+def _row_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
+    """The flat arguments of :func:`baselines.kernels.stack_penalty_rows` for ``problem``."""
     n = problem.n_variables
     n_eq, n_in = problem.equality_matrix.shape[-2], problem.inequality_matrix.shape[-2]
-    matrix, target, weight = kernels.stack_penalty_rows(
+    return (
         as_float(problem.equality_matrix, (-1, n_eq, n)),
         as_float(problem.equality_target, (-1, n_eq)),
         as_bool(problem.equality_active, (-1, n_eq)),
@@ -154,6 +154,12 @@ def _stacked_rows(problem: VelocityQP, network: AnnealingNetwork) -> tuple[np.nd
         as_bool(problem.inequality_active, (-1, n_in)),
         *_weight_arguments(problem, network),
     )
+
+
+def _stacked_rows(problem: VelocityQP, network: AnnealingNetwork) -> tuple[np.ndarray, ...]:
+    """All rows ``[A; G]`` of a problem for the network, flat batch ``N``: ``(matrix, target, weight, always)``."""
+    n_eq, n_in = problem.equality_matrix.shape[-2], problem.inequality_matrix.shape[-2]
+    matrix, target, weight = kernels.stack_penalty_rows(*_row_arguments(problem, network))
     always = np.arange(n_eq + n_in) < n_eq
     return matrix, target, weight, always
 
@@ -412,6 +418,7 @@ class AnnealingController:
         self.newton_tolerance = check_positive("newton_tolerance", newton_tolerance)
         self.max_newton_iterations = int(max_newton_iterations)
         self._schedule = self._make_schedule(self.period)
+        self._coefficients = coefficient_array(self._schedule, method)
         self._neurons = NeuronState()
 
     def _make_schedule(self, period: float) -> np.ndarray:
@@ -469,17 +476,13 @@ class AnnealingController:
             ``(N,)``, whether every substep converged ``(N,)`` and ``max |F(u)|`` at the end ``(N,)``.
         """
         network = self.network
-        matrix, target, weight, always = _stacked_rows(problem, network)
         n = problem.n_variables
-        return kernels.advance_annealing(
-            matrix,
-            target,
-            weight,
-            always,
+        return kernels.advance_annealing_qp(
+            *_row_arguments(problem, network),
             as_float(problem.lower, (-1, n)),
             as_float(problem.upper, (-1, n)),
             as_float(u, (-1, n)),
-            coefficient_array(schedule, self.method),
+            self._coefficients if schedule is self._schedule else coefficient_array(schedule, self.method),
             float(network.alpha),
             float(network.floor),
             float(self.newton_tolerance),

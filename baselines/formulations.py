@@ -227,13 +227,21 @@ class VelocityQP:
         x = np.asarray(x, dtype=float)
         if x.shape != self.lower.shape:
             raise ShapeError(f"x must have shape {self.lower.shape}, got {x.shape}")
-        eq = np.abs(np.einsum("...ij,...j->...i", self.equality_matrix, x) - self.equality_target)
-        ineq = np.einsum("...ij,...j->...i", self.inequality_matrix, x) - self.inequality_bound
-        return QPResiduals(
-            equality=_masked_max(eq, self.equality_active),
-            inequality=_masked_max(np.maximum(ineq, 0.0), self.inequality_active),
-            bounds=np.max(np.maximum(np.maximum(self.lower - x, x - self.upper), 0.0), axis=-1),
+        f64, flag = pa10_kernels.as_float, pa10_kernels.as_bool
+        n, n_eq, n_in = self.n_variables, self.equality_matrix.shape[-2], self.inequality_matrix.shape[-2]
+        equality, inequality, bounds = kernels.qp_residuals(
+            f64(self.equality_matrix, (-1, n_eq, n)),
+            f64(self.equality_target, (-1, n_eq)),
+            flag(self.equality_active, (-1, n_eq)),
+            f64(self.inequality_matrix, (-1, n_in, n)),
+            f64(self.inequality_bound, (-1, n_in)),
+            flag(self.inequality_active, (-1, n_in)),
+            f64(self.lower, (-1, n)),
+            f64(self.upper, (-1, n)),
+            f64(x, (-1, n)),
         )
+        batch = self.batch_shape
+        return QPResiduals(equality.reshape(batch), inequality.reshape(batch), bounds.reshape(batch))
 
     def __getitem__(self, index) -> VelocityQP:
         """The problem (or sub-batch) at ``index`` of the batch."""
@@ -259,12 +267,6 @@ class VelocityQP:
             options=self.options,
             n_tracking=self.n_tracking,
         )
-
-
-def _masked_max(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    if values.shape[-1] == 0:
-        return np.zeros(values.shape[:-1])
-    return np.max(np.where(mask, values, 0.0), axis=-1)
 
 
 @dataclass(frozen=True)

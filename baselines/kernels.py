@@ -20,10 +20,12 @@ __all__ = [
     "BOUNDS_VELOCITY",
     "SCHEME_CODES",
     "advance_annealing",
+    "advance_annealing_qp",
     "advance_dual",
     "annealing_field_of_state",
     "network_fields",
     "obstacle_row_weights",
+    "qp_residuals",
     "solve_linear",
     "stack_penalty_rows",
     "velocity_bounds",
@@ -245,6 +247,35 @@ def velocity_qp_data(
     )
 
 
+@njit(cache=True)
+def qp_residuals(eq_matrix, eq_target, eq_active, in_matrix, in_bound, in_active, lower, upper, x):
+    """Largest violations ``(equality, inequality, bounds)``, each ``(N,)``, of ``x`` ``(N, n)`` in
+    the active rows of ``N`` QPs (NaN propagates as in :func:`numpy.max`)."""
+    count, n = x.shape
+    equality = np.zeros(count)
+    inequality = np.zeros(count)
+    bounds = np.zeros(count)
+    for b in range(count):
+        for r in range(eq_matrix.shape[1]):
+            if eq_active[b, r]:
+                v = -eq_target[b, r]
+                for j in range(n):
+                    v += eq_matrix[b, r, j] * x[b, j]
+                equality[b] = nan_max(equality[b], v)
+        for r in range(in_matrix.shape[1]):
+            if in_active[b, r]:
+                v = -in_bound[b, r]
+                for j in range(n):
+                    v += in_matrix[b, r, j] * x[b, j]
+                inequality[b] = nan_max(inequality[b], v if v != v else max(v, 0.0))
+        for j in range(n):
+            v = max(lower[b, j] - x[b, j], x[b, j] - upper[b, j])
+            if x[b, j] != x[b, j]:
+                v = x[b, j]
+            bounds[b] = nan_max(bounds[b], v if v != v else max(v, 0.0))
+    return equality, inequality, bounds
+
+
 # ----------------------------------------------------------------------------------------------
 # Linear algebra
 # ----------------------------------------------------------------------------------------------
@@ -423,6 +454,22 @@ def network_fields(matrix, target, weight, always, lower, upper, u, alpha, floor
             matrix[b], weight[b], active[b], offset[b], u[b], gradient[b], energy[b], alpha, floor, stiffness[b]
         )
     return energy, gradient, field, violation, active, offset, stiffness
+
+
+@njit(cache=True)
+def advance_annealing_qp(
+    eq_matrix, eq_target, eq_active, in_matrix, in_bound, in_active, in_clearance, eq11, gamma, d_t, c_min,
+    lower, upper, u0, coefficients, alpha, floor, tol, max_iterations,
+):  # fmt: skip
+    """:func:`advance_annealing` on a QP's rows, stacked and weighted by :func:`stack_penalty_rows` first."""
+    matrix, target, weight = stack_penalty_rows(
+        eq_matrix, eq_target, eq_active, in_matrix, in_bound, in_active, in_clearance, eq11, gamma, d_t, c_min
+    )
+    always = np.zeros(matrix.shape[1], dtype=np.bool_)
+    always[: eq_matrix.shape[1]] = True
+    return advance_annealing(
+        matrix, target, weight, always, lower, upper, u0, coefficients, alpha, floor, tol, max_iterations
+    )
 
 
 @njit(cache=True)

@@ -80,6 +80,53 @@ def vector_env_rate(env_id: str, num_envs: int, steps: int, repeats: int) -> flo
     return num_envs * steps / median_time(run, repeats)
 
 
+JIT_SCRIPT = """
+import time
+t0 = time.perf_counter()
+import gymnasium as gym
+import numpy as np
+import pa10_gym
+from baselines.policy import make_policy
+t_import = time.perf_counter() - t0
+for env_id in ("PA10Avoid-v1", "PA10AvoidRandom-v1", "PA10AvoidMoving-v1"):
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    for name in ("dann", "dual-net", "qp"):
+        action, _ = make_policy(name, env).predict(obs, episode_start=np.ones(1, bool))
+    env.step(action)
+vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=2, vectorization_mode="vector_entry_point")
+obs, _ = vec.reset(seed=0)
+vec.step(make_policy("dann", vec).predict(obs, episode_start=np.ones(2, bool))[0])
+from baselines.simulation import run_network_ode
+from pa10_gym.tasks import PaperTask
+run_network_ode(PaperTask().sample(np.random.default_rng(0)), duration=0.05)
+print(t_import, time.perf_counter() - t0)
+"""
+
+
+def jit_cost() -> list[Row]:
+    """Import and first use of every kernel in a fresh process, with an empty and with a warm cache.
+
+    The numba cache goes to a temporary ``NUMBA_CACHE_DIR``: the first process compiles every
+    kernel (as after an install), the second loads them from the cache.
+    """
+    import subprocess
+    import tempfile
+
+    rows = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
+        for label in ("empty cache (first use after install)", "warm cache"):
+            out = subprocess.run(
+                [sys.executable, "-c", JIT_SCRIPT], env=env, capture_output=True, text=True, check=True, cwd=ROOT
+            )
+            t_import, t_total = (float(x) for x in out.stdout.split())
+            rows.append(
+                Row(f"import + first use of every kernel, {label}", t_total, "s", f"import alone {t_import:.2f} s")
+            )
+    return rows
+
+
 def machine_description() -> list[str]:
     """Lines describing the machine and the software versions."""
     cpu = platform.processor() or platform.machine()
@@ -184,8 +231,35 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     rows.append(Row("max end-effector difference, paper run vs reference", 1e3 * ee_diff, "mm", ""))
     rows.append(Row("max clearance difference, paper run vs reference", 1e3 * clear_diff, "mm", ""))
 
-    steps = 300 if quick else 1000
     env = gym.make("PA10Avoid-v1")
+    observations = []
+    obs, _ = env.reset(seed=0)
+    record = make_policy("dann", env)
+    start = np.ones(1, bool)
+    for _ in range(env.spec.max_episode_steps or 1000):
+        observations.append(obs)
+        action, _ = record.predict(obs, episode_start=start)
+        start = np.zeros(1, bool)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    predict = {}
+    for name in ("dann", "qp"):
+        pol = make_policy(name, env)
+
+        def run(pol=pol) -> None:
+            first = np.ones(1, bool)
+            later = np.zeros(1, bool)
+            for i, o in enumerate(observations):
+                pol.predict(o, episode_start=first if i == 0 else later)
+
+        predict[name] = median_time(run, repeats) / len(observations)
+        label = "DANN" if name == "dann" else "exact QP (quadprog)"
+        rows.append(Row(f"{label} `predict`, per observation of the paper run", 1e6 * predict[name], "us",
+                        f"{len(observations)} observations"))  # fmt: skip
+    rates["predict_ratio"] = predict["dann"] / predict["qp"]
+
+    steps = 300 if quick else 1000
     policy = make_policy("dann", env)
 
     def env_with_dann() -> None:
@@ -201,6 +275,12 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     rate = steps / median_time(env_with_dann, repeats)
     rates["env_dann_single"] = rate
     rows.append(Row("env + DANN policy, single env", rate, "steps/s", "PA10Avoid-v1"))
+    n_reset = 1024
+    vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=n_reset, vectorization_mode="vector_entry_point")
+    seeds = iter(range(10**6))
+    t_reset = median_time(lambda: vec.reset(seed=next(seeds)), repeats) / n_reset
+    rates["reset_random"] = t_reset
+    rows.append(Row("`PA10AvoidRandom-v1` reset, per env, N = 1024 batched", 1e3 * t_reset, "ms", "vector env reset"))
     for n in (64, 1024):
         vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=n, vectorization_mode="vector_entry_point")
         vpolicy = make_policy("dann", vec)
@@ -307,29 +387,39 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per measurement")
     args = parser.parse_args(argv)
     command = "python benchmarks/run.py" + (" --quick" if args.quick else "")
+    jit_rows = jit_cost()
     rows, rates = benchmark_envs(args.quick, args.repeats)
+    rows = jit_rows + rows
+    rates["jit_cold"], rates["jit_warm"] = jit_rows[0].value, jit_rows[1].value
     more_rows, more = benchmark_controllers(args.quick, args.repeats)
     rows += more_rows
     rates.update(more)
     targets: list[tuple[str, str, bool | None]] = []
     pusher = rates.get("Pusher-v5")
     if pusher:
-        ratio = rates["PA10Avoid-v1"] / pusher
-        targets.append(("single env >= 2x Pusher-v5", f"{ratio:.2f}x", ratio >= 2))
-        ratio = rates["vector1024"] / pusher
-        targets.append(("vector env at N = 1024 >= 100x Pusher-v5 single", f"{ratio:.1f}x", ratio >= 100))
-    ratio = rates["dann_solve"] / rates["qp_solve"]
-    targets.append(("DANN step <= 3x the quadprog solve", f"{ratio:.1f}x", ratio <= 3))
+        for label, key, bound in (
+            ("single env steps/s / Pusher-v5 >= 3", "PA10Avoid-v1", 3),
+            ("vector env at N = 1024 / Pusher-v5 single >= 100", "vector1024", 100),
+            ("env + DANN policy, single / Pusher-v5 >= 1", "env_dann_single", 1),
+            ("vector env + batched DANN at N = 1024 / Pusher-v5 >= 30", "env_dann_1024", 30),
+        ):
+            ratio = rates[key] / pusher
+            targets.append((label, f"{ratio:.2f}x", ratio >= bound))
+    ratio = rates["predict_ratio"]
+    targets.append(("DANN `predict` / exact-QP `predict`, paper-run observations <= 1", f"{ratio:.2f}", ratio <= 1))
+    t_reset = rates["reset_random"]
     targets.append(
-        ("batched DANN <= 5 us per env at N = 1024", f"{1e6 * rates['dann_batch']:.1f} us", rates["dann_batch"] <= 5e-6)
+        ("`RandomTask` reset per env, batched over 1024 <= 1 ms", f"{1e3 * t_reset:.2f} ms", t_reset <= 1e-3)
     )
-    ok = rates["paper_wall"] <= 1.0 and rates["paper_diff"] <= 1e-4
+    ok = rates["paper_wall"] <= 0.3 and rates["paper_diff"] <= 1e-4
     targets.append(
-        ("paper run <= 1 s and within 0.1 mm of the reference",
-         f"{rates['paper_wall']:.2f} s, {1e3 * rates['paper_diff']:.2e} mm", ok)
+        ("faithful paper run <= 0.3 s, within 0.1 mm of LSODA rtol 1e-11",
+         f"{rates['paper_wall']:.3f} s, {1e3 * rates['paper_diff']:.2e} mm", ok)
     )  # fmt: skip
-    rate = rates["env_dann_single"]
-    targets.append(("env + DANN single >= 10k steps/s", f"{rate:,.0f} steps/s", rate >= 1e4))
+    cold, warm = rates["jit_cold"], rates["jit_warm"]
+    targets.append(
+        ("JIT: first use after install <= 20 s, warm <= 1 s", f"{cold:.1f} s, {warm:.2f} s", cold <= 20 and warm <= 1)
+    )
     for r in rows:
         print(f"{r.name:55s} {format_value(r):>14s} {r.unit:12s} {r.note}")
     profile = profile_single_env(500 if args.quick else 3000)

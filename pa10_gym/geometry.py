@@ -44,19 +44,19 @@ def _flat_pairs(
     starts: np.ndarray, ends: np.ndarray, link_radii: np.ndarray, centers: np.ndarray, radii: np.ndarray
 ) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
     """The batch shape ``B`` and the kernel's flat, contiguous float64 inputs."""
-    starts, ends, centers = (np.asarray(a, dtype=float) for a in (starts, ends, centers))
+    starts, ends, centers = np.asarray(starts), np.asarray(ends), np.asarray(centers)
     n_links, n_obs = starts.shape[-2], centers.shape[-2]
-    batch = np.broadcast_shapes(starts.shape[:-2], ends.shape[:-2], centers.shape[:-2])
+    batch = starts.shape[:-2]
+    if ends.shape[:-2] != batch or centers.shape[:-2] != batch:
+        batch = np.broadcast_shapes(starts.shape[:-2], ends.shape[:-2], centers.shape[:-2])
 
-    def flat(a: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
-        return kernels.as_float(np.broadcast_to(np.asarray(a, dtype=float), batch + tail), (-1,) + tail)
-
+    flat = kernels.as_batch
     return batch, (
-        flat(starts, (n_links, 3)),
-        flat(ends, (n_links, 3)),
-        flat(link_radii, (n_links,)),
-        flat(centers, (n_obs, 3)),
-        flat(radii, (n_obs,)),
+        flat(starts, batch, (n_links, 3)),
+        flat(ends, batch, (n_links, 3)),
+        flat(link_radii, batch, (n_links,)),
+        flat(centers, batch, (n_obs, 3)),
+        flat(radii, batch, (n_obs,)),
     )
 
 

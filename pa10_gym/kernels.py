@@ -14,6 +14,7 @@ from numba import njit
 
 __all__ = [
     "DEGENERATE_DISTANCE",
+    "as_batch",
     "as_bool",
     "as_float",
     "as_index",
@@ -32,6 +33,15 @@ def as_float(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """``a`` as a writable C-contiguous float64 array, copied only where needed: the kernels then see
     one array type and compile once. ``shape = (-1, *tail)`` flattens the axes before ``tail``."""
     return _as_array(a, np.float64, shape)
+
+
+def as_batch(a, batch: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
+    """``a`` (shape ``batch + tail``, or broadcastable to it) as a flat ``(N,) + tail`` float64 input."""
+    a = np.asarray(a, dtype=np.float64)
+    full = batch + tail
+    if a.shape != full:
+        a = np.broadcast_to(a, full)
+    return _as_array(a, np.float64, (-1, *tail))
 
 
 def as_index(a, shape: tuple[int, ...] | None = None) -> np.ndarray:

@@ -262,9 +262,9 @@ class RobotModel:
         n_points = points.shape[-2]
         frames = np.broadcast_to(np.asarray(frames, dtype=np.int64), batch + (n_points,))
         args = (
-            kernels.as_float(np.broadcast_to(kin.origins, batch + (n + 1, 3)), (-1, n + 1, 3)),
-            kernels.as_float(np.broadcast_to(kin.axes, batch + (n + 1, 3)), (-1, n + 1, 3)),
-            kernels.as_float(np.broadcast_to(points, batch + (n_points, 3)), (-1, n_points, 3)),
+            kernels.as_batch(kin.origins, batch, (n + 1, 3)),
+            kernels.as_batch(kin.axes, batch, (n + 1, 3)),
+            kernels.as_batch(points, batch, (n_points, 3)),
             kernels.as_index(frames, (-1, n_points)),
         )
         return args, batch

@@ -156,3 +156,19 @@ def test_annealing_advance_equals_the_numpy_oracle_to_the_newton_tolerance(contr
     assert np.abs(iterations - it_ref).max() <= 1  # a rounding-level difference may cost one iteration
     one, *_ = controller.advance(problem[5], u0[5:6], schedule)  # one state, same kernel
     np.testing.assert_array_equal(one[0], u[5])
+
+
+@pytest.mark.parametrize("scheme", ["escape", "halfspace", "octant"])
+def test_qp_residuals_equal_the_numpy_formula(controller_states, scheme):
+    problem = Formulation(scheme, FormulationOptions(joint_limit_gain=5.0))(controller_states)
+    x = np.random.default_rng(3).normal(scale=1.5, size=(40, 7))
+    res = problem.residuals(x)
+    eq = np.abs(np.einsum("nij,nj->ni", problem.equality_matrix, x) - problem.equality_target)
+    ineq = np.maximum(np.einsum("nij,nj->ni", problem.inequality_matrix, x) - problem.inequality_bound, 0.0)
+    np.testing.assert_allclose(res.equality, np.max(eq * problem.equality_active, axis=-1), rtol=0, atol=TOL)
+    expected_in = np.max(ineq * problem.inequality_active, axis=-1, initial=0.0)
+    np.testing.assert_allclose(res.inequality, expected_in, rtol=0, atol=TOL)
+    bounds = np.max(np.maximum(np.maximum(problem.lower - x, x - problem.upper), 0.0), axis=-1)
+    np.testing.assert_allclose(res.bounds, bounds, rtol=0, atol=TOL)
+    x[2, 4] = np.nan
+    assert np.isnan(problem.residuals(x).bounds[2]) and np.isnan(problem.residuals(x).equality[2])
