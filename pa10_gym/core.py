@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from pa10_gym import kernels
-from pa10_gym.geometry import Proximity, proximity
+from pa10_gym.geometry import Proximity
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
-from pa10_gym.reward import REWARD_TERMS, Reward
+from pa10_gym.reward import REWARD_TERMS, Reward, terms_by_name
 from pa10_gym.robot import FrameKinematics, RobotModel
 from pa10_gym.trajectories import Trajectory
 
@@ -160,30 +160,106 @@ def measure(
         trajectory: trajectory with batch shape ``B``.
         obstacles: padded obstacles with batch shape ``B``.
     """
-    kin = model.forward(q)
-    ee = kin.origins[..., -1, :]
+    q = np.asarray(q, dtype=float)
+    zeros = np.zeros(q.shape[:-1])
+    return _simulate(model, None, 1.0, False, q, q, q, t, zeros, zeros, trajectory, obstacles)[1]
+
+
+def _scene(t: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> tuple[np.ndarray, ...]:
+    """Target position and velocity, obstacle centres and velocities at ``t`` (at rest after ``T``)."""
     target, target_velocity = trajectory.evaluate(t)
     duration = trajectory.duration
     positions, velocities = obstacles.state(np.minimum(t, duration))
     velocities = np.where((np.asarray(t) > duration)[..., None, None], 0.0, velocities)
-    starts, ends = model.link_segments(kin)
-    prox = proximity(starts, ends, model.link_radii, positions, obstacles.radii)
-    clearance = np.where(obstacles.mask[..., None, :], prox.clearance, np.inf)
-    min_clearance = np.min(clearance, axis=(-2, -1)) if clearance.shape[-1] else np.full(q.shape[:-1], np.inf)
-    error = target - ee
-    return Measurement(
+    return target, target_velocity, positions, velocities
+
+
+#: Reward parameters of a measurement without reward (unused by the kernel there).
+_NO_REWARD = np.zeros(len(kernels.REWARD_PARAMETERS))
+
+
+def _simulate(
+    model: RobotModel,
+    reward: Reward | None,
+    dt: float,
+    advance: bool,
+    q: np.ndarray,
+    joint_velocity: np.ndarray,
+    action: np.ndarray,
+    t: np.ndarray,
+    phase: np.ndarray,
+    forfeited: np.ndarray,
+    trajectory: Trajectory,
+    obstacles: PaddedObstacles,
+) -> tuple[JointStep, Measurement, np.ndarray, np.ndarray, np.ndarray]:
+    """One call of :func:`pa10_gym.kernels.simulation_step`: ``(joint step, measurement, observation,
+    reward terms (N, 6), reward)``; without ``advance`` the state ``q`` is measured as it is."""
+    batch, n = q.shape[:-1], model.n_joints
+    target, target_velocity, positions, velocities = _scene(t, trajectory, obstacles)
+    n_obs = positions.shape[-2]
+    flat, data = kernels.as_batch, model.kernel_data
+    out = kernels.simulation_step(
+        advance,
+        flat(q, batch, (n,)),
+        flat(action, batch, (n,)),
+        flat(joint_velocity, batch, (n,)),
+        flat(target, batch, (3,)),
+        flat(target_velocity, batch, (3,)),
+        flat(positions, batch, (n_obs, 3)),
+        flat(velocities, batch, (n_obs, 3)),
+        flat(obstacles.radii, batch, (n_obs,)),
+        flat(obstacles.mask, batch, (n_obs,), np.bool_),
+        flat(phase, batch, ()),
+        flat(forfeited, batch, ()),
+        data["cos_alpha"],
+        data["sin_alpha"],
+        data["dh_d"],
+        data["velocity_limits"],
+        data["position_limits"],
+        data["link_start"],
+        data["link_end"],
+        data["link_radii"],
+        float(dt),
+        CONTACT_TOLERANCE,
+        _NO_REWARD if reward is None else reward.kernel_parameters(),
+    )
+    (q_next, velocity, clipped, n_clipped, hit, origins, axes, rotations, closest, s, distance, pair_clearance,
+     direction, clearance, min_clearance, tracking_error, collision, observation, terms, total) = out  # fmt: skip
+    pairs = batch + (model.n_links, n_obs)
+    q_next = q_next.reshape(batch + (n,))
+    kin = FrameKinematics(
+        q=q_next,
+        origins=origins.reshape(batch + (n + 1, 3)),
+        axes=axes.reshape(batch + (n + 1, 3)),
+        rotations=rotations.reshape(batch + (n + 1, 3, 3)),
+    )
+    js = JointStep(
+        q=q_next,
+        joint_velocity=velocity.reshape(batch + (n,)),
+        action=clipped.reshape(batch + (n,)),
+        action_clipped=n_clipped.reshape(batch),
+        joint_limit_hit=hit.reshape(batch),
+    )
+    m = Measurement(
         kinematics=kin,
-        ee_position=ee,
+        ee_position=kin.origins[..., -1, :],
         target_position=target,
         target_velocity=target_velocity,
         obstacle_positions=positions,
         obstacle_velocities=velocities,
-        proximity=prox,
-        clearance=clearance,
-        min_clearance=min_clearance,
-        tracking_error=np.sqrt(np.einsum("...i,...i->...", error, error)),
-        collision=min_clearance <= CONTACT_TOLERANCE,
+        proximity=Proximity(
+            critical_points=closest.reshape(pairs + (3,)),
+            segment_parameter=s.reshape(pairs),
+            distance=distance.reshape(pairs),
+            clearance=pair_clearance.reshape(pairs),
+            direction=direction.reshape(pairs + (3,)),
+        ),
+        clearance=clearance.reshape(pairs),
+        min_clearance=min_clearance.reshape(batch),
+        tracking_error=tracking_error.reshape(batch),
+        collision=collision.reshape(batch),
     )
+    return js, m, observation.reshape(batch + (observation.shape[-1],)), terms, total.reshape(batch)
 
 
 def observe(
@@ -285,14 +361,15 @@ class Simulation:
 
     def start(self, q0: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> Transition:
         """The transition of a reset at ``t = 0`` from joint positions ``q0``, ``B + (n,)``."""
+        q0 = np.asarray(q0, dtype=float)
         batch = q0.shape[:-1]
         zeros = np.zeros(batch)
-        m = measure(self.robot, q0, zeros, trajectory, obstacles)
-        joint_velocity = np.zeros_like(q0)
-        obs = observe(self.layout, q0, joint_velocity, m, obstacles, zeros)
-        info = step_info(q0, m, self.reward.danger_distance, np.zeros(batch, bool), np.zeros(batch, int), zeros)
-        info.update({f"reward_{name}": zeros for name in REWARD_TERMS})
-        return Transition(q0, joint_velocity, m, obs, zeros, np.zeros(batch, bool), info)
+        js, m, obs, terms, reward = _simulate(
+            self.robot, None, self.dt, False, q0, q0, q0, zeros, zeros, zeros, trajectory, obstacles
+        )
+        info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, zeros)
+        info.update({f"reward_{name}": value for name, value in terms_by_name(terms, batch).items()})
+        return Transition(js.q, js.joint_velocity, m, obs, reward, np.zeros(batch, bool), info)
 
     def step(
         self,
@@ -303,7 +380,7 @@ class Simulation:
         trajectory: Trajectory,
         obstacles: PaddedObstacles,
     ) -> Transition:
-        """Advance one control period.
+        """Advance one control period (one call of :func:`pa10_gym.kernels.simulation_step`).
 
         Args:
             q: joint positions [rad], ``B + (n,)``.
@@ -313,22 +390,19 @@ class Simulation:
             trajectory: trajectories, batch ``B``.
             obstacles: padded obstacles, batch ``B``.
         """
-        js = integrate_joints(self.robot, q, action, self.dt)
         time = steps * self.dt
-        m = measure(self.robot, js.q, time, trajectory, obstacles)
         duration = trajectory.duration
-        obs = observe(self.layout, js.q, js.joint_velocity, m, obstacles, np.minimum(time, duration) / duration)
         if self.terminate_on_collision:
             horizon = np.rint(duration / self.dt)
             forfeited = np.maximum(horizon - steps + 1.0, 1.0)
         else:
             forfeited = np.zeros_like(np.asarray(steps, dtype=float))
-        previous = joint_velocity / self.robot.velocity_limits
-        terms = self.reward.terms(
-            m.tracking_error, m.min_clearance, js.action, previous, js.joint_limit_hit, m.collision, forfeited
-        )
-        reward = sum(terms.values())
+        phase = np.minimum(time, duration) / duration
+        js, m, obs, terms, reward = _simulate(
+            self.robot, self.reward, self.dt, True, q, joint_velocity, action, time, phase, forfeited,
+            trajectory, obstacles,
+        )  # fmt: skip
         info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, time)
-        info.update({f"reward_{name}": value for name, value in terms.items()})
+        info.update({f"reward_{name}": value for name, value in terms_by_name(terms, js.q.shape[:-1]).items()})
         terminated = m.collision & self.terminate_on_collision
         return Transition(js.q, js.joint_velocity, m, obs, reward, terminated, info)

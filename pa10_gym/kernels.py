@@ -1,4 +1,5 @@
-"""Compiled kernels of the per-step work: kinematics, proximity, Jacobians, joint integration.
+"""Compiled kernels of the per-step work: kinematics, proximity, Jacobians, joint integration,
+reward, observation, and the whole simulation step fused in one call.
 
 Every kernel works on a flat batch: a leading axis ``N`` of states, float64 C-contiguous arrays
 and int64 indices, so that each compiles once (``cache=True`` keeps the machine code on disk).
@@ -14,15 +15,21 @@ from numba import njit
 
 __all__ = [
     "DEGENERATE_DISTANCE",
+    "N_REWARD_TERMS",
+    "REWARD_PARAMETERS",
     "as_batch",
     "as_bool",
     "as_float",
     "as_index",
+    "encode_observations",
     "forward_kinematics",
     "integrate_joints",
     "point_hessians",
     "point_jacobians",
+    "reward_barrier",
+    "reward_terms",
     "segment_proximity",
+    "simulation_step",
 ]
 
 #: Below this centre distance [m] the direction O->C is taken perpendicular to the link.
@@ -35,13 +42,13 @@ def as_float(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     return _as_array(a, np.float64, shape)
 
 
-def as_batch(a, batch: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
-    """``a`` (shape ``batch + tail``, or broadcastable to it) as a flat ``(N,) + tail`` float64 input."""
-    a = np.asarray(a, dtype=np.float64)
+def as_batch(a, batch: tuple[int, ...], tail: tuple[int, ...], dtype=np.float64) -> np.ndarray:
+    """``a`` (shape ``batch + tail``, or broadcastable to it) as a flat ``(N,) + tail`` kernel input."""
+    a = np.asarray(a, dtype=dtype)
     full = batch + tail
     if a.shape != full:
         a = np.broadcast_to(a, full)
-    return _as_array(a, np.float64, (-1, *tail))
+    return _as_array(a, dtype, (-1, *tail))
 
 
 def as_index(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -271,3 +278,229 @@ def integrate_joints(q, action, velocity_limits, position_limits, dt):
             else:
                 velocity[b, j] = commanded
     return q_next, velocity, clipped, n_clipped, hit
+
+
+# ----------------------------------------------------------------------------------------------
+# Reward, observation and the fused simulation step
+# ----------------------------------------------------------------------------------------------
+#: Order of :func:`reward_terms`' parameter vector (see :class:`pa10_gym.reward.Reward`).
+REWARD_PARAMETERS = (
+    "danger_distance",
+    "tracking_weight",
+    "tracking_scale",
+    "clearance_weight",
+    "action_weight",
+    "smoothness_weight",
+    "joint_limit_weight",
+    "collision_penalty",
+    "min_step_reward",
+)
+#: Number of reward terms written by :func:`reward_terms_into`.
+N_REWARD_TERMS = 6
+
+
+@njit(cache=True)
+def barrier_value(clearance, danger_distance):
+    """``min(1, max(0, 1 - d / d_T))^2`` of one clearance ``d`` [m]."""
+    depth = min(max(1.0 - clearance / danger_distance, 0.0), 1.0)
+    return depth * depth
+
+
+@njit(cache=True)
+def reward_barrier(clearance, danger_distance):
+    """:func:`barrier_value` of a flat array of clearances."""
+    out = np.empty(clearance.shape[0])
+    for i in range(clearance.shape[0]):
+        out[i] = barrier_value(clearance[i], danger_distance)
+    return out
+
+
+@njit(cache=True)
+def reward_terms_into(params, tracking_error, min_clearance, action, previous, limit_hit, collision, forfeited, out):
+    """The six reward terms of one step into ``out`` (order of ``pa10_gym.reward.REWARD_TERMS``).
+
+    ``params`` follows :data:`REWARD_PARAMETERS`; ``action`` and ``previous`` are ``(n,)``.
+    """
+    n = action.shape[0]
+    terminal = collision and forfeited > 0.0
+    keep = 0.0 if terminal else 1.0
+    effort = 0.0
+    change = 0.0
+    for j in range(n):
+        effort += action[j] * action[j]
+        c = action[j] - previous[j]
+        change += c * c
+    out[0] = keep * (params[1] * (1.0 - np.tanh(tracking_error / params[2])))
+    out[1] = keep * (-params[3] * barrier_value(min_clearance, params[0]))
+    out[2] = keep * (-params[4] * (effort / n))
+    out[3] = keep * (-0.25 * params[5] * (change / n))
+    out[4] = keep * (-params[6] * (1.0 if limit_hit else 0.0))
+    if terminal:
+        out[5] = params[8] * forfeited - params[7]
+    else:
+        out[5] = -params[7] * (1.0 if collision else 0.0)
+
+
+@njit(cache=True)
+def reward_terms(params, tracking_error, min_clearance, action, previous, limit_hit, collision, forfeited):
+    """:func:`reward_terms_into` for ``N`` steps: terms ``(N, 6)``."""
+    count = action.shape[0]
+    out = np.empty((count, N_REWARD_TERMS))
+    for b in range(count):
+        reward_terms_into(
+            params, tracking_error[b], min_clearance[b], action[b], previous[b], limit_hit[b], collision[b],
+            forfeited[b], out[b],
+        )  # fmt: skip
+    return out
+
+
+@njit(cache=True)
+def encode_into(q, velocity, ee, target, target_velocity, positions, velocities, radii, mask, vectors, phase, out):
+    """One flat observation into ``out`` (float32), layout of :mod:`pa10_gym.observation`.
+
+    ``positions``, ``velocities`` ``(K, 3)`` and ``vectors`` (clearance vectors, ``(L, K, 3)``) must
+    be zero in padding slots already.
+    """
+    n = q.shape[0]
+    n_links, n_obs = vectors.shape[0], vectors.shape[1]
+    for j in range(n):
+        out[j] = q[j]
+        out[n + j] = velocity[j]
+    h = 2 * n
+    for i in range(3):
+        out[h + i] = ee[i]
+        out[h + 3 + i] = target[i]
+        out[h + 6 + i] = target_velocity[i]
+        out[h + 9 + i] = target[i] - ee[i]
+    h += 12
+    size = 8 + 3 * n_links
+    for k in range(n_obs):
+        o = h + k * size
+        for i in range(3):
+            out[o + i] = positions[k, i]
+            out[o + 3 + i] = velocities[k, i]
+        out[o + 6] = radii[k]
+        out[o + 7] = 1.0 if mask[k] else 0.0
+        for link in range(n_links):
+            for i in range(3):
+                out[o + 8 + 3 * link + i] = vectors[link, k, i]
+    out[out.shape[0] - 1] = phase
+
+
+@njit(cache=True)
+def encode_observations(q, velocity, ee, target, target_velocity, positions, velocities, radii, mask, vectors, phase):
+    """:func:`encode_into` for ``N`` states: float32 ``(N, 2 n + 13 + K (8 + 3 L))``."""
+    count, n = q.shape
+    n_links, n_obs = vectors.shape[1], vectors.shape[2]
+    out = np.empty((count, 2 * n + 13 + n_obs * (8 + 3 * n_links)), dtype=np.float32)
+    for b in range(count):
+        encode_into(
+            q[b], velocity[b], ee[b], target[b], target_velocity[b], positions[b], velocities[b], radii[b],
+            mask[b], vectors[b], phase[b], out[b],
+        )  # fmt: skip
+    return out
+
+
+@njit(cache=True)
+def simulation_step(
+    advance, q, action, previous_velocity, target, target_velocity, positions, velocities, radii, mask, phase,
+    forfeited, cos_alpha, sin_alpha, dh_d, velocity_limits, position_limits, link_start, link_end, link_radii,
+    dt, contact_tolerance, reward_params,
+):  # fmt: skip
+    """One control period of ``N`` envs (``advance``) or the measurement at reset (not ``advance``).
+
+    With ``advance``: the joints integrate the action (:func:`integrate_joints`), then the arm,
+    the link-obstacle proximity, the observation and the reward terms are evaluated at the new
+    state. Without: the state ``q`` is measured as it is, with zero velocity and zero reward.
+
+    Args:
+        q, action, previous_velocity: ``(N, n)``; target, target_velocity: ``(N, 3)``;
+            positions, velocities: obstacle centres and velocities ``(N, K, 3)``; radii, mask:
+            ``(N, K)``; phase, forfeited: ``(N,)``.
+        cos_alpha .. link_radii: the robot's :attr:`~pa10_gym.robot.RobotModel.kernel_data`.
+        dt: control period [s]; contact_tolerance: clearance [m] counted as contact.
+        reward_params: :data:`REWARD_PARAMETERS`.
+
+    Returns:
+        ``(q, joint_velocity, action, n_clipped, limit_hit, origins, axes, rotations, closest, s,
+        distance, pair_clearance, direction, clearance, min_clearance, tracking_error, collision,
+        observation, terms, reward)``; ``clearance`` is ``+inf`` in padding slots.
+    """
+    count, n = q.shape
+    n_links, n_obs = link_start.shape[0], positions.shape[1]
+    if advance:
+        q_next, velocity, clipped, n_clipped, hit = integrate_joints(q, action, velocity_limits, position_limits, dt)
+    else:
+        q_next, velocity, clipped = q.copy(), np.zeros((count, n)), np.zeros((count, n))
+        n_clipped, hit = np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.bool_)
+    origins = np.empty((count, n + 1, 3))
+    axes = np.empty((count, n + 1, 3))
+    rotations = np.empty((count, n + 1, 3, 3))
+    closest = np.empty((count, n_links, n_obs, 3))
+    s = np.empty((count, n_links, n_obs))
+    distance = np.empty((count, n_links, n_obs))
+    pair_clearance = np.empty((count, n_links, n_obs))
+    direction = np.empty((count, n_links, n_obs, 3))
+    clearance = np.empty((count, n_links, n_obs))
+    min_clearance = np.empty(count)
+    tracking_error = np.empty(count)
+    collision = np.zeros(count, dtype=np.bool_)
+    observation = np.empty((count, 2 * n + 13 + n_obs * (8 + 3 * n_links)), dtype=np.float32)
+    terms = np.zeros((count, N_REWARD_TERMS))
+    reward = np.zeros(count)
+    buf = np.empty(6)
+    vectors = np.empty((n_links, n_obs, 3))
+    shown_positions = np.empty((n_obs, 3))
+    shown_velocities = np.empty((n_obs, 3))
+    previous = np.empty(n)
+    for b in range(count):
+        fk_into(q_next[b], cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
+        smallest = np.inf
+        for link in range(n_links):
+            start, end = origins[b, link_start[link]], origins[b, link_end[link]]
+            for k in range(n_obs):
+                pair_proximity_into(
+                    start, end, link_radii[link], positions[b, k], radii[b, k], closest[b, link, k], buf
+                )
+                s[b, link, k] = buf[0]
+                distance[b, link, k] = buf[1]
+                pair_clearance[b, link, k] = buf[2]
+                for i in range(3):
+                    direction[b, link, k, i] = buf[3 + i]
+                if mask[b, k]:
+                    clearance[b, link, k] = buf[2]
+                    smallest = min(smallest, buf[2])
+                    for i in range(3):
+                        vectors[link, k, i] = buf[2] * buf[3 + i]
+                else:
+                    clearance[b, link, k] = np.inf
+                    for i in range(3):
+                        vectors[link, k, i] = 0.0
+        min_clearance[b] = smallest
+        collision[b] = smallest <= contact_tolerance
+        ee = origins[b, n]
+        ex, ey, ez = target[b, 0] - ee[0], target[b, 1] - ee[1], target[b, 2] - ee[2]
+        tracking_error[b] = np.sqrt(ex * ex + ey * ey + ez * ez)
+        for k in range(n_obs):
+            for i in range(3):
+                shown_positions[k, i] = positions[b, k, i] if mask[b, k] else 0.0
+                shown_velocities[k, i] = velocities[b, k, i] if mask[b, k] else 0.0
+        encode_into(
+            q_next[b], velocity[b], ee, target[b], target_velocity[b], shown_positions, shown_velocities,
+            radii[b], mask[b], vectors, phase[b], observation[b],
+        )  # fmt: skip
+        if advance:
+            for j in range(n):
+                previous[j] = previous_velocity[b, j] / velocity_limits[j]
+            reward_terms_into(
+                reward_params, tracking_error[b], smallest, clipped[b], previous, hit[b], collision[b],
+                forfeited[b], terms[b],
+            )  # fmt: skip
+            total = 0.0
+            for i in range(N_REWARD_TERMS):
+                total += terms[b, i]
+            reward[b] = total
+    return (
+        q_next, velocity, clipped, n_clipped, hit, origins, axes, rotations, closest, s, distance, pair_clearance,
+        direction, clearance, min_clearance, tracking_error, collision, observation, terms, reward,
+    )  # fmt: skip

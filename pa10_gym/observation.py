@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pa10_gym import kernels
 from pa10_gym.arrays import map_arrays
 from pa10_gym.errors import ShapeError
 from pa10_gym.scene import SceneBox
@@ -192,27 +193,27 @@ class ObservationLayout:
         """Assemble observations from fields with a common batch shape ``B``.
 
         ``clearance_vectors`` has shape ``B + (L, K, 3)`` (links first, as geometry returns it);
-        padded obstacle entries must already be zero. Returns float32 ``B + (size,)``.
+        padded obstacle entries must already be zero; the mask enters as 1.0 / 0.0. Returns float32
+        ``B + (size,)`` (:func:`pa10_gym.kernels.encode_observations`).
         """
-        batch = q.shape[:-1]
-        out = np.empty(batch + (self.size,), dtype=np.float32)
-        n = self.n_joints
-        out[..., :n] = q
-        out[..., n : 2 * n] = joint_velocity
-        h = 2 * n
-        out[..., h : h + 3] = ee_position
-        out[..., h + 3 : h + 6] = target_position
-        out[..., h + 6 : h + 9] = target_velocity
-        out[..., h + 9 : h + 12] = target_position - ee_position
-        block = self._obstacle_block(out)
-        block[..., 0:3] = obstacle_position
-        block[..., 3:6] = obstacle_velocity
-        block[..., 6] = obstacle_radius
-        block[..., 7] = obstacle_mask
-        cv = np.swapaxes(clearance_vectors, -3, -2)  # B + (K, L, 3)
-        block[..., 8:] = cv.reshape(batch + (self.max_obstacles, 3 * self.n_links))
-        out[..., -1] = phase
-        return out
+        q = np.asarray(q, dtype=float)
+        batch, n = q.shape[:-1], self.n_joints
+        n_links, n_obs = self.n_links, self.max_obstacles
+        flat = kernels.as_batch
+        out = kernels.encode_observations(
+            flat(q, batch, (n,)),
+            flat(joint_velocity, batch, (n,)),
+            flat(ee_position, batch, (3,)),
+            flat(target_position, batch, (3,)),
+            flat(target_velocity, batch, (3,)),
+            flat(obstacle_position, batch, (n_obs, 3)),
+            flat(obstacle_velocity, batch, (n_obs, 3)),
+            flat(obstacle_radius, batch, (n_obs,)),
+            flat(obstacle_mask, batch, (n_obs,), np.bool_),
+            flat(clearance_vectors, batch, (n_links, n_obs, 3)),
+            flat(phase, batch, ()),
+        )
+        return out.reshape(batch + (self.size,))
 
     def decode(self, observation: np.ndarray) -> ObservationFields:
         """Named fields of an observation of shape ``(size,)`` or a batch ``B + (size,)``.

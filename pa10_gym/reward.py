@@ -1,7 +1,7 @@
 """Reward of the obstacle-avoidance task (v1): pay for tracking, charge for danger, effort and collision.
 
-The terms are plain array functions of the step's measurements, batched over any leading shape,
-so that the single env, the vector env and a compiled step can share them.
+The terms are computed by one compiled function (:func:`pa10_gym.kernels.reward_terms_into`),
+batched over any leading shape, which the fused simulation step calls as well.
 """
 
 from __future__ import annotations
@@ -10,9 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pa10_gym import kernels
 from pa10_gym.errors import check_non_negative, check_positive
 
-__all__ = ["DANGER_DISTANCE", "REWARD_TERMS", "Reward"]
+__all__ = ["DANGER_DISTANCE", "REWARD_TERMS", "Reward", "terms_by_name"]
 
 #: The paper's danger-zone depth ``d_T`` [m]: a link closer than this to an obstacle surface is in danger.
 DANGER_DISTANCE = 0.05
@@ -100,10 +101,17 @@ class Reward:
         """``r_min``, the smallest reward of a step without collision (<= 0)."""
         return -(self.clearance_weight + self.action_weight + self.smoothness_weight + self.joint_limit_weight)
 
+    def kernel_parameters(self) -> np.ndarray:
+        """The weights as the compiled reward's parameter vector (:data:`pa10_gym.kernels.REWARD_PARAMETERS`)."""
+        values = {name: getattr(self, name) for name in kernels.REWARD_PARAMETERS[:-1]}
+        values["min_step_reward"] = self.min_step_reward
+        return np.array([values[name] for name in kernels.REWARD_PARAMETERS], dtype=np.float64)
+
     def barrier(self, clearance: np.ndarray) -> np.ndarray:
         """``min(1, max(0, 1 - d / d_T))^2``: 0 outside the danger zone, 1 at contact and beyond."""
-        depth = np.minimum(np.maximum(1.0 - clearance / self.danger_distance, 0.0), 1.0)
-        return depth * depth
+        clearance = np.asarray(clearance, dtype=float)
+        flat = kernels.reward_barrier(kernels.as_float(clearance.reshape(-1)), float(self.danger_distance))
+        return flat.reshape(clearance.shape)
 
     def terms(
         self,
@@ -115,7 +123,7 @@ class Reward:
         collision: np.ndarray,
         forfeited_steps: np.ndarray,
     ) -> dict[str, np.ndarray]:
-        """The reward terms of a step (batch shape ``B``).
+        """The reward terms of a step (batch shape ``B``), by :func:`pa10_gym.kernels.reward_terms`.
 
         Args:
             tracking_error: end-effector position error norm [m], ``B``.
@@ -131,21 +139,22 @@ class Reward:
             ``{name: float array of shape B}`` for each name in :data:`REWARD_TERMS`; they sum
             to the reward.
         """
-        collision = np.asarray(collision, dtype=bool)
-        terminal = collision & (np.asarray(forfeited_steps) > 0)
-        keep = np.where(terminal, 0.0, 1.0)
-        change = action - previous_action
-        ordinary = {
-            "tracking": self.tracking_weight * (1.0 - np.tanh(tracking_error / self.tracking_scale)),
-            "clearance": -self.clearance_weight * self.barrier(min_clearance),
-            "action": -self.action_weight * np.mean(action * action, axis=-1),
-            "smoothness": -0.25 * self.smoothness_weight * np.mean(change * change, axis=-1),
-            "joint_limit": -self.joint_limit_weight * np.asarray(joint_limit_hit, dtype=float),
-        }
-        terms = {name: keep * value for name, value in ordinary.items()}
-        terms["collision"] = np.where(
-            terminal,
-            self.min_step_reward * forfeited_steps - self.collision_penalty,
-            -self.collision_penalty * collision,
+        action = np.asarray(action, dtype=float)
+        batch, n = action.shape[:-1], action.shape[-1]
+        flat = kernels.as_batch
+        out = kernels.reward_terms(
+            self.kernel_parameters(),
+            flat(tracking_error, batch, ()),
+            flat(min_clearance, batch, ()),
+            flat(action, batch, (n,)),
+            flat(previous_action, batch, (n,)),
+            flat(joint_limit_hit, batch, (), np.bool_),
+            flat(collision, batch, (), np.bool_),
+            flat(forfeited_steps, batch, ()),
         )
-        return terms
+        return terms_by_name(out, batch)
+
+
+def terms_by_name(terms: np.ndarray, batch: tuple[int, ...]) -> dict[str, np.ndarray]:
+    """The kernel's terms ``(N, 6)`` as ``{name: array of shape B}`` in the order of :data:`REWARD_TERMS`."""
+    return {name: terms[:, i].reshape(batch) for i, name in enumerate(REWARD_TERMS)}

@@ -187,3 +187,71 @@ def annealing_advance(matrix, target, weight, always, lower, upper, u, coefficie
             residual = u - known - implicit * f
             pending = ~(np.abs(residual).max(axis=-1) <= tol)
     return u, iterations
+
+
+def reward_terms(reward, tracking_error, min_clearance, action, previous, limit_hit, collision, forfeited):
+    """The v1 reward terms by numpy, ``{name: B}`` (order of ``REWARD_TERMS``)."""
+    terminal = np.asarray(collision, dtype=bool) & (np.asarray(forfeited) > 0)
+    keep = np.where(terminal, 0.0, 1.0)
+    change = action - previous
+    depth = np.minimum(np.maximum(1.0 - min_clearance / reward.danger_distance, 0.0), 1.0)
+    ordinary = {
+        "tracking": reward.tracking_weight * (1.0 - np.tanh(tracking_error / reward.tracking_scale)),
+        "clearance": -reward.clearance_weight * depth * depth,
+        "action": -reward.action_weight * np.mean(action * action, axis=-1),
+        "smoothness": -0.25 * reward.smoothness_weight * np.mean(change * change, axis=-1),
+        "joint_limit": -reward.joint_limit_weight * np.asarray(limit_hit, dtype=float),
+    }
+    terms = {name: keep * value for name, value in ordinary.items()}
+    terms["collision"] = np.where(
+        terminal, reward.min_step_reward * forfeited - reward.collision_penalty, -reward.collision_penalty * collision
+    )
+    return terms
+
+
+def encode(layout, q, velocity, ee, target, target_velocity, positions, velocities, radii, mask, vectors, phase):
+    """The flat float32 observation by numpy slicing (``vectors`` ``B + (L, K, 3)``)."""
+    batch = q.shape[:-1]
+    out = np.empty(batch + (layout.size,), dtype=np.float32)
+    n = layout.n_joints
+    out[..., :n], out[..., n : 2 * n] = q, velocity
+    h = 2 * n
+    out[..., h : h + 3], out[..., h + 3 : h + 6], out[..., h + 6 : h + 9] = ee, target, target_velocity
+    out[..., h + 9 : h + 12] = target - ee
+    size = 8 + 3 * layout.n_links
+    block = out[..., h + 12 : h + 12 + layout.max_obstacles * size].reshape(batch + (layout.max_obstacles, size))
+    block[..., 0:3], block[..., 3:6], block[..., 6], block[..., 7] = positions, velocities, radii, mask
+    block[..., 8:] = np.swapaxes(vectors, -3, -2).reshape(batch + (layout.max_obstacles, -1))
+    out[..., -1] = phase
+    return out
+
+
+def simulation_step(sim, q, joint_velocity, action, steps, trajectory, obstacles):
+    """``(q, observation, reward, terms, min_clearance)`` of one env step, composed from the numpy pieces."""
+    model = sim.robot
+    q_next, velocity, clipped, _, hit = integrate(model, q, action, sim.dt)
+    t = steps * sim.dt
+    duration = trajectory.duration
+    target, target_velocity = trajectory.evaluate(t)
+    positions, velocities = obstacles.state(np.minimum(t, duration))
+    velocities = np.where((np.asarray(t) > duration)[..., None, None], 0.0, velocities)
+    origins, _, _ = forward(model, q_next)
+    ee = origins[..., -1, :]
+    starts, ends = origins[..., model.link_start, :], origins[..., model.link_end, :]
+    _, _, _, clearance, direction = proximity(starts, ends, model.link_radii, positions, obstacles.radii)
+    mask = obstacles.mask
+    masked = np.where(mask[..., None, :], clearance, np.inf)
+    min_clearance = np.min(masked, axis=(-2, -1))
+    error = np.linalg.norm(target - ee, axis=-1)
+    collision = min_clearance <= 1e-9
+    vectors = np.where(mask[..., None, :, None], clearance[..., None] * direction, 0.0)
+    obs = encode(
+        sim.layout, q_next, velocity, ee, target, target_velocity, np.where(mask[..., None], positions, 0.0),
+        np.where(mask[..., None], velocities, 0.0), obstacles.radii, mask, vectors,
+        np.minimum(t, duration) / duration,
+    )  # fmt: skip
+    forfeited = np.maximum(np.rint(duration / sim.dt) - steps + 1.0, 1.0) if sim.terminate_on_collision else 0.0 * t
+    terms = reward_terms(
+        sim.reward, error, min_clearance, clipped, joint_velocity / model.velocity_limits, hit, collision, forfeited
+    )
+    return q_next, obs, sum(terms.values()), terms, min_clearance

@@ -172,3 +172,52 @@ def test_qp_residuals_equal_the_numpy_formula(controller_states, scheme):
     np.testing.assert_allclose(res.bounds, bounds, rtol=0, atol=TOL)
     x[2, 4] = np.nan
     assert np.isnan(problem.residuals(x).bounds[2]) and np.isnan(problem.residuals(x).equality[2])
+
+
+# ----------------------------------------------------------------------------------------------
+# The fused simulation step
+# ----------------------------------------------------------------------------------------------
+import gymnasium as gym  # noqa: E402
+
+import pa10_gym  # noqa: E402, F401
+from pa10_gym.reward import REWARD_TERMS  # noqa: E402
+
+ENV_IDS = ("PA10Avoid-v1", "PA10AvoidRandom-v1", "PA10AvoidMoving-v1")
+
+
+def _check_step(sim, q, jv, action, steps, trajectory, obstacles, tr):
+    q_ref, obs_ref, reward_ref, terms_ref, min_ref = oracle.simulation_step(
+        sim, q, jv, action, steps, trajectory, obstacles
+    )
+    np.testing.assert_array_equal(tr.q, q_ref)
+    np.testing.assert_allclose(tr.observation, obs_ref, rtol=1e-6, atol=1e-6)  # float32 entries
+    np.testing.assert_allclose(tr.measurement.min_clearance, min_ref, rtol=0, atol=TOL)
+    np.testing.assert_allclose(tr.reward, reward_ref, rtol=0, atol=TOL)
+    for name in REWARD_TERMS:
+        np.testing.assert_allclose(tr.info[f"reward_{name}"], terms_ref[name], rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_fused_single_env_step_equals_the_numpy_composition(env_id):
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=3)
+    rng = np.random.default_rng(4)
+    for _ in range(15):
+        q, jv, steps = env._q.copy(), env._joint_velocity.copy(), np.float64(env._steps + 1)
+        action = rng.uniform(-1.3, 1.3, size=7)
+        tr = env.simulation.step(q, jv, action, steps, env._trajectory, env._obstacles)
+        _check_step(env.simulation, q, jv, action, steps, env._trajectory, env._obstacles, tr)
+        env.step(action)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_fused_vector_env_step_equals_the_numpy_composition(env_id):
+    vec = gym.make_vec(env_id, num_envs=6, vectorization_mode="vector_entry_point").unwrapped
+    vec.reset(seed=5)
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        q, jv, steps = vec._q.copy(), vec._transition.joint_velocity.copy(), (vec._steps + 1).astype(float)
+        action = rng.uniform(-1.3, 1.3, size=(6, 7))
+        tr = vec.simulation.step(q, jv, action, steps, vec._trajectory, vec._obstacles)
+        _check_step(vec.simulation, q, jv, action, steps, vec._trajectory, vec._obstacles, tr)
+        vec.step(action.astype(np.float32))
