@@ -287,9 +287,62 @@ def nan_max(worst, x):
 
 
 @njit(cache=True)
+def min_norm_solve(matrix, rhs):
+    """Minimum-norm least-squares solution of ``matrix x = rhs`` (``(m, m)``) by a one-sided Jacobi
+    SVD ``matrix = U S V^T``: ``x = sum_i v_i (u_i . rhs) / s_i`` over ``s_i > m eps s_max``."""
+    m = rhs.shape[0]
+    a = matrix.copy()
+    v = np.zeros((m, m))
+    for i in range(m):
+        v[i, i] = 1.0
+    eps = np.finfo(np.float64).eps
+    for _sweep in range(60):
+        rotated = False
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                alpha = beta = gamma = 0.0
+                for i in range(m):
+                    alpha += a[i, p] * a[i, p]
+                    beta += a[i, q] * a[i, q]
+                    gamma += a[i, p] * a[i, q]
+                if gamma == 0.0 or abs(gamma) <= eps * np.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = np.sign(zeta) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta)) if zeta != 0.0 else 1.0
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                sn = c * t
+                for i in range(m):
+                    ap, aq = a[i, p], a[i, q]
+                    a[i, p], a[i, q] = c * ap - sn * aq, sn * ap + c * aq
+                    vp, vq = v[i, p], v[i, q]
+                    v[i, p], v[i, q] = c * vp - sn * vq, sn * vp + c * vq
+        if not rotated:
+            break
+    sigma = np.empty(m)
+    for j in range(m):
+        acc = 0.0
+        for i in range(m):
+            acc += a[i, j] * a[i, j]
+        sigma[j] = np.sqrt(acc)
+    cutoff = m * eps * sigma.max()
+    x = np.zeros(m)
+    for j in range(m):
+        if sigma[j] > cutoff:
+            coefficient = 0.0
+            for i in range(m):
+                coefficient += a[i, j] * rhs[i]  # (u_j . rhs) s_j, with u_j = a_j / s_j
+            coefficient /= sigma[j] * sigma[j]
+            for i in range(m):
+                x[i] += v[i, j] * coefficient
+    return x
+
+
+@njit(cache=True)
 def solve_linear(matrix, rhs):
     """``matrix^-1 rhs`` by Gaussian elimination with partial pivoting (``matrix`` ``(m, m)`` is
-    left untouched); a system with an exactly zero pivot gets the minimum-norm least-squares solution."""
+    left untouched); a system with an exactly zero pivot gets the minimum-norm least-squares
+    solution (:func:`min_norm_solve`)."""
     m = rhs.shape[0]
     a = matrix.copy()
     x = rhs.copy()
@@ -301,7 +354,7 @@ def solve_linear(matrix, rhs):
             if v > best:
                 best, pivot = v, r
         if best == 0.0:
-            return np.linalg.pinv(matrix) @ rhs
+            return min_norm_solve(matrix, rhs)
         if pivot != col:
             for c in range(m):
                 a[col, c], a[pivot, c] = a[pivot, c], a[col, c]
@@ -357,11 +410,13 @@ def stack_penalty_rows(
     weight = np.empty((count, n_eq + n_in))
     for b in range(count):
         for r in range(n_eq):
-            matrix[b, r] = eq_matrix[b, r]
+            for j in range(n):
+                matrix[b, r, j] = eq_matrix[b, r, j]
             target[b, r] = eq_target[b, r]
             weight[b, r] = 1.0 if eq_active[b, r] else 0.0
         for r in range(n_in):
-            matrix[b, n_eq + r] = in_matrix[b, r]
+            for j in range(n):
+                matrix[b, n_eq + r, j] = in_matrix[b, r, j]
             target[b, n_eq + r] = in_bound[b, r]
             weight[b, n_eq + r] = row_weight(in_active[b, r], in_clearance[b, r], eq11, gamma, d_t, c_min)
     return matrix, target, weight
@@ -448,8 +503,9 @@ def network_fields(matrix, target, weight, always, lower, upper, u, alpha, floor
             matrix[b], target[b], weight[b], always, lower[b], upper[b], u[b], alpha, floor,
             violation[b], active[b], weighted, offset[b], out,
         )  # fmt: skip
-        gradient[b] = out[:n]
-        field[b] = out[n:]
+        for j in range(n):
+            gradient[b, j] = out[j]
+            field[b, j] = out[n + j]
         stiffness_into(
             matrix[b], weight[b], active[b], offset[b], u[b], gradient[b], energy[b], alpha, floor, stiffness[b]
         )
@@ -466,7 +522,8 @@ def advance_annealing_qp(
         eq_matrix, eq_target, eq_active, in_matrix, in_bound, in_active, in_clearance, eq11, gamma, d_t, c_min
     )
     always = np.zeros(matrix.shape[1], dtype=np.bool_)
-    always[: eq_matrix.shape[1]] = True
+    for r in range(eq_matrix.shape[1]):
+        always[r] = True
     return advance_annealing(
         matrix, target, weight, always, lower, upper, u0, coefficients, alpha, floor, tol, max_iterations
     )
@@ -536,7 +593,8 @@ def advance_annealing(
                 pending = not worst <= tol
             if pending:
                 converged[b] = False
-        u_out[b] = u
+        for j in range(n):
+            u_out[b, j] = u[j]
         worst = 0.0
         for j in range(n):
             worst = nan_max(worst, out[n + j])
@@ -565,7 +623,8 @@ def annealing_field_of_state(qp_arguments, u, eq11, gamma, min_clearance, alpha,
     )  # fmt: skip
     n_rows, n = matrix.shape[1], matrix.shape[2]
     always = np.zeros(n_rows, dtype=np.bool_)
-    always[:n_eq] = True
+    for r in range(n_eq):
+        always[r] = True
     out = np.empty(2 * n)
     field_into(
         matrix[0], target[0], weight[0], always, lower[0], upper[0], u, alpha, floor,
@@ -657,7 +716,8 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
                 pending = not worst <= tol
             if pending:
                 converged[b] = False
-        y_out[b] = y
+        for i in range(m):
+            y_out[b, i] = y[i]
         worst = 0.0
         for i in range(m):
             worst = nan_max(worst, phi[i])

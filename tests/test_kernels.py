@@ -221,3 +221,18 @@ def test_fused_vector_env_step_equals_the_numpy_composition(env_id):
         tr = vec.simulation.step(q, jv, action, steps, vec._trajectory, vec._obstacles)
         _check_step(vec.simulation, q, jv, action, steps, vec._trajectory, vec._obstacles, tr)
         vec.step(action.astype(np.float32))
+
+
+def test_singular_newton_systems_get_the_minimum_norm_least_squares_solution():
+    from baselines.kernels import min_norm_solve, solve_linear
+
+    rng = np.random.default_rng(8)
+    for rank in (2, 5, 7):
+        left, right = rng.normal(size=(7, rank)), rng.normal(size=(rank, 7))
+        matrix = left @ right
+        rhs = rng.normal(size=7)
+        np.testing.assert_allclose(min_norm_solve(matrix, rhs), np.linalg.pinv(matrix) @ rhs, rtol=0, atol=1e-9)
+    matrix = np.diag([1.0, 2.0, 0.0])  # an exactly zero pivot takes the least-squares branch
+    np.testing.assert_allclose(solve_linear(matrix, np.array([1.0, 1.0, 1.0])), [1.0, 0.5, 0.0], atol=1e-15)
+    full = rng.normal(size=(7, 7)) + 7 * np.eye(7)
+    np.testing.assert_allclose(solve_linear(full, np.ones(7)), np.linalg.solve(full, np.ones(7)), rtol=0, atol=1e-12)
