@@ -33,8 +33,8 @@ class SceneBox:
         max_radius: largest obstacle radius [m], > 0.
     """
 
-    low: tuple[float, float, float] = (-1.5, -1.5, -1.5)
-    high: tuple[float, float, float] = (1.5, 1.5, 1.5)
+    low: tuple[float, float, float] = (-2.0, -2.0, -2.0)
+    high: tuple[float, float, float] = (2.0, 2.0, 2.0)
     max_speed: float = 2.0
     max_radius: float = 0.5
 
@@ -59,6 +59,10 @@ class SceneBox:
         """Whether the ball of ``radius`` [m] about the origin lies inside the box."""
         return bool(min(-max(self.low), min(self.high)) >= radius)
 
+    def contains_bounds(self, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+        """Whether each box ``[low, high]`` (shape ``(..., 3)``) lies inside the scene box, ``(...)``."""
+        return np.all((low >= np.array(self.low)) & (high <= np.array(self.high)), axis=-1)
+
     def check_positions(self, name: str, low: np.ndarray, high: np.ndarray) -> None:
         """Raise :class:`ConfigurationError` unless every position bound lies inside the box.
 
@@ -67,16 +71,16 @@ class SceneBox:
             low, high: per-item lower and upper bounds of positions over time [m], ``(K, 3)`` or ``(3,)``.
         """
         low2, high2 = np.atleast_2d(low), np.atleast_2d(high)
-        for k in range(low2.shape[0]):
-            for axis in range(3):
-                lo, hi = low2[k, axis], high2[k, axis]
-                if not (lo >= self.low[axis] and hi <= self.high[axis]):
-                    value = lo if not lo >= self.low[axis] else hi
-                    item = f" (entry {k})" if np.ndim(low) == 2 else ""
-                    raise ConfigurationError(
-                        f"{name}{item} must stay inside the scene box over the task, {_AXES[axis]} in "
-                        f"[{self.low[axis]}, {self.high[axis]}] m, got {_AXES[axis]} = {value:.6g} m"
-                    )
+        below, above = ~(low2 >= np.array(self.low)), ~(high2 <= np.array(self.high))
+        if not (below.any() or above.any()):
+            return
+        k, axis = np.argwhere(below | above)[0]
+        value = low2[k, axis] if below[k, axis] else high2[k, axis]
+        item = f" (entry {k})" if np.ndim(low) == 2 else ""
+        raise ConfigurationError(
+            f"{name}{item} must stay inside the scene box over the task, {_AXES[axis]} in "
+            f"[{self.low[axis]}, {self.high[axis]}] m, got {_AXES[axis]} = {value:.6g} m"
+        )
 
     def check_bound(self, name: str, what: str, values: np.ndarray, limit: float, unit: str) -> None:
         """Raise :class:`ConfigurationError` if any of ``values`` exceeds ``limit``."""
@@ -88,5 +92,5 @@ class SceneBox:
             )
 
 
-#: The scene of every registered id: a 3 m cube about the base, speeds up to 2 m/s, radii up to 0.5 m.
+#: The scene of every registered id: a 4 m cube about the base, speeds up to 2 m/s, radii up to 0.5 m.
 DEFAULT_SCENE = SceneBox()

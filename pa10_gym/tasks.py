@@ -19,9 +19,10 @@ import numpy as np
 from pa10_gym.errors import ConfigurationError, ShapeError, check_finite
 from pa10_gym.geometry import proximity
 from pa10_gym.motion import nominal_motion
-from pa10_gym.obstacles import PAPER_OBSTACLES, ObstacleSet
+from pa10_gym.obstacles import PAPER_OBSTACLES, ObstacleSet, PaddedObstacles
 from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION, RobotModel
+from pa10_gym.scene import DEFAULT_SCENE, SceneBox
 from pa10_gym.trajectories import (
     PA10_WORKSPACE,
     PAPER_CIRCLE_RADIUS,
@@ -84,7 +85,12 @@ class Scenario:
 
 @runtime_checkable
 class Task(Protocol):
-    """Samples scenarios. ``duration`` [s] is the same for every scenario of a task."""
+    """Samples scenarios. ``duration`` [s] is the same for every scenario of a task.
+
+    A task may also offer ``sample_batch(rngs) -> list[Scenario]``, one scenario per generator
+    equal to ``sample`` of each; :func:`sample_scenarios` (used by the vector env's resets)
+    calls it when present.
+    """
 
     name: str
     duration: float
@@ -158,7 +164,8 @@ class RandomTask:
     is placed at a random time of the arm's nominal (obstacle-free) motion next to a random point
     of link 2 or 3, at a surface distance drawn from ``placement_band``, so the nominal motion
     brings that link into or near the danger zone; a moving obstacle is placed so that it is
-    there at that time. Placements are rejected if the obstacle's surface lies within
+    there at that time, moving mostly toward the link (along the placement normal, tilted by a
+    random quarter), so that it comes into the arm's way. Placements are rejected if the obstacle's surface lies within
     ``initial_clearance`` (default ``d_T``) of any link at ``t = 0``, so every scenario starts
     with every link outside the danger zone, or within ``path_clearance`` of the desired
     end-effector path (which must stay reachable).
@@ -184,6 +191,8 @@ class RandomTask:
         duration: task time [s].
         timing: timing law of the trajectories.
         workspace: region every trajectory stays in.
+        scene: the scene box every obstacle stays in over ``[0, duration]`` (placements leaving
+            it are rejected).
         max_tries: rounds of draws before giving up (for the start, and for each start's obstacles).
     """
 
@@ -195,10 +204,11 @@ class RandomTask:
     configuration_spread: float = 0.3
     trajectory_kinds: tuple[str, ...] = TRAJECTORY_KINDS
     moving: bool = False
-    max_speed: float = 0.05
+    max_speed: float = 0.2
     duration: float = PAPER_TASK_DURATION
     timing: TimingLaw = "smooth"
     workspace: Workspace = field(default=PA10_WORKSPACE)
+    scene: SceneBox = field(default=DEFAULT_SCENE)
     max_tries: int = 100
     name: str = "random"
 
@@ -314,15 +324,19 @@ class RandomTask:
         sin_coeffs[eight_rows, 0] = (0.5 * width[:, None] * u)[eight_rows]
         sin_coeffs[eight_rows, 1] = (0.5 * height[:, None] * v)[eight_rows]
         closed_rows = kinds == "closed"
-        decay = 1.0 / np.arange(1, h + 1) ** 2
-        harmonics = normals[:, 6:].reshape(m, 2, h, 3) * decay[:, None]
-        s = np.linspace(0.0, 1.0, _CLOSED_SAMPLES)
-        unit = Trajectory(start, np.zeros((m, 3)), harmonics[:, 0], harmonics[:, 1], np.ones(m), np.ones(m, bool))
-        excursion = np.max(np.linalg.norm(unit.offset(s[:, None])[0], axis=-1), axis=0)  # (M,)
-        closed_ok = excursion > 1e-9
-        scale = (0.1 + 0.15 * size_a) / np.where(closed_ok, excursion, 1.0)
-        cos_coeffs[closed_rows] = (harmonics[:, 0] * scale[:, None, None])[closed_rows]
-        sin_coeffs[closed_rows] = (harmonics[:, 1] * scale[:, None, None])[closed_rows]
+        closed_ok = np.ones(m, dtype=bool)
+        if np.any(closed_rows):
+            decay = 1.0 / np.arange(1, h + 1) ** 2
+            harmonics = normals[closed_rows, 6:].reshape(-1, 2, h, 3) * decay[:, None]
+            c = int(np.sum(closed_rows))
+            unit = Trajectory(start[closed_rows], np.zeros((c, 3)), harmonics[:, 0], harmonics[:, 1], np.ones(c),
+                              np.ones(c, bool))  # fmt: skip
+            s = np.linspace(0.0, 1.0, _CLOSED_SAMPLES)
+            excursion = np.max(np.linalg.norm(unit.offset(s[:, None])[0], axis=-1), axis=0)  # (C,)
+            closed_ok[closed_rows] = excursion > 1e-9
+            scale = (0.1 + 0.15 * size_a[closed_rows]) / np.where(excursion > 1e-9, excursion, 1.0)
+            cos_coeffs[closed_rows] = harmonics[:, 0] * scale[:, None, None]
+            sin_coeffs[closed_rows] = harmonics[:, 1] * scale[:, None, None]
         trajectory = Trajectory(
             start, linear, cos_coeffs, sin_coeffs, np.full(m, self.duration), np.full(m, self.timing == "smooth")
         )
@@ -414,7 +428,8 @@ class RandomTask:
         omega = np.zeros((m, slots))
         phase = np.zeros((m, slots))
         if self.moving:
-            direction = _unit_rows(normals[..., 3:6])
+            # Mostly head-on: at the placement time the obstacle moves into the link's way.
+            direction = _unit_rows(-normal + 0.25 * _unit_rows(normals[..., 3:6]))
             speed = (0.2 + 0.8 * uniforms[..., 5]) * self.max_speed
             constant = (np.arange(slots) % 2 == 0)[None, :]
             velocity = np.where(constant[..., None], direction * speed[..., None], 0.0)
@@ -423,18 +438,35 @@ class RandomTask:
                 constant[..., None], 0.0, direction * (speed / np.where(constant, 1.0, omega))[..., None]
             )
             phase = np.where(constant, 0.0, 2.0 * np.pi * uniforms[..., 7])
-        # Choose c0 so that the obstacle is at `target` when the arm passes there.
+        # Choose c0 so that the obstacle is at `target` when the arm passes there: one obstacle
+        # per (start, slot), batch shape (M, slots).
         t_k = times[k, rows]  # (M, slots)
-        placed_at = _obstacle_offset(velocity, amplitude, omega, phase, t_k)
-        centers = target - placed_at
-        moving_centers = centers + _obstacle_offset(
-            velocity[None], amplitude[None], omega[None], phase[None], times[:, :, None]
-        )  # (S, M, slots, 3)
+
+        def motion(centers: np.ndarray) -> PaddedObstacles:
+            return PaddedObstacles(
+                centers[..., None, :],
+                radius[..., None],
+                velocity[..., None, :],
+                amplitude[..., None, :],
+                omega[..., None],
+                phase[..., None],
+                np.ones((m, slots, 1), dtype=bool),
+            )
+
+        if self.moving:
+            centers = 2.0 * target - motion(target).state(t_k)[0][..., 0, :]
+            obstacles = motion(centers)
+            moving_centers = obstacles.state(times[:, :, None])[0][..., 0, :]  # (S, M, slots, 3)
+        else:
+            centers = target
+            obstacles = motion(centers)
+            moving_centers = centers[None]
         start_links = model.link_segments(model.forward(q_nominal[0]))  # each (M, L, 3)
         start_prox = proximity(*start_links, model.link_radii, centers, radius)  # (M, L, slots)
         clear_at_start = np.min(start_prox.clearance, axis=-2) >= self.initial_clearance
         path_gap = np.min(np.linalg.norm(moving_centers - path[:, :, None, :], axis=-1), axis=0)  # (M, slots)
         clear_of_path = path_gap >= radius + self.path_clearance
+        in_scene = self.scene.contains_bounds(*obstacles.position_bounds(self.duration))[..., 0]
         candidate = {
             "centers": centers,
             "radii": radius,
@@ -443,14 +475,7 @@ class RandomTask:
             "angular_frequencies": omega,
             "phases": phase,
         }
-        return candidate, clear_at_start & clear_of_path
-
-
-def _obstacle_offset(
-    velocity: np.ndarray, amplitude: np.ndarray, omega: np.ndarray, phase: np.ndarray, t: np.ndarray
-) -> np.ndarray:
-    """``c(t) - c0`` of :class:`~pa10_gym.obstacles.ObstacleSet`'s motion law, ``(..., 3)``."""
-    return velocity * t[..., None] + amplitude * (np.sin(omega * t + phase) - np.sin(phase))[..., None]
+        return candidate, clear_at_start & clear_of_path & in_scene
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:
