@@ -258,6 +258,7 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
         rows.append(Row(f"{label} `predict`, per observation of the paper run", 1e6 * predict[name], "us",
                         f"{len(observations)} observations"))  # fmt: skip
     rates["predict_ratio"] = predict["dann"] / predict["qp"]
+    rates["predict_dann"], rates["predict_qp"] = predict["dann"], predict["qp"]
 
     steps = 300 if quick else 1000
     policy = make_policy("dann", env)
@@ -305,6 +306,96 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     return rows, rates
 
 
+def per_call(fn: Callable[[], object], calls: int, repeats: int) -> float:
+    """Median time [s] of one call of ``fn`` over ``repeats`` runs of ``calls`` calls."""
+
+    def run() -> None:
+        for _ in range(calls):
+            fn()
+
+    return median_time(run, repeats) / calls
+
+
+def step_layers(repeats: int) -> list[Row]:
+    """One single-env step peeled layer by layer, beside CartPole-v1 with and without its wrappers."""
+    from pa10_gym import core, kernels
+
+    rows = []
+    calls = 2000
+    cart = gym.make("CartPole-v1")
+    cart.reset(seed=0)
+    bare = cart.unwrapped
+    push = 0
+
+    def cart_step(env) -> None:
+        nonlocal push
+        push = 1 - push
+        _, _, terminated, truncated, _ = env.step(push)
+        if terminated or truncated:
+            env.reset()
+
+    rows.append(
+        Row("CartPole-v1 step, gym.make wrappers", 1e6 * per_call(lambda: cart_step(cart), calls, repeats), "us")
+    )
+    rows.append(Row("CartPole-v1 step, unwrapped", 1e6 * per_call(lambda: cart_step(bare), calls, repeats), "us"))
+    env = gym.make("PA10Avoid-v1")
+    env.reset(seed=0)
+    raw = env.unwrapped
+    action = np.zeros(7, dtype=np.float32)
+
+    def wrapped_step() -> None:
+        if env.step(action)[2]:
+            env.reset()
+
+    rows.append(Row("PA10Avoid-v1 step, gym.make wrappers", 1e6 * per_call(wrapped_step, calls, repeats), "us"))
+    rows.append(Row("PA10Avoid-v1 step, unwrapped", 1e6 * per_call(lambda: raw.step(action), calls, repeats), "us"))
+    sim, q, jv = raw.simulation, raw._q.copy(), raw._joint_velocity.copy()
+    traj, obs = raw._trajectory, raw._obstacles
+    a64 = action.astype(float)
+    t_sim = per_call(lambda: sim.step(q, jv, a64, np.float64(5.0), traj, obs), calls, repeats)
+    rows.append(Row("`Simulation.step` (fused kernel + scene + info)", 1e6 * t_sim, "us"))
+    t_scene = per_call(lambda: core._scene(np.float64(0.05), traj, obs), calls, repeats)
+    rows.append(Row("of which target and obstacle motion (`Trajectory.evaluate`, `state`)", 1e6 * t_scene, "us"))
+    data = sim.robot.kernel_data
+    args = (
+        True, q[None], a64[None], jv[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 4, 3)),
+        np.zeros((1, 4, 3)), np.zeros((1, 4)), np.ones((1, 4), bool), np.zeros(1), np.ones(1),
+        data["cos_alpha"], data["sin_alpha"], data["dh_d"], data["velocity_limits"], data["position_limits"],
+        data["link_start"], data["link_end"], data["link_radii"], 0.01, 1e-9, sim.reward.kernel_parameters(),
+    )  # fmt: skip
+    t_kernel = per_call(lambda: kernels.simulation_step(*args), calls, repeats)
+    rows.append(Row("of which the `simulation_step` kernel call (dispatch, compute, 20 outputs)", 1e6 * t_kernel, "us"))
+    return rows
+
+
+def parallel_probe(repeats: int) -> list[Row]:
+    """The forward-kinematics kernel compiled serial and with ``parallel=True`` (``prange`` over the batch)."""
+    from numba import njit, prange
+
+    from pa10_gym.kernels import fk_into
+
+    def body(q, cos_alpha, sin_alpha, dh_d):
+        count, n = q.shape
+        origins = np.empty((count, n + 1, 3))
+        axes = np.empty((count, n + 1, 3))
+        rotations = np.empty((count, n + 1, 3, 3))
+        for b in prange(count):
+            fk_into(q[b], cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
+        return origins, axes, rotations
+
+    from pa10_gym.robot import PA10_7C
+
+    data = PA10_7C.kernel_data
+    rows = []
+    variants = (("serial", njit(body)), ("parallel=True", njit(parallel=True)(body)))
+    for count in (1, 1024, 4096):
+        q = np.random.default_rng(0).uniform(-1.0, 1.0, size=(count, 7))
+        for label, fn in variants:
+            t = per_call(lambda fn=fn, q=q: fn(q, data["cos_alpha"], data["sin_alpha"], data["dh_d"]), 50, repeats)
+            rows.append(Row(f"forward kinematics kernel, N = {count}, {label}", 1e6 * t, "us", "per call"))
+    return rows
+
+
 def profile_single_env(steps: int) -> list[tuple[str, float, int]]:
     """Where a single-env step spends its time: ``(function, share of total, calls per step)``."""
     import cProfile
@@ -332,6 +423,83 @@ def profile_single_env(steps: int) -> list[tuple[str, float, int]]:
     return rows[:10] + rows[-1:]
 
 
+def bottleneck_notes(rates: dict[str, float], layers: list[Row], probe: list[Row]) -> list[str]:
+    """One paragraph per missed target: where the time goes, from this run's numbers."""
+    layer = {r.name: r.value for r in layers}
+    cart_wrapped, cart_bare, wrapped, bare, sim, scene, kernel = (layer[r.name] for r in layers)  # order of step_layers
+    fk = {r.name: r.value for r in probe}
+    notes = []
+    pusher = rates.get("Pusher-v5")
+    if not pusher:
+        return ["- Pusher-v5 was not measured (install the `bench` extra): no ratios."]
+    us_pusher = 1e6 / pusher
+    if rates["PA10Avoid-v1"] < 3 * pusher:
+        notes.append(
+            f"- **Single env.** 3x Pusher-v5 means {us_pusher / 3:.1f} us per step; a step costs {wrapped:.1f} us "
+            f"through `gym.make` and {bare:.1f} us unwrapped. CartPole-v1 costs {cart_wrapped:.1f} us wrapped and "
+            f"{cart_bare:.1f} us bare, so Gymnasium's wrappers alone take about {cart_wrapped - cart_bare:.1f} us. "
+            f"Of the unwrapped step, `Simulation.step` is {sim:.1f} us: the compiled kernel call {kernel:.1f} us "
+            f"(dispatch of 23 arguments and boxing of 20 result arrays dominate; the arithmetic is about 1 us), the "
+            f"target and obstacle motion in numpy {scene:.1f} us, the rest building the measurement, the transition "
+            "and the info dict in Python; `env.step` adds action validation and the scalar info. Reaching 3x needs "
+            "the whole step (motion, info) in one compiled call returning one packed buffer, and a leaner info."
+        )
+    if rates["vector1024"] < 100 * pusher:
+        per_env = 1e6 / rates["vector1024"]
+        fk_row = fk["forward kinematics kernel, N = 1024, serial"] / 1024
+        gain = (
+            fk["forward kinematics kernel, N = 1024, serial"] / fk["forward kinematics kernel, N = 1024, parallel=True"]
+        )
+        notes.append(
+            f"- **Vector env, N = 1024.** 100x Pusher-v5 means {us_pusher / 100:.2f} us per env-step; it takes "
+            f"{per_env:.2f} us. The fused kernel does the arithmetic of the step (forward kinematics alone is "
+            f"{fk_row:.2f} us per env: 14 sin/cos; then 16 link-obstacle pairs, observation, reward) on one thread. "
+            f"`parallel=True` {'pays' if gain > 1 else 'does not pay'} here (forward kinematics at N = 1024: "
+            f"{gain:.2f}x the serial speed, table below): on a shared 2-core machine the threads compete with the "
+            "other jobs; with idle cores the batch kernels are the part that would scale."
+        )
+    if rates["env_dann_single"] < pusher:
+        notes.append(
+            f"- **Env + DANN, single.** 1x Pusher-v5 means {us_pusher:.0f} us per step for env and policy together; "
+            f"the DANN `predict` alone costs {1e6 * rates['predict_dann']:.0f} us (observation decoding, the QP "
+            "data, the compiled Newton advance, the result with its residuals), with the env step on top. The "
+            "Python objects around each call (KinematicState, VelocityQP with its critical points, ControlResult) "
+            "cost more than the compiled work; a policy path that goes from observation to action in one kernel "
+            "would reach it."
+        )
+    if rates["env_dann_1024"] < 30 * pusher:
+        notes.append(
+            f"- **Vector env + DANN, N = 1024.** 30x Pusher-v5 means {us_pusher / 30:.2f} us per env-step; it takes "
+            f"{1e6 / rates['env_dann_1024']:.2f} us, of which the batched DANN advance {1e6 * rates['dann_batch']:.2f} "
+            "us per env (semismooth Newton, about 8 iterations of a 7x7 solve per period from u = 0) and the QP "
+            "data of 16 pairs per env; single-threaded, the network's arithmetic alone exceeds the target."
+        )
+    if rates["predict_ratio"] > 1:
+        notes.append(
+            f"- **DANN vs exact QP.** The two `predict`s share decoding, the QP data and the result "
+            f"({1e6 * rates['predict_qp']:.0f} us for the QP in all); the difference is the network's advance "
+            "against quadprog's solve."
+        )
+    if rates["reset_random"] > 1e-3:
+        notes.append(
+            f"- **`RandomTask` reset.** {1e3 * rates['reset_random']:.2f} ms per env: batched scenario sampling "
+            "(`pa10_gym.tasks`) draws and checks the scenarios in numpy (safe-start and scene-box checks over the "
+            "nominal motion); the kernels' share of it is the forward kinematics and proximity of those checks."
+        )
+    if not (rates["paper_wall"] <= 0.3 and rates["paper_diff"] <= 1e-4):
+        notes.append(
+            f"- **Paper run.** {rates['paper_wall']:.3f} s: scipy's BDF (Python) drives about 1100 right-hand sides "
+            "and 200 Jacobians; each right-hand side is one compiled call plus the target and obstacle motion in "
+            "numpy, each Jacobian the QP derivatives in numpy."
+        )
+    if not (rates["jit_cold"] <= 20 and rates["jit_warm"] <= 1):
+        notes.append(
+            f"- **JIT.** {rates['jit_cold']:.1f} s CPU to compile every kernel on first use, {rates['jit_warm']:.2f} s "
+            "to import and load them from the cache; the largest are the QP data and the annealing advance."
+        )
+    return notes or ["- Every target is met."]
+
+
 def format_value(row: Row) -> str:
     """The value with sensible precision."""
     if not np.isfinite(row.value):
@@ -347,6 +515,10 @@ def write_report(
     rows: list[Row],
     targets: list[tuple[str, str, bool | None]],
     profile: list[tuple[str, float, int]],
+    layers: list[Row],
+    probe: list[Row],
+    notes: list[str],
+    load_end: str,
 ) -> None:
     """Write the markdown report."""
     lines = [
@@ -365,6 +537,24 @@ def write_report(
         "| target | measured | met |",
         "| --- | --- | --- |",
         *(f"| {t} | {m} | {'yes' if ok else 'no' if ok is not None else 'n/a'} |" for t, m, ok in targets),
+        "",
+        f"Load average at the end of the run: {load_end}.",
+        "",
+        "## What bounds the targets not met",
+        "",
+        *notes,
+        "",
+        "## A single-env step, layer by layer (median time per call)",
+        "",
+        "| layer | time | unit |",
+        "| --- | ---: | --- |",
+        *(f"| {r.name} | {format_value(r)} | {r.unit} |" for r in layers),
+        "",
+        "## `parallel=True` over the batch",
+        "",
+        "| kernel | time | unit | note |",
+        "| --- | ---: | --- | --- |",
+        *(f"| {r.name} | {format_value(r)} | {r.unit} | {r.note} |" for r in probe),
         "",
         "## Where a single-env step spends its time (cProfile, own time)",
         "",
@@ -390,7 +580,8 @@ def main(argv: list[str] | None = None) -> int:
     jit_rows = jit_cost()
     rows, rates = benchmark_envs(args.quick, args.repeats)
     rows = jit_rows + rows
-    rates["jit_cold"], rates["jit_warm"] = jit_rows[0].value, jit_rows[1].value
+    rates["jit_cold"], rates["jit_warm"] = jit_rows[0].value, jit_rows[2].value
+    rates["jit_cold_wall"], rates["jit_warm_wall"] = jit_rows[1].value, jit_rows[3].value
     more_rows, more = benchmark_controllers(args.quick, args.repeats)
     rows += more_rows
     rates.update(more)
@@ -422,8 +613,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     for r in rows:
         print(f"{r.name:55s} {format_value(r):>14s} {r.unit:12s} {r.note}")
+    layers = step_layers(args.repeats)
+    probe = parallel_probe(args.repeats)
     profile = profile_single_env(500 if args.quick else 3000)
-    write_report(Path(args.out), command, rows, targets, profile)
+    notes = bottleneck_notes(rates, layers, probe)
+    load_end = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    write_report(Path(args.out), command, rows, targets, profile, layers, probe, notes, load_end)
     print(f"wrote {args.out}")
     return 0
 

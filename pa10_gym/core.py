@@ -7,7 +7,7 @@ everything the observation, reward and info need at one instant. Both accept a b
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -162,7 +162,7 @@ def measure(
     """
     q = np.asarray(q, dtype=float)
     zeros = np.zeros(q.shape[:-1])
-    return _simulate(model, None, 1.0, False, q, q, q, t, zeros, zeros, trajectory, obstacles)[1]
+    return _simulate(model, _NO_REWARD, 1.0, False, q, q, q, t, zeros, zeros, trajectory, obstacles)[1]
 
 
 def _scene(t: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> tuple[np.ndarray, ...]:
@@ -180,7 +180,7 @@ _NO_REWARD = np.zeros(len(kernels.REWARD_PARAMETERS))
 
 def _simulate(
     model: RobotModel,
-    reward: Reward | None,
+    reward_parameters: np.ndarray,
     dt: float,
     advance: bool,
     q: np.ndarray,
@@ -221,7 +221,7 @@ def _simulate(
         data["link_radii"],
         float(dt),
         CONTACT_TOLERANCE,
-        _NO_REWARD if reward is None else reward.kernel_parameters(),
+        reward_parameters,
     )
     (q_next, velocity, clipped, n_clipped, hit, origins, axes, rotations, closest, s, distance, pair_clearance,
      direction, clearance, min_clearance, tracking_error, collision, observation, terms, total) = out  # fmt: skip
@@ -349,6 +349,8 @@ class Simulation:
         dt: control period [s].
         terminate_on_collision: whether a collision terminates the episode.
 
+    ``reward_parameters`` holds the reward's weights as the compiled step takes them.
+
     The horizon of an episode is ``H = round(T / dt)`` steps (``T`` the task duration); a
     collision at step ``k`` forfeits ``max(H - k + 1, 1)`` steps of it when it terminates.
     """
@@ -358,6 +360,10 @@ class Simulation:
     layout: ObservationLayout
     dt: float
     terminate_on_collision: bool
+    reward_parameters: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reward_parameters", self.reward.kernel_parameters())
 
     def start(self, q0: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> Transition:
         """The transition of a reset at ``t = 0`` from joint positions ``q0``, ``B + (n,)``."""
@@ -365,7 +371,7 @@ class Simulation:
         batch = q0.shape[:-1]
         zeros = np.zeros(batch)
         js, m, obs, terms, reward = _simulate(
-            self.robot, None, self.dt, False, q0, q0, q0, zeros, zeros, zeros, trajectory, obstacles
+            self.robot, _NO_REWARD, self.dt, False, q0, q0, q0, zeros, zeros, zeros, trajectory, obstacles
         )
         info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, zeros)
         info.update({f"reward_{name}": value for name, value in terms_by_name(terms, batch).items()})
@@ -399,7 +405,7 @@ class Simulation:
             forfeited = np.zeros_like(np.asarray(steps, dtype=float))
         phase = np.minimum(time, duration) / duration
         js, m, obs, terms, reward = _simulate(
-            self.robot, self.reward, self.dt, True, q, joint_velocity, action, time, phase, forfeited,
+            self.robot, self.reward_parameters, self.dt, True, q, joint_velocity, action, time, phase, forfeited,
             trajectory, obstacles,
         )  # fmt: skip
         info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, time)
