@@ -27,6 +27,10 @@ import pa10_gym  # noqa: F401  (registers the env ids)
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: The clock of every timed figure: wall time by default, the process's CPU time with ``--cpu-time``
+#: (on a shared machine the CPU time of a single-threaded run is the steadier measure).
+CLOCK: list[Callable[[], float]] = [time.perf_counter]
+
 
 @dataclass(frozen=True)
 class Row:
@@ -43,9 +47,9 @@ def median_time(fn: Callable[[], None], repeats: int) -> float:
     fn()
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = CLOCK[0]()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK[0]() - t0)
     return statistics.median(times)
 
 
@@ -110,6 +114,7 @@ def jit_cost() -> list[Row]:
     The numba cache goes to a temporary ``NUMBA_CACHE_DIR``: the first process compiles every
     kernel (as after an install), the second loads them from the cache.
     """
+    import resource
     import subprocess
     import tempfile
 
@@ -117,13 +122,15 @@ def jit_cost() -> list[Row]:
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
         for label in ("empty cache (first use after install)", "warm cache"):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             out = subprocess.run(
                 [sys.executable, "-c", JIT_SCRIPT], env=env, capture_output=True, text=True, check=True, cwd=ROOT
             )
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
             t_import, t_total = (float(x) for x in out.stdout.split())
-            rows.append(
-                Row(f"import + first use of every kernel, {label}", t_total, "s", f"import alone {t_import:.2f} s")
-            )
+            rows.append(Row(f"import + first use of every kernel, {label}, CPU time", cpu, "s", "whole process"))
+            rows.append(Row("same, wall time", t_total, "s", f"import alone {t_import:.2f} s wall"))
     return rows
 
 
@@ -220,14 +227,24 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     rows.append(Row("DANN step solve, batched, per env (N = 1024)", 1e6 * t_batch, "us", "one advance call"))
 
     scenario = PaperTask().sample(np.random.default_rng(0))
-    paper = run_network_ode(scenario, method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL)
+    runs: list = []
+
+    def paper_run() -> None:
+        runs.append(run_network_ode(scenario, method=ODE_METHOD, rtol=ODE_RTOL, atol=ODE_ATOL))
+
+    t_paper = median_time(paper_run, repeats)
+    paper = runs[-1]
+    t0 = CLOCK[0]()
     reference = run_network_ode(scenario, method="LSODA", rtol=1e-11, atol=1e-13)
+    t_reference = CLOCK[0]() - t0
     ee_diff = float(np.max(np.linalg.norm(paper.end_effector - reference.end_effector, axis=-1)))
     clear_diff = float(np.max(np.abs(paper.clearance - reference.clearance)))
-    rates["paper_wall"], rates["paper_diff"] = paper.wall_time, ee_diff
-    label = f"paper run, eq. 11 ODE ({ODE_METHOD}, rtol {ODE_RTOL:g}), wall time"
-    rows.append(Row(label, paper.wall_time, "s", "1001 samples, as in `pa10-gym reproduce`"))
-    rows.append(Row("same equations, LSODA rtol 1e-11 (reference), wall time", reference.wall_time, "s", ""))
+    rates["paper_wall"], rates["paper_diff"] = t_paper, ee_diff
+    label = f"paper run, eq. 11 ODE ({ODE_METHOD}, rtol {ODE_RTOL:g})"
+    rows.append(
+        Row(label, t_paper, "s", f"1001 samples, as in `pa10-gym reproduce`; {paper.evaluations} right-hand sides")
+    )
+    rows.append(Row("same equations, LSODA rtol 1e-11 (reference)", t_reference, "s", "one run"))
     rows.append(Row("max end-effector difference, paper run vs reference", 1e3 * ee_diff, "mm", ""))
     rows.append(Row("max clearance difference, paper run vs reference", 1e3 * clear_diff, "mm", ""))
 
@@ -388,11 +405,13 @@ def parallel_probe(repeats: int) -> list[Row]:
     data = PA10_7C.kernel_data
     rows = []
     variants = (("serial", njit(body)), ("parallel=True", njit(parallel=True)(body)))
+    clock, CLOCK[0] = CLOCK[0], time.perf_counter  # threads: wall time, whatever the clock of the run
     for count in (1, 1024, 4096):
         q = np.random.default_rng(0).uniform(-1.0, 1.0, size=(count, 7))
         for label, fn in variants:
             t = per_call(lambda fn=fn, q=q: fn(q, data["cos_alpha"], data["sin_alpha"], data["dh_d"]), 50, repeats)
-            rows.append(Row(f"forward kinematics kernel, N = {count}, {label}", 1e6 * t, "us", "per call"))
+            rows.append(Row(f"forward kinematics kernel, N = {count}, {label}", 1e6 * t, "us", "per call, wall time"))
+    CLOCK[0] = clock
     return rows
 
 
@@ -524,7 +543,9 @@ def write_report(
     lines = [
         "# Benchmarks",
         "",
-        f"Produced by `{command}`; every number below comes from that one run.",
+        f"Produced by `{command}`; every number below comes from that one run. Times are "
+        + ("the process's CPU time" if CLOCK[0] is time.process_time else "wall time")
+        + " (medians of the repeats); the JIT rows give both.",
         "",
         *machine_description(),
         "",
@@ -575,8 +596,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="report file")
     parser.add_argument("--quick", action="store_true", help="fewer steps (for a smoke run)")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per measurement")
+    parser.add_argument("--cpu-time", action="store_true", help="time by the process's CPU time, not wall time")
     args = parser.parse_args(argv)
-    command = "python benchmarks/run.py" + (" --quick" if args.quick else "")
+    if args.cpu_time:
+        CLOCK[0] = time.process_time
+    command = "python benchmarks/run.py" + (" --quick" if args.quick else "") + (" --cpu-time" if args.cpu_time else "")
     jit_rows = jit_cost()
     rows, rates = benchmark_envs(args.quick, args.repeats)
     rows = jit_rows + rows
@@ -609,8 +633,10 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     cold, warm = rates["jit_cold"], rates["jit_warm"]
     targets.append(
-        ("JIT: first use after install <= 20 s, warm <= 1 s", f"{cold:.1f} s, {warm:.2f} s", cold <= 20 and warm <= 1)
-    )
+        ("JIT: first use after install <= 20 s, warm <= 1 s (CPU time of the process)",
+         f"{cold:.1f} s, {warm:.2f} s (wall {rates['jit_cold_wall']:.1f} s, {rates['jit_warm_wall']:.2f} s)",
+         cold <= 20 and warm <= 1)
+    )  # fmt: skip
     for r in rows:
         print(f"{r.name:55s} {format_value(r):>14s} {r.unit:12s} {r.note}")
     layers = step_layers(args.repeats)
