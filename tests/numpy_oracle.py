@@ -255,3 +255,34 @@ def simulation_step(sim, q, joint_velocity, action, steps, trajectory, obstacles
         sim.reward, error, min_clearance, clipped, joint_velocity / model.velocity_limits, hit, collision, forfeited
     )
     return q_next, obs, sum(terms.values()), terms, min_clearance
+
+
+def dual_advance(matrix, lower, upper, y, coefficients, tol, max_iterations):
+    """The dual network's implicit substeps by batched numpy semismooth Newton, ``(y, iterations)``."""
+    gram = matrix @ np.swapaxes(matrix, -1, -2)
+    n_states, n_rows = y.shape
+    iterations = np.zeros(n_states, dtype=int)
+
+    def field(y):
+        gy = np.einsum("nij,nj->ni", gram, y)
+        z = gy - y
+        return np.clip(z, lower, upper) - gy, (z > lower) & (z < upper)
+
+    phi, inside = field(y)
+    y_previous = y
+    for implicit, a_now, a_previous in coefficients:
+        known = y if a_previous == 0.0 else a_now * y - a_previous * y_previous
+        y_previous = y
+        residual = y - known - implicit * phi
+        pending = ~(np.abs(residual).max(axis=-1) <= tol)
+        for _ in range(max_iterations):
+            if not pending.any():
+                break
+            jac = implicit * ((~inside)[:, :, None] * gram)
+            jac[:, np.arange(n_rows), np.arange(n_rows)] += 1.0 + implicit * inside
+            y = y - np.linalg.solve(jac, residual[..., None])[..., 0] * pending[:, None]
+            iterations += pending
+            phi, inside = field(y)
+            residual = y - known - implicit * phi
+            pending = ~(np.abs(residual).max(axis=-1) <= tol)
+    return y, iterations

@@ -236,3 +236,26 @@ def test_singular_newton_systems_get_the_minimum_norm_least_squares_solution():
     np.testing.assert_allclose(solve_linear(matrix, np.array([1.0, 1.0, 1.0])), [1.0, 0.5, 0.0], atol=1e-15)
     full = rng.normal(size=(7, 7)) + 7 * np.eye(7)
     np.testing.assert_allclose(solve_linear(full, np.ones(7)), np.linalg.solve(full, np.ones(7)), rtol=0, atol=1e-12)
+
+
+def test_dual_network_advance_equals_the_numpy_oracle_to_the_newton_tolerance(controller_states):
+    from baselines.dual_network import DualNetworkController, dual_network_system
+
+    controller = DualNetworkController(Formulation("octant"))
+    problem = controller.formulation(controller_states)
+    matrix, lower, upper = dual_network_system(problem)
+    keep = np.flatnonzero(np.any(np.isfinite(lower) | np.isfinite(upper), axis=0))
+    matrix, lower, upper = matrix[:, keep], lower[:, keep], upper[:, keep]
+    y0 = np.random.default_rng(9).normal(scale=0.1, size=(40, len(keep)))
+    total = controller.period / controller.time_constant
+    y, iterations, converged, _ = controller._advance(matrix, lower, upper, y0, total)
+    from baselines.annealing import substep_schedule
+
+    schedule = substep_schedule(total, controller.substeps, controller.substep_ratio)
+    y_ref, it_ref = oracle.dual_advance(
+        matrix, lower, upper, y0, coefficient_array(schedule, "bdf2"), controller.newton_tolerance,
+        controller.max_newton_iterations,
+    )  # fmt: skip
+    done = converged & (iterations == it_ref)  # a rounding-level difference may cost one iteration elsewhere
+    assert done.sum() >= 35 and np.abs(iterations - it_ref).max() <= 1
+    np.testing.assert_allclose(y[done], y_ref[done], rtol=0, atol=10 * controller.newton_tolerance)
