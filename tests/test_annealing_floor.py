@@ -31,7 +31,7 @@ def test_floor_field_and_jacobian_match_their_definition_and_finite_differences(
     ev = network_field(rows, u, network.alpha, network.floor)
     plain = network_field(rows, u, network.alpha)
     np.testing.assert_allclose(ev.field, plain.field - network.alpha * network.floor * u, rtol=0, atol=1e-14)
-    d_u, _ = network_jacobian(rows, ev, u, network.alpha, floor=network.floor)
+    d_u, _ = network_jacobian(rows, ev, u, network.alpha)  # the floor enters through ev
     h = 1e-7
     numeric = np.empty((7, 7))
     for j in range(7):
