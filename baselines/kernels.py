@@ -654,7 +654,8 @@ def dual_field_into(gram, lower, upper, y, gy, inside, out):
 @njit(cache=True)
 def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
     """Integrate the dual network ``dy/dtau = P(G y - y) - G y``, ``G = E E^T``, over implicit
-    substeps solved by semismooth Newton with the Jacobian ``-((I - D) G + D)``.
+    substeps solved by semismooth Newton with the Jacobian ``-((I - D) G + D)``, each substep
+    converged when ``max |residual| <= tol * max(1, max |y_known|)`` (relative, per state).
 
     Args:
         matrix: ``E``, ``(N, M, n)``; lower, upper: the box ``Omega``, ``(N, M)``; y0: ``(N, M)``.
@@ -692,11 +693,17 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
             for i in range(m):
                 known[i] = y[i] if a_previous == 0.0 else a_now * y[i] - a_previous * y_previous[i]
                 y_previous[i] = y[i]
+            # Relative to the state's own size (y can be in the thousands), so the decision does not
+            # depend on rounding: a state converges alike alone and in a batch.
+            bound = 1.0
+            for i in range(m):
+                bound = max(bound, abs(known[i]))
+            bound *= tol
             worst = 0.0
             for i in range(m):
                 residual[i] = y[i] - known[i] - implicit * phi[i]
                 worst = nan_max(worst, residual[i])
-            pending = not worst <= tol
+            pending = not worst <= bound
             for _ in range(max_iterations):
                 if not pending:
                     break
@@ -713,7 +720,7 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
                 for i in range(m):
                     residual[i] = y[i] - known[i] - implicit * phi[i]
                     worst = nan_max(worst, residual[i])
-                pending = not worst <= tol
+                pending = not worst <= bound
             if pending:
                 converged[b] = False
         for i in range(m):
