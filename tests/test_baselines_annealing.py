@@ -66,6 +66,28 @@ def test_network_jacobians_match_finite_differences(weighting, scheme):
     np.testing.assert_allclose(d_q[0], fd_q, atol=1e-6 * np.abs(fd_q).max())
 
 
+def test_eq10_settles_slowly_where_its_obstacle_rows_are_weak():
+    """The slow mode of eq. (10) (docs/paper-reproduction.md, "slow mode"): on these states some
+    obstacle rows are still violated at more than 1 cm/s after 1e7 time constants, and all of them are
+    satisfied to 1e-6 after 1e8. The network converges; it is slow, because the obstacle rows are small
+    outside the span of the tracking rows."""
+    states = sample_states(np.random.default_rng(2024), 60)
+    formulation = Formulation("halfspace")
+    problem = formulation(states)
+    _, qp_status, _, _ = QPController(formulation).solve(problem)
+    feasible = qp_status == SolveStatus.SOLVED
+
+    def worst_rate(period: float, substeps: int) -> np.ndarray:
+        network = AnnealingNetwork(weighting="eq10")
+        velocity = AnnealingController(formulation, network, period=period, substeps=substeps)(states).joint_velocity
+        excess = np.einsum("nij,nj->ni", problem.inequality_matrix, velocity) - problem.inequality_bound
+        rate = np.maximum(excess, 0.0) / np.maximum(problem.critical.distance.reshape(60, -1), 1e-6)
+        return np.max(rate[feasible], axis=-1)
+
+    assert np.max(worst_rate(10.0, 40)) > 1e-2
+    assert np.max(worst_rate(100.0, 46)) < 1e-6
+
+
 @pytest.mark.parametrize("weighting", ["eq10", "eq11"])
 def test_settled_network_output_is_feasible(states, weighting):
     """After 1e7 time constants the network's output satisfies eq. (9) up to the stated tolerances.
