@@ -2,8 +2,8 @@
 
 The dynamics, reward, observation and info come from the same :class:`~pa10_gym.core.Simulation`
 as the single env, called with batch shape ``(num_envs,)``; only resets (scenario sampling) loop
-over envs. Same seeds and actions give the same results as ``num_envs`` single envs under
-``TimeLimit`` with next-step autoreset (tested to 1e-12).
+over envs. Same seeds and actions give the same results as Gymnasium's ``SyncVectorEnv`` of
+``num_envs`` single envs under ``TimeLimit``, in each of its three autoreset modes (tested to 1e-12).
 """
 
 from __future__ import annotations
@@ -32,8 +32,17 @@ class PA10AvoidVectorEnv(VectorEnv):
 
     The MDP of every sub-env is the single env's (see its docstring). Vector specifics:
 
-    - Autoreset: next-step (Gymnasium's default). The step after an episode ends ignores that
-      env's action, resets it, and returns its first observation with reward 0 and both flags false.
+    - Autoreset (``autoreset_mode``, Gymnasium's :class:`~gymnasium.vector.AutoresetMode`):
+
+      - ``NEXT_STEP`` (default): the step after an episode ends ignores that env's action, resets
+        it, and returns its first observation with reward 0 and both flags false.
+      - ``SAME_STEP``: the step that ends an episode resets that env at once; it returns the reward
+        and flags of the last step but the next episode's first observation and reset info, with the
+        last observation in ``info["final_obs"]`` (object array, ``None`` for other envs) and the
+        last info in ``info["final_info"]`` (masks true only for the envs that ended).
+      - ``DISABLED``: nothing is reset by ``step``; reset the envs that ended with
+        ``reset(options={"reset_mask": terminated | truncated})`` before the next step (stepping
+        them earlier raises ``ResetNeeded``).
     - Truncation: after ``max_episode_steps`` steps (set by ``gym.make_vec`` from the registration,
       1000), done here since vector envs get no ``TimeLimit`` wrapper.
     - Seeding: ``reset(seed=s)`` seeds env ``i`` with ``s + i``; a list gives one seed per env.
@@ -48,6 +57,8 @@ class PA10AvoidVectorEnv(VectorEnv):
         task: as for the single env.
         max_episode_steps: truncation length, or ``None`` for none.
         render_env_index: which env ``render`` draws.
+        autoreset_mode: an :class:`~gymnasium.vector.AutoresetMode` or its value (``"NextStep"``,
+            ``"SameStep"``, ``"Disabled"``); ``gym.make_vec(..., autoreset_mode=...)`` passes it here.
         **env_kwargs: the single env's keyword arguments (``dt``, ``danger_distance``, reward
             weights, ``terminate_on_collision``, ``max_obstacles``, ``robot``, ``render_mode``,
             ``render_width``, ``render_height``); validated by its constructor.
@@ -66,6 +77,7 @@ class PA10AvoidVectorEnv(VectorEnv):
         *,
         max_episode_steps: int | None = None,
         render_env_index: int = 0,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -76,6 +88,7 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise ConfigurationError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
         if not 0 <= render_env_index < num_envs:
             raise ConfigurationError(f"render_env_index must lie in [0, {num_envs}), got {render_env_index}")
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
         render_mode = env_kwargs.pop("render_mode", None)
         if render_mode not in (None, "rgb_array"):
             raise ConfigurationError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
@@ -90,7 +103,11 @@ class PA10AvoidVectorEnv(VectorEnv):
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.render_env_index = int(render_env_index)
-        self.metadata = {**type(self).metadata, "render_fps": self._single.metadata["render_fps"]}
+        self.metadata = {
+            **type(self).metadata,
+            "render_fps": self._single.metadata["render_fps"],
+            "autoreset_mode": self.autoreset_mode,
+        }
         self.single_observation_space = self._single.observation_space
         self.single_action_space = self._single.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -140,13 +157,21 @@ class PA10AvoidVectorEnv(VectorEnv):
         return tr.observation.copy(), _vector_info(tr.info)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every env; envs whose episode ended on the previous step are reset instead."""
+        """Step every env; finished episodes are reset as ``autoreset_mode`` says (see the class docstring)."""
         if self._transition is None:
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         actions = validate_action(actions, self.action_space.shape)
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+            raise gym.error.ResetNeeded(
+                f"envs {np.flatnonzero(self._autoreset).tolist()} ended their episodes and autoreset_mode is "
+                "DISABLED; reset them with reset(options={'reset_mask': terminated | truncated}) first"
+            )
         self._steps += 1
         tr = self.simulation.step(self._q, actions, self._steps.astype(float), self._trajectory, self._obstacles)
         self._accept(tr)
+        if self.render_mode is not None:
+            self._trail.append(tr.measurement.ee_position[self.render_env_index].copy())
         terminated = tr.terminated.copy()
         truncated = (
             self._steps >= self.max_episode_steps
@@ -154,15 +179,26 @@ class PA10AvoidVectorEnv(VectorEnv):
             else np.zeros(self.num_envs, bool)
         )
         rewards = np.asarray(tr.reward, dtype=np.float64).copy()
-        restart = np.flatnonzero(self._autoreset)
-        if restart.size:
-            tr = self._reset_envs(restart, {})
-            rewards[restart] = 0.0
-            terminated[restart] = False
-            truncated[restart] = False
-        self._autoreset = terminated | truncated
-        if self.render_mode is not None and self.render_env_index not in restart:
-            self._trail.append(self._transition.measurement.ee_position[self.render_env_index].copy())
+        done = terminated | truncated
+        if mode == AutoresetMode.NEXT_STEP:
+            restart = np.flatnonzero(self._autoreset)
+            if restart.size:
+                tr = self._reset_envs(restart, {})
+                rewards[restart] = 0.0
+                terminated[restart] = False
+                truncated[restart] = False
+            self._autoreset = terminated | truncated
+        elif mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = tr.observation[i].copy()
+            final_info = _vector_info(tr.info, mask=done)
+            tr = self._reset_envs(np.flatnonzero(done), {})
+            info = _vector_info(tr.info)
+            info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
+            return tr.observation.copy(), rewards, terminated, truncated, info
+        elif mode == AutoresetMode.DISABLED:
+            self._autoreset = done
         return tr.observation.copy(), rewards, terminated, truncated, _vector_info(tr.info)
 
     def render(self) -> np.ndarray | None:
@@ -288,15 +324,32 @@ def _merge_transition(base: Transition, index: np.ndarray, rows: Transition, tak
     )
 
 
-def _vector_info(info: dict[str, Any]) -> dict[str, Any]:
-    """Gymnasium's vector info form: every key ``k`` with a bool mask ``_k`` (all envs carry every key)."""
+def _autoreset_mode(value: Any) -> AutoresetMode:
+    """``value`` as an :class:`AutoresetMode` (the enum or its string value)."""
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        raise ConfigurationError(
+            f"autoreset_mode must be a gymnasium.vector.AutoresetMode or one of "
+            f"{[m.value for m in AutoresetMode]}, got {value!r}"
+        ) from None
+
+
+def _vector_info(info: dict[str, Any], mask: np.ndarray | None = None) -> dict[str, Any]:
+    """Gymnasium's vector info form: every key ``k`` with a bool mask ``_k``.
+
+    Without ``mask`` all envs carry every key; with a ``(num_envs,)`` bool ``mask`` only those envs do
+    and the others' entries are zero (as Gymnasium's ``final_info``).
+    """
     out: dict[str, Any] = {}
     for key, value in info.items():
         if isinstance(value, dict):
-            out[key] = _vector_info(value)
+            out[key] = _vector_info(value, mask)
             n = len(next(iter(value.values())))
         else:
             out[key] = np.array(value, copy=True)
             n = len(out[key])
-        out[f"_{key}"] = np.ones(n, dtype=bool)
+            if mask is not None:
+                out[key][~mask] = 0
+        out[f"_{key}"] = np.ones(n, dtype=bool) if mask is None else mask.copy()
     return out
