@@ -50,7 +50,7 @@ class PA10AvoidVectorEnv(VectorEnv):
       ``reward_terms`` is a nested dict of the same form.
     - Reset options: those of the single env, applied to every env reset, plus ``reset_mask``
       (``(num_envs,)`` bool) to reset only some envs.
-    - Rendering: ``rgb_array`` renders the env ``render_env_index``.
+    - Rendering: ``rgb_array`` renders the env ``render_env_index``; :meth:`render_env` renders any.
 
     Args:
         num_envs: number of envs ``N`` >= 1.
@@ -122,8 +122,9 @@ class PA10AvoidVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._transition: Transition | None = None
-        self._trail: list[np.ndarray] = []
-        self._renderer: ArmRenderer | None = None
+        self._trails: list[list[np.ndarray]] = [[] for _ in range(n)]
+        self._paths: dict[int, np.ndarray] = {}
+        self._renderers: dict[int, ArmRenderer] = {}
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -171,7 +172,8 @@ class PA10AvoidVectorEnv(VectorEnv):
         tr = self.simulation.step(self._q, actions, self._steps.astype(float), self._trajectory, self._obstacles)
         self._accept(tr)
         if self.render_mode is not None:
-            self._trail.append(tr.measurement.ee_position[self.render_env_index].copy())
+            for i, point in enumerate(tr.measurement.ee_position):
+                self._trails[i].append(point.copy())
         terminated = tr.terminated.copy()
         truncated = (
             self._steps >= self.max_episode_steps
@@ -206,32 +208,43 @@ class PA10AvoidVectorEnv(VectorEnv):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make_vec")
             return None
+        return self.render_env(self.render_env_index)
+
+    def render_env(self, index: int) -> np.ndarray:
+        """An ``(H, W, 3)`` uint8 frame of env ``index`` (each rendered env keeps its own figure)."""
+        if self.render_mode is None:
+            raise ConfigurationError("render_env() needs render_mode='rgb_array'; pass it to gym.make_vec")
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:
+            raise ConfigurationError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
         if self._transition is None:
             raise gym.error.ResetNeeded("render() called before reset(); call reset() first")
-        i = self.render_env_index
-        if self._renderer is None:
-            self._renderer = ArmRenderer(*self._single.render_size, self.danger_distance)
+        i = int(index)
+        if i not in self._renderers:
+            self._renderers[i] = ArmRenderer(*self._single.render_size, self.danger_distance)
+        if i not in self._paths:
+            trajectory = self._scenarios[i].trajectory
+            self._paths[i] = trajectory.position(np.linspace(0.0, float(trajectory.duration), 200))
         m = self._transition.measurement
-        trajectory = self._scenarios[i].trajectory
         mask = self._obstacles.mask[i]
-        self._renderer.draw(
+        self._renderers[i].draw(
             origins=m.kinematics.origins[i],
             link_start=self.robot.link_start,
             link_end=self.robot.link_end,
             obstacle_positions=m.obstacle_positions[i][mask],
             obstacle_radii=self._obstacles.radii[i][mask],
-            path=trajectory.position(np.linspace(0.0, float(trajectory.duration), 200)),
-            trail=np.array(self._trail),
+            path=self._paths[i],
+            trail=np.array(self._trails[i]),
             target=m.target_position[i],
-            title=f"env {i}   t = {self._steps[i] * self.dt:.2f} s   error = {1e3 * m.tracking_error[i]:.2f} mm",
+            title=f"env {i}   t = {self._steps[i] * self.dt:.2f} s   error = {1e3 * m.tracking_error[i]:.2f} mm   "
+            f"min clearance = {float(m.min_clearance[i]):.3f} m",
         )
-        return self._renderer.rgb_array()
+        return self._renderers[i].rgb_array()
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Release the renderer."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Release the renderers."""
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers = {}
 
     # ------------------------------------------------------------------------------------------
     def _seeds(self, seed: int | list[int | None] | None) -> list[int | None]:
@@ -270,8 +283,10 @@ class PA10AvoidVectorEnv(VectorEnv):
         else:
             merged = _merge_transition(self._transition, index, start)
         self._accept(merged)
-        if self.render_env_index in index:
-            self._trail = [merged.measurement.ee_position[self.render_env_index].copy()]
+        if self.render_mode is not None:
+            for i in index:
+                self._trails[i] = [merged.measurement.ee_position[i].copy()]
+                self._paths.pop(int(i), None)
         return merged
 
     def _accept(self, tr: Transition) -> None:

@@ -22,6 +22,8 @@ from pa10_gym.trajectories import line
 # Obstacle and target positions come from tasks and reset options and are not bounded, so their
 # Box entries are infinite by design; that is the one checker warning expected here.
 INFINITE_BOUND = "A Box observation space (minimum|maximum) value is"
+# The checker also opens render_mode="human", which warns (once per process) on headless machines.
+NO_WINDOW = "render_mode='human' cannot open a window"
 
 
 def _checked(fn, *args, **kwargs):
@@ -30,7 +32,7 @@ def _checked(fn, *args, **kwargs):
         fn(*args, **kwargs)
     import re
 
-    return [str(w.message) for w in caught if not re.search(INFINITE_BOUND, str(w.message))]
+    return [str(w.message) for w in caught if not re.search(f"{INFINITE_BOUND}|{NO_WINDOW}", str(w.message))]
 
 
 @pytest.mark.parametrize("env_id", pa10_gym.ENV_IDS)

@@ -1,11 +1,12 @@
-"""SB3 on the native vector env: the VecEnv adapter's autoreset and a short PPO training."""
+"""SB3 on the native vector env: the VecEnv adapter's autoreset, frames, episode infos and a short PPO training."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from stable_baselines3 import PPO
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 from agents.sb3_vec_env import SB3VecEnv
 
@@ -44,3 +45,75 @@ def test_ppo_trains_on_the_batched_env():
     obs = venv.reset()
     actions, _ = model.predict(obs, deterministic=True)
     assert actions.shape == (8, 7) and np.all(np.abs(actions) <= 1.0)
+
+
+def test_get_images_gives_one_frame_per_env_and_sb3_tiles_them():
+    n = 3
+    venv = SB3VecEnv(_vec(n, render_mode="rgb_array", render_width=96, render_height=80))
+    venv.seed(4)
+    venv.reset()
+    venv.step(np.zeros((n, 7), np.float32))
+    frames = venv.get_images()
+    assert len(frames) == n
+    assert all(f.shape == (80, 96, 3) and f.dtype == np.uint8 for f in frames)
+    assert not np.array_equal(frames[0], frames[1])  # each env its own scene (random tasks differ)
+    np.testing.assert_array_equal(frames[2], venv.vector_env.unwrapped.render_env(2))
+    tiled = venv.render()  # what VecVideoRecorder records: SB3's tile_images of all frames
+    assert tiled.shape == (2 * 80, 2 * 96, 3)
+    np.testing.assert_array_equal(tiled[:80, :96], frames[0])
+    venv.close()
+
+
+def test_get_images_without_rgb_array_render_mode_is_a_clear_error():
+    venv = SB3VecEnv(_vec(2))
+    venv.reset()
+    with pytest.raises(ValueError, match=r"render_mode='rgb_array'.*got render_mode=None"):
+        venv.get_images()
+
+
+def test_vec_video_recorder_records_every_env(tmp_path):
+    pytest.importorskip("moviepy", reason="SB3's VecVideoRecorder needs moviepy (not installed)")
+    from stable_baselines3.common.vec_env import VecVideoRecorder
+
+    venv = SB3VecEnv(_vec(2, render_mode="rgb_array", render_width=64, render_height=64))
+    recorder = VecVideoRecorder(venv, str(tmp_path), record_video_trigger=lambda step: step == 0, video_length=5)
+    recorder.reset()
+    for _ in range(6):
+        recorder.step(np.zeros((2, 7), np.float32))
+    recorder.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 0
+
+
+def test_episode_info_matches_sb3s_vec_monitor():
+    """``info["episode"]`` r and l as SB3's VecMonitor over DummyVecEnv of single envs gives them."""
+    n = 2
+    ours = SB3VecEnv(_vec(n, max_episode_steps=7))
+    theirs = VecMonitor(DummyVecEnv([lambda: gym.make("PA10AvoidRandom-v1", max_episode_steps=7) for _ in range(n)]))
+    ours.seed(3)
+    theirs.seed(3)
+    ours.reset()
+    theirs.reset()
+    rng = np.random.default_rng(2)
+    episodes = 0
+    for _ in range(20):
+        a = rng.uniform(-1, 1, size=(n, 7)).astype(np.float32)
+        _, _, d1, i1 = ours.step(a)
+        _, _, d2, i2 = theirs.step(a)
+        np.testing.assert_array_equal(d1, d2)
+        for mine, ref in zip(i1, i2, strict=True):
+            assert ("episode" in mine) == ("episode" in ref)
+            if "episode" in ref:
+                episodes += 1
+                assert mine["episode"]["l"] == ref["episode"]["l"] == 7
+                assert mine["episode"]["r"] == pytest.approx(ref["episode"]["r"], abs=1e-5)
+                assert 0 <= mine["episode"]["t"] <= 60
+    assert episodes == 2 * n
+
+
+def test_sb3_logs_episode_returns_without_a_monitor_wrapper():
+    venv = SB3VecEnv(_vec(2, max_episode_steps=16))
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=64)
+    assert len(model.ep_info_buffer) == 2 * 64 // (2 * 16)
+    assert all(info["l"] == 16 and np.isfinite(info["r"]) for info in model.ep_info_buffer)
