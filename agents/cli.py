@@ -80,6 +80,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     record, _ = run_episode(env, policy, seed=args.seed, max_steps=args.max_steps)
     frame = env.render()
     metrics = episode_metrics(record)
+    if args.html:
+        from pa10_gym.replay import write_episode_replay
+
+        write_episode_replay(args.html, record, env, title=f"{args.policy} on {args.env} (seed {args.seed})")
     import matplotlib.image
 
     matplotlib.image.imsave(out / "rollout.png", frame)
@@ -105,6 +109,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         f"{args.policy} on {args.env}: {metrics.length} steps, return {metrics.episode_return:.2f}, "
         f"max tracking error {1e3 * metrics.max_tracking_error:.3f} mm, min clearance {metrics.min_clearance:.4f} m, "
         f"collision {metrics.collision}; wrote {out}/rollout.png, timeseries.png, metrics.json"
+        + (f", {args.html}" if args.html else "")
     )
     return 0
 
@@ -213,6 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="reset seed")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--out", default="outputs/rollout", help="output folder")
+    p.add_argument("--html", default=None, help="also write an interactive replay (one self-contained HTML file)")
     p.set_defaults(func=cmd_rollout)
     p = sub.add_parser("reproduce", help="reproduce the paper's simulation study; write figures, metrics, data")
     p.add_argument("--out", default="outputs/reproduction", help="output folder")

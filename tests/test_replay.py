@@ -1,0 +1,229 @@
+"""The HTML replay: its data against the episode, the file's content, the CLI, and a real headless browser."""
+
+from __future__ import annotations
+
+import html
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pa10_gym  # noqa: F401  (registers the ids)
+from baselines.policy import make_policy
+from pa10_gym.errors import ConfigurationError
+from pa10_gym.replay import build_replay, replay_data, write_replay
+from pa10_gym.scoring import run_episode
+
+pytest.importorskip("plotly", reason="the replay needs plotly (pip install -e '.[replay]')")
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",  # software WebGL for the 3-D scene (a local, trusted file)
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--window-size=1000,1000",
+    "--virtual-time-budget=60000",
+]
+
+
+def _episode(env_id, steps, policy="dann"):
+    env = gym.make(env_id)
+    record, _ = run_episode(env, make_policy(policy, env), seed=3, max_steps=steps)
+    return record, env.unwrapped
+
+
+@pytest.fixture(scope="module")
+def moving():
+    record, env = _episode("PA10AvoidMoving-v1", 60)
+    return record, env, replay_data(record, env.scenario, env.robot, env.danger_distance, max_frames=25, title="m")
+
+
+def test_replay_data_samples_the_episode_as_it_happened(moving):
+    record, env, data = moving
+    steps = len(record.time)
+    index = np.round(np.linspace(0, steps - 1, 25)).astype(int)
+    np.testing.assert_array_equal(data.time, record.time[index])
+    assert data.time[0] == 0.0 and data.time[-1] == record.time[-1]
+    for f, i in enumerate(index):
+        kin = env.robot.forward(record.q[i])
+        np.testing.assert_allclose(data.origins[f], kin.origins, rtol=0, atol=1e-12)
+        # the arm's tip is the recorded end effector
+        np.testing.assert_allclose(data.origins[f, -1], record.ee_position[i], rtol=0, atol=1e-9)
+        centers, _ = env.scenario.obstacles.state(record.time[i])
+        np.testing.assert_allclose(data.obstacle_positions[f], centers, rtol=0, atol=1e-12)
+    assert not data.static_obstacles
+    brute = [min(c for c in row.ravel() if np.isfinite(c)) for row in record.clearance]
+    np.testing.assert_allclose(data.min_clearance, brute, rtol=0, atol=0)
+
+
+def test_frames_move_the_arm_trail_cursor_and_obstacles(moving):
+    _, _, data = moving
+    fig = build_replay(data)
+    assert len(fig.frames) == 25
+    assert [step["args"][0][0] for step in fig.layout.sliders[0].steps] == [f.name for f in fig.frames]
+    last = fig.frames[-1]
+    arm = last.data[0]
+    assert [v for v in arm.x if v is not None][-1] == pytest.approx(data.origins[-1, -1, 0])
+    assert len(last.data[2].x) == 25  # the trail holds every frame so far
+    assert list(last.data[4].x) == [data.time[-1]] * 2  # the timeline cursor is at the frame's time
+    shells = np.column_stack([last.data[6].x, last.data[6].y, last.data[6].z]).reshape(len(data.obstacle_radii), -1, 3)
+    radii = np.linalg.norm(shells - data.obstacle_positions[-1][:, None, :], axis=-1)
+    np.testing.assert_allclose(radii, (data.obstacle_radii + data.danger_distance)[:, None] * np.ones_like(radii))
+    lo, hi = np.array([r for r in (fig.layout.scene[a].range for a in ("xaxis", "yaxis", "zaxis"))]).T
+    assert np.all(hi - lo == pytest.approx(hi[0] - lo[0]))  # one cube: the scene is at scale
+    assert np.all(data.origins >= lo) and np.all(data.origins <= hi)
+
+
+def test_the_file_is_self_contained(tmp_path, moving):
+    _, _, data = moving
+    path = write_replay(tmp_path / "sub" / "replay.html", data)
+    text = path.read_text()
+    assert not re.search(r"<script[^>]+src=", text)  # plotly.js is inline
+    assert not re.search(r"<link[^>]+href=", text)
+    assert "Plotly.newPlot" in text and len(text) > 3_000_000
+
+
+def test_bad_frame_count_is_rejected(moving):
+    record, env, _ = moving
+    with pytest.raises(ConfigurationError, match="max_frames must be an integer >= 2, got 1"):
+        replay_data(record, env.scenario, env.robot, env.danger_distance, max_frames=1)
+
+
+def test_rollout_command_writes_the_replay(tmp_path):
+    target = tmp_path / "replay.html"
+    out = subprocess.run(
+        [sys.executable, "-m", "agents.cli", "rollout", "--policy", "zero", "--max-steps", "15"]
+        + ["--out", str(tmp_path / "out"), "--html", str(target)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    assert target.stat().st_size > 3_000_000 and str(target) in out.stdout
+    assert "zero on PA10Avoid-v1 (seed 0)" in target.read_text()
+
+
+# ------------------------------------------------------------------------------------------------
+# A real browser. A probe script, put first in a copy of the page, records console errors, uncaught
+# exceptions and every loaded resource, seeks to the last frame, and writes its findings into the DOM.
+PROBE = """<script>
+var probe = {errors: [], seek: null};
+var consoleError = console.error;
+console.error = function () {
+  probe.errors.push(Array.from(arguments).join(' '));
+  consoleError.apply(console, arguments);
+};
+window.addEventListener('error', function (e) {
+  probe.errors.push('error: ' + (e.message || e.target.src || e.target.href));
+}, true);
+window.addEventListener('unhandledrejection', function (e) { probe.errors.push('rejection: ' + e.reason); });
+function report() {
+  probe.resources = performance.getEntriesByType('resource').map(function (r) { return r.name; });
+  var out = document.createElement('pre');
+  out.id = 'probe';
+  out.textContent = JSON.stringify(probe);
+  document.body.appendChild(out);
+}
+function seek(tries) {
+  var gd = document.querySelector('.plotly-graph-div');
+  if (!(gd && gd._fullLayout && gd._transitionData && gd._transitionData._frames.length)) {
+    if (tries > 0) {
+      setTimeout(function () { seek(tries - 1); }, 100);
+    } else {
+      probe.errors.push('no plot');
+      report();
+    }
+    return;
+  }
+  var frames = gd._transitionData._frames;
+  var now = {mode: 'immediate', frame: {duration: 0, redraw: true}, transition: {duration: 0}};
+  try {
+    Plotly.animate(gd, [frames[frames.length - 1].name], now)
+      .then(function () { probe.seek = {x: gd.data[0].x, slider: gd._fullLayout.sliders[0].active}; })
+      .catch(function (e) { probe.errors.push('animate: ' + e); })
+      .finally(report);
+  } catch (e) {
+    probe.errors.push('animate: ' + e);
+    report();
+  }
+}
+window.addEventListener('load', function () { seek(300); });
+</script>"""
+
+
+def _probe_json(text: str) -> dict:
+    return json.loads(html.unescape(text))
+
+
+def _chromium() -> str:
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    pytest.skip("no Chromium here (the test setup installs it: apt-get install -y chromium)")
+
+
+def _browser(tmp_path: Path, page: Path, *action: str) -> subprocess.CompletedProcess:
+    profile = tmp_path / f"profile-{len(list(tmp_path.glob('profile-*')))}"
+    return subprocess.run(
+        [_chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *action, page.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=False,
+    )
+
+
+def test_the_replay_loads_without_errors_and_draws_in_a_headless_browser(tmp_path):
+    record, env = _episode("PA10Avoid-v1", 80)
+    data = replay_data(record, env.scenario, env.robot, env.danger_distance, max_frames=20)
+    page = write_replay(tmp_path / "replay.html", data)
+    probed = tmp_path / "probed.html"
+    probed.write_text(page.read_text().replace("<head>", "<head>" + PROBE, 1))
+
+    dom = _browser(tmp_path, probed, "--dump-dom")
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    found = re.search(r'<pre id="probe">(.*?)</pre>', dom.stdout, re.S)
+    assert found, f"the page did not finish loading: {dom.stdout[-1500:]}"
+    probe = _probe_json(found.group(1))
+    assert probe["errors"] == []
+    assert [r for r in probe["resources"] if not r.startswith(("file:", "data:", "blob:"))] == []  # nothing fetched
+    assert probe["seek"] is not None, "Plotly.animate to the last frame failed"
+    tip_x = [v for v in probe["seek"]["x"] if v is not None][-1]
+    assert tip_x == pytest.approx(data.origins[-1, -1, 0])  # the drawn arm is the last frame's
+    assert probe["seek"]["slider"] == len(data.time) - 1  # the slider followed
+
+    shot = tmp_path / "shot.png"
+    run = _browser(tmp_path, page, f"--screenshot={shot}")
+    assert run.returncode == 0 and shot.exists(), run.stderr[-2000:]
+    import matplotlib.image
+
+    pixels = (matplotlib.image.imread(shot)[..., :3] * 255).astype(int)
+    scene = pixels[80:560]  # the 3-D scene (a WebGL canvas) fills the top of the page
+    r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
+    arm = (np.abs(r - 0x1F) < 40) & (np.abs(g - 0x77) < 40) & (np.abs(b - 0xB4) < 40)
+    assert arm.sum() > 200, "the arm is not drawn: the WebGL canvas is blank"
+    assert np.mean(np.any(scene < 235, axis=-1)) > 0.05  # axes, panes, obstacles
+
+
+def test_the_browser_probe_reports_errors_and_a_missing_plot(tmp_path):
+    """The probe is not blind: a broken page without a plot is reported as such."""
+    page = tmp_path / "broken.html"
+    page.write_text("<html><head>" + PROBE + "</head><body><script>notDefined();</script></body></html>")
+    dom = _browser(tmp_path, page, "--dump-dom")
+    found = re.search(r'<pre id="probe">(.*?)</pre>', dom.stdout, re.S)
+    assert found, dom.stdout[-1500:]
+    errors = _probe_json(found.group(1))["errors"]
+    assert any("notDefined" in e for e in errors) and "no plot" in errors
