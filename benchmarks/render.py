@@ -61,7 +61,7 @@ def frame_times(env_id: str, frames: int, size: int, renderer: type | None, save
 
 
 def recorded_episode(env_id: str, size: int) -> tuple[float, str]:
-    """Seconds for one recorded 1000-step episode, and what was timed."""
+    """Seconds for one recorded 1000-step episode (zero actions), and what was timed."""
     env = gym.make(env_id, render_mode="rgb_array", render_width=size, render_height=size)
     has_moviepy = importlib.util.find_spec("moviepy") is not None
     with tempfile.TemporaryDirectory() as folder:
@@ -77,11 +77,13 @@ def recorded_episode(env_id: str, size: int) -> tuple[float, str]:
                 env.render()
             if terminated or truncated:
                 break
+        captured = time.perf_counter() - t0
         env.close()  # RecordVideo encodes the mp4 here
         elapsed = time.perf_counter() - t0
-    what = (
-        f"RecordVideo, {steps} steps, mp4 encoding included" if has_moviepy else f"{steps} steps + frames (no moviepy)"
-    )
+    if has_moviepy:
+        what = f"RecordVideo: {steps} steps and frames {captured:.1f} s, mp4 encoding {elapsed - captured:.1f} s"
+    else:
+        what = f"{steps} steps and frames; no moviepy, so no encoding"
     return elapsed, what
 
 
