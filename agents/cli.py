@@ -14,6 +14,7 @@ import argparse
 import json
 import shlex
 import sys
+import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ import pa10_gym
 from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
 from baselines.policy import make_policy
 from pa10_gym.plotting import plot_timeseries
+from pa10_gym.progress import activity, print_summary, written_since
 from pa10_gym.scoring import PredictPolicy, RandomPolicy, ZeroPolicy, episode_metrics, run_episode
 
 __all__ = ["POLICY_NAMES", "main", "make_policy_by_name"]
@@ -118,7 +120,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction`)."""
     from baselines.reproduction import run_reproduction
 
-    run_reproduction(Path(args.out), docs=Path(args.docs) if args.docs else None, quick=args.quick)
+    start = time.time()
+    with activity("reproducing the paper's simulation study"):
+        metrics = run_reproduction(Path(args.out), docs=Path(args.docs) if args.docs else None, quick=args.quick)
+    columns = ("run", "max tracking error [mm]", "min clearance [m]", "time in danger zone [s]", "wall time [s]")
+    rows = [
+        (r["label"], 1e3 * r["max_tracking_error"], min(map(min, r["min_clearance"])), r["danger_time"], r["wall_time"])
+        for r in metrics["runs"].values()
+    ]
+    written = written_since([args.out] + ([args.docs] if args.docs else []), start)
+    print_summary(f"paper reproduction ({metrics['wall_time_total']:.0f} s)", columns, rows, written)
     return 0
 
 
@@ -167,13 +178,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
     episodes_path, summary_path = write_suite_result(result, Path(args.out))
-    print(f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}:")
-    print(f"{'metric':<24}{'mean':>14}{'std':>14}{'worst':>14}")
-    for key, stats in result.summary.items():
-        if key == "collision":
-            continue
-        print(f"{key:<24}{stats['mean']:>14.6g}{stats['std']:>14.6g}{stats['worst']:>14.6g}")
-    print(f"wrote {episodes_path}, {summary_path}")
+    rows = [(key, s["mean"], s["std"], s["worst"]) for key, s in result.summary.items() if key != "collision"]
+    title = f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}"
+    print_summary(title, ("metric", "mean", "std", "worst"), rows, (episodes_path, summary_path))
     return 0
 
 
@@ -200,7 +207,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         command=command,
     )
+    start = time.time()
     run_comparison(config, log=lambda text: print(text, flush=True))
+    print_summary("comparison", (), (), written_since([args.docs, args.runs], start))
     return 0
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from agents.config import TEST_SEED
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.progress import progress
 from pa10_gym.scoring import EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
 
 __all__ = [
@@ -92,7 +93,8 @@ def evaluate_policy(
     env = gym.make(SUITES[suite])
     policy = policy if policy is not None else make_named_policy(name, env)
     seeds = tuple(seed + k for k in range(episodes))
-    metrics = tuple(episode_metrics(run_episode(env, policy, seed=s)[0]) for s in seeds)
+    shown = progress(seeds, description=f"{policy_label(name)} on {suite}")
+    metrics = tuple(episode_metrics(run_episode(env, policy, seed=s)[0]) for s in shown)
     env.close()
     summary = summarize(list(metrics))
     summary["collision_rate"] = dict(summary["collision"])
