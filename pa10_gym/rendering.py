@@ -20,6 +20,8 @@ import warnings
 
 import numpy as np
 
+from pa10_gym.reward import DANGER_DISTANCE
+
 __all__ = ["ArmRenderer", "display_available"]
 
 _POINT_RADIUS = 2.5  # [px] the smallest drawn disc
@@ -62,7 +64,7 @@ class ArmRenderer:
         self,
         width: int = 480,
         height: int = 480,
-        danger_distance: float = 0.05,
+        danger_distance: float = DANGER_DISTANCE,
         human: bool = False,
         limits: tuple[tuple[float, float], ...] = ((-0.7, 0.7), (-0.7, 0.7), (0.0, 1.4)),
         elevation: float = 20.0,
