@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import subprocess
 import sys
 import tempfile
@@ -39,7 +40,10 @@ def renderer_at(revision: str) -> type:
 
 
 def frame_times(env_id: str, frames: int, size: int, renderer: type | None, save: Path | None) -> np.ndarray:
-    """Seconds per ``env.render()`` over ``frames`` steps of one episode (a fresh renderer each run)."""
+    """Wall and CPU seconds per ``env.render()``, ``(frames, 2)``, over one episode (a fresh renderer each run).
+
+    The CPU time of this process is the steadier figure on a machine shared with other work.
+    """
     env = gym.make(env_id, render_mode="rgb_array", render_width=size, render_height=size)
     env.reset(seed=0)
     env.action_space.seed(0)
@@ -49,9 +53,9 @@ def frame_times(env_id: str, frames: int, size: int, renderer: type | None, save
     times = []
     for k in range(frames):
         env.step(0.3 * env.action_space.sample())
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         frame = env.render()
-        times.append(time.perf_counter() - t0)
+        times.append((time.perf_counter() - t0, time.process_time() - c0))
         if save is not None and k in (0, frames - 1):
             import matplotlib.image
 
@@ -99,13 +103,17 @@ def main(argv: list[str] | None = None) -> None:
         args.save_frames.mkdir(parents=True, exist_ok=True)
     old = renderer_at(args.baseline) if args.baseline else None
     print(f"{args.size} x {args.size} rgb_array frames, {args.frames} per env id; python {sys.version.split()[0]}")
-    print(f"{'env id':24} {'median ms':>10} {'p95 ms':>8}" + (f" {'baseline ms':>12} {'speed-up':>9}" if old else ""))
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; medians in ms (wall / CPU)")
+    head = f"{'env id':24} {'wall':>7} {'cpu':>7} {'p95 wall':>9}"
+    print(head + (f" {'old wall':>9} {'old cpu':>8} {'speed-up (cpu)':>15}" if old else ""))
     for env_id in pa10_gym.ENV_IDS:
-        new = frame_times(env_id, args.frames, args.size, None, args.save_frames)
-        line = f"{env_id:24} {1e3 * np.median(new):10.2f} {1e3 * np.percentile(new, 95):8.2f}"
+        new = 1e3 * frame_times(env_id, args.frames, args.size, None, args.save_frames)
+        wall, cpu = np.median(new, axis=0)
+        line = f"{env_id:24} {wall:7.2f} {cpu:7.2f} {np.percentile(new[:, 0], 95):9.2f}"
         if old is not None:
-            before = frame_times(env_id, max(20, args.frames // 5), args.size, old, args.save_frames)
-            line += f" {1e3 * np.median(before):12.2f} {np.median(before) / np.median(new):8.1f}x"
+            before = 1e3 * frame_times(env_id, max(20, args.frames // 5), args.size, old, args.save_frames)
+            old_wall, old_cpu = np.median(before, axis=0)
+            line += f" {old_wall:9.2f} {old_cpu:8.2f} {old_cpu / cpu:14.1f}x"
         print(line, flush=True)
     if not args.no_episode:
         seconds, what = recorded_episode("PA10Avoid-v1", args.size)
