@@ -288,7 +288,7 @@ def build_replay(data: ReplayData) -> Any:
             "xaxis": {"title": {"text": "x [m]"}, "range": ranges[0]},
             "yaxis": {"title": {"text": "y [m]"}, "range": ranges[1]},
             "zaxis": {"title": {"text": "z [m]"}, "range": ranges[2]},
-            "camera": {"eye": {"x": 1.5, "y": 1.3, "z": 0.6}},
+            "camera": {"eye": {"x": 1.7, "y": 1.5, "z": 0.75}},
         },
         updatemenus=[
             {
