@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from agents.registry import CONTROLLER_NAMES, POLICY_NAMES, check_policy_name, m
 from pa10_gym import files
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
 from pa10_gym.plotting import plot_timeseries
+from pa10_gym.progress import activity, print_summary, written_since
 from pa10_gym.scoring import episode_metrics, run_episode
 
 __all__ = ["USER_ERRORS", "build_parser", "main"]
@@ -76,6 +78,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     record, _ = run_episode(env, policy, seed=args.seed, max_steps=args.max_steps)
     frame = env.render()
     metrics = episode_metrics(record)
+    if args.html:
+        from pa10_gym.replay import write_episode_replay
+
+        write_episode_replay(args.html, record, env, title=f"{args.policy} on {args.env} (seed {args.seed})")
     import matplotlib.image
 
     files.atomic_write(out / "rollout.png", lambda tmp: matplotlib.image.imsave(tmp, frame, format="png"))
@@ -103,6 +109,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         f"{args.policy} on {args.env}: {metrics.length} steps, return {metrics.episode_return:.2f}, "
         f"max tracking error {1e3 * metrics.max_tracking_error:.3f} mm, min clearance {metrics.min_clearance:.4f} m, "
         f"collision {metrics.collision}; wrote {out}/rollout.png, timeseries.png, metrics.json"
+        + (f", {args.html}" if args.html else "")
     )
     return 0
 
@@ -113,8 +120,31 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     docs = files.check_output_folder(args.docs, "--docs") if args.docs else None
     out = _start_output(args)
-    run_reproduction(out, docs=docs, quick=args.quick)
+    start = time.time()
+    with activity("reproducing the paper's simulation study"):
+        metrics = run_reproduction(out, docs=docs, quick=args.quick)
     files.write_manifest(out, status="complete", command=_command(args))
+    columns = (
+        "run",
+        "max tracking error [mm]",
+        "min clearance [m]",
+        "time in danger zone [s]",
+        "final joint speed [rad/s]",
+        "wall time [s]",
+    )
+    rows = [
+        (
+            r["label"],
+            1e3 * r["max_tracking_error"],
+            r["min_clearance"],
+            r["danger_time"],
+            r["final_joint_speed"],
+            r["wall_time"],
+        )
+        for r in metrics["runs"].values()
+    ]
+    written = written_since([out] + ([docs] if docs else []), start)
+    print_summary(f"paper reproduction ({metrics['wall_time_total']:.0f} s)", columns, rows, written)
     return 0
 
 
@@ -167,13 +197,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
     episodes_path, summary_path = write_suite_result(result, out)
     files.write_manifest(out, status="complete", command=_command(args), files=[episodes_path, summary_path])
-    print(f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}:")
-    print(f"{'metric':<24}{'mean':>14}{'std':>14}{'worst':>14}")
-    for key, stats in result.summary.items():
-        if key == "collision":
-            continue
-        print(f"{key:<24}{stats['mean']:>14.6g}{stats['std']:>14.6g}{stats['worst']:>14.6g}")
-    print(f"wrote {episodes_path}, {summary_path}")
+    rows = [(key, s["mean"], s["std"], s["worst"]) for key, s in result.summary.items() if key != "collision"]
+    title = f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}"
+    print_summary(title, ("metric", "mean", "std", "worst"), rows, (episodes_path, summary_path))
     return 0
 
 
@@ -205,7 +231,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         command=command,
     )
+    start = time.time()
     run_comparison(config, log=lambda text: print(text, flush=True))
+    print_summary("comparison", (), (), written_since([args.docs, args.runs], start))
     return 0
 
 
@@ -242,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="reset seed")
     p.add_argument("--max-steps", type=_positive_int, default=None, help="stop after this many steps (>= 1)")
     p.add_argument("--out", default="outputs/rollout", help="output folder")
+    p.add_argument("--html", default=None, help="also write an interactive replay (one self-contained HTML file)")
     p.set_defaults(func=cmd_rollout)
     p = sub.add_parser("reproduce", help="reproduce the paper's simulation study; write figures, metrics, data")
     p.add_argument("--out", default="outputs/reproduction", help="output folder")

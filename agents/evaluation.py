@@ -21,6 +21,7 @@ from agents.config import TEST_SEED
 from agents.registry import make_named_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_text
+from pa10_gym.progress import progress
 from pa10_gym.scoring import EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
 
 __all__ = [
@@ -87,7 +88,8 @@ def evaluate_policy(
     env = gym.make(SUITES[suite])
     policy = policy if policy is not None else make_named_policy(name, env, seed=0)
     seeds = tuple(seed + k for k in range(episodes))
-    metrics = tuple(episode_metrics(run_episode(env, policy, seed=s)[0]) for s in seeds)
+    shown = progress(seeds, description=f"{policy_label(name)} on {suite}")
+    metrics = tuple(episode_metrics(run_episode(env, policy, seed=s)[0]) for s in shown)
     env.close()
     summary = summarize(list(metrics))
     summary["collision_rate"] = dict(summary["collision"])

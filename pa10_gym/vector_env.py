@@ -3,8 +3,8 @@
 The dynamics, reward, observation and info come from the same :class:`~pa10_gym.core.Simulation`
 as the single env, called with batch shape ``(num_envs,)``. Resets keep one generator per env
 and let the task draw all their scenarios in one batch (each still a function of its env's
-generator). Same seeds and actions give the same results as ``num_envs`` single envs under
-``TimeLimit`` with next-step autoreset (tested to 1e-12).
+generator). Same seeds and actions give the same results as Gymnasium's ``SyncVectorEnv`` of
+``num_envs`` single envs under ``TimeLimit``, in each of its three autoreset modes (tested to 1e-12).
 """
 
 from __future__ import annotations
@@ -34,8 +34,17 @@ class PA10AvoidVectorEnv(VectorEnv):
 
     The MDP of every sub-env is the single env's (see its docstring). Vector specifics:
 
-    - Autoreset: next-step (Gymnasium's default). The step after an episode ends ignores that
-      env's action, resets it, and returns its first observation with reward 0 and both flags false.
+    - Autoreset (``autoreset_mode``, Gymnasium's :class:`~gymnasium.vector.AutoresetMode`):
+
+      - ``NEXT_STEP`` (default): the step after an episode ends ignores that env's action, resets
+        it, and returns its first observation with reward 0 and both flags false.
+      - ``SAME_STEP``: the step that ends an episode resets that env at once; it returns the reward
+        and flags of the last step but the next episode's first observation and reset info, with the
+        last observation in ``info["final_obs"]`` (object array, ``None`` for other envs) and the
+        last info in ``info["final_info"]`` (masks true only for the envs that ended).
+      - ``DISABLED``: nothing is reset by ``step``; reset the envs that ended with
+        ``reset(options={"reset_mask": terminated | truncated})`` before the next step (stepping
+        them earlier raises ``ResetNeeded``).
     - Truncation: after ``max_episode_steps`` steps (set by ``gym.make_vec`` from the registration,
       1000), done here since vector envs get no ``TimeLimit`` wrapper.
     - Seeding: ``reset(seed=s)`` seeds env ``i`` with ``s + i``; a list gives one seed per env.
@@ -43,13 +52,15 @@ class PA10AvoidVectorEnv(VectorEnv):
       :data:`pa10_gym.core.INFO_KEYS`), each key ``k`` with its mask ``_k``.
     - Reset options: those of the single env, applied to every env reset, plus ``reset_mask``
       (``(num_envs,)`` bool) to reset only some envs.
-    - Rendering: ``rgb_array`` renders the env ``render_env_index``.
+    - Rendering: ``rgb_array`` renders the env ``render_env_index``; :meth:`render_env` renders any.
 
     Args:
         num_envs: number of envs ``N`` >= 1.
         task: as for the single env.
         max_episode_steps: truncation length, or ``None`` for none.
         render_env_index: which env ``render`` draws.
+        autoreset_mode: an :class:`~gymnasium.vector.AutoresetMode` or its value (``"NextStep"``,
+            ``"SameStep"``, ``"Disabled"``); ``gym.make_vec(..., autoreset_mode=...)`` passes it here.
         **env_kwargs: the single env's keyword arguments (``reward`` and its fields, ``dt``,
             ``terminate_on_collision``, ``max_obstacles``, ``robot``, ``scene``, ``render_mode``,
             ``render_width``, ``render_height``); validated by :func:`~pa10_gym.env.make_core`.
@@ -68,6 +79,7 @@ class PA10AvoidVectorEnv(VectorEnv):
         *,
         max_episode_steps: int | None = None,
         render_env_index: int = 0,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -78,6 +90,7 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise ConfigurationError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
         if not 0 <= render_env_index < num_envs:
             raise ConfigurationError(f"render_env_index must lie in [0, {num_envs}), got {render_env_index}")
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
         render_mode = env_kwargs.pop("render_mode", None)
         if render_mode not in (None, "rgb_array"):
             raise ConfigurationError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
@@ -92,7 +105,11 @@ class PA10AvoidVectorEnv(VectorEnv):
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.render_env_index = int(render_env_index)
-        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.dt))}
+        self.metadata = {
+            **type(self).metadata,
+            "render_fps": max(1, round(1.0 / self.dt)),
+            "autoreset_mode": self.autoreset_mode,
+        }
         self.single_observation_space = self.core.observation_space
         self.single_action_space = self.core.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -107,8 +124,9 @@ class PA10AvoidVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._transition: Transition | None = None
-        self._trail: list[np.ndarray] = []
-        self._renderer: ArmRenderer | None = None
+        self._trails: list[list[np.ndarray]] = [[] for _ in range(n)]
+        self._paths: dict[int, np.ndarray] = {}
+        self._renderers: dict[int, ArmRenderer] = {}
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -144,10 +162,16 @@ class PA10AvoidVectorEnv(VectorEnv):
         return tr.observation.copy(), _vector_info(tr.info)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every env; envs whose episode ended on the previous step are reset instead."""
+        """Step every env; finished episodes are reset as ``autoreset_mode`` says (see the class docstring)."""
         if self._transition is None:
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         actions = validate_action(actions, self.action_space.shape)
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+            raise gym.error.ResetNeeded(
+                f"envs {np.flatnonzero(self._autoreset).tolist()} ended their episodes and autoreset_mode is "
+                "DISABLED; reset them with reset(options={'reset_mask': terminated | truncated}) first"
+            )
         self._steps += 1
         tr = self.simulation.step(
             self._q,
@@ -158,6 +182,9 @@ class PA10AvoidVectorEnv(VectorEnv):
             self._obstacles,
         )
         self._accept(tr)
+        if self.render_mode is not None:
+            for i, point in enumerate(tr.measurement.ee_position):
+                self._trails[i].append(point.copy())
         terminated = tr.terminated.copy()
         truncated = (
             self._steps >= self.max_episode_steps
@@ -165,15 +192,26 @@ class PA10AvoidVectorEnv(VectorEnv):
             else np.zeros(self.num_envs, bool)
         )
         rewards = np.asarray(tr.reward, dtype=np.float64).copy()
-        restart = np.flatnonzero(self._autoreset)
-        if restart.size:
-            tr = self._reset_envs(restart, {})
-            rewards[restart] = 0.0
-            terminated[restart] = False
-            truncated[restart] = False
-        self._autoreset = terminated | truncated
-        if self.render_mode is not None and self.render_env_index not in restart:
-            self._trail.append(self._transition.measurement.ee_position[self.render_env_index].copy())
+        done = terminated | truncated
+        if mode == AutoresetMode.NEXT_STEP:
+            restart = np.flatnonzero(self._autoreset)
+            if restart.size:
+                tr = self._reset_envs(restart, {})
+                rewards[restart] = 0.0
+                terminated[restart] = False
+                truncated[restart] = False
+            self._autoreset = terminated | truncated
+        elif mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = tr.observation[i].copy()
+            final_info = _vector_info(tr.info, mask=done)
+            tr = self._reset_envs(np.flatnonzero(done), {})
+            info = _vector_info(tr.info)
+            info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
+            return tr.observation.copy(), rewards, terminated, truncated, info
+        elif mode == AutoresetMode.DISABLED:
+            self._autoreset = done
         return tr.observation.copy(), rewards, terminated, truncated, _vector_info(tr.info)
 
     def render(self) -> np.ndarray | None:
@@ -181,32 +219,43 @@ class PA10AvoidVectorEnv(VectorEnv):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make_vec")
             return None
+        return self.render_env(self.render_env_index)
+
+    def render_env(self, index: int) -> np.ndarray:
+        """An ``(H, W, 3)`` uint8 frame of env ``index`` (each rendered env keeps its own figure)."""
+        if self.render_mode is None:
+            raise ConfigurationError("render_env() needs render_mode='rgb_array'; pass it to gym.make_vec")
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:
+            raise ConfigurationError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
         if self._transition is None:
             raise gym.error.ResetNeeded("render() called before reset(); call reset() first")
-        i = self.render_env_index
-        if self._renderer is None:
-            self._renderer = ArmRenderer(*self.render_size, self.danger_distance)
+        i = int(index)
+        if i not in self._renderers:
+            self._renderers[i] = ArmRenderer(*self.render_size, self.danger_distance)
+        if i not in self._paths:
+            trajectory = self._scenarios[i].trajectory
+            self._paths[i] = trajectory.position(np.linspace(0.0, float(trajectory.duration), 200))
         m = self._transition.measurement
-        trajectory = self._scenarios[i].trajectory
         mask = self._obstacles.mask[i]
-        self._renderer.draw(
+        self._renderers[i].draw(
             origins=m.kinematics.origins[i],
             link_start=self.robot.link_start,
             link_end=self.robot.link_end,
             obstacle_positions=m.obstacle_positions[i][mask],
             obstacle_radii=self._obstacles.radii[i][mask],
-            path=trajectory.position(np.linspace(0.0, float(trajectory.duration), 200)),
-            trail=np.array(self._trail),
+            path=self._paths[i],
+            trail=np.array(self._trails[i]),
             target=m.target_position[i],
-            title=f"env {i}   t = {self._steps[i] * self.dt:.2f} s   error = {1e3 * m.tracking_error[i]:.2f} mm",
+            title=f"env {i}   t = {self._steps[i] * self.dt:.2f} s   error = {1e3 * m.tracking_error[i]:.2f} mm   "
+            f"min clearance = {float(m.min_clearance[i]):.3f} m",
         )
-        return self._renderer.rgb_array()
+        return self._renderers[i].rgb_array()
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Release the renderer."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Release the renderers."""
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers = {}
 
     # ------------------------------------------------------------------------------------------
     def _seeds(self, seed: int | list[int | None] | None) -> list[int | None]:
@@ -247,8 +296,10 @@ class PA10AvoidVectorEnv(VectorEnv):
         else:
             merged = _merge_transition(self._transition, index, start)
         self._accept(merged)
-        if self.render_env_index in index:
-            self._trail = [merged.measurement.ee_position[self.render_env_index].copy()]
+        if self.render_mode is not None:
+            for i in index:
+                self._trails[i] = [merged.measurement.ee_position[i].copy()]
+                self._paths.pop(int(i), None)
         return merged
 
     def _accept(self, tr: Transition) -> None:
@@ -278,10 +329,27 @@ def _merge_transition(base: Transition, index: np.ndarray, rows: Transition) -> 
     return map_arrays(put, base, rows)
 
 
-def _vector_info(info: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Gymnasium's vector info form: every key ``k`` with a bool mask ``_k`` (all envs carry every key)."""
+def _autoreset_mode(value: Any) -> AutoresetMode:
+    """``value`` as an :class:`AutoresetMode` (the enum or its string value)."""
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        raise ConfigurationError(
+            f"autoreset_mode must be a gymnasium.vector.AutoresetMode or one of "
+            f"{[m.value for m in AutoresetMode]}, got {value!r}"
+        ) from None
+
+
+def _vector_info(info: dict[str, np.ndarray], mask: np.ndarray | None = None) -> dict[str, Any]:
+    """Gymnasium's vector info form: every key ``k`` with a bool mask ``_k``.
+
+    Without ``mask`` all envs carry every key; with a ``(num_envs,)`` bool ``mask`` only those envs do
+    and the others' entries are zero (as Gymnasium's ``final_info``).
+    """
     out: dict[str, Any] = {}
     for key, value in info.items():
         out[key] = np.array(value, copy=True)
-        out[f"_{key}"] = np.ones(len(out[key]), dtype=bool)
+        if mask is not None:
+            out[key][~mask] = 0
+        out[f"_{key}"] = np.ones(len(out[key]), dtype=bool) if mask is None else mask.copy()
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import gymnasium as gym
@@ -19,11 +20,15 @@ from pa10_gym.reward import REWARD_TERMS, Reward
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.trajectories import line
 
+# The checker also opens render_mode="human", which warns (once per process) where no display exists.
+NO_WINDOW = "render_mode='human' cannot open a window"
+
 
 def _checked(fn, *args, **kwargs):
-    """Run a checker with every warning turned into an error (none is expected)."""
+    """Run a checker with every warning turned into an error (none is expected but ``NO_WINDOW``)."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=re.escape(NO_WINDOW))
         fn(*args, **kwargs)
     return []
 
