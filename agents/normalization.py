@@ -29,7 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from agents.models import ObservationNormalizer
 from pa10_gym.errors import ConfigurationError
 
-__all__ = ["NORMALIZATIONS", "FlooredVecNormalize", "std_floor_for"]
+__all__ = ["NORMALIZATIONS", "FlooredVecNormalize", "statistics_from_data", "std_floor_for"]
 
 Normalization = Literal["floor", "bounds"]
 #: The accepted normalisation kinds.
@@ -55,6 +55,27 @@ def std_floor_for(space: gym.spaces.Box, min_std: float = 0.01, bound_fraction: 
     finite = np.isfinite(low) & np.isfinite(high)
     width = np.where(finite, high - low, 0.0)
     return np.maximum(min_std, bound_fraction * width)
+
+
+def statistics_from_data(
+    observations: np.ndarray, std_floor: float | np.ndarray = 0.01, clip: float = 10.0, epsilon: float = 1e-8
+) -> ObservationNormalizer:
+    """Fixed statistics of a data set: its mean and its variance floored at ``std_floor^2``.
+
+    Args:
+        observations: ``(M, D)``, M >= 1.
+        std_floor: scale floor per input, ``(D,)`` or a scalar, > 0.
+        clip: bound of the normalised observation.
+        epsilon: added to the variance (as ``VecNormalize``).
+    """
+    obs = np.asarray(observations, dtype=np.float64)
+    if obs.ndim != 2 or len(obs) < 1:
+        raise ConfigurationError(f"observations must have shape (M, D) with M >= 1, got {obs.shape}")
+    floor = np.broadcast_to(np.asarray(std_floor, dtype=np.float64), obs.shape[1:])
+    if not np.all(np.isfinite(floor) & (floor > 0)):
+        raise ConfigurationError(f"std_floor must be finite and > 0 for every input, got {std_floor!r}")
+    var = np.maximum(obs.var(axis=0), floor**2 - epsilon)
+    return ObservationNormalizer(obs.mean(axis=0), var, float(len(obs)), float(clip), float(epsilon))
 
 
 class FlooredVecNormalize(VecNormalize):
