@@ -1,0 +1,108 @@
+"""``agents.lagrangian``: PPO-Lagrangian on ``info["cost"]``."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+import pa10_gym  # noqa: F401
+from agents.lagrangian import LagrangeMultiplier, LagrangianCallback, LagrangianConfig, combine_advantages
+from pa10_gym.errors import ConfigurationError
+
+torch.set_num_threads(1)
+
+
+class ConstantCost(gym.Wrapper):
+    """Replace the env's cost by a constant per step."""
+
+    def __init__(self, env: gym.Env, cost: float) -> None:
+        super().__init__(env)
+        self.cost = cost
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {**info, "cost": self.cost}
+
+
+class Recorder(KVWriter):
+    """Keeps every dumped key-value set."""
+
+    def __init__(self) -> None:
+        self.rows: list[dict] = []
+
+    def write(self, key_values, key_excluded, step=0) -> None:
+        self.rows.append(dict(key_values))
+
+
+def _train(
+    cost: float, config: LagrangianConfig, steps: int = 256, writer: KVWriter | None = None
+) -> LagrangianCallback:
+    venv = DummyVecEnv([lambda: ConstantCost(gym.make("PA10Avoid-v1", max_episode_steps=20), cost) for _ in range(2)])
+    model = PPO(
+        "MlpPolicy",
+        VecNormalize(venv, norm_reward=False),
+        n_steps=32,
+        batch_size=32,
+        n_epochs=1,
+        policy_kwargs={"net_arch": [8]},
+        seed=0,
+        device="cpu",
+    )
+    if writer is not None:
+        model.set_logger(Logger(folder=None, output_formats=[writer]))
+    callback = LagrangianCallback(config)
+    model.learn(steps, callback=callback)
+    return callback
+
+
+def test_multiplier_rises_while_the_cost_exceeds_the_limit():
+    """Cost 1 per step, 20-step episodes: J_c = 20 > d = 5, so lambda grows by lr * 15 per rollout."""
+    callback = _train(1.0, LagrangianConfig(cost_limit=5.0, multiplier_lr=0.01))
+    costs = [c for _, c, _ in callback.history]
+    values = [m for _, _, m in callback.history]
+    assert len(values) >= 3
+    np.testing.assert_allclose(costs, 20.0)
+    np.testing.assert_allclose(values, 0.15 * np.arange(1, len(values) + 1), rtol=1e-9)
+
+
+def test_multiplier_falls_to_zero_below_the_limit():
+    callback = _train(0.0, LagrangianConfig(cost_limit=5.0, multiplier_lr=0.1, initial_multiplier=1.2))
+    values = [m for _, _, m in callback.history]
+    np.testing.assert_allclose(values[:2], [0.7, 0.2])
+    assert values[-1] == 0.0 and np.all(np.diff(values) <= 0)
+
+
+def test_the_multiplier_is_logged():
+    recorder = Recorder()
+    callback = _train(1.0, LagrangianConfig(cost_limit=0.0, multiplier_lr=0.01), steps=128, writer=recorder)
+    logged = [row["safe/lagrange_multiplier"] for row in recorder.rows if "safe/lagrange_multiplier" in row]
+    np.testing.assert_allclose(logged, [m for _, _, m in callback.history])
+    assert [row["safe/episode_cost"] for row in recorder.rows] == [20.0] * len(logged)
+
+
+def test_projected_ascent_and_combined_advantage():
+    lam = LagrangeMultiplier(cost_limit=10.0, lr=0.5)
+    assert lam.update(14.0) == 2.0 and lam.update(12.0) == 3.0 and lam.update(0.0) == 0.0
+    rng = np.random.default_rng(0)
+    a_r, a_c = rng.normal(3.0, 2.0, 50), rng.normal(-1.0, 5.0, 50)
+    std = lambda x: (x - x.mean()) / x.std()  # noqa: E731
+    np.testing.assert_allclose(combine_advantages(a_r, a_c, 0.0), std(a_r), atol=1e-6)
+    np.testing.assert_allclose(combine_advantages(a_r, a_c, 3.0), (std(a_r) - 3.0 * std(a_c)) / 4.0, atol=1e-6)
+    # A large multiplier makes the update follow -A_c: the cost dominates.
+    assert np.corrcoef(combine_advantages(a_r, a_c, 1e6), -a_c)[0, 1] > 0.999
+
+
+def test_configuration_errors():
+    with pytest.raises(ConfigurationError, match="cost_limit"):
+        LagrangianConfig(cost_limit=-1.0)
+    with pytest.raises(ConfigurationError, match="multiplier_lr"):
+        LagrangianConfig(multiplier_lr=0.0)
+    with pytest.raises(ConfigurationError, match="cost_gamma"):
+        LagrangianConfig(cost_gamma=1.5)
+    with pytest.raises(ValueError, match="shape"):
+        combine_advantages(np.zeros(3), np.zeros(4), 1.0)
