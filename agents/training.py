@@ -31,7 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.config import TrainConfig
-from agents.envs import make_base_policy, make_training_env
+from agents.envs import base_policy_of, make_training_env
 from agents.models import (
     AgentPolicy,
     ObservationNormalizer,
@@ -384,8 +384,9 @@ def live_policy(model, config: TrainConfig) -> AgentPolicy:
     venv = model.get_vec_normalize_env()
     normalizer = ObservationNormalizer.from_vec_normalize(venv) if config.normalize_observation else None
     env = gym.make(config.env_id)
-    base = make_base_policy(config.base_policy, env) if config.residual else None
-    return AgentPolicy(model, config, normalizer, base, env.action_space.low, env.action_space.high)
+    return AgentPolicy(
+        model, config, normalizer, base_policy_of(config, env), env.action_space.low, env.action_space.high
+    )
 
 
 def save_checkpoint(model, config: TrainConfig, path: Path, state: dict[str, np.ndarray] | None = None) -> None:

@@ -11,10 +11,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import pa10_gym  # noqa: F401
-from agents.envs import make_vec_residual
+from agents.envs import VecResidualAction
 from agents.residual_rl import ResidualRLConfig, ResidualSAC, set_initial_log_std
 from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.wrappers import ResidualAction, ResidualConfig
 
 torch.set_num_threads(1)
 
@@ -22,7 +23,8 @@ torch.set_num_threads(1)
 def residual_venv(n_envs: int = 1):
     venv = DummyVecEnv([lambda: gym.make("PA10AvoidRandom-v1") for _ in range(n_envs)])
     venv.seed(7)
-    return make_vec_residual(venv, make_policy("dann", venv), scale=0.1, observe_base_action=True)
+    residual = ResidualAction(ResidualConfig(0.1, observe_base_action=True), venv.action_space)
+    return VecResidualAction(venv, make_policy("dann", venv), residual)
 
 
 def sac(venv, **kwargs) -> ResidualSAC:
