@@ -43,5 +43,5 @@ def test_unknown_policy_is_a_clear_error(tmp_path, capsys):
         main(["rollout", "--policy", "telepathy", "--out", str(tmp_path)])
     assert stop.value.code == 2
     message = capsys.readouterr().err.strip().splitlines()[-1]
-    assert message.startswith("pa10-gym rollout: error: argument --policy: policy must be one of ('dann',")
+    assert message.startswith("pa10-gym: error: argument --policy: policy must be one of ('dann',")
     assert message.endswith("or a saved model (.zip), got 'telepathy'")
