@@ -15,7 +15,10 @@ follows gradient ascent on ``lambda (J_c - d)``:
     lambda <- max(0, lambda + lr_lambda (J_c - d)),
 
 with ``J_c`` the mean cost return of the episodes that ended in the last rollout (no update if
-none ended). The default limit, 25 per episode, is Safety Gymnasium's and OmniSafe's default;
+none ended). ``multiplier_method="pid"`` uses the PID Lagrangian of Stooke, Achiam & Abbeel
+(2020) instead, ``lambda = max(0, K_p (J_c - d) + K_i I + K_d max(0, J_c - J_c_prev))`` with
+``I = max(0, I + J_c - d)`` and ``K_i = multiplier_lr``; with ``K_p = K_d = 0`` it is the
+gradient ascent above. The default limit, 25 per episode, is Safety Gymnasium's and OmniSafe's default;
 here it is 0.25 s inside the danger zone per 10 s episode (the DANN spends 0.62 s there on the
 paper task).
 
@@ -40,7 +43,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from pa10_gym.errors import ConfigurationError
 
-__all__ = ["LagrangeMultiplier", "LagrangianCallback", "LagrangianConfig", "combine_advantages"]
+__all__ = [
+    "MULTIPLIER_METHODS",
+    "LagrangeMultiplier",
+    "LagrangianCallback",
+    "LagrangianConfig",
+    "PIDLagrangeMultiplier",
+    "combine_advantages",
+]
+
+#: Update rules of the multiplier.
+MULTIPLIER_METHODS: tuple[str, ...] = ("gradient", "pid")
 
 
 def _check(name: str, value: Any, low: float, high: float = math.inf, open_low: bool = False) -> None:
@@ -65,6 +78,8 @@ class LagrangianConfig:
         cost_value_epochs: passes of ``V_c``'s fit per rollout, >= 1.
         cost_value_batch: minibatch of ``V_c``'s fit, >= 1.
         cost_value_arch: hidden layers of ``V_c``.
+        multiplier_method: ``"gradient"`` (projected gradient ascent) or ``"pid"``.
+        pid_kp, pid_kd: proportional and derivative gains of the PID rule, >= 0.
     """
 
     cost_limit: float = 25.0
@@ -76,8 +91,17 @@ class LagrangianConfig:
     cost_value_epochs: int = 5
     cost_value_batch: int = 256
     cost_value_arch: tuple[int, ...] = (64, 64)
+    multiplier_method: str = "gradient"
+    pid_kp: float = 0.0
+    pid_kd: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.multiplier_method not in MULTIPLIER_METHODS:
+            raise ConfigurationError(
+                f"multiplier_method must be one of {MULTIPLIER_METHODS}, got {self.multiplier_method!r}"
+            )
+        _check("pid_kp", self.pid_kp, 0.0)
+        _check("pid_kd", self.pid_kd, 0.0)
         _check("cost_limit", self.cost_limit, 0.0)
         _check("multiplier_lr", self.multiplier_lr, 0.0, open_low=True)
         _check("initial_multiplier", self.initial_multiplier, 0.0)
@@ -120,6 +144,34 @@ class LagrangeMultiplier:
         return self.value
 
 
+class PIDLagrangeMultiplier:
+    """``lambda = max(0, K_p e + K_i I + K_d max(0, J_c - J_c_prev))``, ``e = J_c - d``, ``I = max(0, I + e)``.
+
+    Args:
+        cost_limit: ``d``.
+        kp, ki, kd: the gains (``ki`` > 0).
+        initial: the starting ``lambda`` (the integral starts at ``initial / ki``).
+    """
+
+    def __init__(self, cost_limit: float, kp: float, ki: float, kd: float, initial: float = 0.0) -> None:
+        self.cost_limit = float(cost_limit)
+        self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        self.integral = float(initial) / self.ki
+        self.previous: float | None = None
+        self.value = float(initial)
+
+    def update(self, episode_cost: float) -> float:
+        """One PID step on the mean episode cost ``J_c``; returns the new ``lambda``."""
+        if not math.isfinite(episode_cost):
+            raise ValueError(f"episode_cost must be finite, got {episode_cost!r}")
+        error = float(episode_cost) - self.cost_limit
+        self.integral = max(0.0, self.integral + error)
+        rise = 0.0 if self.previous is None else max(0.0, float(episode_cost) - self.previous)
+        self.previous = float(episode_cost)
+        self.value = max(0.0, self.kp * error + self.ki * self.integral + self.kd * rise)
+        return self.value
+
+
 def _standardize(x: np.ndarray) -> np.ndarray:
     return (x - x.mean()) / (x.std() + 1e-8)
 
@@ -146,9 +198,13 @@ class LagrangianCallback(BaseCallback):
         super().__init__()
         self.config = config or LagrangianConfig()
         self.cost_key = cost_key
-        self.lagrange = LagrangeMultiplier(
-            self.config.cost_limit, self.config.multiplier_lr, self.config.initial_multiplier
-        )
+        c = self.config
+        if c.multiplier_method == "pid":
+            self.lagrange = PIDLagrangeMultiplier(
+                c.cost_limit, c.pid_kp, c.multiplier_lr, c.pid_kd, c.initial_multiplier
+            )
+        else:
+            self.lagrange = LagrangeMultiplier(c.cost_limit, c.multiplier_lr, c.initial_multiplier)
         self.history: list[tuple[int, float, float]] = []  # (timesteps, mean episode cost, multiplier)
 
     @property

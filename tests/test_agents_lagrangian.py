@@ -12,7 +12,13 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import pa10_gym  # noqa: F401
-from agents.lagrangian import LagrangeMultiplier, LagrangianCallback, LagrangianConfig, combine_advantages
+from agents.lagrangian import (
+    LagrangeMultiplier,
+    LagrangianCallback,
+    LagrangianConfig,
+    PIDLagrangeMultiplier,
+    combine_advantages,
+)
 from pa10_gym.errors import ConfigurationError
 
 torch.set_num_threads(1)
@@ -138,3 +144,23 @@ def test_ppo_updates_on_the_combined_advantage(initial):
         else:
             implied_cost = (standardized - (1 + lagrangian.multiplier) * used) / lagrangian.multiplier
             assert abs(implied_cost.mean()) < 1e-4 and implied_cost.std() == pytest.approx(1.0, abs=1e-3)
+
+
+def test_pid_multiplier_reduces_to_gradient_ascent_and_reacts_proportionally():
+    costs = [30.0, 28.0, 40.0, 5.0, 0.0, 0.0, 26.0]
+    ascent, pid = LagrangeMultiplier(25.0, 0.1, 0.5), PIDLagrangeMultiplier(25.0, 0.0, 0.1, 0.0, 0.5)
+    np.testing.assert_allclose([pid.update(c) for c in costs], [ascent.update(c) for c in costs], atol=1e-12)
+    fast = PIDLagrangeMultiplier(25.0, kp=0.2, ki=0.1, kd=0.5)
+    assert fast.update(35.0) == pytest.approx(0.2 * 10 + 0.1 * 10)
+    assert fast.update(45.0) == pytest.approx(0.2 * 20 + 0.1 * 30 + 0.5 * 10)
+    assert fast.update(0.0) == 0.0  # the proportional term pulls it down at once; I = max(0, 30 - 25) = 5
+    assert fast.integral == 5.0
+
+
+def test_pid_rule_in_training():
+    callback = _train(1.0, LagrangianConfig(cost_limit=5.0, multiplier_lr=0.01, multiplier_method="pid", pid_kp=0.1))
+    values = [m for _, _, m in callback.history]
+    n = np.arange(1, len(values) + 1)
+    np.testing.assert_allclose(values, 0.1 * 15.0 + 0.01 * 15.0 * n, rtol=1e-9)
+    with pytest.raises(ConfigurationError, match="multiplier_method"):
+        LagrangianConfig(multiplier_method="ascent")
