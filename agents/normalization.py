@@ -9,9 +9,11 @@ scale of at least ``std_floor[i]``:
 - ``"bounds"``: inputs whose observation bounds are finite use the fixed centre ``(low + high) / 2``
   and scale ``(high - low) / 2``; the others are normalised as in ``"floor"``.
 
-With the default floor of 0.01 (in the observation's units: 1 cm, 1 cm/s, 0.01 rad) an obstacle
-moving at the random tasks' largest speed, 0.05 m/s, maps to 5 after training on static
-obstacles, inside the clip of 10.
+The floor of an input is the larger of ``std_floor`` (default 0.01, in the observation's units:
+1 cm, 1 cm/s, 0.01 rad) and :data:`BOUND_FRACTION` of its bound range where that is finite (every
+entry of the v1 observation is bounded by the scene box). An obstacle velocity (bounds +-2 m/s) so
+has a floor of 0.04 m/s, and an obstacle moving at the moving task's top speed, 0.2 m/s, maps to 5
+after training on static obstacles, inside the clip of 10.
 
 :func:`effective_statistics` turns the running statistics (saved as they are, so that a
 resumed run continues exactly) into the ones applied; a loaded agent applies them the same way.
@@ -28,14 +30,23 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from pa10_gym.errors import ConfigurationError
 
-__all__ = ["NORMALIZATIONS", "FlooredVecNormalize", "effective_statistics", "floored_moments", "std_floor_for"]
+__all__ = [
+    "BOUND_FRACTION",
+    "NORMALIZATIONS",
+    "FlooredVecNormalize",
+    "effective_statistics",
+    "floored_moments",
+    "std_floor_for",
+]
 
 Normalization = Literal["floor", "bounds"]
 #: The accepted normalisation kinds.
 NORMALIZATIONS: tuple[str, ...] = ("floor", "bounds")
+#: Fraction of an input's finite bound range that its normalisation scale never falls below.
+BOUND_FRACTION = 0.01
 
 
-def std_floor_for(space: gym.spaces.Box, min_std: float = 0.01, bound_fraction: float = 0.01) -> np.ndarray:
+def std_floor_for(space: gym.spaces.Box, min_std: float = 0.01, bound_fraction: float = BOUND_FRACTION) -> np.ndarray:
     """Per-input floors of the normalisation scale: ``max(min_std, bound_fraction * (high - low))``.
 
     Args:
@@ -94,8 +105,9 @@ def effective_statistics(
     """The ``(mean, var)`` that the normalisation ``kind`` uses given running statistics ``(mean, var)``.
 
     ``(obs - mean) / sqrt(var + epsilon)`` with these is the normalisation of the module docstring:
-    ``sqrt(var + epsilon) >= std_floor`` everywhere, and with ``"bounds"`` the inputs with finite
-    bounds get centre ``(low + high) / 2`` and scale ``max((high - low) / 2, std_floor)``.
+    ``sqrt(var + epsilon) >= floor`` everywhere, with ``floor = max(std_floor, BOUND_FRACTION (high - low))``
+    where the bounds are finite and ``std_floor`` elsewhere; with ``"bounds"`` the inputs with finite
+    bounds get centre ``(low + high) / 2`` and scale ``max((high - low) / 2, floor)``.
 
     Args:
         mean, var: running statistics, ``(D,)``.
@@ -107,10 +119,10 @@ def effective_statistics(
     if kind not in NORMALIZATIONS:
         raise ConfigurationError(f"kind must be one of {NORMALIZATIONS}, got {kind!r}")
     mean, var = np.asarray(mean, dtype=np.float64), np.asarray(var, dtype=np.float64)
-    floor = _floor(std_floor, mean.shape)
     low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
     if low.shape != mean.shape:
         raise ConfigurationError(f"space must have shape {mean.shape}, got {low.shape}")
+    floor = np.maximum(_floor(std_floor, mean.shape), std_floor_for(space, min_std=np.finfo(float).tiny))
     fixed = np.isfinite(low) & np.isfinite(high) & (high > low) if kind == "bounds" else np.zeros(mean.shape, bool)
     safe_low, safe_high = np.where(fixed, low, -1.0), np.where(fixed, high, 1.0)
     fixed_var = np.maximum((safe_high - safe_low) / 2, floor) ** 2 - epsilon

@@ -40,9 +40,11 @@ def test_constant_inputs_do_not_saturate_after_static_training():
     positions = layout.decode(np.arange(obs.size, dtype=float)).obstacle_velocity.astype(int).ravel()
     index = positions[np.abs(obs[positions]) > 1e-3]
     assert index.size
-    assert np.abs(obs[index]).max() <= 0.05 + 1e-9
+    assert np.abs(obs[index]).max() <= 0.2 + 1e-6  # the moving task's top speed
     assert np.abs(plain.normalize_obs(obs[None])[0, index]).max() == pytest.approx(10.0)
-    expected = (obs[index] - floored.obs_rms.mean[index]) / np.sqrt(0.01**2)
+    floor = std_floor_for(moving.observation_space, min_std=0.01)[index]
+    np.testing.assert_allclose(floor, 0.04)  # 1 % of the velocity bounds' range, +-2 m/s
+    expected = (obs[index] - floored.obs_rms.mean[index]) / floor
     np.testing.assert_allclose(floored.normalize_obs(obs[None])[0, index], expected, rtol=1e-5)
     assert np.abs(expected).max() < 10.0
 
@@ -54,7 +56,13 @@ def test_varying_inputs_are_normalised_as_by_vecnormalize():
     _fit(plain, 50)
     _fit(floored, 50)
     obs = np.random.default_rng(0).normal(size=(3, plain.observation_space.shape[0]))
-    np.testing.assert_allclose(floored.normalize_obs(obs), plain.normalize_obs(obs), rtol=1e-5, atol=1e-6)
+    floor = std_floor_for(plain.observation_space, min_std=1e-12)
+    above = np.sqrt(plain.obs_rms.var + plain.epsilon) > floor
+    assert above.sum() >= 10 and not above.all()  # the floor binds on the inputs that stayed constant
+    np.testing.assert_allclose(
+        floored.normalize_obs(obs)[:, above], plain.normalize_obs(obs)[:, above], rtol=1e-5, atol=1e-6
+    )
+    assert np.all(np.abs(floored.normalize_obs(obs)[:, ~above]) < np.abs(plain.normalize_obs(obs)[:, ~above]) + 1e-9)
 
 
 def test_statistics_reproduce_the_wrapper_and_unnormalise_inverts():
@@ -73,13 +81,20 @@ def test_bounds_kind_uses_fixed_scales_where_bounds_are_finite():
     space = gym.make("PA10AvoidRandom-v1").observation_space
     floored = FlooredVecNormalize(_venv(), kind="bounds", norm_reward=False)
     _fit(floored, 20)
-    finite = np.isfinite(space.low) & np.isfinite(space.high)
-    assert finite.any() and not finite.all()
+    assert np.all(np.isfinite(space.low) & np.isfinite(space.high))  # the v1 scene box bounds every entry
     mean, var = floored.effective()
-    np.testing.assert_allclose(mean[finite], (space.low[finite] + space.high[finite]) / 2)
-    np.testing.assert_allclose(np.sqrt(var[finite] + floored.epsilon), (space.high[finite] - space.low[finite]) / 2)
-    assert np.all(floored.normalize_obs(space.high[None].astype(np.float64))[0, finite] == pytest.approx(1.0))
-    np.testing.assert_allclose(mean[~finite], floored.obs_rms.mean[~finite])
+    np.testing.assert_allclose(mean, (space.low + space.high) / 2)
+    np.testing.assert_allclose(np.sqrt(var + floored.epsilon), (space.high - space.low) / 2, rtol=1e-6)
+    assert np.all(floored.normalize_obs(space.high[None].astype(np.float64))[0] == pytest.approx(1.0))
+
+
+def test_bounds_kind_keeps_running_statistics_where_bounds_are_infinite():
+    space = gym.spaces.Box(np.array([-1.0, -np.inf], np.float32), np.array([3.0, np.inf], np.float32))
+    mean, var = effective_statistics(np.array([0.5, 7.0]), np.array([4.0, 9.0]), space, 0.01, "bounds", 0.0)
+    np.testing.assert_allclose(mean, [1.0, 7.0])
+    np.testing.assert_allclose(var, [4.0, 9.0])
+    _, floored = effective_statistics(np.zeros(2), np.zeros(2), space, 0.01, "floor", 0.0)
+    np.testing.assert_allclose(floored, [0.04**2, 0.01**2])  # 1 % of the finite range, else std_floor
 
 
 def test_floored_moments():
