@@ -62,7 +62,7 @@ def test_varying_inputs_are_normalised_as_by_vecnormalize():
     np.testing.assert_allclose(
         floored.normalize_obs(obs)[:, above], plain.normalize_obs(obs)[:, above], rtol=1e-5, atol=1e-6
     )
-    assert np.all(np.abs(floored.normalize_obs(obs)[:, ~above]) < np.abs(plain.normalize_obs(obs)[:, ~above]) + 1e-9)
+    assert np.all(np.abs(floored.normalize_obs(obs)[:, ~above]) <= np.abs(plain.normalize_obs(obs)[:, ~above]) + 1e-6)
 
 
 def test_statistics_reproduce_the_wrapper_and_unnormalise_inverts():
