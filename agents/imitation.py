@@ -17,7 +17,7 @@ is here is the small core of the two algorithms:
 
 The learner is the ``ActorCriticPolicy`` that PPO uses, fed observations normalised by fixed
 statistics of the first round's data with a floor on the scale
-(:func:`agents.normalization.statistics_from_data`), so it can be saved as a PPO model and PPO
+(:func:`agents.normalization.floored_moments`), so it can be saved as a PPO model and PPO
 can start from it (the ``ppo-bc`` agent).
 
 Vector-env bookkeeping: under next-step autoreset the step after an episode's end ignores the
@@ -36,7 +36,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.models import ObservationNormalizer
-from agents.normalization import statistics_from_data
+from agents.normalization import floored_moments
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.scoring import PredictPolicy
 
@@ -329,7 +329,7 @@ def train_dagger(
     rng = np.random.default_rng(bc.seed)
     first_seeds = list(seeds) if seeds is not None else [bc.seed + i for i in range(bc.n_envs)]
     data = collect(venv, expert, None, bc.steps, 1.0, rng, first_seeds, bc.expert_noise)
-    normalizer = statistics_from_data(data.observations, bc.std_floor)
+    normalizer = ObservationNormalizer(*floored_moments(data.observations, bc.std_floor), float(len(data)))
     policy = make_learner(
         venv.single_observation_space, venv.single_action_space, net_arch, log_std_init, bc.learning_rate, bc.seed
     )

@@ -13,8 +13,8 @@ With the default floor of 0.01 (in the observation's units: 1 cm, 1 cm/s, 0.01 r
 moving at the random tasks' largest speed, 0.05 m/s, maps to 5 after training on static
 obstacles, inside the clip of 10.
 
-:meth:`FlooredVecNormalize.statistics` returns the effective statistics as an
-:class:`~agents.models.ObservationNormalizer`, which computes exactly what training computed.
+:func:`effective_statistics` turns the running statistics (saved as they are, so that a
+resumed run continues exactly) into the ones applied; a loaded agent applies them the same way.
 """
 
 from __future__ import annotations
@@ -26,10 +26,9 @@ import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from agents.models import ObservationNormalizer
 from pa10_gym.errors import ConfigurationError
 
-__all__ = ["NORMALIZATIONS", "FlooredVecNormalize", "statistics_from_data", "std_floor_for"]
+__all__ = ["NORMALIZATIONS", "FlooredVecNormalize", "effective_statistics", "floored_moments", "std_floor_for"]
 
 Normalization = Literal["floor", "bounds"]
 #: The accepted normalisation kinds.
@@ -57,25 +56,67 @@ def std_floor_for(space: gym.spaces.Box, min_std: float = 0.01, bound_fraction: 
     return np.maximum(min_std, bound_fraction * width)
 
 
-def statistics_from_data(
-    observations: np.ndarray, std_floor: float | np.ndarray = 0.01, clip: float = 10.0, epsilon: float = 1e-8
-) -> ObservationNormalizer:
-    """Fixed statistics of a data set: its mean and its variance floored at ``std_floor^2``.
+def floored_moments(
+    observations: np.ndarray, std_floor: float | np.ndarray = 0.01, epsilon: float = 1e-8
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed statistics of a data set: its mean and its variance floored so the scale is >= ``std_floor``.
 
     Args:
         observations: ``(M, D)``, M >= 1.
         std_floor: scale floor per input, ``(D,)`` or a scalar, > 0.
-        clip: bound of the normalised observation.
-        epsilon: added to the variance (as ``VecNormalize``).
+        epsilon: added to the variance by the normalisation (as ``VecNormalize``).
+
+    Returns:
+        ``(mean, var)``, each ``(D,)``, with ``sqrt(var + epsilon) >= std_floor``.
     """
     obs = np.asarray(observations, dtype=np.float64)
     if obs.ndim != 2 or len(obs) < 1:
         raise ConfigurationError(f"observations must have shape (M, D) with M >= 1, got {obs.shape}")
-    floor = np.broadcast_to(np.asarray(std_floor, dtype=np.float64), obs.shape[1:])
+    floor = _floor(std_floor, obs.shape[1:])
+    return obs.mean(axis=0), np.maximum(obs.var(axis=0), floor**2 - epsilon)
+
+
+def _floor(std_floor: float | np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    floor = np.broadcast_to(np.asarray(std_floor, dtype=np.float64), shape).copy()
     if not np.all(np.isfinite(floor) & (floor > 0)):
         raise ConfigurationError(f"std_floor must be finite and > 0 for every input, got {std_floor!r}")
-    var = np.maximum(obs.var(axis=0), floor**2 - epsilon)
-    return ObservationNormalizer(obs.mean(axis=0), var, float(len(obs)), float(clip), float(epsilon))
+    return floor
+
+
+def effective_statistics(
+    mean: np.ndarray,
+    var: np.ndarray,
+    space: gym.spaces.Box,
+    std_floor: float | np.ndarray = 0.01,
+    kind: Normalization = "floor",
+    epsilon: float = 1e-8,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(mean, var)`` that the normalisation ``kind`` uses given running statistics ``(mean, var)``.
+
+    ``(obs - mean) / sqrt(var + epsilon)`` with these is the normalisation of the module docstring:
+    ``sqrt(var + epsilon) >= std_floor`` everywhere, and with ``"bounds"`` the inputs with finite
+    bounds get centre ``(low + high) / 2`` and scale ``max((high - low) / 2, std_floor)``.
+
+    Args:
+        mean, var: running statistics, ``(D,)``.
+        space: the observation space, ``(D,)``.
+        std_floor: scale floor per input, ``(D,)`` or a scalar, > 0.
+        kind: ``"floor"`` or ``"bounds"``.
+        epsilon: added to the variance by the normalisation.
+    """
+    if kind not in NORMALIZATIONS:
+        raise ConfigurationError(f"kind must be one of {NORMALIZATIONS}, got {kind!r}")
+    mean, var = np.asarray(mean, dtype=np.float64), np.asarray(var, dtype=np.float64)
+    floor = _floor(std_floor, mean.shape)
+    low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
+    if low.shape != mean.shape:
+        raise ConfigurationError(f"space must have shape {mean.shape}, got {low.shape}")
+    fixed = np.isfinite(low) & np.isfinite(high) & (high > low) if kind == "bounds" else np.zeros(mean.shape, bool)
+    safe_low, safe_high = np.where(fixed, low, -1.0), np.where(fixed, high, 1.0)
+    fixed_var = np.maximum((safe_high - safe_low) / 2, floor) ** 2 - epsilon
+    out_mean = np.where(fixed, (safe_low + safe_high) / 2, mean)
+    out_var = np.where(fixed, fixed_var, np.maximum(var, floor**2 - epsilon))
+    return out_mean, out_var
 
 
 class FlooredVecNormalize(VecNormalize):
@@ -100,26 +141,13 @@ class FlooredVecNormalize(VecNormalize):
             raise ConfigurationError(f"venv.observation_space must be a flat Box, got {space}")
         if kind not in NORMALIZATIONS:
             raise ConfigurationError(f"kind must be one of {NORMALIZATIONS}, got {kind!r}")
-        floor = np.broadcast_to(np.asarray(std_floor, dtype=np.float64), space.shape).copy()
-        if not np.all(np.isfinite(floor) & (floor > 0)):
-            raise ConfigurationError(f"std_floor must be finite and > 0 for every input, got {std_floor!r}")
-        self.std_floor = floor
+        self.std_floor = _floor(std_floor, space.shape)
         self.kind = kind
-        low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
-        self.fixed = (
-            (np.isfinite(low) & np.isfinite(high) & (high > low)) if kind == "bounds" else np.zeros_like(floor, bool)
-        )
-        safe_low, safe_high = np.where(self.fixed, low, -1.0), np.where(self.fixed, high, 1.0)
-        self.fixed_mean = np.where(self.fixed, (safe_low + safe_high) / 2, 0.0)
-        half = (safe_high - safe_low) / 2
-        self.fixed_var = np.maximum(half, floor) ** 2 - self.epsilon
 
     def effective(self, obs_rms: RunningMeanStd | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The ``(mean, var)`` the normalisation uses, each ``(D,)``; ``obs / sqrt(var + epsilon)`` is >= the floor."""
+        """The ``(mean, var)`` the normalisation uses (:func:`effective_statistics` of the running ones)."""
         rms = self.obs_rms if obs_rms is None else obs_rms
-        mean = np.where(self.fixed, self.fixed_mean, rms.mean)
-        var = np.where(self.fixed, self.fixed_var, np.maximum(rms.var, self.std_floor**2 - self.epsilon))
-        return mean, var
+        return effective_statistics(rms.mean, rms.var, self.observation_space, self.std_floor, self.kind, self.epsilon)
 
     def _normalize_obs(self, obs: np.ndarray, obs_rms: RunningMeanStd) -> np.ndarray:
         mean, var = self.effective(obs_rms)
@@ -128,8 +156,3 @@ class FlooredVecNormalize(VecNormalize):
     def _unnormalize_obs(self, obs: np.ndarray, obs_rms: RunningMeanStd) -> np.ndarray:
         mean, var = self.effective(obs_rms)
         return obs * np.sqrt(var + self.epsilon) + mean
-
-    def statistics(self) -> ObservationNormalizer:
-        """The effective statistics, frozen: applied to an observation it gives what this wrapper gives."""
-        mean, var = self.effective()
-        return ObservationNormalizer(mean, var, float(self.obs_rms.count), float(self.clip_obs), float(self.epsilon))

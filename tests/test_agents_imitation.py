@@ -20,7 +20,8 @@ from agents.imitation import (
     train_bc,
     train_dagger,
 )
-from agents.normalization import statistics_from_data
+from agents.models import ObservationNormalizer
+from agents.normalization import floored_moments
 from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import episode_metrics, run_episode
@@ -46,7 +47,7 @@ def test_bc_loss_drops_on_dann_data():
     venv = make_vector_env("PA10AvoidRandom-v1", 2)
     data = collect(venv, dann(venv), None, 100, 1.0, np.random.default_rng(0), seeds=[0, 1])
     assert len(data) == 200 and data.expert_acted.all()
-    normalizer = statistics_from_data(data.observations)
+    normalizer = ObservationNormalizer(*floored_moments(data.observations), float(len(data)))
     learner = make_learner(venv.single_observation_space, venv.single_action_space, (16,), -2.0, 1e-3, 0)
     obs, act = torch.as_tensor(normalizer(data.observations)), torch.as_tensor(data.actions)
 

@@ -8,7 +8,8 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import pa10_gym  # noqa: F401
-from agents.normalization import FlooredVecNormalize, std_floor_for
+from agents.models import ObservationNormalizer
+from agents.normalization import FlooredVecNormalize, effective_statistics, floored_moments, std_floor_for
 from agents.training_tasks import MixedTask, training_task
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import ZeroPolicy
@@ -60,7 +61,11 @@ def test_statistics_reproduce_the_wrapper_and_unnormalise_inverts():
     floored = FlooredVecNormalize(_venv(), std_floor=0.05, kind="bounds", norm_reward=False, clip_obs=1e9)
     _fit(floored, 30)
     obs = np.random.default_rng(1).normal(size=(4, floored.observation_space.shape[0])).astype(np.float32)
-    np.testing.assert_allclose(floored.statistics()(obs), floored.normalize_obs(obs), rtol=1e-6, atol=1e-6)
+    mean, var = effective_statistics(
+        floored.obs_rms.mean, floored.obs_rms.var, floored.observation_space, 0.05, "bounds", floored.epsilon
+    )
+    frozen = ObservationNormalizer(mean, var, 1.0, clip=1e9, epsilon=floored.epsilon)
+    np.testing.assert_allclose(frozen(obs), floored.normalize_obs(obs), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(floored.unnormalize_obs(floored.normalize_obs(obs)), obs, rtol=1e-5, atol=1e-5)
 
 
@@ -75,6 +80,13 @@ def test_bounds_kind_uses_fixed_scales_where_bounds_are_finite():
     np.testing.assert_allclose(np.sqrt(var[finite] + floored.epsilon), (space.high[finite] - space.low[finite]) / 2)
     assert np.all(floored.normalize_obs(space.high[None].astype(np.float64))[0, finite] == pytest.approx(1.0))
     np.testing.assert_allclose(mean[~finite], floored.obs_rms.mean[~finite])
+
+
+def test_floored_moments():
+    data = np.array([[1.0, 5.0], [3.0, 5.0]])
+    mean, var = floored_moments(data, std_floor=0.1, epsilon=0.0)
+    np.testing.assert_allclose(mean, [2.0, 5.0])
+    np.testing.assert_allclose(var, [1.0, 0.01])
 
 
 def test_std_floor_for_space():
