@@ -6,6 +6,7 @@ Subcommands:
     train: train a stable-baselines3 agent, from scratch or as a residual on the DANN.
     evaluate: score a controller or a saved agent on a suite; per-episode CSV and a summary.
     compare: train (or load) agents, score them with every controller, write docs/results/comparison.md.
+    study: the study of a config file as Ray Tune trials; statistics, figures and the document.
 """
 
 from __future__ import annotations
@@ -209,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_evaluate(sub)
     _add_compare(sub)
+    _add_study(sub)
     return parser
 
 
@@ -275,6 +277,17 @@ def _add_compare(sub) -> None:
     p.add_argument("--no-train", action="store_true", help="only load finished models")
     p.add_argument("--rescore", action="store_true", help="score again even where cached scores exist")
     p.set_defaults(func=cmd_compare)
+
+
+def _add_study(sub) -> None:
+    from agents.study import main_study
+
+    p = sub.add_parser("study", help="run a study (configs/study.toml) as Ray Tune trials; write its document")
+    p.add_argument("--config", required=True, help="study file (TOML), e.g. configs/study.toml")
+    p.add_argument("--out", default="runs/study", help="Ray Tune storage path: experiment state and training runs")
+    p.add_argument("--docs", default="docs/results", help="results, study.json, figures and comparison.md")
+    p.add_argument("--address", default=None, help="address of a running Ray cluster (default: a local Ray)")
+    p.set_defaults(func=main_study)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -426,7 +426,8 @@ def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = Non
     Args:
         path: the model file; its run's ``config.json`` is found with :func:`find_config` unless
             ``config`` is given, its statistics at :func:`stats_path`.
-        env: the plain env the policy will act in (gives the action bounds and the residual base).
+        env: the plain env or vector env the policy will act in (gives the action bounds and the
+            residual base).
         config: the run's configuration, if known.
 
     Torch is set to the configuration's ``torch_threads`` (process-wide).
@@ -448,6 +449,5 @@ def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = Non
         if not stats.is_file():
             raise ModelLoadError(f"observation statistics {stats} of {path} are missing")
         normalizer = ObservationNormalizer.load(stats)
-    return AgentPolicy(
-        model, config, normalizer, base_policy_of(config, env), env.action_space.low, env.action_space.high
-    )
+    space = getattr(env, "single_action_space", env.action_space)  # a vector env's bounds are per env
+    return AgentPolicy(model, config, normalizer, base_policy_of(config, env), space.low, space.high)

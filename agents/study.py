@@ -1,0 +1,150 @@
+"""``pa10-gym study``: run a study's trials as Ray Tune trials, then write its statistics, figures and document.
+
+1. The trials (:func:`~agents.study_trials.study_trials`: agent x training seed, a
+   controller with one "seed") whose result file is not yet under ``<docs>/study/trials``
+   run as the trials of one Ray Tune experiment, on a local Ray (``num_cpus=2``, no dashboard)
+   or on the cluster at ``address``. ``out`` is Tune's storage path: the experiment's state,
+   and the training runs (``<out>/runs``), live there. An experiment of the same pending trials
+   found there (a study killed before any of them finished) is restored with Tune's
+   ``Tuner.restore``; otherwise the finished trials are skipped by their cached result files,
+   so a study killed at any point and started again loses no finished trial and retrains
+   nothing that finished (an unfinished training resumes from its checkpoint where it can).
+2. The results give ``<docs>/study.json`` (:func:`~agents.study_analysis.study_json`), the
+   figures (``<docs>/study/*.png``) and ``<docs>/comparison.md``.
+
+Each step only reads the files of the step before, so the document regenerates on a fresh
+clone from the committed result files alone.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from agents.study_config import StudyConfig, Trial, load_study_config
+from agents.study_trials import load_result, run_trial, study_trials
+from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import OutputError, check_output_folder, write_json
+
+__all__ = ["EXPERIMENT_PREFIX", "main_study", "run_study", "run_trials", "write_outputs"]
+
+#: Name prefix of the Tune experiments under ``out``.
+EXPERIMENT_PREFIX = "study-"
+#: CPUs of the local Ray.
+LOCAL_CPUS = 2
+
+
+def _tune_trial(config: dict[str, Any], results: str, runs: str) -> None:
+    """The Tune trainable: run one trial (cached, trained or resumed) and report its wall times."""
+    from ray import tune
+
+    trial = Trial.from_dict(config["trial"])
+    result = run_trial(trial, Path(results), Path(runs), log=lambda text: print(text, flush=True))
+    training = result["training"] or {}
+    tune.report(
+        {"score_wall_time_s": result["score_wall_time_s"], "train_wall_time_s": training.get("wall_time_s", 0.0)}
+    )
+
+
+def _experiment_name(pending: list[Trial]) -> str:
+    digest = hashlib.sha256("\n".join(sorted(t.key for t in pending)).encode()).hexdigest()[:12]
+    return f"{EXPERIMENT_PREFIX}{digest}"
+
+
+def run_trials(pending: list[Trial], out: Path, results: Path, address: str | None, log=print) -> None:
+    """Run ``pending`` as the trials of one Ray Tune experiment stored under ``out`` (see the module docstring).
+
+    Raises:
+        ConfigurationError: naming the trials that failed.
+    """
+    import ray
+    from ray import tune
+
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            ray.init(address=address, log_to_driver=True)
+        else:
+            root = str(Path(__file__).resolve().parents[1])  # the trials import this checkout's packages
+            paths = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+            os.environ["PYTHONPATH"] = paths  # the local Ray's workers inherit the environment
+            ray.init(num_cpus=LOCAL_CPUS, include_dashboard=False, log_to_driver=True)
+    try:
+        trainable = tune.with_resources(
+            tune.with_parameters(_tune_trial, results=str(results.resolve()), runs=str((out / "runs").resolve())),
+            {"cpu": 1},
+        )
+        name = _experiment_name(pending)
+        path = out.resolve() / name
+        if tune.Tuner.can_restore(str(path)):
+            log(f"restoring the Tune experiment {path}")
+            tuner = tune.Tuner.restore(str(path), trainable=trainable, resume_errored=True)
+        else:
+            tuner = tune.Tuner(
+                trainable,
+                param_space={"trial": tune.grid_search([t.to_dict() for t in pending])},
+                tune_config=tune.TuneConfig(),
+                run_config=tune.RunConfig(storage_path=str(out.resolve()), name=name, verbose=1),
+            )
+        grid = tuner.fit()
+        failed = [r for r in grid if r.error is not None]
+        if failed:
+            labels = [Trial.from_dict(r.config["trial"]).label for r in failed]
+            raise ConfigurationError(f"study trials failed: {labels}; first error: {failed[0].error}")
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def write_outputs(config: StudyConfig, results: dict[str, list[dict[str, Any]]], docs: Path, command: str,
+                  wall_time_s: float) -> Path:  # fmt: skip
+    """Compute the statistics, then write ``study.json``, the figures and ``comparison.md`` into ``docs``; its path."""
+    from agents.study_analysis import analyse, study_json
+    from agents.study_document import document, write_document
+    from agents.study_figures import write_figures
+
+    analysis = analyse(config, results)
+    write_json(docs / "study.json", study_json(analysis))
+    paths = write_figures(analysis, docs / "study")
+    figures = {p.name: p.relative_to(docs).as_posix() for p in paths}
+    return write_document(docs / "comparison.md", document(analysis, command, figures, wall_time_s))
+
+
+def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = None, command: str = "",
+              log=print) -> Path:  # fmt: skip
+    """Run the study's missing trials, then write its outputs; the document's path (see the module docstring)."""
+    start = time.time()
+    out = check_output_folder(out, "--out")
+    docs = check_output_folder(docs, "--docs")
+    results_dir = docs / "study" / "trials"
+    trials = study_trials(config)
+    pending = [t for t in trials if load_result(t, results_dir) is None]
+    log(f"study {config.name}: {len(trials)} trials, {len(trials) - len(pending)} cached, {len(pending)} to run")
+    if pending:
+        run_trials(pending, Path(out), results_dir, address, log)
+    results: dict[str, list[dict[str, Any]]] = {}
+    for trial in trials:
+        result = load_result(trial, results_dir)
+        if result is None:
+            raise OutputError(f"trial {trial.label} finished without its result file in {results_dir}")
+        results.setdefault(trial.agent, []).append(result)
+    path = write_outputs(config, results, docs, command, time.time() - start)
+    log(f"wrote {docs / 'study.json'}, {path} and the figures in {docs / 'study'}")
+    return path
+
+
+def main_study(args) -> int:
+    """The ``study`` subcommand: user errors as one line on stderr and exit status 2."""
+    command = "pa10-gym " + " ".join(shlex.quote(a) for a in (getattr(args, "argv", None) or []))
+    try:
+        config = load_study_config(args.config)
+        run_study(config, Path(args.out), Path(args.docs), args.address, command, log=lambda t: print(t, flush=True))
+    except ConfigurationError as error:
+        print(f"pa10-gym study: error: {error}", file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,199 @@
+"""The trials of a study: train a policy for one seed (if learned), score it on every suite, cache the result.
+
+A trial's result is a small JSON file, ``<results>/<agent>/seed-<seed>-<key>.json`` (``key``: the
+hash of everything that determines it, :class:`~agents.study_config.Trial`), holding the
+per-episode metrics of every suite (columns of :class:`~pa10_gym.scoring.EpisodeMetrics`), the
+learning curve (the run's ``evaluations.csv``) and the wall times. It is written atomically and
+last, so a trial whose file exists is finished; nothing else is needed to rebuild the document.
+Training runs (models, checkpoints) go to ``<runs>/<agent>/seed-<seed>-<key>/``; a killed
+training resumes from its last checkpoint where its method allows it.
+
+Scoring: episode ``k`` of a suite uses scenario seed ``test_seed + k`` for every policy, run in
+batches of ``score_batch`` envs of the suite's native vector env
+(:func:`~pa10_gym.scoring.run_vector_episodes`, which gives the records of single envs).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, fields
+from pathlib import Path
+from typing import Any
+
+from agents.agent_names import AGENTS
+from agents.config import TrainConfig
+from agents.evaluation import SUITES
+from agents.study_config import StudyAgent, StudyConfig, Trial
+from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_json
+from pa10_gym.scoring import EpisodeMetrics, episode_metrics, run_vector_episodes
+
+__all__ = ["METRICS", "load_result", "run_trial", "score_policy", "study_trials", "train_config_of"]
+
+#: Per-episode metrics stored for every suite.
+METRICS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))
+#: Version of the result files' layout (part of nothing's key; checked on reading).
+RESULT_FORMAT = 1
+
+
+def train_config_of(study: StudyConfig, agent: StudyAgent, seed: int) -> dict[str, Any]:
+    """The :class:`~agents.config.TrainConfig` values of ``agent``'s trial with ``seed``, without ``out``.
+
+    The agent's table values (:data:`agents.agent_names.AGENTS`), then the study's (training env,
+    learning-curve spacing), then the agent's ``config`` table.
+
+    Raises:
+        ConfigurationError: for invalid values.
+    """
+    values = {
+        "env_id": study.training_env,
+        "total_steps": agent.total_steps,
+        "seed": seed,
+        "eval_every": study.eval_every,
+        "eval_episodes": study.eval_episodes,
+        "progress_bar": False,
+        "out": "unused",
+        **agent.config,
+    }
+    data = _named_config(agent.name, values).to_dict()
+    data.pop("out")
+    return data
+
+
+def study_trials(study: StudyConfig) -> list[Trial]:
+    """Every trial of ``study``, controllers first, in the file's order (training configurations resolved)."""
+    out = []
+    for agent in study.agents:
+        for seed in agent.seeds:
+            config = train_config_of(study, agent, seed) if agent.learned else None
+            out.append(Trial(agent.name, seed, config, study.suites, study.test_seed, study.score_batch))
+    return out
+
+
+def _named_config(name: str, values: dict[str, Any]) -> TrainConfig:
+    """The training configuration of agent ``name`` with ``values``; only plain-RL agents before ``for_agent``."""
+    if hasattr(TrainConfig, "for_agent"):
+        return TrainConfig.for_agent(name, **values)
+    spec = AGENTS[name]
+    if spec.method != "rl":
+        raise ConfigurationError(
+            f"agent {name!r} (training method {spec.method!r}) cannot be trained by this version of "
+            "agents.training.train; leave it out of the study"
+        )
+    return TrainConfig(algo=spec.algo, mode=spec.mode, **{**spec.config, **values})
+
+
+def _curve(path: Path) -> dict[str, list[float]]:
+    """The columns of a run's ``evaluations.csv`` as numbers."""
+    if not path.is_file():
+        return {}
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return {key: [float(row[key]) for row in rows] for key in (rows[0] if rows else {})}
+
+
+def _train(trial: Trial, runs: Path, log) -> tuple[Path, dict[str, Any]]:
+    """Train (or resume, or load) the trial's agent; the model's path and the training record."""
+    from agents.training import latest_checkpoint, train
+
+    out = runs / trial.agent / f"seed-{trial.seed}-{trial.key}"
+    config = TrainConfig.from_dict({**trial.train_config, "out": str(out)})
+    resumable = (out / "config.json").is_file() and latest_checkpoint(out) is not None
+    if resumable:
+        log(f"{trial.label}: resuming the training in {out}")
+        try:
+            train(config, resume=True)
+        except ConfigurationError as error:  # a method that cannot resume: start again
+            log(f"{trial.label}: cannot resume ({error}); training afresh")
+            train(config, overwrite=True)
+    else:
+        log(f"{trial.label}: training {config.total_steps} steps in {out}")
+        train(config, overwrite=True)
+    record = json.loads((out / "training.json").read_text())
+    return out / "model.zip", {
+        "timesteps": int(record["timesteps"]),
+        "wall_time_s": float(record["wall_time_s"]),
+        "curve": _curve(out / "evaluations.csv"),
+    }
+
+
+def score_policy(name: str, suite: str, episodes: int, test_seed: int, batch: int) -> dict[str, Any]:
+    """Per-episode metrics of policy ``name`` on scenarios ``test_seed .. test_seed + episodes - 1`` of ``suite``.
+
+    Args:
+        name: a policy name of :mod:`agents.registry` (a controller or a saved model ``.zip``).
+        suite: a key of :data:`~agents.evaluation.SUITES`.
+        episodes: number of scenarios, >= 1.
+        test_seed: first scenario seed.
+        batch: envs per vector env, >= 1.
+
+    Returns:
+        ``{"env_id", "seeds": [episodes], "metrics": {metric: [episodes]}}``.
+    """
+    import gymnasium as gym
+
+    from agents.registry import make_named_policy
+
+    if suite not in SUITES:
+        raise ConfigurationError(f"suite must be one of {tuple(SUITES)}, got {suite!r}")
+    seeds = [test_seed + k for k in range(episodes)]
+    rows: list[dict[str, Any]] = []
+    for start in range(0, episodes, batch):
+        chunk = seeds[start : start + batch]
+        venv = gym.make_vec(SUITES[suite], num_envs=len(chunk), vectorization_mode="vector_entry_point")
+        policy = make_named_policy(name, venv, seed=0)
+        rows += [asdict(episode_metrics(record)) for record in run_vector_episodes(venv, policy, chunk)]
+        venv.close()
+    return {"env_id": SUITES[suite], "seeds": seeds, "metrics": {m: [row[m] for row in rows] for m in METRICS}}
+
+
+def result_path(trial: Trial, results: Path) -> Path:
+    """Where ``trial``'s result file lives under ``results``."""
+    return Path(results) / trial.result_name()
+
+
+def load_result(trial: Trial, results: Path) -> dict[str, Any] | None:
+    """The cached result of ``trial``, or ``None`` if it has none (or one of another key or layout)."""
+    path = result_path(trial, results)
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    if not isinstance(data, dict) or data.get("key") != trial.key or data.get("format") != RESULT_FORMAT:
+        return None
+    return data
+
+
+def run_trial(trial: Trial, results: Path, runs: Path, log=print) -> dict[str, Any]:
+    """Train and score ``trial`` unless its result is cached; the result (see the module docstring)."""
+    cached = load_result(trial, results)
+    if cached is not None:
+        log(f"{trial.label}: cached in {result_path(trial, results)}")
+        return cached
+    training = None
+    name = trial.agent
+    if trial.train_config is not None:
+        model, training = _train(trial, Path(runs), log)
+        name = str(model)
+    start = time.time()
+    suites = {}
+    for suite, episodes in trial.suites:
+        suites[suite] = score_policy(name, suite, episodes, trial.test_seed, trial.score_batch)
+        log(f"{trial.label}: scored {episodes} scenarios of {suite}")
+    result = {
+        "format": RESULT_FORMAT,
+        "key": trial.key,
+        "trial": trial.to_dict(),
+        "kind": "learned" if trial.train_config is not None else "controller",
+        "summary": AGENTS[trial.agent].summary if trial.agent in AGENTS else "",
+        "training": training,
+        "score_wall_time_s": time.time() - start,
+        "suites": suites,
+    }
+    write_json(result_path(trial, results), result)
+    log(f"{trial.label}: done, wrote {result_path(trial, results)}")
+    return json.loads(result_path(trial, results).read_text())

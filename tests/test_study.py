@@ -1,0 +1,270 @@
+"""The study: its statistics as maths, its configuration's errors, the smoke study end to end (killed, restarted)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.study_config import StudyAgent, Trial, load_study_config
+from agents.study_stats import (
+    Interval,
+    bootstrap_interval,
+    iqm,
+    performance_profile,
+    probability_of_improvement,
+    probability_of_improvement_interval,
+    separation,
+    stratified_resamples,
+    wilson_interval,
+)
+from agents.study_trials import study_trials
+from pa10_gym.errors import ConfigurationError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# ---------------------------------------------------------------------------------------------- statistics
+def test_wilson_interval_matches_known_values():
+    low, high = wilson_interval(1, 20)
+    assert low == pytest.approx(0.00889, abs=5e-5) and high == pytest.approx(0.23611, abs=5e-5)
+    assert wilson_interval(0, 20) == (0.0, pytest.approx(0.16113, abs=5e-5))
+    low, high = wilson_interval(20, 20)
+    assert high == 1.0 and low == pytest.approx(1 - 0.16113, abs=5e-5)
+
+
+def test_wilson_interval_is_the_score_test_inversion():
+    """The interval's ends are the p at which the score statistic |p_hat - p| / sqrt(p (1 - p) / n) is z."""
+    n, k, z = 37, 9, 1.959963984540054
+    for p in wilson_interval(k, n):
+        assert abs(k / n - p) / np.sqrt(p * (1 - p) / n) == pytest.approx(z, rel=1e-9)
+
+
+@pytest.mark.parametrize(("successes", "n"), [(-1, 5), (6, 5), (0, 0), (1.5, 5), (True, 5)])
+def test_wilson_interval_rejects_bad_counts(successes, n):
+    with pytest.raises(ConfigurationError, match=r"successes|n must"):
+        wilson_interval(successes, n)
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    values = np.random.default_rng(0).normal(size=(4, 25))
+    ordered = np.sort(values.ravel())
+    assert iqm(values) == pytest.approx(ordered[25:75].mean(), rel=1e-12)
+
+
+def test_stratified_resamples_keep_runs_within_scenarios():
+    rng = np.random.default_rng(1)
+    matrix = np.arange(12.0).reshape(3, 4)  # entry = 4 * run + scenario
+    runs, tasks = stratified_resamples(rng, 3, 4, 50)
+    sample = matrix[runs, tasks]
+    assert sample.shape == (50, 3, 4)
+    # each column of a resample comes from one scenario: entries share the scenario (value mod 4)
+    assert np.all(np.ptp(sample % 4, axis=1) == 0)
+
+
+def test_bootstrap_interval_of_the_mean_matches_the_standard_error():
+    """For i.i.d. data the bootstrap 95 % interval of the mean is about mean +- 1.96 sigma / sqrt(N)."""
+    data = np.random.default_rng(2).normal(3.0, 2.0, size=(1, 400))
+    interval = bootstrap_interval(data, "mean", 4000, seed=0)
+    half = 1.96 * data.std() / np.sqrt(data.size)
+    assert interval.value == pytest.approx(data.mean())
+    assert interval.high - interval.low == pytest.approx(2 * half, rel=0.1)
+    assert interval.low < data.mean() < interval.high
+
+
+def test_bootstrap_interval_is_seeded_and_a_point_for_constant_scores():
+    data = np.random.default_rng(3).normal(size=(3, 30))
+    assert bootstrap_interval(data, "iqm", 300, 7) == bootstrap_interval(data, "iqm", 300, 7)
+    constant = bootstrap_interval(np.full((2, 5), 4.0), "iqm", 100, 0)
+    assert (constant.low, constant.value, constant.high) == (4.0, 4.0, 4.0)
+    with pytest.raises(ConfigurationError, match="statistic"):
+        bootstrap_interval(data, "median", 100, 0)
+    with pytest.raises(ConfigurationError, match="finite"):
+        bootstrap_interval(np.array([[1.0, np.nan]]), "mean", 100, 0)
+
+
+def test_probability_of_improvement_matches_rliable():
+    from rliable import metrics
+
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(0.3, 1.0, size=(5, 20)), rng.normal(0.0, 1.0, size=(3, 20))
+    y[:, :3] = np.round(y[:, :3])
+    x[:2, :3] = y[:2, :3]  # some ties
+    assert probability_of_improvement(x, y) == pytest.approx(metrics.probability_of_improvement(x, y), rel=1e-12)
+
+
+def test_probability_of_improvement_interval_brackets_the_value_and_separates_clear_cases():
+    rng = np.random.default_rng(5)
+    better = rng.normal(2.0, 1.0, size=(5, 60))
+    base = rng.normal(0.0, 1.0, size=(1, 60))
+    interval = probability_of_improvement_interval(better, base, 500, seed=1)
+    assert interval.low <= interval.value <= interval.high
+    assert interval.low > 0.5
+    same = probability_of_improvement_interval(base, base, 200, seed=1)
+    assert same.value == 0.5
+
+
+def test_performance_profile_is_the_fraction_above_each_threshold():
+    scores = np.array([[0.0, 1.0, 2.0, 3.0]])
+    profile, band = performance_profile(scores, [-1.0, 0.5, 2.5, 4.0], 200, seed=0)
+    np.testing.assert_allclose(profile, [1.0, 0.75, 0.25, 0.0])
+    assert band.shape == (2, 4) and np.all(band[0] <= profile + 1e-12) and np.all(profile <= band[1] + 1e-12)
+
+
+def test_separation_speaks_only_where_intervals_separate():
+    a, b = Interval(2.0, 1.5, 2.5), Interval(1.0, 0.5, 1.4)
+    assert separation(a, b) == "better" and separation(b, a) == "worse"
+    assert separation(a, b, higher_is_better=False) == "worse"
+    assert separation(a, Interval(1.6, 1.0, 1.6)) == "cannot tell"
+
+
+# ---------------------------------------------------------------------------------------------- configuration
+def test_published_and_smoke_configs_parse():
+    published = load_study_config(ROOT / "configs" / "study.toml")
+    names = [a.name for a in published.agents]
+    for name in ("dann", "dann-eq10", "qp", "jn", "pinv", "ppo", "ppo-residual", "sac-residual", "bc", "dagger",
+                 "ppo-bc", "ppo-lagrangian"):  # fmt: skip
+        assert name in names
+    assert all(len(a.seeds) >= 5 for a in published.agents if a.learned)
+    assert dict(published.suites)["random"] >= 100 and dict(published.suites)["moving"] >= 100
+    smoke = load_study_config(ROOT / "configs" / "study-smoke.toml")
+    assert smoke.reference == "dann"
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "study.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[study]\nname = 'x'\n[suites]\nrandom = 2\n[controllers]\nnames = ['nope']\n", "controller"),
+        ("[study]\nreference = 'dann'\n[suites]\nrandom = 0\n[controllers]\nnames = ['dann']\n", "suites.random"),
+        ("[study]\n[suites]\nnowhere = 3\n[controllers]\nnames = ['dann']\n", "suites keys"),
+        ("[study]\nbogus = 1\n[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\n", "unknown"),
+        ("[suites]\nrandom = 2\n[controllers]\nnames = ['pinv']\n", "reference"),
+        ("[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\n[agents.ppo]\nseeds = [0]\n", "total_steps"),
+        (
+            "[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\n"
+            "[agents.ppo]\ntotal_steps = 5\nconfig = {seed = 3}\n",
+            "must not set",
+        ),
+        (
+            "[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\n[agents.ppo]\ntotal_steps = 5\nseeds = [1, 1]\n",
+            "distinct",
+        ),
+        ("[study]\ntest_seed = 5\n[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\n", "test_seed"),
+        ("not toml = = 1", "valid TOML"),
+    ],
+)
+def test_bad_study_files_name_the_parameter(tmp_path, text, match):
+    with pytest.raises(ConfigurationError, match=match):
+        load_study_config(_write(tmp_path, text))
+
+
+def test_missing_file_and_controller_with_steps():
+    with pytest.raises(ConfigurationError, match="does not exist"):
+        load_study_config("/nonexistent/study.toml")
+    with pytest.raises(ConfigurationError, match="controller"):
+        StudyAgent("dann", total_steps=10)
+
+
+def test_trial_key_changes_with_what_determines_the_result():
+    base = Trial("dann", 0, None, (("random", 4),), 200_000_000, 4)
+    assert base.key == Trial("dann", 0, None, (("random", 4),), 200_000_000, 8).key  # batch size: same scores
+    assert base.key != Trial("dann", 0, None, (("random", 5),), 200_000_000, 4).key
+    assert base.key != Trial("pinv", 0, None, (("random", 4),), 200_000_000, 4).key
+    assert Trial.from_dict(base.to_dict()) == base
+
+
+def test_study_cli_reports_user_errors_in_one_line(tmp_path):
+    command = [sys.executable, "-m", "agents.cli", "study", "--config", str(tmp_path / "none.toml"), "--out",
+               str(tmp_path / "out"), "--docs", str(tmp_path / "docs")]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, env=_env(), timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.strip().count("\n") == 0 and "does not exist" in done.stderr
+
+
+# ---------------------------------------------------------------------------------------------- the smoke study
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
+    return env
+
+
+def _study_command(out: Path, docs: Path) -> list[str]:
+    config = ROOT / "configs" / "study-smoke.toml"
+    return [
+        sys.executable,
+        "-m",
+        "agents.cli",
+        "study",
+        "--config",
+        str(config),
+        "--out",
+        str(out),
+        "--docs",
+        str(docs),
+    ]
+
+
+def test_smoke_study_killed_and_restarted_keeps_finished_trials(tmp_path):
+    pytest.importorskip("ray", reason="the study runs on Ray Tune: install the 'study' extra")
+    out, docs = tmp_path / "out", tmp_path / "docs"
+    trials_dir = docs / "study" / "trials"
+    log = (tmp_path / "first.log").open("w")
+    first = subprocess.Popen(_study_command(out, docs), cwd=ROOT, env=_env(), stdout=log, stderr=subprocess.STDOUT,
+                             start_new_session=True)  # fmt: skip
+    deadline = time.time() + 150
+    while time.time() < deadline and first.poll() is None and len(list(trials_dir.glob("*/*.json"))) < 2:
+        time.sleep(0.5)
+    assert first.poll() is None, "the first run ended before it could be killed"
+    os.killpg(first.pid, signal.SIGKILL)
+    first.wait()
+    finished = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in trials_dir.glob("*/*.json")}
+    assert len(finished) >= 2
+
+    second = subprocess.run(_study_command(out, docs), cwd=ROOT, env=_env(), capture_output=True, text=True,
+                            timeout=240)  # fmt: skip
+    assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
+    assert f"{len(finished)} cached" in second.stdout
+    for path, (content, mtime) in finished.items():  # nothing finished was run again
+        assert path.read_bytes() == content and path.stat().st_mtime_ns == mtime
+
+    config = load_study_config(ROOT / "configs" / "study-smoke.toml")
+    assert len(list(trials_dir.glob("*/*.json"))) == len(study_trials(config))
+    study = json.loads((docs / "study.json").read_text())
+    assert set(study) == {"agents"}
+    keys = {"episodes", "return_iqm", "return_ci", "collision_rate", "collision_ci", "success_rate", "success_ci",
+            "cost_mean", "cost_ci"}  # fmt: skip
+    for agent in config.agents:
+        entry = study["agents"][agent.name]
+        assert set(entry) == {"seeds", "suites"} and entry["seeds"] == list(agent.seeds)
+        for suite, scenarios in config.suites:
+            row = entry["suites"][suite]
+            assert set(row) == keys and row["episodes"] == scenarios * len(agent.seeds)
+            for name in ("return", "collision", "success", "cost"):
+                value = row[f"{name}_iqm" if name == "return" else f"{name}_rate" if name in ("collision", "success")
+                            else "cost_mean"]  # fmt: skip
+                low, high = row[f"{name}_ci"]
+                assert low <= value <= high
+    document = (docs / "comparison.md").read_text()
+    for figure in ("iqm.png", "profiles.png", "learning_curves.png", "return_cost.png"):
+        assert (docs / "study" / figure).stat().st_size > 0 and f"study/{figure}" in document
+    assert "cannot tell" in document or "separate" in document
+
+    # a third run reads everything from the cache and writes the same numbers
+    before = (docs / "study.json").read_bytes()
+    third = subprocess.run(_study_command(out, docs), cwd=ROOT, env=_env(), capture_output=True, text=True,
+                           timeout=120)  # fmt: skip
+    assert third.returncode == 0 and "0 to run" in third.stdout
+    assert (docs / "study.json").read_bytes() == before
