@@ -286,7 +286,11 @@ def _add_study(sub) -> None:
     p.add_argument("--config", required=True, help="study file (TOML), e.g. configs/study.toml")
     p.add_argument("--out", default="runs/study", help="Ray Tune storage path: experiment state and training runs")
     p.add_argument("--docs", default="docs/results", help="results, study.json, figures and comparison.md")
-    p.add_argument("--address", default=None, help="address of a running Ray cluster (default: a local Ray)")
+    p.add_argument(
+        "--address",
+        default=None,
+        help="address of a running Ray cluster whose nodes have pa10-gym installed (default: a local Ray)",
+    )
     p.set_defaults(func=main_study)
 
 

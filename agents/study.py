@@ -3,12 +3,12 @@
 1. The trials (:func:`~agents.study_trials.study_trials`: agent x training seed, a
    controller with one "seed") whose result file is not yet under ``<docs>/study/trials``
    run as the trials of one Ray Tune experiment, on a local Ray (``num_cpus=2``, no dashboard)
-   or on the cluster at ``address``. ``out`` is Tune's storage path: the experiment's state,
-   and the training runs (``<out>/runs``), live there. An experiment of the same pending trials
-   found there (a study killed before any of them finished) is restored with Tune's
-   ``Tuner.restore``; otherwise the finished trials are skipped by their cached result files,
-   so a study killed at any point and started again loses no finished trial and retrains
-   nothing that finished (an unfinished training resumes from its checkpoint where it can).
+   or on the cluster at ``address``. ``out`` is Tune's storage path: the state of each
+   invocation's experiment (``<out>/study-<UTC time>-<hash>``) and the training runs
+   (``<out>/runs``) live there. Finished trials are skipped by their cached result files, so a
+   study killed at any point and started again loses no finished trial and retrains nothing
+   that finished; a trial killed during its training resumes it from the run's last checkpoint
+   where the training method can resume.
 2. The results give ``<docs>/study.json`` (:func:`~agents.study_analysis.study_json`), the
    figures (``<docs>/study/*.png``) and ``<docs>/comparison.md``.
 
@@ -51,9 +51,8 @@ def _tune_trial(config: dict[str, Any], results: str, runs: str) -> None:
     )
 
 
-def _experiment_name(pending: list[Trial]) -> str:
-    digest = hashlib.sha256("\n".join(sorted(t.key for t in pending)).encode()).hexdigest()[:12]
-    return f"{EXPERIMENT_PREFIX}{digest}"
+def _digest(pending: list[Trial]) -> str:
+    return hashlib.sha256("\n".join(sorted(t.key for t in pending)).encode()).hexdigest()[:8]
 
 
 def run_trials(pending: list[Trial], out: Path, results: Path, address: str | None, log=print) -> None:
@@ -70,27 +69,28 @@ def run_trials(pending: list[Trial], out: Path, results: Path, address: str | No
         if address:
             ray.init(address=address, log_to_driver=True)
         else:
-            root = str(Path(__file__).resolve().parents[1])  # the trials import this checkout's packages
-            paths = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
-            os.environ["PYTHONPATH"] = paths  # the local Ray's workers inherit the environment
-            ray.init(num_cpus=LOCAL_CPUS, include_dashboard=False, log_to_driver=True)
+            # The local Ray's workers inherit the environment of its start: put this checkout on their path.
+            root = str(Path(__file__).resolve().parents[1])
+            previous = os.environ.get("PYTHONPATH")
+            os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, previous) if p)
+            try:
+                ray.init(num_cpus=LOCAL_CPUS, include_dashboard=False, log_to_driver=True)
+            finally:
+                if previous is None:
+                    del os.environ["PYTHONPATH"]
+                else:
+                    os.environ["PYTHONPATH"] = previous
     try:
         trainable = tune.with_resources(
             tune.with_parameters(_tune_trial, results=str(results.resolve()), runs=str((out / "runs").resolve())),
             {"cpu": 1},
         )
-        name = _experiment_name(pending)
-        path = out.resolve() / name
-        if tune.Tuner.can_restore(str(path)):
-            log(f"restoring the Tune experiment {path}")
-            tuner = tune.Tuner.restore(str(path), trainable=trainable, resume_errored=True)
-        else:
-            tuner = tune.Tuner(
-                trainable,
-                param_space={"trial": tune.grid_search([t.to_dict() for t in pending])},
-                tune_config=tune.TuneConfig(),
-                run_config=tune.RunConfig(storage_path=str(out.resolve()), name=name, verbose=1),
-            )
+        name = f"{EXPERIMENT_PREFIX}{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-{_digest(pending)}"
+        tuner = tune.Tuner(
+            trainable,
+            param_space={"trial": tune.grid_search([t.to_dict() for t in pending])},
+            run_config=tune.RunConfig(storage_path=str(out.resolve()), name=name, verbose=1),
+        )
         grid = tuner.fit()
         failed = [r for r in grid if r.error is not None]
         if failed:

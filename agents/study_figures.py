@@ -1,7 +1,8 @@
 """The figures of a study, drawn from a :class:`~agents.study_analysis.StudyAnalysis` (nothing is computed here).
 
 - ``iqm.png``: per suite, the IQM of the return of every policy with its 95 % CI;
-- ``profiles.png``: per suite, the performance profiles with their bootstrap bands;
+- ``profiles.png``: per suite, the performance profiles with their bootstrap bands (controllers
+  dashed);
 - ``learning_curves.png``: validation return against env steps, the mean over seeds and the
   band from the lowest to the highest seed;
 - ``return_cost.png``: per suite, IQM of the return against the mean cost (danger time), both
@@ -24,8 +25,8 @@ FIGURES: tuple[str, ...] = ("iqm.png", "profiles.png", "learning_curves.png", "r
 def _colours(names: list[str]) -> dict[str, tuple]:
     import matplotlib
 
-    cmap = matplotlib.colormaps["tab20"]
-    return {name: cmap(k % 20) for k, name in enumerate(names)}
+    cmap = matplotlib.colormaps["tab20"]  # the dark shades first, then the light ones
+    return {name: cmap((2 * k) % 20 + (k // 10) % 2) for k, name in enumerate(names)}
 
 
 def _subplots(n: int, width: float = 4.8, height: float = 3.8):
@@ -57,7 +58,8 @@ def _profiles(analysis: StudyAnalysis, names: list[str], colours):
         taus = analysis.profiles[suite]["taus"]
         for name in names:
             profile, band = analysis.profiles[suite][name]
-            ax.plot(taus, profile, color=colours[name], label=name)
+            style = "-" if analysis.config.agent(name).learned else "--"
+            ax.plot(taus, profile, style, color=colours[name], label=name)
             ax.fill_between(taus, band[0], band[1], color=colours[name], alpha=0.2)
         ax.set_xlabel("return threshold tau")
         ax.set_ylabel("fraction of episodes with return > tau")
