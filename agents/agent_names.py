@@ -18,7 +18,10 @@ name               algorithm  mode      method            what it is
 ``ActorCriticPolicy`` of PPO, so their models load and evaluate as PPO models). Each
 :class:`AgentSpec` holds ``config``, the :class:`~agents.config.TrainConfig` values the name
 implies, and ``options``, the defaults of its method's own settings (:func:`method_options`
-validates them with the method's configuration class). ``--algo``/``--mode`` remain a spelling
+validates them with the method's configuration class). BC and DAgger collect ``total_steps`` env
+steps of data in all (``total_steps / (n_envs * rounds)`` vector-env steps per round); ``ppo-bc``
+clones from ``steps`` vector-env steps of ``n_envs`` envs, then trains PPO for ``total_steps``.
+``--algo``/``--mode`` remain a spelling
 of the names: :func:`agent_for` maps a pair to its name.
 
 This module imports nothing heavy; the method modules are imported when options are validated.
@@ -68,18 +71,20 @@ class AgentSpec:
             raise ConfigurationError(f"method must be one of {METHODS}, got {self.method!r}")
 
 
+#: Every named agent normalises observations with a floor on the scale (:mod:`agents.normalization`).
+_FLOOR = {"normalization": "floor"}
 #: SAC for a residual: one env and one gradient step per transition, a short warm-up.
 _SAC_RESIDUAL_HYPERPARAMETERS = {"learning_starts": 1_000, "train_freq": 1, "gradient_steps": 1}
 
 _SPECS = (
-    AgentSpec("ppo", "ppo", "scratch", "rl", "PPO on the env's action", {"log_std_init": -2.0}),
+    AgentSpec("ppo", "ppo", "scratch", "rl", "PPO on the env's action", {"log_std_init": -2.0, **_FLOOR}),
     AgentSpec(
         "ppo-residual",
         "ppo",
         "residual",
         "rl",
         "PPO correcting the DANN",
-        {"residual_scale": 0.1, "log_std_init": -1.0},
+        {"residual_scale": 0.1, "log_std_init": -1.0, **_FLOOR},
     ),
     AgentSpec(
         "sac-residual",
@@ -87,7 +92,7 @@ _SPECS = (
         "residual",
         "sac-residual",
         "SAC correcting the DANN: critic burn-in, warm-up from the base, small initial std",
-        {"residual_scale": 0.1, "n_envs": 1, "hyperparameters": _SAC_RESIDUAL_HYPERPARAMETERS},
+        {"residual_scale": 0.1, "n_envs": 1, "hyperparameters": _SAC_RESIDUAL_HYPERPARAMETERS, **_FLOOR},
         {"burn_in_steps": 5_000, "warmup_noise": 0.1, "log_std_init": -3.0},
     ),
     AgentSpec(
@@ -96,8 +101,8 @@ _SPECS = (
         "scratch",
         "bc",
         "behaviour cloning of the DANN (noise-injected rollouts)",
-        {"log_std_init": -2.0},
-        {"steps": 1_000, "epochs": 20, "batch_size": 256, "learning_rate": 1e-3, "expert_noise": 0.05},
+        {"log_std_init": -2.0, **_FLOOR},
+        {"epochs": 20, "batch_size": 256, "learning_rate": 1e-3, "expert_noise": 0.05},
     ),
     AgentSpec(
         "dagger",
@@ -105,8 +110,8 @@ _SPECS = (
         "scratch",
         "dagger",
         "DAgger with the DANN as the expert",
-        {"log_std_init": -2.0},
-        {"steps": 1_000, "epochs": 20, "batch_size": 256, "learning_rate": 1e-3, "rounds": 4, "rampdown_rounds": 2},
+        {"log_std_init": -2.0, **_FLOOR},
+        {"epochs": 20, "batch_size": 256, "learning_rate": 1e-3, "rounds": 4, "rampdown_rounds": 2},
     ),
     AgentSpec(
         "ppo-bc",
@@ -114,7 +119,7 @@ _SPECS = (
         "scratch",
         "ppo-bc",
         "PPO initialised from the behaviour-cloned DANN",
-        {"log_std_init": -2.5},
+        {"log_std_init": -2.5, **_FLOOR},
         {"steps": 1_000, "epochs": 20, "batch_size": 256, "learning_rate": 1e-3, "expert_noise": 0.05},
     ),
     AgentSpec(
@@ -123,11 +128,11 @@ _SPECS = (
         "scratch",
         "lagrangian",
         "PPO-Lagrangian on info['cost'], cost limit 25 steps per episode",
-        {"log_std_init": -2.0},
+        {"log_std_init": -2.0, **_FLOOR},
         {"cost_limit": 25.0, "multiplier_lr": 0.035},
     ),
-    AgentSpec("sac", "sac", "scratch", "rl", "SAC on the env's action"),
-    AgentSpec("td3", "td3", "scratch", "rl", "TD3 on the env's action"),
+    AgentSpec("sac", "sac", "scratch", "rl", "SAC on the env's action", dict(_FLOOR)),
+    AgentSpec("td3", "td3", "scratch", "rl", "TD3 on the env's action", dict(_FLOOR)),
 )
 
 #: The named agents.
@@ -147,11 +152,11 @@ def agent_for(algo: str, mode: str) -> str | None:
 def _option_classes(method: str) -> tuple[type, ...]:
     """The configuration classes whose fields are the method's options."""
     if method in ("bc", "ppo-bc"):
-        from agents.imitation import BCConfig
+        from agents.imitation_config import BCConfig
 
         return (BCConfig,)
     if method == "dagger":
-        from agents.imitation import BCConfig, DAggerConfig
+        from agents.imitation_config import BCConfig, DAggerConfig
 
         return (BCConfig, DAggerConfig)
     if method == "lagrangian":
@@ -165,8 +170,10 @@ def _option_classes(method: str) -> tuple[type, ...]:
     return ()
 
 
-#: Option names that come from the run's configuration, never from ``options``.
-_FROM_RUN = ("seed", "n_envs")
+#: Option names that come from the run's configuration, never from ``options``: the seed, the
+#: number of envs, the normalisation floor, and for BC and DAgger the data size (``total_steps``).
+_FROM_RUN = ("seed", "n_envs", "std_floor")
+_FROM_RUN_IMITATION = ("steps",)
 
 
 def method_options(name: str, options: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -180,7 +187,8 @@ def method_options(name: str, options: dict[str, Any] | None = None) -> dict[str
     spec = AGENTS[name]
     merged = {**spec.options, **(options or {})}
     classes = _option_classes(spec.method)
-    allowed = {f.name for cls in classes for f in fields(cls)} - set(_FROM_RUN)
+    from_run = set(_FROM_RUN) | (set(_FROM_RUN_IMITATION) if spec.method in ("bc", "dagger") else set())
+    allowed = {f.name for cls in classes for f in fields(cls)} - from_run
     unknown = set(merged) - allowed
     if unknown:
         raise ConfigurationError(

@@ -118,11 +118,14 @@ _TRAIN_OPTIONS = (
     "eval_episodes",
     "checkpoint_every",
     "torch_threads",
+    "normalization",
+    "training_task",
 )
 
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train an agent (see :mod:`agents.training`); options given on the command line override ``--config``."""
+    from agents.agent_names import agent_for
     from agents.config import TrainConfig
     from agents.training import train
 
@@ -130,14 +133,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.no_progress_bar:
         given["progress_bar"] = False
     if args.config:
-        config = TrainConfig.load(Path(args.config)).with_overrides(**given)
+        config = TrainConfig.load(Path(args.config)).with_overrides(**given, agent=args.agent)
     else:
-        config = TrainConfig(**{k: v for k, v in given.items() if v is not None})
+        name = args.agent or agent_for(given["algo"] or "ppo", given["mode"] or "scratch")
+        if name is None:  # an algo/mode pair without a name (td3 residual): plain stable-baselines3 training
+            config = TrainConfig(**{k: v for k, v in given.items() if v is not None})
+        else:
+            config = TrainConfig.for_agent(name, **given)
     if args.resume and not args.config and (Path(config.out) / "config.json").exists():
         config = TrainConfig.load(Path(config.out) / "config.json").with_overrides(**given)
     result = train(config, resume=args.resume)
+    label = f"{config.algo} ({config.mode})" + ("" if config.agent is None else f" as agent {config.agent}")
     print(
-        f"trained {config.algo} ({config.mode}) on {config.env_id}: {result.timesteps} steps in "
+        f"trained {label} on {config.env_id}: {result.timesteps} steps in "
         f"{result.wall_time_s:.0f} s; wrote {result.model_path}, {Path(config.out) / 'config.json'}"
     )
     return 0
@@ -213,10 +221,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_train(sub) -> None:
-    from agents.config import ALGORITHMS, MODES
+    from agents.agent_names import AGENT_NAMES
+    from agents.config import ALGORITHMS, MODES, NORMALIZATIONS, TRAINING_TASKS
 
-    p = sub.add_parser("train", help="train a stable-baselines3 agent from scratch or as a residual on the DANN")
+    p = sub.add_parser("train", help="train a named agent (RL, residual RL on the DANN, imitation, safe RL)")
     p.add_argument("--config", default=None, help="a config.json of an earlier run; other options override it")
+    p.add_argument(
+        "--agent", choices=AGENT_NAMES, default=None, help="agent name (default: the one --algo/--mode spell, ppo)"
+    )
     p.add_argument("--algo", choices=ALGORITHMS, default=None, help="algorithm (default ppo)")
     p.add_argument("--mode", choices=MODES, default=None, help="scratch, or residual on --base (default scratch)")
     p.add_argument("--env", dest="env_id", choices=pa10_gym.ENV_IDS, default=None, help="training env id")
@@ -230,6 +242,10 @@ def _add_train(sub) -> None:
     p.add_argument("--eval-episodes", type=int, default=None, help="validation episodes per evaluation")
     p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
     p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1)")
+    p.add_argument("--normalization", choices=NORMALIZATIONS, default=None, help="observation normalisation")
+    p.add_argument(
+        "--training-task", choices=TRAINING_TASKS, default=None, help="env: the env's task; mixed: static + moving"
+    )
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)

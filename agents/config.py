@@ -18,9 +18,13 @@ from pathlib import Path
 from typing import Any, Literal
 
 import pa10_gym
+from agents.training_tasks import TRAINING_TASKS
 from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
+
+#: Values of ``normalization``: SB3's running ``VecNormalize``, or a kind of :mod:`agents.normalization`.
+NORMALIZATIONS: tuple[str, ...] = ("running", "floor", "bounds")
 
 __all__ = [
     "ALGORITHMS",
@@ -189,6 +193,16 @@ class TrainConfig:
         hyperparameters: overrides of :data:`ALGORITHM_DEFAULTS`, each of its default's type (integer or
             finite number) and positive (``learning_starts``, ``ent_coef``: >= 0; ``gamma``, ``gae_lambda``,
             ``tau``: <= 1).
+        agent: the agent's name (:data:`agents.agent_names.AGENT_NAMES`), which sets the training
+            method; ``None``: plain stable-baselines3 training of ``algo``/``mode``. Its ``algo`` and
+            ``mode`` must be these (:meth:`for_agent` builds a configuration from the name).
+        agent_options: the method's own settings (:func:`agents.agent_names.method_options`).
+        normalization: ``"running"`` (``VecNormalize``), ``"floor"`` or ``"bounds"``
+            (:mod:`agents.normalization`: a scale of at least ``std_floor`` per input).
+        std_floor: the scale floor of ``"floor"``/``"bounds"`` and of BC's fixed statistics
+            (observation units), > 0.
+        training_task: ``"env"`` (the task of ``env_id``) or ``"mixed"`` (static and moving
+            obstacles, :class:`agents.training_tasks.MixedTask`); validation always uses ``env_id``.
     """
 
     algo: Algorithm = "ppo"
@@ -212,6 +226,11 @@ class TrainConfig:
     torch_threads: int = 1
     progress_bar: bool = True
     hyperparameters: dict[str, Any] = field(default_factory=dict)
+    agent: str | None = None
+    agent_options: dict[str, Any] = field(default_factory=dict)
+    normalization: str = "running"
+    std_floor: float = 0.01
+    training_task: str = "env"
 
     def __post_init__(self) -> None:
         if self.algo not in ALGORITHMS:
@@ -277,6 +296,64 @@ class TrainConfig:
             _check_hyperparameter(self.algo, name, value)
         if self.validation_seeds()[-1] >= TEST_SEED:
             raise ConfigurationError(f"eval_episodes must keep validation seeds below {TEST_SEED}")
+        self._check_agent()
+
+    def _check_agent(self) -> None:
+        """Validate ``agent``, ``agent_options``, ``normalization``, ``std_floor`` and ``training_task``."""
+        from agents.agent_names import AGENTS, method_options
+
+        if self.normalization not in NORMALIZATIONS:
+            raise ConfigurationError(f"normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}")
+        floor = self.std_floor
+        if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not (math.isfinite(floor) and floor > 0):
+            raise ConfigurationError(f"std_floor must be a finite number > 0, got {floor!r}")
+        if self.training_task not in TRAINING_TASKS:
+            raise ConfigurationError(f"training_task must be one of {TRAINING_TASKS}, got {self.training_task!r}")
+        if not isinstance(self.agent_options, dict):
+            raise ConfigurationError(f"agent_options must be a dict, got {type(self.agent_options).__name__}")
+        if self.agent is None:
+            if self.agent_options:
+                raise ConfigurationError(f"agent_options need an agent, got {sorted(self.agent_options)} without one")
+            return
+        if self.agent not in AGENTS:
+            raise ConfigurationError(f"agent must be one of {tuple(AGENTS)}, got {self.agent!r}")
+        spec = AGENTS[self.agent]
+        if (spec.algo, spec.mode) != (self.algo, self.mode):
+            raise ConfigurationError(
+                f"agent {self.agent!r} is algo {spec.algo!r} in mode {spec.mode!r}, got algo {self.algo!r} "
+                f"in mode {self.mode!r}"
+            )
+        object.__setattr__(self, "agent_options", method_options(self.agent, self.agent_options))
+
+    @classmethod
+    def for_agent(cls, agent: str, **overrides: Any) -> TrainConfig:
+        """The configuration of the named agent: its table values, updated by ``overrides`` (``None`` ignored).
+
+        ``hyperparameters`` and ``agent_options`` given in ``overrides`` update the agent's, key by key.
+        """
+        from agents.agent_names import AGENTS
+
+        if agent not in AGENTS:
+            raise ConfigurationError(f"agent must be one of {tuple(AGENTS)}, got {agent!r}")
+        spec = AGENTS[agent]
+        given = {k: v for k, v in overrides.items() if v is not None}
+        if given.get("algo", spec.algo) != spec.algo or given.get("mode", spec.mode) != spec.mode:
+            raise ConfigurationError(
+                f"agent {agent!r} is algo {spec.algo!r} in mode {spec.mode!r}, got algo "
+                f"{given.get('algo', spec.algo)!r} in mode {given.get('mode', spec.mode)!r}"
+            )
+        values: dict[str, Any] = {"algo": spec.algo, "mode": spec.mode, "out": f"runs/{agent}", **spec.config}
+        for name in ("hyperparameters", "agent_options"):
+            given[name] = {**values.get(name, {}), **given.get(name, {})}
+        values.update(given)
+        return cls(agent=agent, **values)
+
+    @property
+    def method(self) -> str:
+        """The training method (:data:`agents.agent_names.METHODS`): ``"rl"`` without an agent."""
+        from agents.agent_names import AGENTS
+
+        return "rl" if self.agent is None else AGENTS[self.agent].method
 
     # ------------------------------------------------------------------------------------------
     @property

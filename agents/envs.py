@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.config import TrainConfig
+from agents.training_tasks import training_task
 from baselines.policy import ControllerPolicy, make_policy
 from pa10_gym.scoring import PredictPolicy
 from pa10_gym.wrappers import ResidualAction, ResidualConfig
@@ -28,6 +29,7 @@ __all__ = [
     "make_training_env",
     "observation_space_of",
     "residual_action_of",
+    "training_env_kwargs",
 ]
 
 
@@ -122,6 +124,12 @@ class VecResidualAction(VecEnvWrapper):
         return self._query(obs, np.asarray(dones, dtype=bool)), rewards, dones, infos
 
 
+def training_env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """Keyword arguments of the training envs: the task of ``config.training_task`` (none for ``"env"``)."""
+    task = training_task(config.training_task)
+    return {} if task is None else {"task": task}
+
+
 def make_training_env(config: TrainConfig, first_episode: int = 0):
     """The run's vectorised training env: ``n_envs`` seeded, monitored envs in SB3's ``DummyVecEnv``.
 
@@ -133,7 +141,7 @@ def make_training_env(config: TrainConfig, first_episode: int = 0):
 
     def factory(index: int) -> Callable[[], gym.Env]:
         def build() -> gym.Env:
-            env = TrainingSeeds(gym.make(config.env_id), config, index, first_episode)
+            env = TrainingSeeds(gym.make(config.env_id, **training_env_kwargs(config)), config, index, first_episode)
             return Monitor(env)
 
         return build

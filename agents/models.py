@@ -40,6 +40,7 @@ __all__ = [
     "ModelLoadError",
     "ObservationNormalizer",
     "algorithm_class",
+    "applied_normalizer",
     "find_config",
     "load_model",
     "load_policy",
@@ -361,10 +362,39 @@ def load_model(path: Path, config: TrainConfig, env=None):
     objects = _rebuilt_entries(config, observation_space_of(config), action_space)
     archive = _sanitized_archive(path, config, objects)
     cls = algorithm_class(config.algo)
+    if config.method == "sac-residual":
+        from agents.residual_rl import ResidualSAC
+
+        cls = ResidualSAC
     try:
-        return cls.load(archive, env=env, device="cpu", custom_objects=objects)
+        model = cls.load(archive, env=env, device="cpu", custom_objects=objects)
     except (RuntimeError, ValueError, KeyError, EOFError, OSError) as error:
         raise ModelLoadError(f"{path} does not fit its configuration's {config.algo} model ({error})") from error
+    if config.method == "sac-residual":
+        model.burn_in_steps = int(config.agent_options["burn_in_steps"])
+        model.warmup_noise = float(config.agent_options["warmup_noise"])
+    return model
+
+
+def applied_normalizer(normalizer: ObservationNormalizer | None, config: TrainConfig) -> ObservationNormalizer | None:
+    """The normalisation an agent of ``config`` applies, given its saved running statistics.
+
+    With ``config.normalization`` ``"floor"`` or ``"bounds"`` the statistics pass through
+    :func:`agents.normalization.effective_statistics`; with ``"running"`` they are used as they are.
+    """
+    if normalizer is None or config.normalization == "running":
+        return normalizer
+    from agents.normalization import effective_statistics
+
+    mean, var = effective_statistics(
+        normalizer.mean,
+        normalizer.var,
+        observation_space_of(config),
+        config.std_floor,
+        config.normalization,
+        normalizer.epsilon,
+    )
+    return ObservationNormalizer(mean, var, normalizer.count, normalizer.clip, normalizer.epsilon)
 
 
 class AgentPolicy:
@@ -447,7 +477,7 @@ def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = Non
         stats = stats_path(path)
         if not stats.is_file():
             raise ModelLoadError(f"observation statistics {stats} of {path} are missing")
-        normalizer = ObservationNormalizer.load(stats)
+        normalizer = applied_normalizer(ObservationNormalizer.load(stats), config)
     return AgentPolicy(
         model, config, normalizer, base_policy_of(config, env), env.action_space.low, env.action_space.high
     )

@@ -16,7 +16,8 @@ The agent's action is a residual on a base controller (the DANN), applied throug
 - **One gradient step per transition**: ``train_freq = 1``, ``gradient_steps = 1`` with one env
   (the ``sac-residual`` agent's defaults).
 
-The model saves and loads as a plain ``SAC`` (the two extra settings are plain numbers in the zip).
+The model saves and loads as a plain ``SAC``; the residual settings are not in the zip
+(``agents.models.load_model`` sets them from the run's configuration).
 """
 
 from __future__ import annotations
@@ -98,7 +99,8 @@ class ResidualSAC(SAC):
         self._warmup_rng = np.random.default_rng(self.seed)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_warmup_rng"]
+        """The residual settings are not saved (a loader sets them from the run's configuration)."""
+        return [*super()._excluded_save_params(), "_warmup_rng", "burn_in_steps", "warmup_noise", "_frozen"]
 
     @property
     def burning_in(self) -> bool:

@@ -31,12 +31,13 @@ import gymnasium as gym
 import numpy as np
 
 from agents.config import TrainConfig
-from agents.envs import base_policy_of, make_training_env
+from agents.envs import base_policy_of, make_training_env, training_env_kwargs
 from agents.models import (
     AgentPolicy,
     ObservationNormalizer,
     action_noise,
     algorithm_class,
+    applied_normalizer,
     load_model,
     load_policy,
     policy_kwargs,
@@ -143,6 +144,12 @@ def build_model(config: TrainConfig, venv):
     kwargs = config.algorithm_kwargs()
     if config.algo == "td3":
         kwargs["action_noise"] = action_noise(config, venv.action_space)
+    if config.method == "sac-residual":
+        from agents.residual_rl import ResidualSAC
+
+        cls = ResidualSAC
+        kwargs["burn_in_steps"] = config.agent_options["burn_in_steps"]
+        kwargs["warmup_noise"] = config.agent_options["warmup_noise"]
     model = cls(
         "MlpPolicy",
         venv,
@@ -155,6 +162,10 @@ def build_model(config: TrainConfig, venv):
     )
     if config.residual:
         _shrink_last_layer(model, config)
+    if config.method == "sac-residual":
+        from agents.residual_rl import set_initial_log_std
+
+        set_initial_log_std(model, config.agent_options["log_std_init"])
     return model
 
 
@@ -283,7 +294,9 @@ def _state_path(checkpoint: Path, kind: str) -> Path:
     return checkpoint.with_name(f"{checkpoint.stem}.{kind}.npz")
 
 
-def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: int, log, last_evaluation: int | None):
+def _bookkeeping_callback(
+    config: TrainConfig, start_time: float, start_steps: int, log, last_evaluation: int | None, extra=None
+):
     """An SB3 callback for the periodic evaluation (``evaluations.csv``, tensorboard) and the checkpoints.
 
     Checkpoints are saved at the start of a rollout, that is after the update of the previous
@@ -296,6 +309,7 @@ def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: i
         start_steps: env steps already trained (after a resume).
         log: the training env's action log (:func:`_action_log`).
         last_evaluation: env steps of the last evaluation row already written, if any.
+        extra: returns more columns of each evaluation row (e.g. the Lagrange multiplier), or ``None``.
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -333,6 +347,7 @@ def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: i
             policy = live_policy(self.model, config)
             row = {"timesteps": self.num_timesteps, "wall_time_s": self.wall_before + time.time() - start_time}
             row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
+            row.update(extra() if extra is not None else {})
             for key, value in row.items():
                 self.logger.record(f"eval/{key}", value)
             _write_rows(curve, [*_read_rows(curve), row])
@@ -351,7 +366,8 @@ def _read_rows(curve: Path) -> list[dict[str, str]]:
 def _write_rows(curve: Path, rows: list[dict[str, Any]]) -> None:
     """Rewrite ``evaluations.csv`` with ``rows`` (atomically)."""
     text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=EVALUATION_FIELDS, lineterminator="\n")
+    extra = sorted({key for row in rows for key in row} - set(EVALUATION_FIELDS))  # e.g. lagrange_multiplier
+    writer = csv.DictWriter(text, fieldnames=[*EVALUATION_FIELDS, *extra], lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
     write_text(curve, text.getvalue())
@@ -370,19 +386,25 @@ def normalized_training_env(config: TrainConfig, first_episode: int = 0):
     """The run's training VecEnv (:func:`~agents.envs.make_training_env`) behind an action log, in ``VecNormalize``."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    return VecNormalize(
-        _action_log(make_training_env(config, first_episode)),
-        norm_obs=config.normalize_observation,
-        norm_reward=config.normalize_reward,
-        clip_obs=10.0,
-        gamma=config.algorithm_kwargs()["gamma"],
-    )
+    from agents.normalization import FlooredVecNormalize
+
+    options = {
+        "norm_obs": config.normalize_observation,
+        "norm_reward": config.normalize_reward,
+        "clip_obs": 10.0,
+        "gamma": config.algorithm_kwargs()["gamma"],
+    }
+    venv = _action_log(make_training_env(config, first_episode))
+    if config.normalization == "running":
+        return VecNormalize(venv, **options)
+    return FlooredVecNormalize(venv, std_floor=config.std_floor, kind=config.normalization, **options)
 
 
 def live_policy(model, config: TrainConfig) -> AgentPolicy:
     """The model being trained as an :class:`AgentPolicy`, with a frozen copy of its statistics."""
     venv = model.get_vec_normalize_env()
     normalizer = ObservationNormalizer.from_vec_normalize(venv) if config.normalize_observation else None
+    normalizer = applied_normalizer(normalizer, config)
     env = gym.make(config.env_id)
     return AgentPolicy(
         model, config, normalizer, base_policy_of(config, env), env.action_space.low, env.action_space.high
@@ -482,6 +504,11 @@ def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) ->
         differ = {k for k, v in saved.to_dict().items() if k not in ignored and config.to_dict()[k] != v}
         if differ:
             raise ConfigurationError(f"--resume must keep the saved configuration; these differ: {sorted(differ)}")
+        if config.method in ("bc", "dagger", "lagrangian"):
+            raise ConfigurationError(
+                f"--resume is not available for agent {config.agent!r} (its method {config.method!r} keeps "
+                "state outside the checkpoints); start a fresh run"
+            )
         finished = _finished_steps(out)
         if finished is not None and finished >= config.total_steps:
             env = gym.make(config.env_id)
@@ -496,23 +523,38 @@ def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) ->
     write_manifest(out, status="running", files=["config.json"])
 
     start = time.time()
+    if config.method in ("bc", "dagger"):
+        return _train_imitation(config, start)
     venv = normalized_training_env(config)
     log = venv.venv
     done_steps = 0
     last_evaluation = None
     if checkpoint is None:
         model = build_model(config, venv)
+        if config.method == "ppo-bc":
+            _start_from_imitation(model, venv, config, _imitate(config))
     else:
         done_steps = int(_CHECKPOINT.search(checkpoint.name).group(1))
         rows = [r for r in _read_rows(out / "evaluations.csv") if int(r["timesteps"]) <= done_steps]
         _write_rows(out / "evaluations.csv", rows)  # rows of steps after the checkpoint are written again
         last_evaluation = int(rows[-1]["timesteps"]) if rows else None
         model = _restore(checkpoint, config, venv, log)
-    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation)
+    callbacks = []
+    extra = None
+    if config.method == "lagrangian":
+        from agents.lagrangian import LagrangianCallback, LagrangianConfig
+
+        lagrangian = LagrangianCallback(LagrangianConfig(**config.agent_options))
+        callbacks.append(lagrangian)
+
+        def extra() -> dict[str, float]:
+            return {"lagrange_multiplier": lagrangian.multiplier}
+
+    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation, extra)
     remaining = max(0, config.total_steps - model.num_timesteps)
     model.learn(
         total_timesteps=remaining,
-        callback=callback,
+        callback=[*callbacks, callback],
         reset_num_timesteps=checkpoint is None,
         progress_bar=config.progress_bar,
         tb_log_name="run",
@@ -535,6 +577,81 @@ def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) ->
     write_json(out / "training.json", record)
     write_manifest(out, status="complete", extra={"timesteps": int(model.num_timesteps)})
     policy = live_policy(model, config)
+    venv.close()
+    return TrainResult(model_path, int(model.num_timesteps), wall, policy)
+
+
+def _imitate(config: TrainConfig, data_steps: int | None = None):
+    """BC or DAgger of ``config``'s agent with ``config.base_policy`` as the expert, on the native vector env.
+
+    The first round's envs reset with the run's training seeds ``config.training_seed(i, 0)``.
+
+    Args:
+        config: the run's configuration (seed, envs, network, floor, task, the method's options).
+        data_steps: vector-env steps per round (``None``: the ``steps`` option).
+    """
+    from agents.imitation import train_dagger
+    from agents.imitation_config import BCConfig, DAggerConfig
+    from baselines.policy import make_policy
+
+    options = dict(config.agent_options)
+    rounds = {k: options.pop(k) for k in ("rounds", "rampdown_rounds") if k in options}
+    if data_steps is not None:
+        options["steps"] = data_steps
+    bc = BCConfig(seed=config.seed, n_envs=config.n_envs, std_floor=config.std_floor, **options)
+    return train_dagger(
+        config.env_id,
+        lambda venv: make_policy(config.base_policy, venv),
+        bc,
+        DAggerConfig(**rounds) if config.method == "dagger" else DAggerConfig(rounds=1),
+        net_arch=config.net_arch,
+        log_std_init=config.log_std_init,
+        seeds=[config.training_seed(i, 0) for i in range(config.n_envs)],
+        env_kwargs=training_env_kwargs(config),
+    )
+
+
+def _start_from_imitation(model, venv, config: TrainConfig, result) -> None:
+    """Put the imitation ``result`` into the PPO ``model``: weights, normalisation, and the initial log std."""
+    import torch
+
+    model.policy.load_state_dict(result.policy.state_dict())
+    result.normalizer.copy_into(venv)
+    with torch.no_grad():
+        model.policy.log_std.fill_(config.log_std_init)
+
+
+def _train_imitation(config: TrainConfig, start: float) -> TrainResult:
+    """Train a BC or DAgger agent: ``total_steps`` env steps of data, saved as a PPO model with its statistics.
+
+    ``evaluations.csv`` gets one row (validation seeds) at the number of samples; ``training.json``
+    also holds the loss of each epoch of each round and the rounds' ``beta``.
+    """
+    out = Path(config.out)
+    rounds = config.agent_options.get("rounds", 1) if config.method == "dagger" else 1
+    per_round = max(1, config.total_steps // (config.n_envs * rounds))
+    result = _imitate(config, per_round)
+    venv = normalized_training_env(config)
+    model = build_model(config, venv)
+    _start_from_imitation(model, venv, config, result)
+    model.num_timesteps = len(result.data)
+    model.start_time = time.time_ns()  # as learn() would set it (the model is saved without learning)
+    model_path = out / "model.zip"
+    save_checkpoint(model, config, model_path)
+    policy = live_policy(model, config)
+    row = {"timesteps": model.num_timesteps, "wall_time_s": time.time() - start}
+    row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
+    _write_rows(out / "evaluations.csv", [row])
+    wall = time.time() - start
+    record = {
+        "config": config.to_dict(),
+        "timesteps": int(model.num_timesteps),
+        "wall_time_s": wall,
+        "losses": result.losses,
+        "betas": result.betas,
+    }
+    write_json(out / "training.json", record)
+    write_manifest(out, status="complete", extra={"timesteps": int(model.num_timesteps)})
     venv.close()
     return TrainResult(model_path, int(model.num_timesteps), wall, policy)
 

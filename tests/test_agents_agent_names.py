@@ -42,7 +42,8 @@ def test_defaults_are_valid_options_of_their_methods():
     assert ResidualRLConfig(**method_options("sac-residual")).log_std_init == -3.0
     options = method_options("dagger", {"rounds": 2})
     assert DAggerConfig(rounds=options["rounds"]).rounds == 2
-    assert BCConfig(**{k: options[k] for k in ("steps", "epochs")}).steps == 1000
+    assert BCConfig(epochs=options["epochs"]).epochs == 20 and "steps" not in options
+    assert BCConfig(**method_options("ppo-bc")).steps == 1000
     assert AGENTS["sac-residual"].config["hyperparameters"]["gradient_steps"] == 1
 
 
@@ -57,3 +58,5 @@ def test_bad_options_are_named():
         method_options("ppo", {"epochs": 3})
     with pytest.raises(ConfigurationError, match="unknown \\['seed'\\]"):
         method_options("bc", {"seed": 3})
+    with pytest.raises(ConfigurationError, match="unknown \\['steps'\\]"):
+        method_options("dagger", {"steps": 3})  # BC and DAgger take their data size from total_steps
