@@ -7,7 +7,8 @@ The agent's action is a residual on a base controller (the DANN), applied throug
 - **Critic burn-in with the residual held at zero**: for the first ``burn_in_steps`` env steps the
   residual is zero (plus optional small Gaussian noise, ``warmup_noise``), so the data are the base
   policy's; gradient updates (from SAC's ``learning_starts`` on) change the critics only, the
-  actor and the entropy coefficient stay as initialised (their learning rate is held at 0).
+  actor and the entropy coefficient stay as initialised (their learning rate is held at 0; Adam's
+  moments of their gradients still accumulate, so the first actor steps after burn-in are smoothed).
 - **Warm-up drawn from the base**: SAC's uniform random actions before ``learning_starts`` are
   replaced by the same zero-plus-noise residuals, so the warm-up never leaves the base's behaviour.
 - **A small initial residual std**: the actor's ``log_std`` head starts with zero weights and bias
@@ -96,11 +97,10 @@ class ResidualSAC(SAC):
         self.burn_in_steps = int(burn_in_steps)
         self.warmup_noise = float(warmup_noise)
         super().__init__(*args, **kwargs)
-        self._warmup_rng = np.random.default_rng(self.seed)
 
     def _excluded_save_params(self) -> list[str]:
         """The residual settings are not saved (a loader sets them from the run's configuration)."""
-        return [*super()._excluded_save_params(), "_warmup_rng", "burn_in_steps", "warmup_noise", "_frozen"]
+        return [*super()._excluded_save_params(), "burn_in_steps", "warmup_noise"]
 
     @property
     def burning_in(self) -> bool:
@@ -111,9 +111,9 @@ class ResidualSAC(SAC):
         """Zero residual plus ``warmup_noise`` during burn-in and warm-up; SAC's own sampling afterwards."""
         if self.num_timesteps < max(self.burn_in_steps, learning_starts):
             shape = (n_envs, *self.action_space.shape)
-            noise = (
-                self.warmup_noise * self._warmup_rng.standard_normal(shape) if self.warmup_noise else np.zeros(shape)
-            )
+            # The action space's generator, as SAC's own warm-up (seeded with the model, saved by checkpoints).
+            rng = self.action_space.np_random
+            noise = self.warmup_noise * rng.standard_normal(shape) if self.warmup_noise else np.zeros(shape)
             scaled = np.clip(noise, -1.0, 1.0).astype(np.float32)
             return self.policy.unscale_action(scaled), scaled
         return super()._sample_action(learning_starts, action_noise, n_envs)
@@ -121,13 +121,7 @@ class ResidualSAC(SAC):
     def _update_learning_rate(self, optimizers) -> None:
         """SAC's schedule, with the actor's and the entropy coefficient's rate held at 0 during burn-in."""
         super()._update_learning_rate(optimizers)
-        frozen = [self.actor.optimizer] + ([self.ent_coef_optimizer] if self.ent_coef_optimizer else [])
         if self.burning_in:
-            for optimizer in frozen:
+            for optimizer in [self.actor.optimizer] + ([self.ent_coef_optimizer] if self.ent_coef_optimizer else []):
                 for group in optimizer.param_groups:
                     group["lr"] = 0.0
-            self._frozen = True
-        elif getattr(self, "_frozen", False):  # first update after burn-in: drop Adam's moments of burn-in
-            for optimizer in frozen:
-                optimizer.state.clear()
-            self._frozen = False

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -106,3 +107,34 @@ def test_configuration_errors():
         LagrangianConfig(cost_gamma=1.5)
     with pytest.raises(ValueError, match="shape"):
         combine_advantages(np.zeros(3), np.zeros(4), 1.0)
+
+
+class Advantages(BaseCallback):
+    """Records the rollout buffer's advantages at the end of each rollout."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[np.ndarray] = []
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.seen.append(self.model.rollout_buffer.advantages.copy())
+
+
+@pytest.mark.parametrize("initial", [0.0, 2.0])
+def test_ppo_updates_on_the_combined_advantage(initial):
+    """The buffer PPO trains on holds (std(A_r) - lambda std(A_c)) / (1 + lambda), with A_c from the cost."""
+    venv = DummyVecEnv([lambda: gym.make("PA10Avoid-v1", max_episode_steps=20) for _ in range(2)])
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, policy_kwargs={"net_arch": [8]}, seed=0)
+    before, after = Advantages(), Advantages()
+    lagrangian = LagrangianCallback(LagrangianConfig(cost_limit=1e6, multiplier_lr=1e-9, initial_multiplier=initial))
+    model.learn(64, callback=[before, lagrangian, after])
+    for raw, used in zip(before.seen, after.seen, strict=True):
+        standardized = (raw - raw.mean()) / (raw.std() + 1e-8)
+        if initial == 0.0:
+            np.testing.assert_allclose(used, standardized, atol=1e-5)
+        else:
+            implied_cost = (standardized - (1 + lagrangian.multiplier) * used) / lagrangian.multiplier
+            assert abs(implied_cost.mean()) < 1e-4 and implied_cost.std() == pytest.approx(1.0, abs=1e-3)

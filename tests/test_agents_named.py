@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 
 import numpy as np
@@ -126,3 +127,30 @@ def test_configuration_of_agents_is_validated():
         from agents.training import train
 
         train(TrainConfig.for_agent("bc", out="/nonexistent-run"), resume=True)
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac-residual"])
+def test_named_agent_continued_from_its_final_checkpoint_equals_one_longer_run(tmp_path, name):
+    """Floored normalisation (and, for SAC, a resume inside the burn-in) keep resumed runs exact."""
+    import torch
+
+    from agents.training import train
+
+    def config(folder: str, steps: int) -> TrainConfig:
+        small = {**SMALL[name], "total_steps": steps, "checkpoint_every": 128}
+        if name == "sac-residual":
+            small["agent_options"] = {"burn_in_steps": 300}
+        return small_config(tmp_path, name).with_overrides(out=str(tmp_path / folder), **small)
+
+    train(config("whole", 512))
+    train(config("parts", 256))
+    train(config("parts", 512), resume=True)
+    for file in ("model.zip",):
+        import zipfile
+
+        with zipfile.ZipFile(tmp_path / "whole" / file) as a, zipfile.ZipFile(tmp_path / "parts" / file) as b:
+            weights = [torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True) for z in (a, b)]
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    stats = [np.load(tmp_path / f / "model.obs_norm.npz") for f in ("whole", "parts")]
+    assert np.array_equal(stats[0]["var"], stats[1]["var"])
