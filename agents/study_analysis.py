@@ -71,6 +71,7 @@ class StudyAnalysis:
         profiles: suite -> ``{"taus": (K,), policy: (profile (K,), band (2, K))}``.
         curves: learned agent -> ``{"timesteps": (P,), "returns": (seeds, P), "wall_time_s": (seeds, P)}``.
         times: policy -> ``{"train_s": [per seed], "score_s": [per seed], "timesteps": [per seed]}``.
+        codes: the source hashes of the trials (:func:`agents.study_trials.code_hash`).
     """
 
     config: StudyConfig
@@ -79,6 +80,7 @@ class StudyAnalysis:
     profiles: dict[str, dict[str, Any]]
     curves: dict[str, dict[str, np.ndarray]]
     times: dict[str, dict[str, list[float]]]
+    codes: frozenset[str] = frozenset()
 
 
 def _seed(*names: str) -> int:
@@ -180,7 +182,8 @@ def analyse(config: StudyConfig, results: dict[str, list[dict[str, Any]]]) -> St
                 "wall_time_s": np.array([t["curve"]["wall_time_s"][:length] for t in training]),
             }
     seeds = {a.name: [r["trial"]["seed"] for r in results[a.name]] for a in config.agents}
-    return StudyAnalysis(config, seeds, rows, profiles, curves, times)
+    codes = frozenset(r["trial"].get("code", "") for trials in results.values() for r in trials)
+    return StudyAnalysis(config, seeds, rows, profiles, curves, times, codes)
 
 
 def study_json(analysis: StudyAnalysis) -> dict[str, Any]:

@@ -143,7 +143,8 @@ class Trial:
         suites: (suite, scenarios) pairs.
         test_seed: first scenario seed of every suite.
         score_batch: envs of the scoring vector env.
-        key: hash of everything that determines the trial's result.
+        code: hash of the source code that trains and scores (:func:`agents.study_trials.code_hash`).
+        key: hash of everything that determines the trial's result (all of the above but ``score_batch``).
     """
 
     agent: str
@@ -152,6 +153,7 @@ class Trial:
     suites: tuple[tuple[str, int], ...]
     test_seed: int
     score_batch: int
+    code: str = ""
     key: str = ""
 
     def __post_init__(self) -> None:
@@ -161,6 +163,7 @@ class Trial:
             "train_config": self.train_config,
             "suites": [list(s) for s in self.suites],
             "test_seed": self.test_seed,
+            "code": self.code,
         }
         object.__setattr__(self, "key", _hash(identity))
 
@@ -182,6 +185,7 @@ class Trial:
             "suites": [list(s) for s in self.suites],
             "test_seed": self.test_seed,
             "score_batch": self.score_batch,
+            "code": self.code,
         }
 
     @classmethod
@@ -194,6 +198,7 @@ class Trial:
             tuple((s, n) for s, n in data["suites"]),
             data["test_seed"],
             data["score_batch"],
+            data.get("code", ""),
         )
 
 

@@ -16,6 +16,8 @@ batches of ``score_batch`` envs of the suite's native vector env
 from __future__ import annotations
 
 import csv
+import functools
+import hashlib
 import json
 import time
 from dataclasses import asdict, fields
@@ -30,7 +32,7 @@ from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
 from pa10_gym.scoring import EpisodeMetrics, episode_metrics, run_vector_episodes
 
-__all__ = ["METRICS", "load_result", "run_trial", "score_policy", "study_trials", "train_config_of"]
+__all__ = ["METRICS", "code_hash", "load_result", "run_trial", "score_policy", "study_trials", "train_config_of"]
 
 #: Per-episode metrics stored for every suite.
 METRICS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))
@@ -57,32 +59,40 @@ def train_config_of(study: StudyConfig, agent: StudyAgent, seed: int) -> dict[st
         "out": "unused",
         **agent.config,
     }
-    data = _named_config(agent.name, values).to_dict()
+    data = TrainConfig.for_agent(agent.name, **values).to_dict()
     data.pop("out")
     return data
 
 
+@functools.cache
+def code_hash() -> str:
+    """Hash of the source files that train and score a policy, part of every trial's key.
+
+    Every ``.py`` file of ``pa10_gym``, ``baselines`` and ``agents`` but the study's statistics,
+    figures, document and command line (``agents/study*.py``, ``agents/cli.py``), so that a
+    change of the env, a controller or a training method invalidates the cached results, and a
+    change of the document does not.
+    """
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for package in ("pa10_gym", "baselines", "agents"):
+        for path in sorted((root / package).rglob("*.py")):
+            relative = path.relative_to(root).as_posix()
+            if relative.startswith("agents/study") or relative == "agents/cli.py":
+                continue
+            digest.update(relative.encode() + b"\0" + path.read_bytes().replace(b"\r\n", b"\n") + b"\0")
+    return digest.hexdigest()[:12]
+
+
 def study_trials(study: StudyConfig) -> list[Trial]:
     """Every trial of ``study``, controllers first, in the file's order (training configurations resolved)."""
+    code = code_hash()
     out = []
     for agent in study.agents:
         for seed in agent.seeds:
             config = train_config_of(study, agent, seed) if agent.learned else None
-            out.append(Trial(agent.name, seed, config, study.suites, study.test_seed, study.score_batch))
+            out.append(Trial(agent.name, seed, config, study.suites, study.test_seed, study.score_batch, code))
     return out
-
-
-def _named_config(name: str, values: dict[str, Any]) -> TrainConfig:
-    """The training configuration of agent ``name`` with ``values``; only plain-RL agents before ``for_agent``."""
-    if hasattr(TrainConfig, "for_agent"):
-        return TrainConfig.for_agent(name, **values)
-    spec = AGENTS[name]
-    if spec.method != "rl":
-        raise ConfigurationError(
-            f"agent {name!r} (training method {spec.method!r}) cannot be trained by this version of "
-            "agents.training.train; leave it out of the study"
-        )
-    return TrainConfig(algo=spec.algo, mode=spec.mode, **{**spec.config, **values})
 
 
 def _curve(path: Path) -> dict[str, list[float]]:

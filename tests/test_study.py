@@ -138,6 +138,29 @@ def test_published_and_smoke_configs_parse():
     assert smoke.reference == "dann"
 
 
+def test_published_trials_resolve_for_every_agent():
+    config = load_study_config(ROOT / "configs" / "study.toml")
+    trials = study_trials(config)
+    learned = [t for t in trials if t.train_config is not None]
+    assert len(trials) - len(learned) == 5 and len(learned) == 7 * 5
+    for trial in learned:
+        assert trial.train_config["agent"] == trial.agent and trial.train_config["seed"] == trial.seed
+        assert trial.train_config["total_steps"] == config.agent(trial.agent).total_steps
+    assert len({t.key for t in trials}) == len(trials)
+
+
+def test_load_result_ignores_a_result_of_another_key(tmp_path):
+    from agents.study_trials import load_result, result_path
+    from pa10_gym.files import write_json
+
+    trial = Trial("dann", 0, None, (("random", 4),), 200_000_000, 4)
+    assert load_result(trial, tmp_path) is None
+    write_json(result_path(trial, tmp_path), {"format": 1, "key": "something else"})
+    assert load_result(trial, tmp_path) is None
+    write_json(result_path(trial, tmp_path), {"format": 1, "key": trial.key})
+    assert load_result(trial, tmp_path) == {"format": 1, "key": trial.key}
+
+
 def _write(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "study.toml"
     path.write_text(text)
@@ -183,6 +206,7 @@ def test_trial_key_changes_with_what_determines_the_result():
     assert base.key == Trial("dann", 0, None, (("random", 4),), 200_000_000, 8).key  # batch size: same scores
     assert base.key != Trial("dann", 0, None, (("random", 5),), 200_000_000, 4).key
     assert base.key != Trial("pinv", 0, None, (("random", 4),), 200_000_000, 4).key
+    assert base.key != Trial("dann", 0, None, (("random", 4),), 200_000_000, 4, code="other").key  # other code
     assert Trial.from_dict(base.to_dict()) == base
 
 
