@@ -18,8 +18,8 @@ name               algorithm  mode      method            what it is
 ``ActorCriticPolicy`` of PPO, so their models load and evaluate as PPO models). Each
 :class:`AgentSpec` holds ``config``, the :class:`~agents.config.TrainConfig` values the name
 implies, and ``options``, the defaults of its method's own settings (:func:`method_options`
-validates them with the method's configuration class). BC and DAgger collect ``total_steps`` env
-steps of data in all (``total_steps / (n_envs * rounds)`` vector-env steps per round); ``ppo-bc``
+validates them with the method's configuration class). BC and DAgger collect about ``total_steps`` env
+steps of data in all, in whole episodes (at least one per env and round); ``ppo-bc``
 clones from ``steps`` vector-env steps of ``n_envs`` envs, then trains PPO for ``total_steps``.
 ``--algo``/``--mode`` remain a spelling
 of the names: :func:`agent_for` maps a pair to its name.

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import re
 import shutil
 import time
@@ -622,14 +623,19 @@ def _start_from_imitation(model, venv, config: TrainConfig, result) -> None:
 
 
 def _train_imitation(config: TrainConfig, start: float) -> TrainResult:
-    """Train a BC or DAgger agent: ``total_steps`` env steps of data, saved as a PPO model with its statistics.
+    """Train a BC or DAgger agent on about ``total_steps`` env steps of data, saved as a PPO model with its statistics.
+
+    Each round collects whole episodes in every env (a round of part of an episode would never
+    show the learner the rest of the task): ``ceil(total_steps / (n_envs * rounds * T))`` episodes
+    of ``T`` steps, at least one.
 
     ``evaluations.csv`` gets one row (validation seeds) at the number of samples; ``training.json``
     also holds the loss of each epoch of each round and the rounds' ``beta``.
     """
     out = Path(config.out)
     rounds = config.agent_options.get("rounds", 1) if config.method == "dagger" else 1
-    per_round = max(1, config.total_steps // (config.n_envs * rounds))
+    episode = gym.spec(config.env_id).max_episode_steps
+    per_round = episode * max(1, math.ceil(config.total_steps / (config.n_envs * rounds * episode)))
     result = _imitate(config, per_round)
     venv = normalized_training_env(config)
     model = build_model(config, venv)
