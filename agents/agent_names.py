@@ -111,7 +111,14 @@ _SPECS = (
         "dagger",
         "DAgger with the DANN as the expert",
         {"log_std_init": -2.0, **_FLOOR},
-        {"epochs": 20, "batch_size": 256, "learning_rate": 1e-3, "rounds": 4, "rampdown_rounds": 2},
+        {
+            "epochs": 20,
+            "batch_size": 256,
+            "learning_rate": 1e-3,
+            "expert_noise": 0.05,
+            "rounds": 4,
+            "rampdown_rounds": 2,
+        },
     ),
     AgentSpec(
         "ppo-bc",

@@ -16,9 +16,10 @@ is here is the small core of the two algorithms:
   (imitation's ``LinearBetaSchedule``), so round 0 is plain BC.
 
 The learner is the ``ActorCriticPolicy`` that PPO uses, fed observations normalised by fixed
-statistics of the first round's data with a floor on the scale
-(:func:`agents.normalization.floored_moments`), so it can be saved as a PPO model and PPO
-can start from it (the ``ppo-bc`` agent).
+statistics of the data with a floor on the scale (:func:`agents.normalization.floored_moments`),
+recomputed from the aggregated data before each DAgger fit (the learner's states lie outside the
+expert's statistics, and would be clipped), so it can be saved as a PPO model and PPO can start
+from it (the ``ppo-bc`` agent).
 
 Vector-env bookkeeping: under next-step autoreset the step after an episode's end ignores the
 action; those steps are neither labelled nor stored, and the expert is told
@@ -268,6 +269,7 @@ def train_dagger(
     for k in range(1, dagger.rounds):
         beta = beta_schedule(k, dagger.rampdown_rounds)
         data = data + collect(venv, expert, result.act, bc.steps, beta, rng, noise=bc.expert_noise)
+        normalizer = ObservationNormalizer(*floored_moments(data.observations, bc.std_floor), float(len(data)))
         losses.append(fit_bc(policy, data, normalizer, bc))
         betas.append(beta)
         result = ImitationResult(policy, normalizer, data, losses, betas)

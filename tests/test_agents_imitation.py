@@ -115,6 +115,9 @@ def test_dagger_rounds_aggregate_with_the_beta_schedule():
     assert len(result.data) == 3 * 40 and len(result.losses) == 3
     assert result.data.expert_acted[:40].all() and not result.data.expert_acted[80:].any()
     assert 0 < result.data.expert_acted[40:80].sum() < 40
+    # The statistics are those of all the aggregated data, not only of the expert's round.
+    np.testing.assert_allclose(result.normalizer.mean, result.data.observations.astype(np.float64).mean(axis=0))
+    assert result.normalizer.count == 120
 
 
 def test_bc_with_noise_injection_tracks_the_paper_task_like_the_dann():
