@@ -163,15 +163,14 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Action space
     ``Box(-1, 1, (7,), float32)``: joint velocity as a fraction of each joint's velocity limit
     (1, 1, 2, 2, 2, 2 pi, 2 pi rad/s). Entries outside [-1, 1] are clipped (``info["action_clipped"]``
-    counts them); integer dtypes and wrong shapes raise ``ShapeError``, NaN and inf ``NonFiniteError``
-    (both ``ValueError``). Positions integrate
-    exactly under a zero-order hold, ``q <- q + dt * q_dot``; a joint that would pass its position
-    limit stops there (``info["joint_limit_hit"]``).
+    counts them); integer dtypes and wrong shapes raise ``ShapeError``, NaN and inf
+    ``NonFiniteError`` (both ``ValueError``). Positions integrate exactly under a zero-order hold,
+    ``q <- q + dt * q_dot``; a joint that would pass its position limit stops there (``info["joint_limit_hit"]``).
 
     ## Observation space
     A flat float32 ``Box`` of length ``27 + 20 K`` (``K = max_obstacles``, default 4, so 107),
     every bound finite (``S`` the :class:`~pa10_gym.scene.SceneBox`, default the cube
-    ``[-1.5, 1.5]^3`` m, speeds up to 2 m/s, radii up to 0.5 m):
+    ``[-2, 2]^3`` m, speeds up to 2 m/s, radii up to 0.5 m):
 
     =================  ==========================  =====================  ================
     index              meaning                     min                    max
@@ -215,7 +214,12 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Starting state
     The task's initial configuration (the paper's ``[0, -pi/4, 0, pi/2, 0, -pi/4, 0]`` for
     ``task="paper"``, perturbed for random tasks), zero joint velocity, ``t = 0``. Random and
-    moving scenarios start safe: every link at least ``d_T`` from every obstacle surface.
+    moving scenarios start safe: every link at least ``d_T`` from every obstacle surface. Moving
+    obstacles still come into the arm's way (placed next to a link of the nominal motion, moving
+    toward it, up to 0.2 m/s); with the DANN on the first 100 scenarios of each suite
+    (``python scripts/measure_mdp.py``) the moving suite is the harder test: collision rate 0.11
+    against 0.01, mean smallest clearance 33.3 mm against 43.1 mm, mean return 711 against 966
+    (danger time 1.54 s against 2.15 s: moving obstacles pass by rather than stay).
 
     ## Episode end
     - Termination: a link touches or overlaps an obstacle (clearance <= 1e-9 m), when
