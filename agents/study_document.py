@@ -95,14 +95,18 @@ def suite_paragraph(analysis: StudyAnalysis, suite: str) -> str:
         f"The probability of improvement over `{ref}` is above 1/2 with its interval for {_names(poi_better)}, "
         f"below for {_names(poi_worse)}; for the others the data cannot tell."
     )
-    for metric, label in (("cost", "danger time"), ("collision", "collision rate")):
-        lower = [n for n in learned if rows[n].verdicts[metric] == "better"]
-        higher = [n for n in learned if rows[n].verdicts[metric] == "worse"]
+    for metric, label in (("cost", "danger time"), ("collision", "collision rate"), ("success", "success rate")):
+        good = [n for n in learned if rows[n].verdicts[metric] == "better"]
+        bad = [n for n in learned if rows[n].verdicts[metric] == "worse"]
+        words = ("higher", "lower") if metric == "success" else ("lower", "higher")
         text.append(
-            f"Lower {label} than `{ref}`: {_names(lower)}; higher: {_names(higher)}; the data cannot tell for the rest."
+            f"{words[0].capitalize()} {label} than `{ref}`: {_names(good)}; {words[1]}: {_names(bad)}; "
+            "the data cannot tell for the rest."
         )
     winners = groups["better"]
-    if winners:
+    if not winners:
+        text.append(f"On this suite no learned agent beats `{ref}`'s return IQM with separated intervals.")
+    else:
         costs = ", ".join(f"`{n}` {_minutes(float(np.mean(analysis.times[n]['train_s'])))}" for n in winners)
         text.append(f"What the better return costs in training (mean wall time per seed): {costs}.")
     return " ".join(text)

@@ -292,3 +292,56 @@ def test_smoke_study_killed_and_restarted_keeps_finished_trials(tmp_path):
                            timeout=120)  # fmt: skip
     assert third.returncode == 0 and "0 to run" in third.stdout
     assert (docs / "study.json").read_bytes() == before
+
+
+# ---------------------------------------------------------------------------------------------- analysis and text
+def _fake_result(seed: int, returns: np.ndarray, collisions: np.ndarray, learned: bool) -> dict:
+    n = len(returns)
+    metrics = {
+        "episode_return": returns.tolist(),
+        "danger_time": np.where(collisions, 5.0, 0.5).tolist(),
+        "collision": collisions.tolist(),
+        "success": (~collisions).tolist(),
+    }
+    training = {"timesteps": 1000, "wall_time_s": 60.0, "curve": {"timesteps": [500.0, 1000.0],
+                "return_mean": [1.0, 2.0], "wall_time_s": [1.0, 2.0]}} if learned else None  # fmt: skip
+    return {
+        "trial": {"seed": seed, "code": "c"},
+        "training": training,
+        "score_wall_time_s": 1.0,
+        "suites": {"random": {"seeds": list(range(n)), "metrics": metrics}},
+    }
+
+
+def test_analysis_and_paragraph_speak_only_where_intervals_separate():
+    from agents.study_analysis import analyse, study_json
+    from agents.study_config import StudyConfig
+    from agents.study_document import suite_paragraph
+
+    rng = np.random.default_rng(0)
+    n = 60
+    config = StudyConfig(
+        "t",
+        (StudyAgent("dann"), StudyAgent("ppo", (0, 1), 1000), StudyAgent("bc", (0, 1), 1000)),
+        (("random", n),),
+        bootstrap_reps=300,
+    )
+    dann = rng.normal(0.0, 1.0, n)
+    results = {
+        "dann": [_fake_result(0, dann, np.zeros(n, bool), False)],
+        "ppo": [_fake_result(s, dann + 10.0 + rng.normal(0, 0.1, n), np.zeros(n, bool), True) for s in (0, 1)],
+        "bc": [_fake_result(s, dann + rng.normal(0, 0.1, n), np.arange(n) < 1, True) for s in (0, 1)],
+    }
+    analysis = analyse(config, results)
+    rows = analysis.rows["random"]
+    assert rows["ppo"].verdicts["return"] == "better" and rows["ppo"].verdicts["poi"] == "better"
+    assert rows["bc"].verdicts["return"] == "cannot tell"
+    assert rows["bc"].collisions == 2 and rows["bc"].collision.value == pytest.approx(2 / 120)
+    assert rows["bc"].collision.as_list() == pytest.approx(list(wilson_interval(2, 120)))
+    text = suite_paragraph(analysis, "random")
+    assert "better than `dann`" in text and "`ppo` (+10.0" in text
+    assert "For `bc` the data cannot tell" in text
+    data = study_json(analysis)
+    assert data["agents"]["ppo"]["seeds"] == [0, 1]
+    assert data["agents"]["ppo"]["suites"]["random"]["episodes"] == 2 * n
+    assert analysis.curves["ppo"]["returns"].shape == (2, 2)
