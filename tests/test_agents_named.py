@@ -102,10 +102,10 @@ def test_agent_on_the_command_line_and_the_algo_mode_spelling(tmp_path, capsys):
     assert spelled.agent == "ppo-residual" and spelled.residual_scale == 0.1
     assert main([*args, "--agent", "ppo", "--training-task", "mixed", "--out", str(tmp_path / "mix")]) == 0
     assert TrainConfig.load(tmp_path / "mix" / "config.json").training_task == "mixed"
-    with pytest.raises(
-        ConfigurationError, match="agent 'sac-residual' is algo 'sac' in mode 'residual', got algo 'ppo'"
-    ):
-        main([*args, "--agent", "sac-residual", "--algo", "ppo", "--out", str(tmp_path / "bad")])
+    capsys.readouterr()
+    assert main([*args, "--agent", "sac-residual", "--algo", "ppo", "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pa10-gym: error: agent 'sac-residual' is algo 'sac' in mode 'residual', got algo 'ppo'")
 
 
 def test_configuration_of_agents_is_validated():
