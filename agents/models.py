@@ -4,15 +4,15 @@ A run folder holds ``config.json`` (:class:`~agents.config.TrainConfig`), ``mode
 stable-baselines3 model) and ``model.obs_norm.npz`` (the observation normalisation statistics);
 checkpoints are ``checkpoints/step_NNNNNNNNN.zip`` with their own ``.obs_norm.npz``.
 
-What loading executes: stable-baselines3 stores a model as a zip of a JSON ``data`` file, whose
-entries that JSON cannot express (classes, spaces, schedules, buffers) are ``cloudpickle``
-blobs, and of ``.pth`` tensor files. ``BaseAlgorithm.load`` unpickles the blobs (which can run
-arbitrary code) unless each is replaced by ``custom_objects``, and reads the tensors with
-``torch.load(weights_only=True)`` (tensors only, no code). :func:`load_model` replaces every
-pickled entry with an object rebuilt from the run's configuration and the env, and refuses a
-file with a pickled entry it does not know, so loading runs no code from the file; the
-normalisation statistics are plain arrays read with ``allow_pickle=False``; ``config.json`` is
-JSON.
+What loading executes: nothing from the file. stable-baselines3 stores a model as a zip of a
+JSON ``data`` entry (with ``cloudpickle`` blobs for what JSON cannot express) and ``.pth`` tensor
+files, and its own ``load`` would unpickle the blobs and pass a stored ``env`` to ``gym.make``
+(which imports the module the id names). :func:`load_model` instead reads the zip entry by entry
+with size caps, keeps only allow-listed entries (training counters, type-checked, and the
+algorithm's tensors, read with ``torch.load(weights_only=True)``), rebuilds everything else from
+the run's configuration and the env, and refuses any other entry. The normalisation statistics
+are plain arrays read with ``allow_pickle=False``; ``config.json`` is JSON, validated (with caps
+on network and buffer sizes and thread counts) by :class:`~agents.config.TrainConfig`.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import numpy as np
 from agents.config import ALGORITHMS, MAX_HIDDEN_PARAMETERS, TrainConfig
 from agents.envs import base_policy_of, observation_space_of, residual_action_of
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import write_npz
 from pa10_gym.scoring import PredictPolicy
 
 __all__ = [
@@ -49,7 +50,7 @@ __all__ = [
 ]
 
 
-class ModelLoadError(ValueError):
+class ModelLoadError(ConfigurationError):
     """A saved model cannot be loaded safely or does not match its configuration."""
 
 
@@ -112,14 +113,35 @@ class ObservationNormalizer:
         return cls(mean, var, float(rms.count), float(venv.clip_obs), float(venv.epsilon))
 
     def save(self, path: Path) -> None:
-        """Write the statistics as a plain ``.npz``."""
-        np.savez(path, mean=self.mean, var=self.var, count=self.count, clip=self.clip, epsilon=self.epsilon)
+        """Write the statistics as a plain ``.npz`` (atomically)."""
+        write_npz(path, mean=self.mean, var=self.var, count=self.count, clip=self.clip, epsilon=self.epsilon)
 
     @classmethod
     def load(cls, path: Path) -> ObservationNormalizer:
-        """Read statistics written by :meth:`save` (no pickles)."""
-        with np.load(path, allow_pickle=False) as data:
-            return cls(data["mean"], data["var"], float(data["count"]), float(data["clip"]), float(data["epsilon"]))
+        """Read statistics written by :meth:`save` (no pickles; entries capped at :data:`MAX_STATS_BYTES`).
+
+        Raises:
+            ModelLoadError: if the file is not such statistics, holds a pickle, or an entry is too big.
+        """
+        names = {f"{k}.npy" for k in ("mean", "var", "count", "clip", "epsilon")}
+        try:
+            with zipfile.ZipFile(path) as archive:
+                sizes = {info.filename: info.file_size for info in archive.infolist()}
+            if set(sizes) != names:
+                raise ModelLoadError(f"{path} must hold exactly {sorted(names)}, got {sorted(sizes)}")
+            big = {name: size for name, size in sizes.items() if size > MAX_STATS_BYTES}
+            if big:
+                raise ModelLoadError(f"{path}: entries {big} decompress to over the cap of {MAX_STATS_BYTES} bytes")
+            with np.load(path, allow_pickle=False) as data:
+                mean, var = np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64)
+                scalars = [float(data[k]) for k in ("count", "clip", "epsilon")]
+        except (OSError, zipfile.BadZipFile, ValueError, TypeError) as error:
+            if isinstance(error, ModelLoadError):
+                raise
+            raise ModelLoadError(f"{path} is not readable observation statistics ({error})") from error
+        if mean.ndim != 1 or var.shape != mean.shape:
+            raise ModelLoadError(f"{path}: mean and var must be 1-D of one shape, got {mean.shape} and {var.shape}")
+        return cls(mean, var, *scalars)
 
     def copy_into(self, venv) -> None:
         """Set a ``VecNormalize``'s running statistics to these."""
@@ -146,6 +168,8 @@ def action_noise(config: TrainConfig, action_space: gym.spaces.Box):
     return NormalActionNoise(np.zeros(n), 0.1 * np.ones(n))
 
 
+#: Most bytes of one decompressed entry of an observation statistics ``.npz``.
+MAX_STATS_BYTES = 1024 * 1024
 #: Most bytes of the decompressed ``data`` entry of a model zip (a trained model's is ~20 kB).
 MAX_DATA_BYTES = 4 * 1024 * 1024
 #: Most bytes of one decompressed tensor entry: parameters and two Adam moments of the largest
@@ -294,6 +318,36 @@ def _check_counter(path: Path, name: str, value: Any) -> int | float:
     return value
 
 
+#: Names stable-baselines3 may store in ``pytorch_variables.pth`` (it sets them on the model).
+_VARIABLES = {"ppo": set(), "sac": {"log_ent_coef"}, "td3": set()}
+
+
+def _load_tensors(path: Path, name: str, payload: bytes):
+    """The content of the tensor entry ``name``, read with ``torch.load(weights_only=True)`` (no code)."""
+    import torch
+
+    try:
+        return torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises many types for a malformed or pickling file
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ModelLoadError(f"{path}: entry {name!r} is not a plain tensor file ({first})") from error
+
+
+def _check_variables(path: Path, config: TrainConfig, variables) -> None:
+    """``pytorch_variables.pth`` must map allowed names to tensors (stable-baselines3 assigns them)."""
+    import torch
+
+    allowed = _VARIABLES[config.algo]
+    if not isinstance(variables, dict) or set(variables) - allowed:
+        names = sorted(variables) if isinstance(variables, dict) else type(variables).__name__
+        raise ModelLoadError(f"{path}: pytorch_variables.pth must hold only {sorted(allowed)}, got {names}")
+    for name, value in variables.items():
+        if not isinstance(value, torch.Tensor) or value.shape != (1,):
+            raise ModelLoadError(
+                f"{path}: pytorch_variables.pth[{name!r}] must be a tensor of shape (1,), got {value!r}"
+            )
+
+
 def _sanitized_archive(path: Path, config: TrainConfig, objects: dict[str, Any]) -> io.BytesIO:
     """A copy of the model zip ``path`` holding only what :func:`load_model` lets stable-baselines3 read.
 
@@ -315,6 +369,9 @@ def _sanitized_archive(path: Path, config: TrainConfig, objects: dict[str, Any])
         raise ModelLoadError(f"{path} holds entries {what} that a {config.algo} model does not have; not loaded")
     if "policy.pth" not in present:
         raise ModelLoadError(f"{path} holds no 'policy.pth' (the network weights)")
+    tensors_of = {name: _load_tensors(path, name, entries[name]) for name in sorted(present)}
+    if "pytorch_variables.pth" in tensors_of:
+        _check_variables(path, config, tensors_of["pytorch_variables.pth"])
     expected = {**config.algorithm_kwargs(), "policy_kwargs": policy_kwargs(config)}
     for name, want in expected.items():
         value = data.get(name)
@@ -368,7 +425,7 @@ def load_model(path: Path, config: TrainConfig, env=None):
         cls = ResidualSAC
     try:
         model = cls.load(archive, env=env, device="cpu", custom_objects=objects)
-    except (RuntimeError, ValueError, KeyError, EOFError, OSError) as error:
+    except (RuntimeError, ValueError, KeyError, EOFError, OSError, AttributeError, TypeError) as error:
         raise ModelLoadError(f"{path} does not fit its configuration's {config.algo} model ({error})") from error
     if config.method == "sac-residual":
         model.burn_in_steps = int(config.agent_options["burn_in_steps"])
@@ -478,6 +535,12 @@ def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = Non
         stats = stats_path(path)
         if not stats.is_file():
             raise ModelLoadError(f"observation statistics {stats} of {path} are missing")
-        normalizer = applied_normalizer(ObservationNormalizer.load(stats), config)
+        normalizer = ObservationNormalizer.load(stats)
+        expected = observation_space_of(config).shape
+        if normalizer.mean.shape != expected:
+            raise ModelLoadError(
+                f"observation statistics {stats} must have shape {expected}, got {normalizer.mean.shape}"
+            )
+        normalizer = applied_normalizer(normalizer, config)
     space = getattr(env, "single_action_space", env.action_space)  # a vector env's bounds are per env
     return AgentPolicy(model, config, normalizer, base_policy_of(config, env), space.low, space.high)
