@@ -4,7 +4,8 @@ A study file looks like this (``configs/study.toml`` is the published one)::
 
     [study]
     name = "published"
-    training_env = "PA10AvoidRandom-v1"   # every learned agent trains here
+    training_env = "PA10AvoidRandom-v1"   # every learned agent trains here (validation too)
+    training_task = "mixed"               # "env", or static and moving obstacles (agents.training_tasks)
     seeds = [0, 1, 2, 3, 4]               # training seeds of every learned agent
     test_seed = 200000000                 # first held-out scenario seed of every suite
     eval_every = 10000                    # env steps between points of the learning curves
@@ -43,6 +44,7 @@ import tomllib
 from agents.agent_names import AGENT_NAMES
 from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT
 from agents.evaluation import SUITES
+from agents.training_tasks import TRAINING_TASKS
 from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
 from pa10_gym import ENV_IDS
 from pa10_gym.errors import ConfigurationError
@@ -53,6 +55,7 @@ __all__ = ["StudyAgent", "StudyConfig", "Trial", "load_study_config"]
 _STUDY_KEYS = (
     "name",
     "training_env",
+    "training_task",
     "seeds",
     "test_seed",
     "eval_every",
@@ -210,7 +213,9 @@ class StudyConfig:
         name: the study's name.
         agents: the policies, controllers first.
         suites: (suite, held-out scenarios) pairs, suite names of :data:`~agents.evaluation.SUITES`.
-        training_env: env id every learned agent trains on.
+        training_env: env id every learned agent trains on (and is validated on).
+        training_task: ``"env"`` (the task of ``training_env``) or ``"mixed"`` (static and moving
+            obstacles, :class:`agents.training_tasks.MixedTask`), the ``training_task`` of every agent.
         test_seed: first scenario seed of every suite (the held-out range of :mod:`agents.config`).
         eval_every: env steps between points of the learning curves (0: only at the end).
         eval_episodes: validation episodes per point.
@@ -225,6 +230,7 @@ class StudyConfig:
     agents: tuple[StudyAgent, ...]
     suites: tuple[tuple[str, int], ...]
     training_env: str = "PA10AvoidRandom-v1"
+    training_task: str = "env"
     test_seed: int = TEST_SEED
     eval_every: int = 10_000
     eval_episodes: int = 4
@@ -252,6 +258,8 @@ class StudyConfig:
             _int(f"suites.{suite}", episodes, 1, MAX_EPISODES)
         if self.training_env not in ENV_IDS:
             raise ConfigurationError(f"study.training_env must be one of {ENV_IDS}, got {self.training_env!r}")
+        if self.training_task not in TRAINING_TASKS:
+            raise ConfigurationError(f"study.training_task must be one of {TRAINING_TASKS}, got {self.training_task!r}")
         _int("study.test_seed", self.test_seed, TEST_SEED, 2**31 - 1 - MAX_EPISODES)
         _int("study.eval_every", self.eval_every, 0, 10**9)
         _int("study.eval_episodes", self.eval_episodes, 1, 1000)

@@ -155,7 +155,8 @@ def document(analysis: StudyAnalysis, command: str, figures: dict[str, str], wal
         "## Setup\n",
         f"- Suites: {suites}; episode `k` of every suite has scenario seed `{config.test_seed} + k` for every "
         "policy (held out from training and validation).",
-        f"- Learned agents train on `{config.training_env}`; their learning curves are validations every "
+        f"- Learned agents train on `{config.training_env}` with the `{config.training_task}` training task "
+        f"(`mixed`: static and moving obstacles); their learning curves are validations every "
         f"{config.eval_every:,} env steps on {config.eval_episodes} validation scenarios.",
         f"- Intervals: stratified bootstrap ({config.bootstrap_reps} resamples; scenarios resampled, and the "
         "training seeds within each) for the IQM of the return and the mean cost; a paired bootstrap for the "

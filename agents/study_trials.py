@@ -43,14 +43,15 @@ RESULT_FORMAT = 1
 def train_config_of(study: StudyConfig, agent: StudyAgent, seed: int) -> dict[str, Any]:
     """The :class:`~agents.config.TrainConfig` values of ``agent``'s trial with ``seed``, without ``out``.
 
-    The agent's table values (:data:`agents.agent_names.AGENTS`), then the study's (training env,
-    learning-curve spacing), then the agent's ``config`` table.
+    The agent's table values (:data:`agents.agent_names.AGENTS`), then the study's (training env
+    and task, learning-curve spacing), then the agent's ``config`` table.
 
     Raises:
         ConfigurationError: for invalid values.
     """
     values = {
         "env_id": study.training_env,
+        "training_task": study.training_task,
         "total_steps": agent.total_steps,
         "seed": seed,
         "eval_every": study.eval_every,

@@ -146,6 +146,7 @@ def test_published_trials_resolve_for_every_agent():
     for trial in learned:
         assert trial.train_config["agent"] == trial.agent and trial.train_config["seed"] == trial.seed
         assert trial.train_config["total_steps"] == config.agent(trial.agent).total_steps
+        assert trial.train_config["training_task"] == "mixed"  # trained on static and moving obstacles
     assert len({t.key for t in trials}) == len(trials)
 
 
@@ -186,6 +187,7 @@ def _write(tmp_path: Path, text: str) -> Path:
             "distinct",
         ),
         ("[study]\ntest_seed = 5\n[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\n", "test_seed"),
+        ("[study]\ntraining_task = 'x'\n[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\n", "training_task"),
         ("not toml = = 1", "valid TOML"),
     ],
 )
