@@ -336,7 +336,8 @@ class EpisodeMetrics:
         success: no collision, RMS error <= :data:`SUCCESS_RMS_ERROR`, danger time <= :data:`SUCCESS_DANGER_TIME`.
         joint_limit_hits: steps that stopped a joint at its limit.
         actions_clipped: action entries clipped by the env.
-        action_smoothness: mean norm of the change of action between steps.
+        action_smoothness: mean norm of the change of the applied action (the given action clipped
+            to [-1, 1], as the env applies it) between steps.
         compute_time_per_step: mean time in ``predict`` [s].
     """
 
@@ -365,7 +366,7 @@ def episode_metrics(record: EpisodeRecord) -> EpisodeMetrics:
     forfeited = horizon - steps if (record.terminated and collided) else 0
     full_err = np.concatenate([err, np.full(forfeited, record.worst_tracking_error)])
     first = int(np.argmax(record.collision)) if collided else None
-    da = np.diff(record.actions, axis=0)
+    da = np.diff(np.clip(record.actions, -1.0, 1.0), axis=0)
     danger_time = float((np.sum(record.cost[1:]) + forfeited) * record.dt)
     rms = float(np.sqrt(np.mean(full_err**2)))
     return EpisodeMetrics(
