@@ -6,6 +6,7 @@ Subcommands:
     train: train a stable-baselines3 agent, from scratch or as a residual on the DANN.
     evaluate: score a controller or a saved agent on a suite; per-episode CSV and a summary.
     compare: train (or load) agents, score them with every controller, write docs/results/comparison.md.
+    tune: search an agent's hyper-parameters (or the DANN's gains) on the validation seeds with Optuna.
 """
 
 from __future__ import annotations
@@ -209,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_evaluate(sub)
     _add_compare(sub)
+    _add_tune(sub)
     return parser
 
 
@@ -222,7 +224,7 @@ def _add_train(sub) -> None:
     p.add_argument("--env", dest="env_id", choices=pa10_gym.ENV_IDS, default=None, help="training env id")
     p.add_argument("--total-steps", type=int, default=None, help="env steps to train for (default 200000)")
     p.add_argument("--seed", type=int, default=None, help="run seed in [0, 100) (default 0)")
-    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default 8 for ppo, 4 otherwise)")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default 64 for ppo, 4 otherwise)")
     p.add_argument("--out", default=None, help="run folder (model, config, checkpoints, logs)")
     p.add_argument("--base", dest="base_policy", default=None, help="residual base controller (default dann)")
     p.add_argument("--residual-scale", type=float, default=None, help="applied = clip(base + scale * residual)")
@@ -275,6 +277,54 @@ def _add_compare(sub) -> None:
     p.add_argument("--no-train", action="store_true", help="only load finished models")
     p.add_argument("--rescore", action="store_true", help="score again even where cached scores exist")
     p.set_defaults(func=cmd_compare)
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Run or resume a hyper-parameter search (see :mod:`agents.tuning`); write the chosen configuration."""
+    from agents.tuning import TuneConfig, tune
+
+    try:
+        config = TuneConfig(
+            agent=args.agent,
+            env_id=args.env,
+            trials=args.trials,
+            steps_per_trial=args.steps_per_trial,
+            out=args.out,
+            seed=args.seed,
+            evaluations=args.evaluations,
+            eval_episodes=args.eval_episodes,
+            startup_trials=args.startup_trials,
+            n_envs=args.n_envs,
+            config_out=args.config_out,
+        )
+        result = tune(config)
+    except ConfigurationError as error:
+        print(f"pa10-gym tune: error: {error}", file=sys.stderr)
+        return 2
+    print(
+        f"tuned {config.agent} on {config.env_id}: trials {result.trials}, best validation return "
+        f"{result.best_value:.3f} with {result.best_params}; wrote {result.config_path}, "
+        f"{Path(config.out) / 'trials.csv'}"
+    )
+    return 0
+
+
+def _add_tune(sub) -> None:
+    from agents.tuning import TUNABLE
+
+    p = sub.add_parser("tune", help="search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)")
+    p.add_argument("--agent", required=True, choices=TUNABLE, help="agent name, or dann for the DANN's K and gamma")
+    p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="env id")
+    p.add_argument("--trials", type=int, default=20, help="trials in the study (a resumed study runs the missing ones)")
+    p.add_argument("--steps-per-trial", type=int, default=100_000, help="env steps each trial trains for")
+    p.add_argument("--out", default="runs/tune", help="study folder (study.db, trials.csv, trial runs)")
+    p.add_argument("--seed", type=int, default=0, help="run seed of the trials (picks the validation seeds)")
+    p.add_argument("--evaluations", type=int, default=4, help="evaluations per trial (the pruner's steps)")
+    p.add_argument("--eval-episodes", type=int, default=4, help="validation episodes per evaluation")
+    p.add_argument("--startup-trials", type=int, default=5, help="random trials before TPE and before pruning")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs of each trial (default: the agent's)")
+    p.add_argument("--config-out", default=None, help="chosen configuration (default configs/tuned/AGENT-ENV.json)")
+    p.set_defaults(func=cmd_tune)
 
 
 def main(argv: list[str] | None = None) -> int:

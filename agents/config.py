@@ -58,7 +58,7 @@ TEST_SEED = 200_000_000
 ALGORITHM_DEFAULTS: dict[str, dict[str, Any]] = {
     "ppo": {
         "learning_rate": 3e-4,
-        "n_steps": 1024,
+        "n_steps": 128,
         "batch_size": 256,
         "n_epochs": 10,
         "gamma": 0.99,
@@ -93,7 +93,9 @@ ALGORITHM_DEFAULTS: dict[str, dict[str, Any]] = {
 #: Default network sizes per algorithm (hidden layers of actor and critic).
 NET_ARCH_DEFAULTS: dict[str, tuple[int, ...]] = {"ppo": (128, 128), "sac": (256, 256), "td3": (256, 256)}
 #: Default number of parallel envs per algorithm.
-N_ENVS_DEFAULTS: dict[str, int] = {"ppo": 8, "sac": 4, "td3": 4}
+#: PPO runs 64 envs of the native vector env (one batched simulation step for all), 128 steps
+#: each per rollout: 8192 transitions per update.
+N_ENVS_DEFAULTS: dict[str, int] = {"ppo": 64, "sac": 4, "td3": 4}
 
 
 #: Widest hidden layer a configuration may ask for (a configuration file is untrusted input).

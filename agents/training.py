@@ -23,6 +23,7 @@ import json
 import re
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -283,7 +284,14 @@ def _state_path(checkpoint: Path, kind: str) -> Path:
     return checkpoint.with_name(f"{checkpoint.stem}.{kind}.npz")
 
 
-def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: int, log, last_evaluation: int | None):
+def _bookkeeping_callback(
+    config: TrainConfig,
+    start_time: float,
+    start_steps: int,
+    log,
+    last_evaluation: int | None,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
+):
     """An SB3 callback for the periodic evaluation (``evaluations.csv``, tensorboard) and the checkpoints.
 
     Checkpoints are saved at the start of a rollout, that is after the update of the previous
@@ -296,6 +304,7 @@ def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: i
         start_steps: env steps already trained (after a resume).
         log: the training env's action log (:func:`_action_log`).
         last_evaluation: env steps of the last evaluation row already written, if any.
+        on_evaluation: called with every evaluation row once it is written (may raise to stop the run).
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -336,6 +345,8 @@ def _bookkeeping_callback(config: TrainConfig, start_time: float, start_steps: i
             for key, value in row.items():
                 self.logger.record(f"eval/{key}", value)
             _write_rows(curve, [*_read_rows(curve), row])
+            if on_evaluation is not None:
+                on_evaluation(row)
             return row
 
     return Bookkeeping()
@@ -455,8 +466,16 @@ def _finished_steps(out: Path) -> int | None:
     return int(json.loads((out / "training.json").read_text())["timesteps"])
 
 
-def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) -> TrainResult:
+def train(
+    config: TrainConfig,
+    resume: bool = False,
+    overwrite: bool = False,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
+) -> TrainResult:
     """Train an agent as ``config`` says; with ``resume``, continue from the last checkpoint.
+
+    ``on_evaluation`` is called with each row of ``evaluations.csv`` once written (the
+    hyper-parameter search reports them to its pruner); an exception it raises ends the run there.
 
     A resumed run continues exactly as if it had never been interrupted: the checkpoint holds the
     weights, optimisers, counters, normalisation statistics, the replay buffer (SAC, TD3), every
@@ -508,7 +527,7 @@ def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) ->
         _write_rows(out / "evaluations.csv", rows)  # rows of steps after the checkpoint are written again
         last_evaluation = int(rows[-1]["timesteps"]) if rows else None
         model = _restore(checkpoint, config, venv, log)
-    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation)
+    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation, on_evaluation)
     remaining = max(0, config.total_steps - model.num_timesteps)
     model.learn(
         total_timesteps=remaining,

@@ -8,7 +8,7 @@ import pytest
 
 import pa10_gym  # noqa: F401
 from agents.config import TEST_SEED, VALIDATION_SEED, TrainConfig
-from agents.envs import TrainingSeeds, VecResidualAction, make_training_env
+from agents.envs import TrainingSeeds, TrainingSeedsVector, VecResidualAction, make_training_env
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C
 from pa10_gym.wrappers import ResidualAction, ResidualActionWrapper, ResidualConfig
@@ -97,3 +97,58 @@ def test_residual_training_env_has_the_extended_observation():
     np.testing.assert_array_equal(obs[:, -7:], 0.0)
     with pytest.raises(ConfigurationError, match=r"base_policy must be one of \('dann', .*\), got 'telepathy'"):
         TrainConfig(mode="residual", base_policy="telepathy", n_envs=1)
+
+
+def _first_observation(env_id: str, seed: int) -> np.ndarray:
+    return gym.make(env_id).reset(seed=seed)[0]
+
+
+@pytest.mark.parametrize("mode", ["scratch", "residual"])
+def test_native_training_env_gives_every_episode_of_every_env_its_training_seed(mode):
+    """Episode k of env i starts from training_seed(i, k), the first one (after SB3's seed call) included."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    config = TrainConfig(seed=3, n_envs=3, mode=mode, base_policy="zero")
+    venv = make_training_env(config, max_episode_steps=4)
+    assert isinstance(venv.venv if mode == "residual" else venv, VecMonitor)
+    venv.seed(config.seed)  # as SB3 does when it builds a model: must not replace the training seeds
+    obs = venv.reset()
+    width = LAYOUT.size
+    expected = [[config.training_seed(i, 0)] for i in range(3)]
+    started = [[obs[i, :width]] for i in range(3)]
+    rng = np.random.default_rng(1)
+    for step in range(13):
+        if step == 6:
+            venv.seed(config.seed)  # as SB3 does when it loads a model onto running envs: no effect before a reset
+        obs, _, dones, infos = venv.step(rng.uniform(-1, 1, (3, 7)).astype(np.float32))
+        for i in np.flatnonzero(dones):
+            expected[i].append(config.training_seed(int(i), len(expected[i])))
+            started[i].append(obs[i, :width])
+            assert infos[i]["episode"]["l"] == 4 and "cost" in infos[i]
+    for i in range(3):
+        assert len(started[i]) == 4  # 13 steps of 4-step episodes: three resets after the first
+        for seed, first in zip(expected[i], started[i], strict=True):
+            np.testing.assert_allclose(first, _first_observation(config.env_id, seed), rtol=0, atol=1e-6)
+    assert all(s < 4_000_000 for seeds in expected for s in seeds)  # inside run 3's training range
+    assert len({s for seeds in expected for s in seeds}) == 12  # no scenario twice
+
+
+def test_vector_training_seeds_count_masked_resets_per_env():
+    config = TrainConfig(seed=2, n_envs=3)
+    vector = TrainingSeedsVector(
+        gym.make_vec(config.env_id, num_envs=3, vectorization_mode="vector_entry_point"), config
+    )
+    vector.reset()
+    obs, _ = vector.reset(options={"reset_mask": np.array([False, True, False])})
+    np.testing.assert_array_equal(vector.episodes, [1, 2, 1])
+    np.testing.assert_allclose(obs[1], _first_observation(config.env_id, config.training_seed(1, 1)), atol=1e-6)
+    obs, _ = vector.reset(options={"reset_mask": np.array([True, False, True])})
+    np.testing.assert_allclose(obs[0], _first_observation(config.env_id, config.training_seed(0, 1)), atol=1e-6)
+    np.testing.assert_allclose(obs[2], _first_observation(config.env_id, config.training_seed(2, 1)), atol=1e-6)
+    explicit, _ = vector.reset(seed=[7, None, None], options={"reset_mask": np.array([True, False, False])})
+    np.testing.assert_allclose(explicit[0], _first_observation(config.env_id, 7), atol=1e-6)
+    np.testing.assert_array_equal(vector.episodes, [2, 2, 2])  # an explicit seed counts no episode
+    vector.restart()
+    np.testing.assert_array_equal(vector.episodes, [0, 0, 0])
+    with pytest.raises(ConfigurationError, match=r"env.num_envs must be config.n_envs = 3, got 2"):
+        TrainingSeedsVector(gym.make_vec(config.env_id, num_envs=2, vectorization_mode="vector_entry_point"), config)
