@@ -21,6 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.config import TrainConfig
+from agents.training_tasks import training_task
 from baselines.policy import ControllerPolicy, make_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import PredictPolicy
@@ -36,6 +37,7 @@ __all__ = [
     "make_training_env",
     "observation_space_of",
     "residual_action_of",
+    "training_env_kwargs",
 ]
 
 #: The env's per-env info entries that the training env passes on to SB3's info dicts (callbacks
@@ -219,6 +221,12 @@ class VecResidualAction(VecEnvWrapper):
         return self._query(obs, np.asarray(dones, dtype=bool)), rewards, dones, infos
 
 
+def training_env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """Keyword arguments of the training envs: the task of ``config.training_task`` (none for ``"env"``)."""
+    task = training_task(config.training_task)
+    return {} if task is None else {"task": task}
+
+
 def make_training_env(config: TrainConfig, first_episode: int = 0, **env_kwargs: Any) -> VecEnv:
     """The run's vectorised training env: the native vector env of ``n_envs`` envs as an SB3 ``VecEnv``.
 
@@ -233,13 +241,15 @@ def make_training_env(config: TrainConfig, first_episode: int = 0, **env_kwargs:
     Args:
         config: the run's configuration.
         first_episode: episode index each env starts from.
-        **env_kwargs: keyword arguments of the env (passed to ``gym.make_vec``).
+        **env_kwargs: keyword arguments of the env (passed to ``gym.make_vec`` after those of
+            :func:`training_env_kwargs`).
     """
     from stable_baselines3.common.vec_env import VecMonitor
 
     from agents.sb3_vec_env import SB3VecEnv
 
-    vector = gym.make_vec(config.env_id, num_envs=config.n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+    kwargs = {**training_env_kwargs(config), **env_kwargs}
+    vector = gym.make_vec(config.env_id, num_envs=config.n_envs, vectorization_mode="vector_entry_point", **kwargs)
     seeds = TrainingSeedsVector(vector, config, first_episode)
     venv: VecEnv = VecMonitor(VecTrainingSeeds(SB3VecEnv(seeds, info_keys=TRAINING_INFO_KEYS), seeds))
     if not config.residual:

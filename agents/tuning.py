@@ -36,10 +36,13 @@ from agents.config import TrainConfig
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json, write_text
 
-__all__ = ["TUNABLE", "TuneConfig", "TuneResult", "sample_dann", "sample_hyperparameters", "tune"]
+__all__ = ["TUNABLE", "TUNED_METHODS", "TuneConfig", "TuneResult", "sample_dann", "sample_hyperparameters", "tune"]
 
-#: Names ``tune`` accepts: the agents trained by plain RL, and the DANN.
-TUNABLE: tuple[str, ...] = (*(n for n in AGENT_NAMES if AGENTS[n].method == "rl"), "dann")
+#: Training methods whose agents ``tune`` searches (those that train an SB3 algorithm on the env;
+#: BC and DAgger fit their policy to the expert with settings of their own).
+TUNED_METHODS: tuple[str, ...] = ("rl", "sac-residual", "ppo-bc", "lagrangian")
+#: Names ``tune`` accepts: the agents of :data:`TUNED_METHODS`, and the DANN.
+TUNABLE: tuple[str, ...] = (*(n for n in AGENT_NAMES if AGENTS[n].method in TUNED_METHODS), "dann")
 
 #: Network sizes the search picks from.
 NET_ARCHS: dict[str, tuple[int, ...]] = {"small": (64, 64), "medium": (128, 128), "large": (256, 256)}
@@ -104,10 +107,7 @@ class TuneConfig:
         common = {"env_id": self.env_id, "seed": self.seed, "eval_episodes": self.eval_episodes, "out": out}
         if self.agent == "dann":
             return TrainConfig(**common)
-        spec = AGENTS[self.agent]
-        values = {**spec.config, **({} if self.n_envs is None else {"n_envs": self.n_envs}), **changes}
-        values["hyperparameters"] = {**spec.config.get("hyperparameters", {}), **changes.get("hyperparameters", {})}
-        return TrainConfig(algo=spec.algo, mode=spec.mode, **common, **values)
+        return TrainConfig.for_agent(self.agent, **common, n_envs=self.n_envs, **changes)
 
     def settings(self) -> dict[str, Any]:
         """The settings a resumed study must keep (all but ``trials``)."""

@@ -37,7 +37,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import pa10_gym  # noqa: E402  (registers the env ids)
-from agents.agent_names import AGENTS  # noqa: E402
 from agents.config import TrainConfig  # noqa: E402
 from agents.envs import TrainingSeeds, VecResidualAction, base_policy_of, residual_action_of  # noqa: E402
 from agents.training import build_model, evaluate_agent, normalized_training_env, train  # noqa: E402
@@ -47,30 +46,25 @@ ENV_ID = "PA10AvoidRandom-v1"
 
 def agent_config(name: str, **changes) -> TrainConfig:
     """The :class:`TrainConfig` of agent ``name`` with the project's defaults (plus ``changes``)."""
-    spec = AGENTS[name]
-    return TrainConfig(algo=spec.algo, mode=spec.mode, env_id=ENV_ID, progress_bar=False, **{**spec.config, **changes})
+    return TrainConfig.for_agent(name, env_id=ENV_ID, progress_bar=False, **changes)
 
 
 def dummy_training_env(config: TrainConfig):
     """The per-env training path replaced by the native vector env, built for comparison only."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.envs import training_env_kwargs
 
     def factory(index: int) -> Callable[[], gym.Env]:
-        return lambda: Monitor(TrainingSeeds(gym.make(config.env_id), config, index))
+        return lambda: Monitor(TrainingSeeds(gym.make(config.env_id, **training_env_kwargs(config)), config, index))
 
     venv = DummyVecEnv([factory(i) for i in range(config.n_envs)])
     if config.residual:
         venv = VecResidualAction(
             venv, base_policy_of(config, venv.envs[0]), residual_action_of(config, venv.action_space)
         )
-    return VecNormalize(
-        venv,
-        norm_obs=config.normalize_observation,
-        norm_reward=config.normalize_reward,
-        clip_obs=10.0,
-        gamma=config.algorithm_kwargs()["gamma"],
-    )
+    return normalized_training_env(config, envs=venv)
 
 
 def rollout_model(config: TrainConfig, venv):
