@@ -24,6 +24,7 @@ import math
 import re
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -296,7 +297,13 @@ def _state_path(checkpoint: Path, kind: str) -> Path:
 
 
 def _bookkeeping_callback(
-    config: TrainConfig, start_time: float, start_steps: int, log, last_evaluation: int | None, extra=None
+    config: TrainConfig,
+    start_time: float,
+    start_steps: int,
+    log,
+    last_evaluation: int | None,
+    extra=None,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
 ):
     """An SB3 callback for the periodic evaluation (``evaluations.csv``, tensorboard) and the checkpoints.
 
@@ -311,6 +318,7 @@ def _bookkeeping_callback(
         log: the training env's action log (:func:`_action_log`).
         last_evaluation: env steps of the last evaluation row already written, if any.
         extra: returns more columns of each evaluation row (e.g. the Lagrange multiplier), or ``None``.
+        on_evaluation: called with every evaluation row once it is written (may raise to stop the run).
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -352,6 +360,8 @@ def _bookkeeping_callback(
             for key, value in row.items():
                 self.logger.record(f"eval/{key}", value)
             _write_rows(curve, [*_read_rows(curve), row])
+            if on_evaluation is not None:
+                on_evaluation(row)
             return row
 
     return Bookkeeping()
@@ -383,8 +393,12 @@ def _previous_wall_time(curve: Path) -> float:
     return float(rows[-1]["wall_time_s"]) if rows else 0.0
 
 
-def normalized_training_env(config: TrainConfig, first_episode: int = 0):
-    """The run's training VecEnv (:func:`~agents.envs.make_training_env`) behind an action log, in ``VecNormalize``."""
+def normalized_training_env(config: TrainConfig, first_episode: int = 0, envs=None):
+    """The run's training VecEnv (:func:`~agents.envs.make_training_env`) behind an action log, in ``VecNormalize``.
+
+    ``envs``, if given, replaces :func:`~agents.envs.make_training_env`'s VecEnv (the training
+    benchmark puts the per-env ``DummyVecEnv`` path behind the same wrappers).
+    """
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.normalization import FlooredVecNormalize
@@ -395,7 +409,7 @@ def normalized_training_env(config: TrainConfig, first_episode: int = 0):
         "clip_obs": 10.0,
         "gamma": config.algorithm_kwargs()["gamma"],
     }
-    venv = _action_log(make_training_env(config, first_episode))
+    venv = _action_log(make_training_env(config, first_episode) if envs is None else envs)
     if config.normalization == "running":
         return VecNormalize(venv, **options)
     return FlooredVecNormalize(venv, std_floor=config.std_floor, kind=config.normalization, **options)
@@ -478,8 +492,16 @@ def _finished_steps(out: Path) -> int | None:
     return int(json.loads((out / "training.json").read_text())["timesteps"])
 
 
-def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) -> TrainResult:
+def train(
+    config: TrainConfig,
+    resume: bool = False,
+    overwrite: bool = False,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
+) -> TrainResult:
     """Train an agent as ``config`` says; with ``resume``, continue from the last checkpoint.
+
+    ``on_evaluation`` is called with each row of ``evaluations.csv`` once written (the
+    hyper-parameter search reports them to its pruner); an exception it raises ends the run there.
 
     A resumed run continues exactly as if it had never been interrupted: the checkpoint holds the
     weights, optimisers, counters, normalisation statistics, the replay buffer (SAC, TD3), every
@@ -551,7 +573,7 @@ def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) ->
         def extra() -> dict[str, float]:
             return {"lagrange_multiplier": lagrangian.multiplier}
 
-    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation, extra)
+    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation, extra, on_evaluation)
     remaining = max(0, config.total_steps - model.num_timesteps)
     model.learn(
         total_timesteps=remaining,
