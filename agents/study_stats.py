@@ -8,8 +8,8 @@ Per suite and policy, the scores form a matrix ``(runs, scenarios)``: the traini
   ``aggregate_iqm``) with a 95 % stratified-bootstrap interval (:func:`stratified_resamples`:
   the scenarios are resampled, and within each the runs, as rliable's ``StratifiedBootstrap``
   with ``task_bootstrap``), so the interval covers both the choice of scenarios and of training
-  seeds; a controller's covers the scenarios. The resampling is this module's, seeded and
-  vectorised (rliable's own bootstrap goes through ``arch``, one resample at a time).
+  seeds; a controller's covers the scenarios. The resampling is this module's (seeded, vectorised,
+  tested), not rliable's ``arch``-based one.
 - **Mean cost** (danger time [s]) with the same bootstrap.
 - **Performance profiles**: the fraction of runs x scenarios with a return above ``tau``, with
   bootstrap bands (rliable's ``score_distributions``).
