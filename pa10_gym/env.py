@@ -263,7 +263,9 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     - v1: reward with a bounded positive tracking term, a bounded clearance barrier, action,
       smoothness and joint-limit costs, and a collision worth the worst case of the steps it
       forfeits (no policy gains by ending early); random and moving scenarios start with every
-      link outside the danger zone; finite observation bounds from the scene box (``check_env``
+      link outside the danger zone, and moving obstacles head for the link they are placed beside
+      at up to 0.2 m/s (v0: 0.05 m/s in random directions, which made the moving suite easier than
+      the static one); finite observation bounds from the scene box (``check_env``
       silent) and reset options checked against it; flat info (``reward_<name>``); phase and
       obstacles rest after ``T``.
     """
