@@ -21,7 +21,6 @@ from __future__ import annotations
 import hashlib
 import os
 import shlex
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -139,12 +138,8 @@ def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = 
 
 
 def main_study(args) -> int:
-    """The ``study`` subcommand: user errors as one line on stderr and exit status 2."""
+    """The ``study`` subcommand (a :class:`ConfigurationError` becomes the CLI's one-line error, exit 2)."""
     command = "pa10-gym " + " ".join(shlex.quote(a) for a in (getattr(args, "argv", None) or []))
-    try:
-        config = load_study_config(args.config)
-        run_study(config, Path(args.out), Path(args.docs), args.address, command, log=lambda t: print(t, flush=True))
-    except ConfigurationError as error:
-        print(f"pa10-gym study: error: {error}", file=sys.stderr)
-        return 2
+    config = load_study_config(args.config)
+    run_study(config, Path(args.out), Path(args.docs), args.address, command, log=lambda t: print(t, flush=True))
     return 0

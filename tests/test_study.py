@@ -217,7 +217,8 @@ def test_study_cli_reports_user_errors_in_one_line(tmp_path):
                str(tmp_path / "out"), "--docs", str(tmp_path / "docs")]  # fmt: skip
     done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, env=_env(), timeout=120)
     assert done.returncode == 2
-    assert done.stderr.strip().count("\n") == 0 and "does not exist" in done.stderr
+    assert done.stderr.startswith("pa10-gym: error: ") and done.stderr.strip().count("\n") == 0
+    assert "does not exist" in done.stderr
 
 
 # ---------------------------------------------------------------------------------------------- the smoke study
