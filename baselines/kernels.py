@@ -530,6 +530,25 @@ def advance_annealing_qp(
 
 
 @njit(cache=True)
+def substep_start(y, y_previous, a_now, a_previous, known):
+    """Start an implicit substep: ``known = a y_k - b y_{k-1}`` (``y_k`` itself where ``b = 0``), then
+    ``y_previous <- y``; the same for every network."""
+    for i in range(y.shape[0]):
+        known[i] = y[i] if a_previous == 0.0 else a_now * y[i] - a_previous * y_previous[i]
+        y_previous[i] = y[i]
+
+
+@njit(cache=True)
+def substep_residual(y, known, implicit, field, residual):
+    """``residual = y - known - c field`` of an implicit substep; returns ``max |residual|`` (NaN propagates)."""
+    worst = 0.0
+    for i in range(y.shape[0]):
+        residual[i] = y[i] - known[i] - implicit * field[i]
+        worst = nan_max(worst, residual[i])
+    return worst
+
+
+@njit(cache=True)
 def advance_annealing(
     matrix, target, weight, always, lower, upper, u0, coefficients, alpha, floor, tol, max_iterations
 ):
@@ -563,14 +582,8 @@ def advance_annealing(
         )
         for k in range(coefficients.shape[0]):
             implicit, a_now, a_previous = coefficients[k, 0], coefficients[k, 1], coefficients[k, 2]
-            for j in range(n):
-                known[j] = u[j] if a_previous == 0.0 else a_now * u[j] - a_previous * u_previous[j]
-                u_previous[j] = u[j]
-            worst = 0.0
-            for j in range(n):
-                residual[j] = u[j] - known[j] - implicit * out[n + j]
-                worst = nan_max(worst, residual[j])
-            pending = not worst <= tol
+            substep_start(u, u_previous, a_now, a_previous, known)
+            pending = not substep_residual(u, known, implicit, out[n:], residual) <= tol
             for _ in range(max_iterations):
                 if not pending:
                     break
@@ -586,11 +599,7 @@ def advance_annealing(
                 energy = field_into(
                     a_mat, a_tgt, a_w, always, lo, hi, u, alpha, floor, violation, active, weighted, offset, out
                 )
-                worst = 0.0
-                for j in range(n):
-                    residual[j] = u[j] - known[j] - implicit * out[n + j]
-                    worst = nan_max(worst, residual[j])
-                pending = not worst <= tol
+                pending = not substep_residual(u, known, implicit, out[n:], residual) <= tol
             if pending:
                 converged[b] = False
         for j in range(n):
@@ -690,20 +699,14 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
         dual_field_into(gram, lower[b], upper[b], y, gy, inside, phi)
         for k in range(coefficients.shape[0]):
             implicit, a_now, a_previous = coefficients[k, 0], coefficients[k, 1], coefficients[k, 2]
-            for i in range(m):
-                known[i] = y[i] if a_previous == 0.0 else a_now * y[i] - a_previous * y_previous[i]
-                y_previous[i] = y[i]
+            substep_start(y, y_previous, a_now, a_previous, known)
             # Relative to the state's own size (y can be in the thousands), so the decision does not
             # depend on rounding: a state converges alike alone and in a batch.
             bound = 1.0
             for i in range(m):
                 bound = max(bound, abs(known[i]))
             bound *= tol
-            worst = 0.0
-            for i in range(m):
-                residual[i] = y[i] - known[i] - implicit * phi[i]
-                worst = nan_max(worst, residual[i])
-            pending = not worst <= bound
+            pending = not substep_residual(y, known, implicit, phi, residual) <= bound
             for _ in range(max_iterations):
                 if not pending:
                     break
@@ -716,11 +719,7 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
                     y[i] -= step[i]
                 iterations[b] += 1
                 dual_field_into(gram, lower[b], upper[b], y, gy, inside, phi)
-                worst = 0.0
-                for i in range(m):
-                    residual[i] = y[i] - known[i] - implicit * phi[i]
-                    worst = nan_max(worst, residual[i])
-                pending = not worst <= bound
+                pending = not substep_residual(y, known, implicit, phi, residual) <= bound
             if pending:
                 converged[b] = False
         for i in range(m):
