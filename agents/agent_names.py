@@ -4,7 +4,7 @@
 name               algorithm  mode      method            what it is
 =================  =========  ========  ================  ==========================================
 ``ppo``            PPO        scratch   ``rl``            PPO on the env's action, std 0.14 at start
-``ppo-residual``   PPO        residual  ``rl``            PPO correcting the DANN (scale 0.1)
+``ppo-residual``   PPO        residual  ``rl``            PPO correcting the DANN (scale 0.05, base unseen)
 ``sac-residual``   SAC        residual  ``sac-residual``  SAC correcting the DANN, literature recipe
 ``bc``             PPO net    scratch   ``bc``            behaviour cloning of the DANN
 ``dagger``         PPO net    scratch   ``dagger``        DAgger with the DANN as the expert
@@ -84,7 +84,9 @@ _SPECS = (
         "residual",
         "rl",
         "PPO correcting the DANN",
-        {"residual_scale": 0.1, "log_std_init": -1.0, **_FLOOR},
+        # Scale and observed base action chosen by scripts/residual_ablation.py
+        # (docs/results/residual-ablation.md): the best of {0.05, 0.1, 0.2} x {observed, not}.
+        {"residual_scale": 0.05, "observe_base_action": False, "log_std_init": -1.0, **_FLOOR},
     ),
     AgentSpec(
         "sac-residual",
@@ -110,7 +112,9 @@ _SPECS = (
         "scratch",
         "dagger",
         "DAgger with the DANN as the expert",
-        {"log_std_init": -2.0, **_FLOOR},
+        # 16 envs: every round collects whole episodes of every env, so 64 envs would make a
+        # round at least 64,000 transitions whatever the budget.
+        {"log_std_init": -2.0, "n_envs": 16, **_FLOOR},
         {
             "epochs": 20,
             "batch_size": 256,

@@ -276,7 +276,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="run one policy on one env id; write a picture and metrics")
     p.add_argument("--env", default="PA10Avoid-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
-    p.add_argument("--policy", default="zero", type=_policy_name, help=f"one of {POLICY_NAMES} or a saved model (.zip)")
+    p.add_argument(
+        "--policy",
+        default="zero",
+        type=_policy_name,
+        help=f"one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json)",
+    )
     p.add_argument("--seed", type=int, default=0, help="reset seed")
     p.add_argument("--max-steps", type=_positive_int, default=None, help="stop after this many steps (>= 1)")
     p.add_argument("--out", default="outputs/rollout", help="output folder")
@@ -334,7 +339,12 @@ def _add_evaluate(sub) -> None:
     from agents.evaluation import SUITES
 
     p = sub.add_parser("evaluate", help="score a controller or a saved agent on a suite")
-    p.add_argument("--policy", required=True, type=_policy_name, help=f"one of {POLICY_NAMES} or a saved model (.zip)")
+    p.add_argument(
+        "--policy",
+        required=True,
+        type=_policy_name,
+        help=f"one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json)",
+    )
     p.add_argument("--suite", choices=tuple(SUITES), default="random", help="paper, random or moving")
     p.add_argument("--episodes", type=_positive_int, default=20, help="episodes (scenario seeds seed .. seed + N - 1)")
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"first scenario seed (default {TEST_SEED}, held out)")
@@ -401,6 +411,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         startup_trials=args.startup_trials,
         n_envs=args.n_envs,
+        training_task=args.training_task,
         config_out=args.config_out,
     )
     result = tune(config)
@@ -413,6 +424,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _add_tune(sub) -> None:
+    from agents.training_tasks import TRAINING_TASKS
     from agents.tuning import TUNABLE
 
     p = sub.add_parser("tune", help="search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)")
@@ -426,6 +438,9 @@ def _add_tune(sub) -> None:
     p.add_argument("--eval-episodes", type=int, default=4, help="validation episodes per evaluation")
     p.add_argument("--startup-trials", type=int, default=5, help="random trials before TPE and before pruning")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs of each trial (default: the agent's)")
+    p.add_argument(
+        "--training-task", choices=TRAINING_TASKS, default="env", help="env: the env's task; mixed: static + moving"
+    )
     p.add_argument("--config-out", default=None, help="chosen configuration (default configs/tuned/AGENT-ENV.json)")
     p.set_defaults(func=cmd_tune)
 

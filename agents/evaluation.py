@@ -62,10 +62,12 @@ class SuiteResult:
 
 
 def policy_label(name: str) -> str:
-    """A short label: the controller name, or the run folder's name of a model file."""
+    """A short label: the controller name, the run folder's name of a model file, a configuration file's stem."""
     path = Path(name)
     if path.suffix == ".zip":
         return path.parent.name if path.name == "model.zip" else f"{path.parent.name}/{path.stem}"
+    if path.suffix == ".json":
+        return path.stem
     return name
 
 

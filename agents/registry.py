@@ -7,7 +7,10 @@ A policy name is one of
   agent's base, ``TrainConfig.base_policy``, is one of them too); ``zero`` is the zero-velocity
   controller everywhere (rollouts, suites, residual bases);
 - ``random``: uniform random actions (:class:`~pa10_gym.scoring.RandomPolicy`), seeded;
-- the path of a saved agent, ``*.zip``, loaded by :func:`agents.models.load_policy`.
+- the path of a saved agent, ``*.zip``, loaded by :func:`agents.models.load_policy`;
+- the path of a controller configuration, ``*.json``: a controller with options, as
+  ``pa10-gym tune --agent dann`` writes it (``{"policy": "dann", "formulation": {...},
+  "network": {...}}``), read by :func:`load_controller_config`.
 
 The command line and the library call the same functions; an unknown name raises
 :class:`~pa10_gym.errors.ConfigurationError` naming the parameter, the accepted names and the name
@@ -16,6 +19,9 @@ given.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
@@ -24,16 +30,25 @@ from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import PredictPolicy, RandomPolicy
 
 __all__ = [
+    "CONTROLLER_CONFIG_SUFFIX",
     "CONTROLLER_NAMES",
     "POLICY_NAMES",
     "SAVED_AGENT_SUFFIX",
+    "check_controller_config",
     "check_policy_name",
+    "is_controller_config",
     "is_saved_agent",
+    "load_controller_config",
+    "make_configured_controller",
     "make_named_policy",
 ]
 
 #: The file suffix of a saved agent.
 SAVED_AGENT_SUFFIX = ".zip"
+#: The file suffix of a controller configuration.
+CONTROLLER_CONFIG_SUFFIX = ".json"
+#: Keys of a controller configuration: the controller's name and its option tables.
+_CONTROLLER_CONFIG_KEYS = ("policy", "formulation", "network")
 
 #: Every policy name that is not a saved agent: the controllers, then ``random``.
 POLICY_NAMES: tuple[str, ...] = (*CONTROLLER_NAMES, "random")
@@ -44,22 +59,81 @@ def is_saved_agent(name: str) -> bool:
     return isinstance(name, str) and name.endswith(SAVED_AGENT_SUFFIX)
 
 
+def is_controller_config(name: str) -> bool:
+    """Whether ``name`` is the path of a controller configuration (ends with ``.json``)."""
+    return isinstance(name, str) and name.endswith(CONTROLLER_CONFIG_SUFFIX)
+
+
+def check_controller_config(data: Any, source: str = "controller configuration") -> dict[str, Any]:
+    """``data`` as a controller configuration ``{"policy": NAME, "formulation": {...}, "network": {...}}``.
+
+    Raises:
+        ConfigurationError: naming ``source`` and the offending key or value.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigurationError(f"{source} must be a JSON object, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(_CONTROLLER_CONFIG_KEYS))
+    if unknown:
+        raise ConfigurationError(f"{source} keys must be among {list(_CONTROLLER_CONFIG_KEYS)}, got unknown {unknown}")
+    if data.get("policy") not in CONTROLLER_NAMES:
+        raise ConfigurationError(f"{source} policy must be one of {CONTROLLER_NAMES}, got {data.get('policy')!r}")
+    for key in ("formulation", "network"):
+        if not isinstance(data.get(key, {}), Mapping):
+            raise ConfigurationError(f"{source} {key} must be an object of options, got {data[key]!r}")
+    return {
+        "policy": data["policy"],
+        "formulation": dict(data.get("formulation", {})),
+        "network": dict(data.get("network", {})),
+    }
+
+
+def load_controller_config(path: str | Path) -> dict[str, Any]:
+    """The controller configuration in the file ``path`` (see :func:`check_controller_config`).
+
+    Raises:
+        ConfigurationError: for a missing, unreadable or malformed file, naming it.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError as error:
+        raise ConfigurationError(f"controller configuration {path} does not exist") from error
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ConfigurationError(f"controller configuration {path} must be valid JSON: {error}") from error
+    return check_controller_config(data, f"controller configuration {path}")
+
+
+def make_configured_controller(config: Mapping[str, Any], env: Any) -> PredictPolicy:
+    """The controller of a configuration (:func:`check_controller_config`) as a policy of ``env``.
+
+    Raises:
+        ConfigurationError: for an invalid configuration or option.
+    """
+    config = check_controller_config(config)
+    return make_policy(config["policy"], env, formulation=config["formulation"], network=config["network"])
+
+
 def check_policy_name(name: str, parameter: str = "policy") -> str:
-    """``name`` if it is a policy name (see the module docstring); a saved agent's file is not opened here.
+    """``name`` if it is a policy name (see the module docstring); a file named is not opened here.
 
     Raises:
         ConfigurationError: naming ``parameter``, the accepted names and ``name``.
     """
-    if name in POLICY_NAMES or is_saved_agent(name):
+    if name in POLICY_NAMES or is_saved_agent(name) or is_controller_config(name):
         return name
-    raise ConfigurationError(f"{parameter} must be one of {POLICY_NAMES} or a saved model (.zip), got {name!r}")
+    raise ConfigurationError(
+        f"{parameter} must be one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json), "
+        f"got {name!r}"
+    )
 
 
 def make_named_policy(name: str, env: Any, seed: int | None = 0, parameter: str = "policy") -> PredictPolicy:
-    """The policy ``name`` for ``env``: a controller, ``random`` (seeded with ``seed``) or a saved agent.
+    """The policy ``name`` for ``env``: a controller, ``random`` (seeded with ``seed``), a saved agent or a
+    controller configuration file.
 
     Raises:
-        ConfigurationError: for a name that is none of them (see :func:`check_policy_name`).
+        ConfigurationError: for a name that is none of them (see :func:`check_policy_name`), or an
+            invalid controller configuration.
         agents.models.ModelLoadError: if a saved agent cannot be loaded.
     """
     check_policy_name(name, parameter)
@@ -67,6 +141,8 @@ def make_named_policy(name: str, env: Any, seed: int | None = 0, parameter: str 
         return make_policy(name, env)
     if name == "random":
         return RandomPolicy(env.action_space.shape[-1], seed=seed)
+    if is_controller_config(name):
+        return make_configured_controller(load_controller_config(name), env)
     from agents.models import load_policy  # stable-baselines3 and torch, only for a saved agent
 
     return load_policy(name, env)

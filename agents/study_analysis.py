@@ -72,6 +72,8 @@ class StudyAnalysis:
         curves: learned agent -> ``{"timesteps": (P,), "returns": (seeds, P), "wall_time_s": (seeds, P)}``.
         times: policy -> ``{"train_s": [per seed], "score_s": [per seed], "timesteps": [per seed]}``.
         codes: the source hashes of the trials (:func:`agents.study_trials.code_hash`).
+        reference_validation: the reference controller's mean return on the learned agents'
+            validation seeds (``None`` without learned agents), the reference line of the learning curves.
     """
 
     config: StudyConfig
@@ -81,6 +83,7 @@ class StudyAnalysis:
     curves: dict[str, dict[str, np.ndarray]]
     times: dict[str, dict[str, list[float]]]
     codes: frozenset[str] = frozenset()
+    reference_validation: float | None = None
 
 
 def _seed(*names: str) -> int:
@@ -183,7 +186,9 @@ def analyse(config: StudyConfig, results: dict[str, list[dict[str, Any]]]) -> St
             }
     seeds = {a.name: [r["trial"]["seed"] for r in results[a.name]] for a in config.agents}
     codes = frozenset(r["trial"].get("code", "") for trials in results.values() for r in trials)
-    return StudyAnalysis(config, seeds, rows, profiles, curves, times, codes)
+    validation = results[config.reference][0].get("validation") if results.get(config.reference) else None
+    reference_validation = float(np.mean(validation["metrics"]["episode_return"])) if validation else None
+    return StudyAnalysis(config, seeds, rows, profiles, curves, times, codes, reference_validation)
 
 
 def study_json(analysis: StudyAnalysis) -> dict[str, Any]:

@@ -21,11 +21,19 @@ A study file looks like this (``configs/study.toml`` is the published one)::
 
     [controllers]
     names = ["dann", "dann-eq10", "qp", "jn", "pinv"]
+    tuned = { dann-tuned = "configs/tuned/dann-PA10AvoidRandom-v1.json" }  # optional: NAME -> file
 
     [agents.ppo]                          # one table per learned agent (agents.agent_names)
     total_steps = 60000                   # its training budget, env steps per seed
-    config = { n_envs = 8 }               # optional TrainConfig values
+    tuned = "configs/tuned/ppo-PA10AvoidRandom-v1.json"  # optional: a search's chosen values
+    config = { n_envs = 8 }               # optional TrainConfig values (over the tuned ones)
     seeds = [0, 1, 2]                     # optional: other seeds than [study] seeds
+
+A tuned controller is a controller configuration file (:func:`agents.registry.load_controller_config`,
+as ``pa10-gym tune --agent dann`` writes it) under a name of its own; an agent's ``tuned`` file is a
+:class:`~agents.config.TrainConfig` file of ``pa10-gym tune``, of which the searched values
+(:data:`TUNED_FIELDS`) are taken. Both paths are relative to the working directory. The files'
+contents, not their paths, enter the trials' keys.
 
 A controller is a trial with the one "seed" 0; a learned agent has one trial per training seed
 (:func:`agents.study_trials.study_trials`).
@@ -44,12 +52,13 @@ import tomllib
 from agents.agent_names import AGENT_NAMES
 from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT
 from agents.evaluation import SUITES
+from agents.registry import load_controller_config
 from agents.training_tasks import TRAINING_TASKS
 from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
 from pa10_gym import ENV_IDS
 from pa10_gym.errors import ConfigurationError
 
-__all__ = ["StudyAgent", "StudyConfig", "Trial", "load_study_config"]
+__all__ = ["TUNED_FIELDS", "StudyAgent", "StudyConfig", "Trial", "load_study_config"]
 
 #: Keys of each table of a study file.
 _STUDY_KEYS = (
@@ -65,7 +74,9 @@ _STUDY_KEYS = (
     "score_batch",
     "description",
 )
-_AGENT_KEYS = ("total_steps", "config", "seeds", "budget")
+_AGENT_KEYS = ("total_steps", "config", "seeds", "budget", "tuned")
+#: The TrainConfig values a search chooses (``agents.tuning.sample_hyperparameters``), taken from a ``tuned`` file.
+TUNED_FIELDS = ("hyperparameters", "net_arch", "log_std_init", "residual_scale")
 #: TrainConfig values a study sets itself (never from an agent's ``config`` table).
 _SET_BY_STUDY = ("algo", "mode", "agent", "seed", "total_steps", "out", "progress_bar", "env_id")
 #: Largest number of scenarios of a suite (a file is untrusted input).
@@ -104,6 +115,9 @@ class StudyAgent:
         total_steps: training env steps per seed (``None`` for a controller).
         config: further :class:`~agents.config.TrainConfig` values of the learned agent.
         budget: a line on how the budget was chosen (shown in the document).
+        controller: a tuned controller's configuration (:func:`agents.registry.check_controller_config`);
+            ``name`` is then a name of its own, neither a controller's nor an agent's.
+        tuned: the file the tuned values came from (shown in the document).
     """
 
     name: str
@@ -111,9 +125,16 @@ class StudyAgent:
     total_steps: int | None = None
     config: dict[str, Any] = field(default_factory=dict)
     budget: str = ""
+    controller: dict[str, Any] | None = None
+    tuned: str = ""
 
     def __post_init__(self) -> None:
-        if self.name not in CONTROLLER_NAMES and self.name not in AGENT_NAMES:
+        if self.controller is not None:
+            if not isinstance(self.name, str) or not self.name or self.name in (*CONTROLLER_NAMES, *AGENT_NAMES):
+                raise ConfigurationError(
+                    f"a tuned controller's name must be new (not a controller or agent name), got {self.name!r}"
+                )
+        elif self.name not in CONTROLLER_NAMES and self.name not in AGENT_NAMES:
             raise ConfigurationError(
                 f"agent name must be a controller {CONTROLLER_NAMES} or an agent {AGENT_NAMES}, got {self.name!r}"
             )
@@ -143,6 +164,10 @@ class Trial:
         agent: the policy's name.
         seed: training seed (0 for a controller).
         train_config: the :class:`~agents.config.TrainConfig` values without ``out`` (``None``: a controller).
+        controller: a tuned controller's configuration (``None``: the controller called ``agent``, or a learned agent).
+        validation: scenario seeds of ``validation_env`` the policy is scored on besides the suites (the
+            reference controller: the learned agents' validation seeds, the line of the learning curves).
+        validation_env: the env id of ``validation``.
         suites: (suite, scenarios) pairs.
         test_seed: first scenario seed of every suite.
         score_batch: envs of the scoring vector env.
@@ -157,6 +182,9 @@ class Trial:
     test_seed: int
     score_batch: int
     code: str = ""
+    controller: dict[str, Any] | None = None
+    validation: tuple[int, ...] = ()
+    validation_env: str = ""
     key: str = ""
 
     def __post_init__(self) -> None:
@@ -168,6 +196,10 @@ class Trial:
             "test_seed": self.test_seed,
             "code": self.code,
         }
+        if self.controller is not None:
+            identity["controller"] = self.controller
+        if self.validation:
+            identity["validation"] = [self.validation_env, list(self.validation)]
         object.__setattr__(self, "key", _hash(identity))
 
     @property
@@ -189,6 +221,9 @@ class Trial:
             "test_seed": self.test_seed,
             "score_batch": self.score_batch,
             "code": self.code,
+            "controller": self.controller,
+            "validation": list(self.validation),
+            "validation_env": self.validation_env,
         }
 
     @classmethod
@@ -202,6 +237,9 @@ class Trial:
             data["test_seed"],
             data["score_batch"],
             data.get("code", ""),
+            data.get("controller"),
+            tuple(data.get("validation", ())),
+            data.get("validation_env", ""),
         )
 
 
@@ -287,6 +325,26 @@ def _table(data: dict[str, Any], name: str, keys: tuple[str, ...]) -> dict[str, 
     return table
 
 
+def _with_tuned(name: str, file: Any, config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` over the :data:`TUNED_FIELDS` of the search result ``file`` (hyper-parameters key by key)."""
+    if not isinstance(file, str):
+        raise ConfigurationError(f"agents.{name}.tuned must be a file path, got {file!r}")
+    try:
+        data = json.loads(Path(file).read_text())
+    except FileNotFoundError as error:
+        raise ConfigurationError(f"agents.{name}.tuned file {file} does not exist") from error
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ConfigurationError(f"agents.{name}.tuned file {file} must be valid JSON: {error}") from error
+    if not isinstance(data, dict) or data.get("agent") != name:
+        found = data.get("agent") if isinstance(data, dict) else type(data).__name__
+        raise ConfigurationError(
+            f"agents.{name}.tuned file {file} must be a tuned configuration of {name!r}, got {found!r}"
+        )
+    values = {key: data[key] for key in TUNED_FIELDS if key in data}
+    hyper = {**values.get("hyperparameters", {}), **config.get("hyperparameters", {})}
+    return {**values, **config, "hyperparameters": hyper}
+
+
 def load_study_config(path: str | Path) -> StudyConfig:
     """Read and validate a study file (see the module docstring).
 
@@ -305,13 +363,20 @@ def load_study_config(path: str | Path) -> StudyConfig:
         raise ConfigurationError(f"study config tables must be among study, suites, controllers, agents; got {unknown}")
     study = _table(data, "study", _STUDY_KEYS)
     suites = _table(data, "suites", ())
-    controllers = _table(data, "controllers", ("names",))
+    controllers = _table(data, "controllers", ("names", "tuned"))
     learned = _table(data, "agents", ())
     seeds = _seeds("study.seeds", study.get("seeds", [0]))
     names = controllers.get("names", [])
     if not isinstance(names, list):
         raise ConfigurationError(f"controllers.names must be a list of controller names, got {names!r}")
     agents = [StudyAgent(name) for name in names]
+    tuned = controllers.get("tuned", {})
+    if not isinstance(tuned, dict):
+        raise ConfigurationError(f"controllers.tuned must be a table of name = file, got {tuned!r}")
+    for name, file in tuned.items():
+        if not isinstance(file, str):
+            raise ConfigurationError(f"controllers.tuned.{name} must be a file path, got {file!r}")
+        agents.append(StudyAgent(name, controller=load_controller_config(file), tuned=file))
     for name, table in learned.items():
         if not isinstance(table, dict):
             raise ConfigurationError(f"[agents.{name}] must be a table, got {table!r}")
@@ -321,8 +386,14 @@ def load_study_config(path: str | Path) -> StudyConfig:
         if name not in AGENT_NAMES:
             raise ConfigurationError(f"[agents.{name}] must name an agent of {AGENT_NAMES}, got {name!r}")
         agent_seeds = _seeds(f"agents.{name}.seeds", table["seeds"]) if "seeds" in table else seeds
+        config = table.get("config", {})
+        if not isinstance(config, dict):
+            raise ConfigurationError(f"agents.{name}.config must be a table, got {config!r}")
+        file = table.get("tuned", "")
+        if file:
+            config = _with_tuned(name, file, config)
         agents.append(
-            StudyAgent(name, agent_seeds, table.get("total_steps"), table.get("config", {}), table.get("budget", ""))
+            StudyAgent(name, agent_seeds, table.get("total_steps"), config, table.get("budget", ""), tuned=file)
         )
     options = {k: v for k, v in study.items() if k not in ("seeds",)}
     return StudyConfig(

@@ -124,6 +124,8 @@ def _budgets(analysis: StudyAnalysis) -> str:
         train = "-" if not agent.learned else _minutes(float(np.mean(times["train_s"])))
         seeds = ", ".join(str(s) for s in analysis.seeds[agent.name])
         kind = "learned" if agent.learned else "controller"
+        if agent.tuned:
+            kind += f", tuned values from `{agent.tuned}`"
         lines.append(
             f"| {agent.name} | {kind} | {seeds} | {steps} | {train} | {_minutes(float(np.mean(times['score_s'])))} | "
             f"{agent.budget or '-'} |"
@@ -157,7 +159,13 @@ def document(analysis: StudyAnalysis, command: str, figures: dict[str, str], wal
         "policy (held out from training and validation).",
         f"- Learned agents train on `{config.training_env}` with the `{config.training_task}` training task "
         f"(`mixed`: static and moving obstacles); their learning curves are validations every "
-        f"{config.eval_every:,} env steps on {config.eval_episodes} validation scenarios.",
+        f"{config.eval_every:,} env steps on {config.eval_episodes} validation scenarios"
+        + (
+            f"; the reference `{config.reference}` scores {analysis.reference_validation:.1f} on the same "
+            "validation scenarios (mean over all of them; the dashed line of the figure)."
+            if analysis.reference_validation is not None
+            else "."
+        ),
         f"- Intervals: stratified bootstrap ({config.bootstrap_reps} resamples; scenarios resampled, and the "
         "training seeds within each) for the IQM of the return and the mean cost; a paired bootstrap for the "
         "probability of improvement; Wilson 95 % intervals for collision and success rates, over runs x "
@@ -175,7 +183,8 @@ def document(analysis: StudyAnalysis, command: str, figures: dict[str, str], wal
     captions = {
         "iqm.png": "IQM of the return with 95 % stratified-bootstrap CIs",
         "profiles.png": "performance profiles (fraction of episodes above a return) with bootstrap bands",
-        "learning_curves.png": "learning curves: validation return, mean over seeds, band from min to max",
+        "learning_curves.png": "learning curves: validation return, mean over seeds, band from min to max; "
+        "dashed: the reference on the same validation scenarios",
         "return_cost.png": "IQM of the return against the mean danger time, both with 95 % CIs",
     }
     for name, path in figures.items():

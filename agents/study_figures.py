@@ -76,6 +76,14 @@ def _curves(analysis: StudyAnalysis, colours):
         steps, returns = curve["timesteps"], curve["returns"]
         ax.plot(steps, returns.mean(axis=0), color=colours[name], label=f"{name} ({returns.shape[0]} seeds)")
         ax.fill_between(steps, returns.min(axis=0), returns.max(axis=0), color=colours[name], alpha=0.2)
+    if analysis.reference_validation is not None:
+        ax.axhline(
+            analysis.reference_validation,
+            color="black",
+            linestyle="--",
+            linewidth=1.0,
+            label=f"{analysis.config.reference} (same validation scenarios)",
+        )
     ax.set_xlabel("env steps")
     ax.set_ylabel("validation return (mean over seeds; band: min-max)")
     ax.set_title(f"learning curves on {analysis.config.training_env}")

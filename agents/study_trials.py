@@ -32,7 +32,16 @@ from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
 from pa10_gym.scoring import EpisodeMetrics, episode_metrics, run_vector_episodes
 
-__all__ = ["METRICS", "code_hash", "load_result", "run_trial", "score_policy", "study_trials", "train_config_of"]
+__all__ = [
+    "METRICS",
+    "code_hash",
+    "load_result",
+    "run_trial",
+    "score_on_seeds",
+    "score_policy",
+    "study_trials",
+    "train_config_of",
+]
 
 #: Per-episode metrics stored for every suite.
 METRICS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))
@@ -86,13 +95,46 @@ def code_hash() -> str:
 
 
 def study_trials(study: StudyConfig) -> list[Trial]:
-    """Every trial of ``study``, controllers first, in the file's order (training configurations resolved)."""
+    """Every trial of ``study``, controllers first, in the file's order (training configurations resolved).
+
+    The reference controller's trial also scores the learned agents' validation seeds (the union
+    over their runs, :meth:`~agents.config.TrainConfig.validation_seeds`) on the training env, so
+    that the learning curves show the reference on the same scenarios.
+    """
     code = code_hash()
+    configs = {
+        (agent.name, seed): train_config_of(study, agent, seed) if agent.learned else None
+        for agent in study.agents
+        for seed in agent.seeds
+    }
+    validation = sorted(
+        {
+            seed
+            for config in configs.values()
+            if config is not None
+            for seed in TrainConfig.from_dict({**config, "out": "unused"}).validation_seeds()
+        }
+    )
     out = []
     for agent in study.agents:
         for seed in agent.seeds:
-            config = train_config_of(study, agent, seed) if agent.learned else None
-            out.append(Trial(agent.name, seed, config, study.suites, study.test_seed, study.score_batch, code))
+            extra = {}
+            if agent.name == study.reference and validation:
+                extra = {"validation": tuple(validation), "validation_env": study.training_env}
+            config = configs[(agent.name, seed)]
+            out.append(
+                Trial(
+                    agent.name,
+                    seed,
+                    config,
+                    study.suites,
+                    study.test_seed,
+                    study.score_batch,
+                    code,
+                    agent.controller,
+                    **extra,
+                )
+            )
     return out
 
 
@@ -130,11 +172,12 @@ def _train(trial: Trial, runs: Path, log) -> tuple[Path, dict[str, Any]]:
     }
 
 
-def score_policy(name: str, suite: str, episodes: int, test_seed: int, batch: int) -> dict[str, Any]:
+def score_policy(name: str | dict[str, Any], suite: str, episodes: int, test_seed: int, batch: int) -> dict[str, Any]:
     """Per-episode metrics of policy ``name`` on scenarios ``test_seed .. test_seed + episodes - 1`` of ``suite``.
 
     Args:
-        name: a policy name of :mod:`agents.registry` (a controller or a saved model ``.zip``).
+        name: a policy name of :mod:`agents.registry` (a controller, a saved model ``.zip``, a
+            controller configuration file), or a controller configuration itself.
         suite: a key of :data:`~agents.evaluation.SUITES`.
         episodes: number of scenarios, >= 1.
         test_seed: first scenario seed.
@@ -143,21 +186,32 @@ def score_policy(name: str, suite: str, episodes: int, test_seed: int, batch: in
     Returns:
         ``{"env_id", "seeds": [episodes], "metrics": {metric: [episodes]}}``.
     """
-    import gymnasium as gym
-
-    from agents.registry import make_named_policy
-
     if suite not in SUITES:
         raise ConfigurationError(f"suite must be one of {tuple(SUITES)}, got {suite!r}")
-    seeds = [test_seed + k for k in range(episodes)]
+    return score_on_seeds(name, SUITES[suite], [test_seed + k for k in range(episodes)], batch)
+
+
+def score_on_seeds(name: str | dict[str, Any], env_id: str, seeds: list[int], batch: int) -> dict[str, Any]:
+    """Per-episode metrics of policy ``name`` (as :func:`score_policy`) on the scenarios ``seeds`` of ``env_id``.
+
+    Returns:
+        ``{"env_id", "seeds": [episodes], "metrics": {metric: [episodes]}}``.
+    """
+    import gymnasium as gym
+
+    from agents.registry import make_configured_controller, make_named_policy
+
     rows: list[dict[str, Any]] = []
-    for start in range(0, episodes, batch):
+    for start in range(0, len(seeds), batch):
         chunk = seeds[start : start + batch]
-        venv = gym.make_vec(SUITES[suite], num_envs=len(chunk), vectorization_mode="vector_entry_point")
-        policy = make_named_policy(name, venv, seed=0)
+        venv = gym.make_vec(env_id, num_envs=len(chunk), vectorization_mode="vector_entry_point")
+        if isinstance(name, dict):
+            policy = make_configured_controller(name, venv)
+        else:
+            policy = make_named_policy(name, venv, seed=0)
         rows += [asdict(episode_metrics(record)) for record in run_vector_episodes(venv, policy, chunk)]
         venv.close()
-    return {"env_id": SUITES[suite], "seeds": seeds, "metrics": {m: [row[m] for row in rows] for m in METRICS}}
+    return {"env_id": env_id, "seeds": list(seeds), "metrics": {m: [row[m] for row in rows] for m in METRICS}}
 
 
 def result_path(trial: Trial, results: Path) -> Path:
@@ -179,6 +233,17 @@ def load_result(trial: Trial, results: Path) -> dict[str, Any] | None:
     return data
 
 
+def _summary(trial: Trial) -> str:
+    """One line on what the trial's policy is (tables of the document)."""
+    if trial.agent in AGENTS:
+        return AGENTS[trial.agent].summary
+    if trial.controller is not None:
+        options = {**trial.controller["formulation"], **trial.controller["network"]}
+        values = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in options.items())
+        return f"{trial.controller['policy']} with tuned options: {values}"
+    return ""
+
+
 def run_trial(trial: Trial, results: Path, runs: Path, log=print) -> dict[str, Any]:
     """Train and score ``trial`` unless its result is cached; the result (see the module docstring)."""
     cached = load_result(trial, results)
@@ -186,7 +251,7 @@ def run_trial(trial: Trial, results: Path, runs: Path, log=print) -> dict[str, A
         log(f"{trial.label}: cached in {result_path(trial, results)}")
         return cached
     training = None
-    name = trial.agent
+    name: str | dict[str, Any] = trial.agent if trial.controller is None else trial.controller
     if trial.train_config is not None:
         model, training = _train(trial, Path(runs), log)
         name = str(model)
@@ -195,15 +260,20 @@ def run_trial(trial: Trial, results: Path, runs: Path, log=print) -> dict[str, A
     for suite, episodes in trial.suites:
         suites[suite] = score_policy(name, suite, episodes, trial.test_seed, trial.score_batch)
         log(f"{trial.label}: scored {episodes} scenarios of {suite}")
+    validation = None
+    if trial.validation:
+        validation = score_on_seeds(name, trial.validation_env, list(trial.validation), trial.score_batch)
+        log(f"{trial.label}: scored {len(trial.validation)} validation scenarios of {trial.validation_env}")
     result = {
         "format": RESULT_FORMAT,
         "key": trial.key,
         "trial": trial.to_dict(),
         "kind": "learned" if trial.train_config is not None else "controller",
-        "summary": AGENTS[trial.agent].summary if trial.agent in AGENTS else "",
+        "summary": _summary(trial),
         "training": training,
         "score_wall_time_s": time.time() - start,
         "suites": suites,
+        "validation": validation,
     }
     write_json(result_path(trial, results), result)
     log(f"{trial.label}: done, wrote {result_path(trial, results)}")

@@ -68,6 +68,8 @@ class TuneConfig:
         eval_episodes: validation episodes per evaluation, >= 1.
         startup_trials: trials sampled at random before TPE, and run before the pruner prunes, >= 0.
         n_envs: parallel training envs of every trial (``None``: the agent's default).
+        training_task: ``"env"`` or ``"mixed"``, what every trial trains on
+            (:data:`agents.training_tasks.TRAINING_TASKS`); validation always uses ``env_id``.
         config_out: where the chosen configuration goes (``None``: ``configs/tuned/<agent>-<env>.json``).
     """
 
@@ -81,6 +83,7 @@ class TuneConfig:
     eval_episodes: int = 4
     startup_trials: int = 5
     n_envs: int | None = None
+    training_task: str = "env"
     config_out: str | None = None
 
     def __post_init__(self) -> None:
@@ -107,7 +110,9 @@ class TuneConfig:
         common = {"env_id": self.env_id, "seed": self.seed, "eval_episodes": self.eval_episodes, "out": out}
         if self.agent == "dann":
             return TrainConfig(**common)
-        return TrainConfig.for_agent(self.agent, **common, n_envs=self.n_envs, **changes)
+        return TrainConfig.for_agent(
+            self.agent, **common, n_envs=self.n_envs, training_task=self.training_task, **changes
+        )
 
     def settings(self) -> dict[str, Any]:
         """The settings a resumed study must keep (all but ``trials``)."""

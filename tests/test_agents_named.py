@@ -99,7 +99,7 @@ def test_agent_on_the_command_line_and_the_algo_mode_spelling(tmp_path, capsys):
     assert TrainConfig.load(tmp_path / "bc" / "config.json").method == "bc"
     assert main([*args, "--algo", "ppo", "--mode", "residual", "--out", str(tmp_path / "pr")]) == 0
     spelled = TrainConfig.load(tmp_path / "pr" / "config.json")
-    assert spelled.agent == "ppo-residual" and spelled.residual_scale == 0.1
+    assert spelled.agent == "ppo-residual" and spelled.residual_scale == 0.05
     assert main([*args, "--agent", "ppo", "--training-task", "mixed", "--out", str(tmp_path / "mix")]) == 0
     assert TrainConfig.load(tmp_path / "mix" / "config.json").training_task == "mixed"
     capsys.readouterr()

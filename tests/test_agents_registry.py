@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +11,13 @@ import pytest
 import pa10_gym  # noqa: F401
 from agents.config import TrainConfig
 from agents.envs import base_policy_of
-from agents.registry import CONTROLLER_NAMES, POLICY_NAMES, check_policy_name, make_named_policy
+from agents.registry import (
+    CONTROLLER_NAMES,
+    POLICY_NAMES,
+    check_policy_name,
+    load_controller_config,
+    make_named_policy,
+)
 from baselines.classical import ZeroController
 from baselines.policy import POLICY_NAMES as BASELINE_NAMES
 from baselines.policy import ControllerPolicy
@@ -50,7 +58,51 @@ def test_random_is_seeded_and_unknown_names_name_the_parameter():
     assert isinstance(first, RandomPolicy)
     np.testing.assert_array_equal(first.predict(obs)[0], second.predict(obs)[0])
     assert check_policy_name("runs/a/model.zip") == "runs/a/model.zip"
-    with pytest.raises(ConfigurationError, match=r"^suite policy must be one of \('dann', .*'random'\) or a saved"):
+    with pytest.raises(ConfigurationError, match=r"^suite policy must be one of \('dann', .*'random'\), a saved"):
         make_named_policy("telepathy", env, parameter="suite policy")
     with pytest.raises(ConfigurationError, match=r"got 'model\.pt'$"):
         check_policy_name("model.pt")
+
+
+def _controller_file(tmp_path, data) -> str:
+    path = tmp_path / "dann-tuned.json"
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+def test_a_controller_configuration_file_is_the_controller_with_its_options(tmp_path):
+    from baselines.policy import make_policy
+
+    options = {"formulation": {"feedback_gain": 40.0}, "network": {"gamma": 3.0}}
+    path = _controller_file(tmp_path, {"policy": "dann", **options})
+    assert check_policy_name(path) == path
+    env = gym.make("PA10Avoid-v1")
+    obs, _ = env.reset(seed=0)
+    configured, _ = make_named_policy(path, env).predict(obs)
+    direct, _ = make_policy("dann", env, **options).predict(obs)
+    default, _ = make_named_policy("dann", env).predict(obs)
+    np.testing.assert_array_equal(configured, direct)
+    assert not np.allclose(configured, default)  # the options took effect
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        ({"policy": "telepathy"}, "policy must be one of"),
+        ({"policy": "dann", "gains": {}}, "unknown"),
+        ({"policy": "dann", "network": 3}, "network must be an object"),
+        ([1, 2], "JSON object"),
+    ],
+)
+def test_bad_controller_configurations_name_the_key(tmp_path, data, match):
+    with pytest.raises(ConfigurationError, match=match):
+        load_controller_config(_controller_file(tmp_path, data))
+
+
+def test_missing_or_broken_controller_configuration_files(tmp_path):
+    with pytest.raises(ConfigurationError, match="does not exist"):
+        load_controller_config(tmp_path / "none.json")
+    broken = tmp_path / "broken.json"
+    broken.write_text("{")
+    with pytest.raises(ConfigurationError, match="valid JSON"):
+        make_named_policy(str(broken), gym.make("PA10Avoid-v1"))

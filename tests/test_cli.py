@@ -45,4 +45,4 @@ def test_unknown_policy_is_a_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert err.startswith("pa10-gym: error: argument --policy: policy must be one of ('dann',")
-    assert err.strip().endswith("or a saved model (.zip), got 'telepathy'")
+    assert err.strip().endswith("or a controller configuration (.json), got 'telepathy'")

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.config import TrainConfig
 from agents.study_config import StudyAgent, Trial, load_study_config
 from agents.study_stats import (
     Interval,
@@ -348,3 +349,90 @@ def test_analysis_and_paragraph_speak_only_where_intervals_separate():
     assert data["agents"]["ppo"]["seeds"] == [0, 1]
     assert data["agents"]["ppo"]["suites"]["random"]["episodes"] == 2 * n
     assert analysis.curves["ppo"]["returns"].shape == (2, 2)
+
+
+# ---------------------------------------------------------------------------------------------- tuned entries
+def _tuned_files(tmp_path: Path, gain: float = 40.0) -> tuple[Path, Path]:
+    controller = tmp_path / "dann-tuned.json"
+    controller.write_text(json.dumps({"policy": "dann", "formulation": {"feedback_gain": gain}, "network": {}}))
+    chosen = TrainConfig.for_agent(
+        "ppo",
+        out="unused",
+        net_arch=(32, 32),
+        log_std_init=-1.5,
+        hyperparameters={"learning_rate": 1e-4, "gamma": 0.98},
+    )
+    agent = tmp_path / "ppo-tuned.json"
+    agent.write_text(json.dumps(chosen.to_dict()))
+    return controller, agent
+
+
+def _tuned_study(tmp_path: Path, controller: Path, agent: Path, config: str = "") -> Path:
+    return _write(
+        tmp_path,
+        f"[suites]\nrandom = 2\n[controllers]\nnames = ['dann']\ntuned = {{ dann-tuned = '{controller}' }}\n"
+        f"[agents.ppo]\ntotal_steps = 64\ntuned = '{agent}'\n{config}",
+    )
+
+
+def test_tuned_controllers_and_agents_enter_the_trials_by_their_content(tmp_path):
+    controller, agent = _tuned_files(tmp_path)
+    study = load_study_config(
+        _tuned_study(tmp_path, controller, agent, "config = { hyperparameters = { gamma = 0.99 } }\n")
+    )
+    trials = {t.agent: t for t in study_trials(study)}
+    tuned = trials["dann-tuned"]
+    assert tuned.train_config is None and tuned.controller["formulation"] == {"feedback_gain": 40.0}
+    assert Trial.from_dict(tuned.to_dict()) == tuned
+    ppo = trials["ppo"].train_config
+    assert ppo["net_arch"] == [32, 32] and ppo["log_std_init"] == -1.5
+    assert ppo["hyperparameters"]["learning_rate"] == 1e-4  # the search's value
+    assert ppo["hyperparameters"]["gamma"] == 0.99  # the study's config table over the search's
+    controller.write_text(json.dumps({"policy": "dann", "formulation": {"feedback_gain": 41.0}}))
+    again = {t.agent: t for t in study_trials(load_study_config(_tuned_study(tmp_path, controller, agent)))}
+    assert again["dann-tuned"].key != tuned.key and again["dann"].key == trials["dann"].key
+
+
+def test_bad_tuned_entries_name_the_parameter(tmp_path):
+    controller, agent = _tuned_files(tmp_path)
+    with pytest.raises(ConfigurationError, match="tuned configuration of 'ppo', got 'ppo-residual'"):
+        data = json.loads(agent.read_text()) | {"agent": "ppo-residual"}
+        wrong = tmp_path / "wrong.json"
+        wrong.write_text(json.dumps(data))
+        load_study_config(_tuned_study(tmp_path, controller, wrong))
+    with pytest.raises(ConfigurationError, match=r"agents\.ppo\.tuned file .* does not exist"):
+        load_study_config(_tuned_study(tmp_path, controller, tmp_path / "none.json"))
+    with pytest.raises(ConfigurationError, match=r"controller configuration .* does not exist"):
+        load_study_config(_tuned_study(tmp_path, tmp_path / "none.json", agent))
+    with pytest.raises(ConfigurationError, match="name must be new"):
+        StudyAgent("pinv", controller={"policy": "dann", "formulation": {}, "network": {}})
+
+
+def test_a_tuned_controller_scores_with_its_options(tmp_path):
+    from agents.study_trials import score_policy
+
+    controller, _ = _tuned_files(tmp_path, gain=5.0)
+    config = json.loads(controller.read_text())
+    tuned = score_policy(config, "random", 2, 200_000_000, 2)["metrics"]
+    by_file = score_policy(str(controller), "random", 2, 200_000_000, 2)["metrics"]
+    default = score_policy("dann", "random", 2, 200_000_000, 2)["metrics"]
+    assert tuned["episode_return"] == by_file["episode_return"]
+    assert tuned["rms_tracking_error"] != default["rms_tracking_error"]
+
+
+def test_the_reference_trial_scores_the_learned_agents_validation_seeds():
+    config = load_study_config(ROOT / "configs" / "study.toml")
+    trials = study_trials(config)
+    expected = sorted(
+        {
+            s
+            for t in trials
+            if t.train_config
+            for s in TrainConfig.from_dict({**t.train_config, "out": "x"}).validation_seeds()
+        }
+    )
+    reference = [t for t in trials if t.agent == config.reference]
+    assert len(reference) == 1 and list(reference[0].validation) == expected
+    assert reference[0].validation_env == config.training_env
+    assert all(not t.validation for t in trials if t.agent != config.reference)
+    assert len(expected) == len({t.seed for t in trials if t.train_config}) * config.eval_episodes
