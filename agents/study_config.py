@@ -75,7 +75,8 @@ _STUDY_KEYS = (
     "description",
 )
 _AGENT_KEYS = ("total_steps", "config", "seeds", "budget", "tuned")
-#: The TrainConfig values a search chooses (``agents.tuning.sample_hyperparameters``), taken from a ``tuned`` file.
+#: The TrainConfig values a search chooses (``agents.tuning.sample_hyperparameters``), taken from a ``tuned``
+#: file (``residual_scale`` only from the search of a residual agent).
 TUNED_FIELDS = ("hyperparameters", "net_arch", "log_std_init", "residual_scale")
 #: TrainConfig values a study sets itself (never from an agent's ``config`` table).
 _SET_BY_STUDY = ("algo", "mode", "agent", "seed", "total_steps", "out", "progress_bar", "env_id")
@@ -340,7 +341,8 @@ def _with_tuned(name: str, file: Any, config: dict[str, Any]) -> dict[str, Any]:
         raise ConfigurationError(
             f"agents.{name}.tuned file {file} must be a tuned configuration of {name!r}, got {found!r}"
         )
-    values = {key: data[key] for key in TUNED_FIELDS if key in data}
+    searched = [key for key in TUNED_FIELDS if key != "residual_scale" or data.get("mode") == "residual"]
+    values = {key: data[key] for key in searched if key in data}
     hyper = {**values.get("hyperparameters", {}), **config.get("hyperparameters", {})}
     return {**values, **config, "hyperparameters": hyper}
 

@@ -56,3 +56,20 @@ def test_rl_zoo3_train_enjoy_and_record_video(tmp_path):
     _zoo(tmp_path, "-c", record, *common, "-n", "20", "-o", "videos")
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 0
+
+
+def test_the_ppo_file_holds_the_tuned_values():
+    import importlib.util
+
+    from agents.config import TrainConfig
+
+    spec = importlib.util.spec_from_file_location("write_zoo", ROOT / "scripts" / "write_zoo_hyperparams.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    source = "configs/tuned/ppo-PA10AvoidRandom-v1.json"
+    tuned = TrainConfig.load(ROOT / source)
+    assert (HYPERPARAMS / "ppo.yml").read_text() == module.zoo_yaml(tuned, source)
+    values = yaml.safe_load((HYPERPARAMS / "ppo.yml").read_text())["PA10AvoidRandom-v1"]
+    for key, value in tuned.hyperparameters.items():
+        assert values[key] == value, key
+    assert values["n_envs"] == tuned.n_envs

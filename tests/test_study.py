@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from agents.config import TrainConfig
+from agents.registry import load_controller_config
 from agents.study_config import StudyAgent, Trial, load_study_config
 from agents.study_stats import (
     Interval,
@@ -143,7 +144,13 @@ def test_published_trials_resolve_for_every_agent():
     config = load_study_config(ROOT / "configs" / "study.toml")
     trials = study_trials(config)
     learned = [t for t in trials if t.train_config is not None]
-    assert len(trials) - len(learned) == 5 and len(learned) == 7 * 5
+    assert len(trials) - len(learned) == 6 and len(learned) == 7 * 5
+    tuned = next(t for t in trials if t.agent == "dann-tuned")
+    assert tuned.controller == load_controller_config(ROOT / "configs" / "tuned" / "dann-PA10AvoidRandom-v1.json")
+    searched = json.loads((ROOT / "configs" / "tuned" / "ppo-PA10AvoidRandom-v1.json").read_text())
+    for trial in (t for t in learned if t.agent == "ppo"):
+        assert trial.train_config["hyperparameters"] == searched["hyperparameters"]
+        assert trial.train_config["net_arch"] == searched["net_arch"]
     for trial in learned:
         assert trial.train_config["agent"] == trial.agent and trial.train_config["seed"] == trial.seed
         assert trial.train_config["total_steps"] == config.agent(trial.agent).total_steps
