@@ -50,7 +50,7 @@ from typing import Any
 import tomllib
 
 from agents.agent_names import AGENT_NAMES
-from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT
+from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT, TrainConfig
 from agents.evaluation import SUITES
 from agents.registry import load_controller_config
 from agents.training_tasks import TRAINING_TASKS
@@ -331,17 +331,14 @@ def _with_tuned(name: str, file: Any, config: dict[str, Any]) -> dict[str, Any]:
     if not isinstance(file, str):
         raise ConfigurationError(f"agents.{name}.tuned must be a file path, got {file!r}")
     try:
-        data = json.loads(Path(file).read_text())
-    except FileNotFoundError as error:
-        raise ConfigurationError(f"agents.{name}.tuned file {file} does not exist") from error
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise ConfigurationError(f"agents.{name}.tuned file {file} must be valid JSON: {error}") from error
-    if not isinstance(data, dict) or data.get("agent") != name:
-        found = data.get("agent") if isinstance(data, dict) else type(data).__name__
+        data = TrainConfig.load(Path(file)).to_dict()
+    except ConfigurationError as error:
+        raise ConfigurationError(f"agents.{name}.tuned: {error}") from error
+    if data["agent"] != name:
         raise ConfigurationError(
-            f"agents.{name}.tuned file {file} must be a tuned configuration of {name!r}, got {found!r}"
+            f"agents.{name}.tuned file {file} must be a tuned configuration of {name!r}, got {data['agent']!r}"
         )
-    searched = [key for key in TUNED_FIELDS if key != "residual_scale" or data.get("mode") == "residual"]
+    searched = [key for key in TUNED_FIELDS if key != "residual_scale" or data["mode"] == "residual"]
     values = {key: data[key] for key in searched if key in data}
     hyper = {**values.get("hyperparameters", {}), **config.get("hyperparameters", {})}
     return {**values, **config, "hyperparameters": hyper}

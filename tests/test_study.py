@@ -403,11 +403,11 @@ def test_tuned_controllers_and_agents_enter_the_trials_by_their_content(tmp_path
 def test_bad_tuned_entries_name_the_parameter(tmp_path):
     controller, agent = _tuned_files(tmp_path)
     with pytest.raises(ConfigurationError, match="tuned configuration of 'ppo', got 'ppo-residual'"):
-        data = json.loads(agent.read_text()) | {"agent": "ppo-residual"}
+        data = TrainConfig.for_agent("ppo-residual", out="unused").to_dict()
         wrong = tmp_path / "wrong.json"
         wrong.write_text(json.dumps(data))
         load_study_config(_tuned_study(tmp_path, controller, wrong))
-    with pytest.raises(ConfigurationError, match=r"agents\.ppo\.tuned file .* does not exist"):
+    with pytest.raises(ConfigurationError, match=r"agents\.ppo\.tuned: configuration file .* does not exist"):
         load_study_config(_tuned_study(tmp_path, controller, tmp_path / "none.json"))
     with pytest.raises(ConfigurationError, match=r"controller configuration .* does not exist"):
         load_study_config(_tuned_study(tmp_path, tmp_path / "none.json", agent))
