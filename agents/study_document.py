@@ -105,10 +105,23 @@ def suite_paragraph(analysis: StudyAnalysis, suite: str) -> str:
         )
     winners = groups["better"]
     if not winners:
-        text.append(f"On this suite no learned agent beats `{ref}`'s return IQM with separated intervals.")
+        best = max(learned, key=lambda n: rows[n].ret.value)
+        text.append(
+            f"On this suite no learned agent beats `{ref}`'s return IQM with separated intervals; the closest, "
+            f"`{best}`, is {rows[best].ret.value - ref_row.ret.value:+.1f} from it after "
+            f"{_minutes(float(np.mean(analysis.times[best]['train_s'])))} of training per seed."
+        )
     else:
         costs = ", ".join(f"`{n}` {_minutes(float(np.mean(analysis.times[n]['train_s'])))}" for n in winners)
         text.append(f"What the better return costs in training (mean wall time per seed): {costs}.")
+    controllers = [a.name for a in analysis.config.agents if not a.learned and a.name != ref]
+    if controllers:
+        better = [n for n in controllers if rows[n].verdicts["return"] == "better"]
+        worse = [n for n in controllers if rows[n].verdicts["return"] == "worse"]
+        text.append(
+            f"Among the other controllers, return IQM better than `{ref}`'s: {_names(better)}; worse: "
+            f"{_names(worse)}; the data cannot tell for the rest."
+        )
     return " ".join(text)
 
 
