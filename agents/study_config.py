@@ -165,14 +165,14 @@ class Trial:
         agent: the policy's name.
         seed: training seed (0 for a controller).
         train_config: the :class:`~agents.config.TrainConfig` values without ``out`` (``None``: a controller).
-        controller: a tuned controller's configuration (``None``: the controller called ``agent``, or a learned agent).
-        validation: scenario seeds of ``validation_env`` the policy is scored on besides the suites (the
-            reference controller: the learned agents' validation seeds, the line of the learning curves).
-        validation_env: the env id of ``validation``.
         suites: (suite, scenarios) pairs.
         test_seed: first scenario seed of every suite.
         score_batch: envs of the scoring vector env.
         code: hash of the source code that trains and scores (:func:`agents.study_trials.code_hash`).
+        controller: a tuned controller's configuration (``None``: the controller called ``agent``, or a learned agent).
+        validation: scenario seeds of ``validation_env`` the policy is scored on besides the suites (the
+            reference controller: the learned agents' validation seeds, the line of the learning curves).
+        validation_env: the env id of ``validation``.
         key: hash of everything that determines the trial's result (all of the above but ``score_batch``).
     """
 

@@ -3,7 +3,8 @@
 A trial's result is a small JSON file, ``<results>/<agent>/seed-<seed>-<key>.json`` (``key``: the
 hash of everything that determines it, :class:`~agents.study_config.Trial`), holding the
 per-episode metrics of every suite (columns of :class:`~pa10_gym.scoring.EpisodeMetrics`), the
-learning curve (the run's ``evaluations.csv``) and the wall times. It is written atomically and
+learning curve (the run's ``evaluations.csv``), the wall times and, for the reference controller,
+its scores on the learned agents' validation scenarios (``validation``). It is written atomically and
 last, so a trial whose file exists is finished; nothing else is needed to rebuild the document.
 Training runs (models, checkpoints) go to ``<runs>/<agent>/seed-<seed>-<key>/``; a killed
 training resumes from its last checkpoint where its method allows it.
