@@ -36,13 +36,18 @@ def _subplots(n: int, width: float = 4.8, height: float = 3.8):
     return fig, list(axes[0])
 
 
+def _err(interval) -> list[list[float]]:
+    """Matplotlib's asymmetric error bar of an interval: ``[[value - low], [high - value]]``."""
+    return [[interval.value - interval.low], [interval.high - interval.value]]
+
+
 def _iqm(analysis: StudyAnalysis, names: list[str], colours):
     suites = [s for s, _ in analysis.config.suites]
     fig, axes = _subplots(len(suites), height=0.35 * len(names) + 1.5)
     for ax, suite in zip(axes, suites, strict=True):
         for k, name in enumerate(names):
             ret = analysis.rows[suite][name].ret
-            ax.errorbar(ret.value, k, xerr=[[ret.value - ret.low], [ret.high - ret.value]], fmt="o",
+            ax.errorbar(ret.value, k, xerr=_err(ret), fmt="o",
                         color=colours[name], capsize=3)  # fmt: skip
         ax.set_yticks(range(len(names)), names)
         ax.invert_yaxis()
@@ -102,8 +107,8 @@ def _return_cost(analysis: StudyAnalysis, names: list[str], colours):
             ax.errorbar(
                 row.cost.value,
                 row.ret.value,
-                xerr=[[row.cost.value - row.cost.low], [row.cost.high - row.cost.value]],
-                yerr=[[row.ret.value - row.ret.low], [row.ret.high - row.ret.value]],
+                xerr=_err(row.cost),
+                yerr=_err(row.ret),
                 fmt="o",
                 color=colours[name],
                 label=name,

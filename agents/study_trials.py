@@ -118,22 +118,20 @@ def study_trials(study: StudyConfig) -> list[Trial]:
     )
     out = []
     for agent in study.agents:
+        reference = agent.name == study.reference and bool(validation)
         for seed in agent.seeds:
-            extra = {}
-            if agent.name == study.reference and validation:
-                extra = {"validation": tuple(validation), "validation_env": study.training_env}
-            config = configs[(agent.name, seed)]
             out.append(
                 Trial(
                     agent.name,
                     seed,
-                    config,
+                    configs[(agent.name, seed)],
                     study.suites,
                     study.test_seed,
                     study.score_batch,
                     code,
                     agent.controller,
-                    **extra,
+                    validation=tuple(validation) if reference else (),
+                    validation_env=study.training_env if reference else "",
                 )
             )
     return out
@@ -173,11 +171,11 @@ def _train(trial: Trial, runs: Path, log) -> tuple[Path, dict[str, Any]]:
     }
 
 
-def score_policy(name: str | dict[str, Any], suite: str, episodes: int, test_seed: int, batch: int) -> dict[str, Any]:
-    """Per-episode metrics of policy ``name`` on scenarios ``test_seed .. test_seed + episodes - 1`` of ``suite``.
+def score_policy(policy: str | dict[str, Any], suite: str, episodes: int, test_seed: int, batch: int) -> dict[str, Any]:
+    """Per-episode metrics of ``policy`` on scenarios ``test_seed .. test_seed + episodes - 1`` of ``suite``.
 
     Args:
-        name: a policy name of :mod:`agents.registry` (a controller, a saved model ``.zip``, a
+        policy: a policy name of :mod:`agents.registry` (a controller, a saved model ``.zip``, a
             controller configuration file), or a controller configuration itself.
         suite: a key of :data:`~agents.evaluation.SUITES`.
         episodes: number of scenarios, >= 1.
@@ -189,11 +187,11 @@ def score_policy(name: str | dict[str, Any], suite: str, episodes: int, test_see
     """
     if suite not in SUITES:
         raise ConfigurationError(f"suite must be one of {tuple(SUITES)}, got {suite!r}")
-    return score_on_seeds(name, SUITES[suite], [test_seed + k for k in range(episodes)], batch)
+    return score_on_seeds(policy, SUITES[suite], [test_seed + k for k in range(episodes)], batch)
 
 
-def score_on_seeds(name: str | dict[str, Any], env_id: str, seeds: list[int], batch: int) -> dict[str, Any]:
-    """Per-episode metrics of policy ``name`` (as :func:`score_policy`) on the scenarios ``seeds`` of ``env_id``.
+def score_on_seeds(policy: str | dict[str, Any], env_id: str, seeds: list[int], batch: int) -> dict[str, Any]:
+    """Per-episode metrics of ``policy`` (as :func:`score_policy`) on the scenarios ``seeds`` of ``env_id``.
 
     Returns:
         ``{"env_id", "seeds": [episodes], "metrics": {metric: [episodes]}}``.
@@ -206,11 +204,11 @@ def score_on_seeds(name: str | dict[str, Any], env_id: str, seeds: list[int], ba
     for start in range(0, len(seeds), batch):
         chunk = seeds[start : start + batch]
         venv = gym.make_vec(env_id, num_envs=len(chunk), vectorization_mode="vector_entry_point")
-        if isinstance(name, dict):
-            policy = make_configured_controller(name, venv)
+        if isinstance(policy, dict):
+            acting = make_configured_controller(policy, venv)
         else:
-            policy = make_named_policy(name, venv, seed=0)
-        rows += [asdict(episode_metrics(record)) for record in run_vector_episodes(venv, policy, chunk)]
+            acting = make_named_policy(policy, venv, seed=0)
+        rows += [asdict(episode_metrics(record)) for record in run_vector_episodes(venv, acting, chunk)]
         venv.close()
     return {"env_id": env_id, "seeds": list(seeds), "metrics": {m: [row[m] for row in rows] for m in METRICS}}
 

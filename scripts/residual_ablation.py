@@ -82,27 +82,12 @@ def run_setting(scale: float, observe: bool, seed: int, args, log=print) -> dict
 
 def base_scores(args, log=print) -> dict:
     """The base controller alone (the DANN) on the same validation scenarios, cached like a run."""
-    identity = {"policy": "dann", "episodes": args.episodes, "first_seed": ABLATION_SEED, "format": 2}
+    identity = {"policy": "dann", "episodes": args.episodes, "first_seed": ABLATION_SEED, "format": 3}
     cache = Path(args.docs) / "residual-ablation" / f"dann-{_key(identity)}.json"
     if cache.is_file():
         return json.loads(cache.read_text())
     scores = {suite: score_policy("dann", suite, args.episodes, ABLATION_SEED, 50)["metrics"] for suite in SUITES}
-    result = {"identity": identity, "returns": [v for suite in SUITES for v in scores[suite]["episode_return"]]}
-    for suite in SUITES:
-        returns = np.array([scores[suite]["episode_return"]])
-        interval = bootstrap_interval(returns, "mean", args.reps, seed=0)
-        collisions = int(sum(scores[suite]["collision"]))
-        result[suite] = {
-            "return_mean": interval.value,
-            "return_ci": [interval.low, interval.high],
-            "collision_rate": collisions / returns.size,
-            "collision_ci": list(wilson_interval(collisions, returns.size)),
-            "joint_limit_hits_mean": float(np.mean(scores[suite]["joint_limit_hits"])),
-            "rms_tracking_error_mm": 1000 * float(np.mean(scores[suite]["rms_tracking_error"])),
-        }
-    both = np.array([scores["random"]["episode_return"] + scores["moving"]["episode_return"]])
-    overall = bootstrap_interval(both, "mean", args.reps, seed=0)
-    result["overall"] = {"return_mean": overall.value, "return_ci": [overall.low, overall.high]}
+    result = {"identity": identity, "suites": scores}
     write_json(cache, result)
     log(f"dann: scored, wrote {cache}")
     return result
@@ -113,41 +98,46 @@ def _ci(matrix: np.ndarray, reps: int) -> dict:
     return {"return_mean": interval.value, "return_ci": [interval.low, interval.high]}
 
 
-def summarize(results: list[dict], base: dict, reps: int) -> list[dict]:
-    """One row per setting: return mean with its stratified-bootstrap CI per suite, rates with Wilson CIs.
+def _row(runs: list[dict], reps: int) -> dict:
+    """The summary of runs of one policy (each ``{"suites": {suite: metrics}}``, scored on the same scenarios).
+
+    Per suite: return mean with its stratified-bootstrap CI, collision rate with its Wilson CI,
+    mean joint-limit hits and RMS tracking error; ``overall``: the return over both suites;
+    ``matrix``: the ``(runs, scenarios of both suites)`` returns (not written out).
+    """
+    row: dict = {}
+    for suite in SUITES:
+        metrics = [r["suites"][suite] for r in runs]
+        collisions = int(sum(sum(m["collision"]) for m in metrics))
+        n = sum(len(m["collision"]) for m in metrics)
+        row[suite] = {
+            **_ci(np.array([m["episode_return"] for m in metrics]), reps),
+            "collision_rate": collisions / n,
+            "collision_ci": list(wilson_interval(collisions, n)),
+            "joint_limit_hits_mean": float(np.mean([m["joint_limit_hits"] for m in metrics])),
+            "rms_tracking_error_mm": 1000 * float(np.mean([m["rms_tracking_error"] for m in metrics])),
+        }
+    row["matrix"] = np.array([[v for suite in SUITES for v in r["suites"][suite]["episode_return"]] for r in runs])
+    row["overall"] = _ci(row["matrix"], reps)
+    return row
+
+
+def summarize(results: list[dict], base: dict, reps: int) -> tuple[dict, list[dict]]:
+    """The DANN's row and one row per setting (:func:`_row`), plus, per setting:
 
     ``paired_vs_base``: the mean of the return minus the DANN's on the same scenario, over seeds x
     scenarios of both suites, with its stratified-bootstrap CI (the sensitive comparison: scenario
-    difficulty cancels). ``matrix``: the ``(seeds, scenarios of both suites)`` returns (not written out).
+    difficulty cancels).
     """
+    base_row = _row([base], reps)
     rows = []
-    settings = sorted({(r["scale"], r["observe_base_action"]) for r in results})
-    for scale, observe in settings:
+    for scale, observe in sorted({(r["scale"], r["observe_base_action"]) for r in results}):
         runs = [r for r in results if (r["scale"], r["observe_base_action"]) == (scale, observe)]
-        row: dict = {"scale": scale, "observe_base_action": observe, "seeds": [r["seed"] for r in runs]}
-        both = []
-        for suite in SUITES:
-            matrix = np.array([r["suites"][suite]["episode_return"] for r in runs])
-            both.append(matrix)
-            interval = bootstrap_interval(matrix, "mean", reps, seed=0)
-            collisions = int(sum(sum(r["suites"][suite]["collision"]) for r in runs))
-            n = matrix.size
-            row[suite] = {
-                "return_mean": interval.value,
-                "return_ci": [interval.low, interval.high],
-                "collision_rate": collisions / n,
-                "collision_ci": list(wilson_interval(collisions, n)),
-                "joint_limit_hits_mean": float(np.mean([r["suites"][suite]["joint_limit_hits"] for r in runs])),
-                "rms_tracking_error_mm": 1000
-                * float(np.mean([r["suites"][suite]["rms_tracking_error"] for r in runs])),
-            }
-        matrix = np.concatenate(both, axis=1)
-        row["overall"] = _ci(matrix, reps)
-        row["paired_vs_base"] = _ci(matrix - np.asarray(base["returns"])[None, :], reps)
-        row["matrix"] = matrix
+        row = {"scale": scale, "observe_base_action": observe, "seeds": [r["seed"] for r in runs], **_row(runs, reps)}
+        row["paired_vs_base"] = _ci(row["matrix"] - base_row["matrix"], reps)
         row["training_wall_time_s"] = float(np.mean([r["training_wall_time_s"] for r in runs]))
         rows.append(row)
-    return rows
+    return base_row, rows
 
 
 def document(rows: list[dict], base: dict, args, command: str) -> str:
@@ -252,12 +242,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigurationError as error:
         print(f"residual_ablation: error: {error}", file=sys.stderr)
         return 2
-    base = base_scores(args)
-    rows = summarize(results, base, args.reps)
+    base, rows = summarize(results, base_scores(args), args.reps)
     command = "python " + " ".join(["scripts/residual_ablation.py", *(argv if argv is not None else sys.argv[1:])])
     docs = Path(args.docs)
     settings = [{k: v for k, v in row.items() if k != "matrix"} for row in rows]
-    write_json(docs / "residual-ablation.json", {"command": command, "base": base, "settings": settings})
+    summary = {"command": command, "base": {k: v for k, v in base.items() if k != "matrix"}, "settings": settings}
+    write_json(docs / "residual-ablation.json", summary)
     write_text(docs / "residual-ablation.md", document(rows, base, args, command))
     print(f"wrote {docs / 'residual-ablation.md'} and {docs / 'residual-ablation.json'}")
     return 0

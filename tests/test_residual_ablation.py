@@ -28,6 +28,10 @@ def test_a_tiny_ablation_writes_paired_results_and_reruns_from_its_cache(tmp_pat
     assert [(s["scale"], s["observe_base_action"]) for s in settings] == [(0.1, False), (0.1, True)]
     cached = sorted((tmp_path / "docs" / "residual-ablation").glob("scale-*.json"))
     assert len(cached) == 2
+    (dann,) = (tmp_path / "docs" / "residual-ablation").glob("dann-*.json")
+    base = json.loads(dann.read_text())["suites"]
+    base_returns = base["random"]["episode_return"] + base["moving"]["episode_return"]
+    assert np.isclose(summary["base"]["overall"]["return_mean"], np.mean(base_returns))
     for setting in settings:
         run = json.loads(
             next(
@@ -35,7 +39,7 @@ def test_a_tiny_ablation_writes_paired_results_and_reruns_from_its_cache(tmp_pat
             ).read_text()
         )
         returns = run["suites"]["random"]["episode_return"] + run["suites"]["moving"]["episode_return"]
-        paired = np.mean(np.asarray(returns) - np.asarray(summary["base"]["returns"]))
+        paired = np.mean(np.asarray(returns) - np.asarray(base_returns))
         assert np.isclose(setting["paired_vs_base"]["return_mean"], paired)
         lo, hi = setting["paired_vs_base"]["return_ci"]
         assert lo <= paired <= hi
