@@ -23,7 +23,7 @@ Two ways to run it:
   period ``dt`` and ``u`` is advanced over the scaled time ``tau = t / epsilon`` in ``[0, dt/epsilon]``
   by implicit substeps of geometrically growing size (variable-step BDF2 started by implicit Euler,
   or implicit Euler throughout), each solved by semismooth Newton
-  (:func:`baselines.kernels.advance_annealing`, compiled). It keeps ``u`` between calls, batched
+  (:func:`baselines.compiled_qp.advance_annealing`, compiled). It keeps ``u`` between calls, batched
   over a leading axis.
 - :func:`baselines.simulation.run_network_ode` (mode ``ode``): the coupled system ``(theta, u)``
   integrated by a stiff scipy integrator with the analytic Jacobian of :func:`network_jacobian`.
@@ -36,12 +36,12 @@ from typing import Literal
 
 import numpy as np
 
-from baselines import kernels
+from baselines import compiled_qp
 from baselines.formulations import Formulation, FormulationOptions, ProblemDerivatives, VelocityQP
 from baselines.results import ControlResult, NeuronState, SolveStatus, finish
+from pa10_gym.compiled_step import as_bool, as_float
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
-from pa10_gym.kernels import as_bool, as_float
-from pa10_gym.observation import KinematicState
+from pa10_gym.state import KinematicState
 
 __all__ = [
     "AnnealingController",
@@ -124,7 +124,7 @@ def obstacle_weights(problem: VelocityQP, network: AnnealingNetwork) -> np.ndarr
     """Weights of the inequality rows, ``B + (I,)``: 1 (eq. 10) or ``gamma ln(d_T / c)`` (eq. 11)."""
     batch = problem.batch_shape
     n_in = problem.inequality_active.shape[-1]
-    weights = kernels.obstacle_row_weights(
+    weights = compiled_qp.obstacle_row_weights(
         as_bool(problem.inequality_active, (-1, n_in)), *_weight_arguments(problem, network)
     )
     return weights.reshape(batch + (n_in,))
@@ -145,7 +145,7 @@ def _weight_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
 
 
 def _row_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
-    """The flat arguments of :func:`baselines.kernels.stack_penalty_rows` for ``problem``."""
+    """The flat arguments of :func:`baselines.compiled_qp.stack_penalty_rows` for ``problem``."""
     n = problem.n_variables
     n_eq, n_in = problem.equality_matrix.shape[-2], problem.inequality_matrix.shape[-2]
     return (
@@ -162,7 +162,7 @@ def _row_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
 def _stacked_rows(problem: VelocityQP, network: AnnealingNetwork) -> tuple[np.ndarray, ...]:
     """All rows ``[A; G]`` of a problem for the network, flat batch ``N``: ``(matrix, target, weight, always)``."""
     n_eq, n_in = problem.equality_matrix.shape[-2], problem.inequality_matrix.shape[-2]
-    matrix, target, weight = kernels.stack_penalty_rows(*_row_arguments(problem, network))
+    matrix, target, weight = compiled_qp.stack_penalty_rows(*_row_arguments(problem, network))
     always = np.arange(n_eq + n_in) < n_eq
     return matrix, target, weight, always
 
@@ -225,8 +225,10 @@ class NetworkField:
 
 
 def network_field(rows: PenaltyRows, u: np.ndarray, alpha: float, floor: float = 0.0) -> NetworkField:
-    """``p``, ``grad p``, ``F`` and ``-dF/du`` at ``u`` (``(N, n)``), by :func:`baselines.kernels.network_fields`."""
-    out = kernels.network_fields(
+    """``p``, ``grad p``, ``F`` and ``-dF/du`` at ``u`` (``(N, n)``).
+
+    Computed by :func:`baselines.compiled_qp.network_fields`."""
+    out = compiled_qp.network_fields(
         as_float(rows.matrix),
         as_float(rows.target),
         as_float(rows.weight),
@@ -362,7 +364,7 @@ def schedule_coefficients(schedule: np.ndarray, method: StepMethod) -> list[tupl
 
 
 def coefficient_array(schedule: np.ndarray, method: StepMethod) -> np.ndarray:
-    """:func:`schedule_coefficients` as a float64 array ``(S, 3)`` of rows ``(c, a, b)``, for the kernels."""
+    """:func:`schedule_coefficients` as a float64 array ``(S, 3)`` of rows ``(c, a, b)``, for the compiled_qp."""
     return np.array(schedule_coefficients(schedule, method), dtype=np.float64).reshape(-1, 3)
 
 
@@ -480,7 +482,7 @@ class AnnealingController:
         """
         network = self.network
         n = problem.n_variables
-        return kernels.advance_annealing_qp(
+        return compiled_qp.advance_annealing_qp(
             *_row_arguments(problem, network),
             as_float(problem.lower, (-1, n)),
             as_float(problem.upper, (-1, n)),

@@ -20,7 +20,7 @@ from baselines.formulations import Formulation
 from baselines.results import ControlResult, SolveStatus, finish
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
 from pa10_gym.motion import damped_least_squares
-from pa10_gym.observation import KinematicState
+from pa10_gym.state import KinematicState
 
 __all__ = ["PseudoinverseController", "ZeroController"]
 

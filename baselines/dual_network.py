@@ -15,7 +15,7 @@ As the annealing network, it is advanced over one control period per call in the
 ``tau = t / Lambda`` by implicit (BDF2, implicit-Euler start) substeps solved with semismooth Newton,
 using the generalized Jacobian ``-((I - D) E E^T + D)``, ``D`` the rows where ``E E^T y - y`` lies
 strictly inside ``Omega`` (the same substep scheme as the annealing network, compiled in
-:func:`baselines.kernels.advance_dual`). Rows inactive in the whole batch are left out of the solve (their
+:func:`baselines.compiled_qp.advance_dual`). Rows inactive in the whole batch are left out of the solve (their
 neurons decay as ``dy/dtau = -y``, exactly integrated).
 """
 
@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines import kernels
+from baselines import compiled_qp
 from baselines.annealing import StepMethod, check_substep_settings, coefficient_array, substep_schedule
 from baselines.formulations import Formulation, VelocityQP
 from baselines.results import ControlResult, NeuronState, SolveStatus, finish
+from pa10_gym.compiled_step import as_float
 from pa10_gym.errors import ConfigurationError, check_positive
-from pa10_gym.kernels import as_float
-from pa10_gym.observation import KinematicState
+from pa10_gym.state import KinematicState
 
 __all__ = ["DualNetworkController", "dual_network_system"]
 
@@ -153,9 +153,9 @@ class DualNetworkController:
         self, matrix: np.ndarray, lower: np.ndarray, upper: np.ndarray, y: np.ndarray, total: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Integrate ``dy/dtau = P(G y - y) - G y`` over ``total`` scaled time, ``G = E E^T``
-        (:func:`baselines.kernels.advance_dual`)."""
+        (:func:`baselines.compiled_qp.advance_dual`)."""
         schedule = substep_schedule(total, self.substeps, self.substep_ratio)
-        return kernels.advance_dual(
+        return compiled_qp.advance_dual(
             as_float(matrix),
             as_float(lower),
             as_float(upper),

@@ -25,7 +25,7 @@ import quadprog
 from baselines.formulations import Formulation, VelocityQP
 from baselines.results import ControlResult, SolveStatus, finish
 from pa10_gym.errors import ConfigurationError, check_positive
-from pa10_gym.observation import KinematicState
+from pa10_gym.state import KinematicState
 
 __all__ = ["EqualityController", "QPController", "QPSolution", "solve_velocity_qp"]
 

@@ -35,12 +35,11 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from baselines import kernels
-from pa10_gym import kernels as pa10_kernels
+from baselines import compiled_qp
+from pa10_gym import compiled_step
 from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
-from pa10_gym.observation import KinematicState
-from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, FrameKinematics, RobotModel, cross
+from pa10_gym.state import DANGER_DISTANCE, KinematicState
 
 __all__ = [
     "DISCRETE_FEEDBACK_GAIN",
@@ -228,9 +227,9 @@ class VelocityQP:
         x = np.asarray(x, dtype=float)
         if x.shape != self.lower.shape:
             raise ShapeError(f"x must have shape {self.lower.shape}, got {x.shape}")
-        f64, flag = pa10_kernels.as_float, pa10_kernels.as_bool
+        f64, flag = compiled_step.as_float, compiled_step.as_bool
         n, n_eq, n_in = self.n_variables, self.equality_matrix.shape[-2], self.inequality_matrix.shape[-2]
-        equality, inequality, bounds = kernels.qp_residuals(
+        equality, inequality, bounds = compiled_qp.qp_residuals(
             f64(self.equality_matrix, (-1, n_eq, n)),
             f64(self.equality_target, (-1, n_eq)),
             flag(self.equality_active, (-1, n_eq)),
@@ -294,11 +293,11 @@ class Formulation:
     def _bounds_mode(self) -> int:
         opts = self.options
         if not opts.velocity_bounds:
-            return kernels.BOUNDS_NONE
-        return kernels.BOUNDS_VELOCITY if opts.joint_limit_gain is None else kernels.BOUNDS_FOLDED
+            return compiled_qp.BOUNDS_NONE
+        return compiled_qp.BOUNDS_VELOCITY if opts.joint_limit_gain is None else compiled_qp.BOUNDS_FOLDED
 
     def __call__(self, state: KinematicState) -> VelocityQP:
-        """The problem of ``state`` (batch shape ``B``), built by :func:`baselines.kernels.velocity_qp_data`."""
+        """The problem of ``state`` (batch shape ``B``), built by :func:`baselines.compiled_qp.velocity_qp_data`."""
         model, opts = self.model, self.options
         n = model.n_joints
         q = np.asarray(state.q, dtype=float)
@@ -306,7 +305,7 @@ class Formulation:
             raise ShapeError(f"state.q must have shape (..., {n}), got {q.shape}")
         batch = q.shape[:-1]
         n_obs = np.shape(state.obstacle_positions)[-2]
-        out = kernels.velocity_qp_data(*self.kernel_arguments(state))
+        out = compiled_qp.velocity_qp_data(*self.kernel_arguments(state))
         (origins, axes, rotations, _jac_e, points, s, distance, clearance, direction, jac_c,
          in_zone, degenerate, immovable, v_obs, eq_matrix, eq_target, eq_active, in_matrix,
          in_bound, in_active, lower, upper) = out  # fmt: skip
@@ -351,13 +350,13 @@ class Formulation:
         )
 
     def kernel_arguments(self, state: KinematicState) -> tuple:
-        """The arguments of :func:`baselines.kernels.velocity_qp_data` for ``state``, batch flattened."""
+        """The arguments of :func:`baselines.compiled_qp.velocity_qp_data` for ``state``, batch flattened."""
         model, opts = self.model, self.options
         n = model.n_joints
         q = np.asarray(state.q, dtype=float)
         batch = q.shape[:-1]
         n_obs = np.shape(state.obstacle_positions)[-2]
-        f64, data = pa10_kernels.as_float, model.kernel_data
+        f64, data = compiled_step.as_float, model.kernel_data
         return (
             SCHEME_CODES[self.scheme],
             f64(q, (-1, n)),
@@ -366,7 +365,7 @@ class Formulation:
             f64(_batched(state.obstacle_positions, batch + (n_obs, 3)), (-1, n_obs, 3)),
             f64(_batched(state.obstacle_velocities, batch + (n_obs, 3)), (-1, n_obs, 3)),
             f64(_batched(state.obstacle_radii, batch + (n_obs,)), (-1, n_obs)),
-            pa10_kernels.as_bool(_batched(state.obstacle_mask, batch + (n_obs,)), (-1, n_obs)),
+            compiled_step.as_bool(_batched(state.obstacle_mask, batch + (n_obs,)), (-1, n_obs)),
             data["cos_alpha"],
             data["sin_alpha"],
             data["dh_d"],
@@ -395,8 +394,8 @@ class Formulation:
         model, opts = self.model, self.options
         q = np.asarray(q, dtype=float)
         data = model.kernel_data
-        lower, upper = kernels.velocity_bounds(
-            pa10_kernels.as_float(q, (-1, model.n_joints)),
+        lower, upper = compiled_qp.velocity_bounds(
+            compiled_step.as_float(q, (-1, model.n_joints)),
             data["velocity_limits"],
             data["position_limits"],
             self._bounds_mode,
@@ -406,7 +405,7 @@ class Formulation:
 
 
 #: Scheme code of the kernel.
-SCHEME_CODES = kernels.SCHEME_CODES
+SCHEME_CODES = compiled_qp.SCHEME_CODES
 
 
 def _batched(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

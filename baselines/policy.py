@@ -55,8 +55,8 @@ from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, Formulat
 from baselines.results import Controller, ControlResult
 from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
-from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, RobotModel
+from pa10_gym.state import DANGER_DISTANCE
 
 __all__ = [
     "DANN_FLOOR",

@@ -47,9 +47,9 @@ from baselines.simulation import (
 )
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_bytes, write_npz, write_text
-from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C
 from pa10_gym.scoring import episode_metrics
+from pa10_gym.state import DANGER_DISTANCE
 from pa10_gym.tasks import PAPER_CIRCLE_TILT, PaperTask, RandomTask
 
 __all__ = [

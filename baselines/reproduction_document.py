@@ -210,7 +210,7 @@ def _header(metrics: dict[str, Any], quick: bool) -> list[str]:
         f"alpha = {net['alpha']:g}, gamma = {net['gamma']:g}, no task-space feedback (K = 0), sampled every "
         f"{1e3 * net['ode_sample_period']:.0f} ms. As in the paper, no joint position limits are enforced.",
         f"- **Stepped runs**: every controller at the env's period of {1e3 * stepped['period']:.0f} ms through the "
-        f"env's own simulation (`pa10_gym.core.Simulation`: zero-order hold, velocity box, position limits), "
+        f"env's own simulation (`pa10_gym.simulation.Simulation`: zero-order hold, velocity box, position limits), "
         f"feedback gain K = {stepped['feedback_gain']:g} 1/s unless noted, scored by "
         "`pa10_gym.scoring.episode_metrics` like any env suite. Controllers see the exact float64 state.",
         f"- **Time in the zone** counts samples with a clearance below d_T - {_mm(metrics['zone_tolerance'], 1)} "

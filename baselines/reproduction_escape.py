@@ -23,7 +23,7 @@ from scipy.optimize import lsq_linear
 from baselines.formulations import Formulation
 from baselines.results import ControlResult, SolveStatus, finish
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
-from pa10_gym.observation import KinematicState
+from pa10_gym.state import KinematicState
 
 __all__ = ["WeightedEscapeController"]
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from baselines.formulations import QPResiduals, VelocityQP
 from pa10_gym.errors import ShapeError
-from pa10_gym.observation import KinematicState
+from pa10_gym.state import KinematicState
 
 __all__ = ["ControlResult", "Controller", "NeuronState", "SolveStatus", "finish", "non_finite_input"]
 

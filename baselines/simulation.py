@@ -5,10 +5,10 @@
   (``Radau``, ``BDF`` or ``LSODA``) and the analytic Jacobian
   ``[[0, I], [dF/dtheta / epsilon, dF/du / epsilon]]``.
 - :func:`run_controller` steps any controller at a fixed period through the env's own
-  :class:`pa10_gym.core.Simulation` (zero-order hold, the action box ``|q_dot| <= q_dot_max`` and
+  :class:`pa10_gym.simulation.Simulation` (zero-order hold, the action box ``|q_dot| <= q_dot_max`` and
   the joint position limits, reward and info as in the env).
 
-Both return a :class:`ScenarioRun` of time series measured by :func:`pa10_gym.core.measure`;
+Both return a :class:`ScenarioRun` of time series measured by :func:`pa10_gym.simulation.measure`;
 :func:`episode_record` turns one into the env's :class:`~pa10_gym.scoring.EpisodeRecord`, so that
 :func:`pa10_gym.scoring.episode_metrics` scores reproduction runs and env suites alike.
 """
@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from baselines import kernels
+from baselines import compiled_qp
 from baselines.annealing import (
     AnnealingNetwork,
     network_field,
@@ -32,14 +32,15 @@ from baselines.annealing import (
 )
 from baselines.formulations import Formulation, problem_derivatives
 from baselines.results import Controller
-from pa10_gym.core import CONTACT_TOLERANCE, Simulation, measure
+from pa10_gym.compiled_step import as_float
 from pa10_gym.errors import ConfigurationError, check_positive
-from pa10_gym.kernels import as_float
 from pa10_gym.motion import nominal_motion
-from pa10_gym.observation import KinematicState, ObservationLayout
-from pa10_gym.reward import DANGER_DISTANCE, Reward
+from pa10_gym.observation import ObservationLayout
+from pa10_gym.reward import Reward
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.scoring import EpisodeRecord
+from pa10_gym.simulation import CONTACT_TOLERANCE, Simulation, measure
+from pa10_gym.state import DANGER_DISTANCE, KinematicState
 from pa10_gym.tasks import RandomTask, Scenario, Task
 
 __all__ = [
@@ -155,7 +156,8 @@ def sample_states(
     states = []
     for _ in range(count):
         scenario = task.sample(rng)
-        times, q = nominal_motion(PA10_7C, scenario.initial_configuration, scenario.trajectory, n_steps=steps)
+        times, path, path_velocity = scenario.trajectory.samples(steps)
+        q = nominal_motion(PA10_7C, scenario.initial_configuration, times, path, path_velocity)
         k = int(rng.integers(len(times)))
         states.append(scenario_state(scenario, q[k], times[k], max_obstacles))
     return KinematicState(
@@ -166,7 +168,7 @@ def sample_states(
 def _series(
     scenario: Scenario, model: RobotModel, t: np.ndarray, q: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """End-effector positions, desired positions and clearances along a run (:func:`pa10_gym.core.measure`)."""
+    """End-effector positions, desired positions and clearances along a run (:func:`pa10_gym.simulation.measure`)."""
     m = measure(model, q, t, scenario.trajectory, scenario.obstacles.padded(scenario.obstacles.count))
     return m.ee_position, m.target_position, m.clearance
 
@@ -269,7 +271,7 @@ def run_network_ode(
         position, velocity = scenario.trajectory.evaluate(t)
         centres, obstacle_velocity = padded.state(t)
         state = KinematicState(x[:n], position, velocity, centres, obstacle_velocity, radii, mask)
-        field = kernels.annealing_field_of_state(
+        field = compiled_qp.annealing_field_of_state(
             formulation.kernel_arguments(state), as_float(x[n:]), *weights, alpha, float(network.floor)
         )
         out[:n] = x[n:]
@@ -306,7 +308,7 @@ def run_controller(
     model: RobotModel = PA10_7C,
     danger_distance: float = DANGER_DISTANCE,
 ) -> ScenarioRun:
-    """Step ``controller`` every ``period`` [s] through the env's :class:`~pa10_gym.core.Simulation`.
+    """Step ``controller`` every ``period`` [s] through the env's :class:`~pa10_gym.simulation.Simulation`.
 
     The controller is reset first. At step ``k`` it sees the exact state at ``t_k = k period``
     (:func:`scenario_state`, float64, not the env's float32 observation); its joint velocity,

@@ -340,7 +340,7 @@ def per_call(fn: Callable[[], object], calls: int, repeats: int) -> float:
 
 def step_layers(repeats: int) -> list[Row]:
     """One single-env step peeled layer by layer, beside CartPole-v1 with and without its wrappers."""
-    from pa10_gym import core, kernels
+    from pa10_gym import compiled_step, simulation
 
     rows = []
     calls = 2000
@@ -376,7 +376,7 @@ def step_layers(repeats: int) -> list[Row]:
     a64 = action.astype(float)
     t_sim = per_call(lambda: sim.step(q, jv, a64, np.float64(5.0), traj, obs), calls, repeats)
     rows.append(Row("`Simulation.step` (fused kernel + scene + info)", 1e6 * t_sim, "us"))
-    t_scene = per_call(lambda: core._scene(np.float64(0.05), traj, obs), calls, repeats)
+    t_scene = per_call(lambda: simulation._scene(np.float64(0.05), traj, obs), calls, repeats)
     rows.append(Row("of which target and obstacle motion (`Trajectory.evaluate`, `state`)", 1e6 * t_scene, "us"))
     data = sim.robot.kernel_data
     args = (
@@ -385,7 +385,7 @@ def step_layers(repeats: int) -> list[Row]:
         data["cos_alpha"], data["sin_alpha"], data["dh_d"], data["velocity_limits"], data["position_limits"],
         data["link_start"], data["link_end"], data["link_radii"], 0.01, 1e-9, sim.reward.kernel_parameters(),
     )  # fmt: skip
-    t_kernel = per_call(lambda: kernels.simulation_step(*args), calls, repeats)
+    t_kernel = per_call(lambda: compiled_step.simulation_step(*args), calls, repeats)
     rows.append(Row("of which the `simulation_step` kernel call (dispatch, compute, 20 outputs)", 1e6 * t_kernel, "us"))
     return rows
 
@@ -394,7 +394,7 @@ def parallel_probe(repeats: int) -> list[Row]:
     """The forward-kinematics kernel compiled serial and with ``parallel=True`` (``prange`` over the batch)."""
     from numba import njit, prange
 
-    from pa10_gym.kernels import fk_into
+    from pa10_gym.compiled_step import fk_into
 
     def body(q, cos_alpha, sin_alpha, dh_d):
         count, n = q.shape

@@ -13,10 +13,11 @@ from __future__ import annotations
 from gymnasium.envs.registration import register, registry
 
 from pa10_gym.env import PA10AvoidEnv
-from pa10_gym.observation import KinematicState, ObservationLayout
-from pa10_gym.reward import DANGER_DISTANCE, Reward
+from pa10_gym.observation import ObservationLayout
+from pa10_gym.reward import Reward
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.scene import SceneBox
+from pa10_gym.state import DANGER_DISTANCE, KinematicState
 from pa10_gym.tasks import PaperTask, RandomTask, Scenario
 
 __all__ = [

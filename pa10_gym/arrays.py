@@ -18,7 +18,7 @@ def map_arrays(fn: Callable[..., np.ndarray], first: T, *others: T) -> T:
 
     ``map_arrays(f, a, b)`` is ``type(a)(x=f(a.x, b.x), y=f(a.y, b.y), ...)`` over the fields
     that the constructor takes (``init=True``); fields that are dataclasses or dicts are mapped
-    recursively, so a whole :class:`~pa10_gym.core.Transition` can be indexed, stacked or merged
+    recursively, so a whole :class:`~pa10_gym.simulation.Transition` can be indexed, stacked or merged
     in one call.
 
     Args:

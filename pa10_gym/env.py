@@ -10,13 +10,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pa10_gym.core import Measurement, Simulation, Transition
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import ObstacleSet, PaddedObstacles
 from pa10_gym.reward import Reward
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.scene import DEFAULT_SCENE, SceneBox
+from pa10_gym.simulation import Measurement, Simulation, Transition
 from pa10_gym.tasks import Scenario, Task, make_task
 from pa10_gym.trajectories import Trajectory
 
@@ -230,7 +230,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
       ``gym.make``. After ``T`` the target rests at the path's end and the obstacles where they are.
 
     ## Info
-    Flat, only scalars and arrays (:data:`pa10_gym.core.INFO_KEYS`): ``q``, ``ee_position``,
+    Flat, only scalars and arrays (:data:`pa10_gym.simulation.INFO_KEYS`): ``q``, ``ee_position``,
     ``target_position``, ``tracking_error`` [m], ``clearance`` (links x obstacle slots [m],
     ``inf`` for empty slots), ``min_clearance``, ``collision``, ``cost`` (1.0 while any link is
     inside the danger zone or colliding, else 0.0), ``joint_limit_hit``, ``action_clipped``,

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pa10_gym import kernels
-from pa10_gym.kernels import DEGENERATE_DISTANCE
+from pa10_gym import compiled_step
+from pa10_gym.compiled_step import DEGENERATE_DISTANCE
 from pa10_gym.robot import FrameKinematics, RobotModel
 
 __all__ = ["DEGENERATE_DISTANCE", "Proximity", "closest_point_on_segments", "critical_point_jacobians", "proximity"]
@@ -50,7 +50,7 @@ def _flat_pairs(
     if ends.shape[:-2] != batch or centers.shape[:-2] != batch:
         batch = np.broadcast_shapes(starts.shape[:-2], ends.shape[:-2], centers.shape[:-2])
 
-    flat = kernels.as_batch
+    flat = compiled_step.as_batch
     return batch, (
         flat(starts, batch, (n_links, 3)),
         flat(ends, batch, (n_links, 3)),
@@ -85,7 +85,7 @@ def proximity(
     centers: np.ndarray,
     radii: np.ndarray | float,
 ) -> Proximity:
-    """Critical points and clearances of every link-obstacle pair (:func:`pa10_gym.kernels.segment_proximity`).
+    """Critical points and clearances of every link-obstacle pair (:func:`pa10_gym.compiled_step.segment_proximity`).
 
     Args:
         starts: link segment starts [m], ``B + (L, 3)``.
@@ -99,7 +99,7 @@ def proximity(
     """
     batch, args = _flat_pairs(starts, ends, link_radii, centers, radii)
     n_links, n_obs = args[0].shape[1], args[3].shape[1]
-    closest, s, distance, clearance, direction = kernels.segment_proximity(*args)
+    closest, s, distance, clearance, direction = compiled_step.segment_proximity(*args)
     pairs = batch + (n_links, n_obs)
     return Proximity(
         critical_points=closest.reshape(pairs + (3,)),

@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 from pa10_gym.robot import RobotModel
-from pa10_gym.trajectories import Trajectory
 
 __all__ = ["damped_least_squares", "nominal_motion"]
 
@@ -35,38 +34,41 @@ def damped_least_squares(jacobian: np.ndarray, task_velocity: np.ndarray, dampin
 def nominal_motion(
     model: RobotModel,
     q0: np.ndarray,
-    trajectory: Trajectory,
-    n_steps: int = 100,
+    times: np.ndarray,
+    target: np.ndarray,
+    target_velocity: np.ndarray,
     gain: float = 5.0,
     damping: float = 1e-3,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Joint path that tracks ``trajectory`` from ``q0`` with damped least squares and feedback.
+) -> np.ndarray:
+    """Joint path that tracks a sampled end-effector path from ``q0`` with damped least squares and feedback.
 
-    Integrates ``q_dot = J^+ (v_d + gain (r_d - r))`` with explicit Euler over ``n_steps`` equal
-    steps of the trajectory's duration. Accurate to millimetres for the paths of this package;
-    meant for placing obstacles, not for control.
+    Integrates ``q_dot = J^+ (v_d + gain (r_d - r))`` with explicit Euler between the sample
+    times. Accurate to millimetres for the paths of this package at 50 or more samples over 10 s;
+    meant for placing obstacles, not for control. The path comes as samples, not as a trajectory
+    object, so this module depends on the robot model only (a trajectory's
+    :meth:`~pa10_gym.trajectories.Trajectory.samples` gives them).
 
     Args:
         model: robot model.
         q0: initial joint positions [rad], shape ``B + (n,)``.
-        trajectory: trajectories of batch shape ``B`` (``()`` for one).
-        n_steps: number of integration steps.
+        times: sample times [s], ``(S,) + B``, increasing, ``times[0]`` the time of ``q0``.
+        target: desired end-effector positions at ``times`` [m], ``(S,) + B + (3,)``.
+        target_velocity: desired end-effector velocities at ``times`` [m/s], ``(S,) + B + (3,)``.
         gain: task-space feedback gain [1/s].
         damping: damping factor of the least-squares solve [m].
 
     Returns:
-        ``(times, q)``: times [s] ``(n_steps + 1,) + B`` and joint positions ``(n_steps + 1,) + B + (n,)``.
+        Joint positions at ``times`` [rad], ``(S,) + B + (n,)``.
     """
     q = np.array(q0, dtype=float)
-    times = np.linspace(0.0, trajectory.duration, n_steps + 1)
-    dt = times[1] - times[0]
-    target, target_velocity = trajectory.evaluate(times)
-    qs = np.empty((n_steps + 1,) + q.shape)
+    times = np.asarray(times, dtype=float)
+    qs = np.empty(times.shape[:1] + q.shape)
     qs[0] = q
-    for i in range(n_steps):
+    for i in range(times.shape[0] - 1):
         kin = model.forward(q)
         error = target[i] - kin.origins[..., -1, :]
         v = target_velocity[i] + gain * error
-        q = q + dt[..., None] * damped_least_squares(model.end_effector_jacobian(kin), v, damping)
+        dt = times[i + 1] - times[i]
+        q = q + np.asarray(dt)[..., None] * damped_least_squares(model.end_effector_jacobian(kin), v, damping)
         qs[i + 1] = q
-    return times, qs
+    return qs

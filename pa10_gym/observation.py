@@ -29,46 +29,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pa10_gym import kernels
-from pa10_gym.arrays import map_arrays
+from pa10_gym import compiled_step
 from pa10_gym.errors import ShapeError
 from pa10_gym.scene import SceneBox
+from pa10_gym.state import KinematicState
 
-__all__ = ["KinematicState", "ObservationFields", "ObservationLayout"]
-
-
-@dataclass(frozen=True, eq=False)
-class KinematicState:
-    """What a controller sees: the arm, the target and the obstacles at one instant.
-
-    All fields share a batch shape ``B`` (``()`` for one state).
-
-    Attributes:
-        q: joint positions [rad], ``B + (n,)``.
-        target_position: desired end-effector position [m], ``B + (3,)``.
-        target_velocity: desired end-effector velocity [m/s], ``B + (3,)``.
-        obstacle_positions: obstacle centres [m], ``B + (K, 3)``.
-        obstacle_velocities: obstacle velocities [m/s], ``B + (K, 3)``.
-        obstacle_radii: obstacle radii [m], ``B + (K,)``.
-        obstacle_mask: which of the ``K`` entries are obstacles, ``B + (K,)`` bool.
-    """
-
-    q: np.ndarray
-    target_position: np.ndarray
-    target_velocity: np.ndarray
-    obstacle_positions: np.ndarray
-    obstacle_velocities: np.ndarray
-    obstacle_radii: np.ndarray
-    obstacle_mask: np.ndarray
-
-    @property
-    def batch_shape(self) -> tuple[int, ...]:
-        """Leading batch shape ``B``."""
-        return self.q.shape[:-1]
-
-    def __getitem__(self, index) -> KinematicState:
-        """The state (or sub-batch) at ``index`` of the batch."""
-        return map_arrays(lambda a: a[index], self)
+__all__ = ["ObservationFields", "ObservationLayout"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,13 +160,13 @@ class ObservationLayout:
 
         ``clearance_vectors`` has shape ``B + (L, K, 3)`` (links first, as geometry returns it);
         padded obstacle entries must already be zero; the mask enters as 1.0 / 0.0. Returns float32
-        ``B + (size,)`` (:func:`pa10_gym.kernels.encode_observations`).
+        ``B + (size,)`` (:func:`pa10_gym.compiled_step.encode_observations`).
         """
         q = np.asarray(q, dtype=float)
         batch, n = q.shape[:-1], self.n_joints
         n_links, n_obs = self.n_links, self.max_obstacles
-        flat = kernels.as_batch
-        out = kernels.encode_observations(
+        flat = compiled_step.as_batch
+        out = compiled_step.encode_observations(
             flat(q, batch, (n,)),
             flat(joint_velocity, batch, (n,)),
             flat(ee_position, batch, (3,)),

@@ -20,7 +20,7 @@ import warnings
 
 import numpy as np
 
-from pa10_gym.reward import DANGER_DISTANCE
+from pa10_gym.state import DANGER_DISTANCE
 
 __all__ = ["ArmRenderer", "display_available"]
 

@@ -1,6 +1,6 @@
 """Reward of the obstacle-avoidance task (v1): pay for tracking, charge for danger, effort and collision.
 
-The terms are computed by one compiled function (:func:`pa10_gym.kernels.reward_terms_into`),
+The terms are computed by one compiled function (:func:`pa10_gym.compiled_step.reward_terms_into`),
 batched over any leading shape, which the fused simulation step calls as well.
 """
 
@@ -10,13 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pa10_gym import kernels
+from pa10_gym import compiled_step
 from pa10_gym.errors import check_non_negative, check_positive
+from pa10_gym.state import DANGER_DISTANCE
 
-__all__ = ["DANGER_DISTANCE", "REWARD_TERMS", "Reward", "terms_by_name"]
-
-#: The paper's danger-zone depth ``d_T`` [m]: a link closer than this to an obstacle surface is in danger.
-DANGER_DISTANCE = 0.05
+__all__ = ["REWARD_TERMS", "Reward", "terms_by_name"]
 
 #: Names of the reward terms; the env reports each as ``info["reward_<name>"]``.
 REWARD_TERMS = ("tracking", "clearance", "action", "smoothness", "joint_limit", "collision")
@@ -102,15 +100,15 @@ class Reward:
         return -(self.clearance_weight + self.action_weight + self.smoothness_weight + self.joint_limit_weight)
 
     def kernel_parameters(self) -> np.ndarray:
-        """The weights as the compiled reward's parameter vector (:data:`pa10_gym.kernels.REWARD_PARAMETERS`)."""
-        values = {name: getattr(self, name) for name in kernels.REWARD_PARAMETERS[:-1]}
+        """The weights as the compiled reward's parameter vector (:data:`pa10_gym.compiled_step.REWARD_PARAMETERS`)."""
+        values = {name: getattr(self, name) for name in compiled_step.REWARD_PARAMETERS[:-1]}
         values["min_step_reward"] = self.min_step_reward
-        return np.array([values[name] for name in kernels.REWARD_PARAMETERS], dtype=np.float64)
+        return np.array([values[name] for name in compiled_step.REWARD_PARAMETERS], dtype=np.float64)
 
     def barrier(self, clearance: np.ndarray) -> np.ndarray:
         """``min(1, max(0, 1 - d / d_T))^2``: 0 outside the danger zone, 1 at contact and beyond."""
         clearance = np.asarray(clearance, dtype=float)
-        flat = kernels.reward_barrier(kernels.as_float(clearance.reshape(-1)), float(self.danger_distance))
+        flat = compiled_step.reward_barrier(compiled_step.as_float(clearance.reshape(-1)), float(self.danger_distance))
         return flat.reshape(clearance.shape)
 
     def terms(
@@ -123,7 +121,7 @@ class Reward:
         collision: np.ndarray,
         forfeited_steps: np.ndarray,
     ) -> dict[str, np.ndarray]:
-        """The reward terms of a step (batch shape ``B``), by :func:`pa10_gym.kernels.reward_terms`.
+        """The reward terms of a step (batch shape ``B``), by :func:`pa10_gym.compiled_step.reward_terms`.
 
         Args:
             tracking_error: end-effector position error norm [m], ``B``.
@@ -141,8 +139,8 @@ class Reward:
         """
         action = np.asarray(action, dtype=float)
         batch, n = action.shape[:-1], action.shape[-1]
-        flat = kernels.as_batch
-        out = kernels.reward_terms(
+        flat = compiled_step.as_batch
+        out = compiled_step.reward_terms(
             self.kernel_parameters(),
             flat(tracking_error, batch, ()),
             flat(min_clearance, batch, ()),

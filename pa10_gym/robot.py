@@ -7,7 +7,7 @@ origins (base + 7) and the joint axes follow from one cumulative product of rota
 
 Every function takes joint positions of shape ``(..., 7)``: a single configuration is
 ``(7,)`` and a batch is any number of leading axes. The same code serves both: the
-numerics are the compiled kernels of :mod:`pa10_gym.kernels`, called on the flattened batch.
+numerics are the compiled kernels of :mod:`pa10_gym.compiled_step`, called on the flattened batch.
 
 The parameters, limits and the reading of the paper behind them are in ``docs/paper-notes.md``.
 """
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pa10_gym import kernels
+from pa10_gym import compiled_step
 from pa10_gym.errors import ConfigurationError, ShapeError
 
 __all__ = [
@@ -160,9 +160,14 @@ class RobotModel:
         set_(self, "_sin_alpha", _frozen(np.sin(self.dh_alpha), "sin_alpha", n))
         set_(self, "lower_position_limits", _frozen(-self.position_limits, "lower_position_limits", n))
         names = ("dh_d", "velocity_limits", "position_limits", "link_radii")
-        data = {name: kernels.as_float(getattr(self, name)) for name in names}
-        data["cos_alpha"], data["sin_alpha"] = kernels.as_float(self._cos_alpha), kernels.as_float(self._sin_alpha)
-        data.update({name: kernels.as_index(getattr(self, name)) for name in ("link_start", "link_end", "link_frames")})
+        data = {name: compiled_step.as_float(getattr(self, name)) for name in names}
+        data["cos_alpha"], data["sin_alpha"] = (
+            compiled_step.as_float(self._cos_alpha),
+            compiled_step.as_float(self._sin_alpha),
+        )
+        data.update(
+            {name: compiled_step.as_index(getattr(self, name)) for name in ("link_start", "link_end", "link_frames")}
+        )
         set_(self, "kernel_data", data)
 
     # ------------------------------------------------------------------------------------------
@@ -187,7 +192,7 @@ class RobotModel:
         return float(np.sum(self.dh_d[1:]))
 
     def forward(self, q: np.ndarray) -> FrameKinematics:
-        """Forward kinematics of all frames (compiled: :func:`pa10_gym.kernels.forward_kinematics`).
+        """Forward kinematics of all frames (compiled: :func:`pa10_gym.compiled_step.forward_kinematics`).
 
         Args:
             q: joint positions [rad], shape ``(..., n)``.
@@ -201,8 +206,8 @@ class RobotModel:
             raise ShapeError(f"q must have shape (..., {n}), got {q.shape}")
         batch = q.shape[:-1]
         data = self.kernel_data
-        origins, axes, rotations = kernels.forward_kinematics(
-            kernels.as_float(q, (-1, n)), data["cos_alpha"], data["sin_alpha"], data["dh_d"]
+        origins, axes, rotations = compiled_step.forward_kinematics(
+            compiled_step.as_float(q, (-1, n)), data["cos_alpha"], data["sin_alpha"], data["dh_d"]
         )
         return FrameKinematics(
             q=q,
@@ -230,7 +235,7 @@ class RobotModel:
             Jacobians d(point)/d(q) [m/rad], shape ``B + (P, 3, n)``.
         """
         args, batch = self._point_arguments(kin, points, frames)
-        return kernels.point_jacobians(*args).reshape(batch + (args[2].shape[1], 3, self.n_joints))
+        return compiled_step.point_jacobians(*args).reshape(batch + (args[2].shape[1], 3, self.n_joints))
 
     def point_hessian(self, kin: FrameKinematics, points: np.ndarray, frames: np.ndarray | int) -> np.ndarray:
         """Derivatives of :meth:`point_jacobian` by the joint positions, the points held on their frames.
@@ -248,7 +253,7 @@ class RobotModel:
         """
         args, batch = self._point_arguments(kin, points, frames)
         n_points = args[2].shape[1]
-        return kernels.point_hessians(*args).reshape(batch + (n_points, 3, self.n_joints, self.n_joints))
+        return compiled_step.point_hessians(*args).reshape(batch + (n_points, 3, self.n_joints, self.n_joints))
 
     def _point_arguments(
         self, kin: FrameKinematics, points: np.ndarray, frames: np.ndarray | int
@@ -262,10 +267,10 @@ class RobotModel:
         n_points = points.shape[-2]
         frames = np.broadcast_to(np.asarray(frames, dtype=np.int64), batch + (n_points,))
         args = (
-            kernels.as_batch(kin.origins, batch, (n + 1, 3)),
-            kernels.as_batch(kin.axes, batch, (n + 1, 3)),
-            kernels.as_batch(points, batch, (n_points, 3)),
-            kernels.as_index(frames, (-1, n_points)),
+            compiled_step.as_batch(kin.origins, batch, (n + 1, 3)),
+            compiled_step.as_batch(kin.axes, batch, (n + 1, 3)),
+            compiled_step.as_batch(points, batch, (n_points, 3)),
+            compiled_step.as_index(frames, (-1, n_points)),
         )
         return args, batch
 

@@ -20,9 +20,9 @@ from pa10_gym.errors import ConfigurationError, ShapeError, check_finite
 from pa10_gym.geometry import proximity
 from pa10_gym.motion import nominal_motion
 from pa10_gym.obstacles import PAPER_OBSTACLES, ObstacleSet, PaddedObstacles
-from pa10_gym.reward import DANGER_DISTANCE
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION, RobotModel
 from pa10_gym.scene import DEFAULT_SCENE, SceneBox
+from pa10_gym.state import DANGER_DISTANCE
 from pa10_gym.trajectories import (
     PA10_WORKSPACE,
     PAPER_CIRCLE_RADIUS,
@@ -355,8 +355,8 @@ class RandomTask:
         """Obstacles for every start, and whether all of each start's obstacles were placed."""
         model = PA10_7C
         m, slots = len(rngs), self.obstacle_count[1]
-        times, q_nominal = nominal_motion(model, q0, trajectory, n_steps=_NOMINAL_STEPS)  # (S, M), (S, M, n)
-        path = trajectory.position(times)  # (S, M, 3)
+        times, path, path_velocity = trajectory.samples(_NOMINAL_STEPS)  # (S, M), (S, M, 3), (S, M, 3)
+        q_nominal = nominal_motion(model, q0, times, path, path_velocity)  # (S, M, n)
         fields = ("centers", "radii", "velocities", "amplitudes", "angular_frequencies", "phases")
         chosen = {
             "centers": np.zeros((m, slots, 3)),

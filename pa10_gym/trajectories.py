@@ -164,6 +164,13 @@ class Trajectory:
         """Desired velocity [m/s], ``broadcast(t, B) + (3,)``."""
         return self.evaluate(t)[1]
 
+    def samples(self, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``n_steps + 1`` equally spaced samples of ``[0, T]``: times [s] ``(S,) + B``, positions [m]
+        and velocities [m/s] ``(S,) + B + (3,)`` (``S = n_steps + 1``)."""
+        times = np.linspace(0.0, self.duration, n_steps + 1)
+        position, velocity = self.evaluate(times)
+        return times, position, velocity
+
     def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-axis lower and upper bounds of the position over all time [m], each ``B + (3,)``.
 

@@ -1,6 +1,6 @@
 """``PA10AvoidVectorEnv``: ``num_envs`` copies of :class:`~pa10_gym.env.PA10AvoidEnv` in one batch.
 
-The dynamics, reward, observation and info come from the same :class:`~pa10_gym.core.Simulation`
+The dynamics, reward, observation and info come from the same :class:`~pa10_gym.simulation.Simulation`
 as the single env, called with batch shape ``(num_envs,)``. Resets keep one generator per env
 and let the task draw all their scenarios in one batch (each still a function of its env's
 generator). Same seeds and actions give the same results as Gymnasium's ``SyncVectorEnv`` of
@@ -18,11 +18,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from pa10_gym.arrays import map_arrays
-from pa10_gym.core import Transition
 from pa10_gym.env import apply_options, check_options, check_render_size, make_core, validate_action
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.rendering import ArmRenderer
+from pa10_gym.simulation import Transition
 from pa10_gym.tasks import Scenario, sample_scenarios
 from pa10_gym.trajectories import Trajectory
 
@@ -49,7 +49,7 @@ class PA10AvoidVectorEnv(VectorEnv):
       1000), done here since vector envs get no ``TimeLimit`` wrapper.
     - Seeding: ``reset(seed=s)`` seeds env ``i`` with ``s + i``; a list gives one seed per env.
     - Infos: a flat dict of arrays with a leading ``num_envs`` axis (the keys of
-      :data:`pa10_gym.core.INFO_KEYS`), each key ``k`` with its mask ``_k``.
+      :data:`pa10_gym.simulation.INFO_KEYS`), each key ``k`` with its mask ``_k``.
     - Reset options: those of the single env, applied to every env reset, plus ``reset_mask``
       (``(num_envs,)`` bool) to reset only some envs.
     - Rendering: ``rgb_array`` renders the env ``render_env_index``; :meth:`render_env` renders any.

@@ -19,8 +19,8 @@ from baselines.formulations import Formulation, FormulationOptions, problem_deri
 from baselines.results import SolveStatus
 from baselines.simulation import run_controller, run_network_ode, sample_states, scenario_state
 from pa10_gym.errors import ConfigurationError, ShapeError
-from pa10_gym.observation import KinematicState
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
+from pa10_gym.state import KinematicState
 from pa10_gym.tasks import PaperTask, RandomTask
 
 PAPER = PaperTask().sample(np.random.default_rng(0))

@@ -10,7 +10,7 @@ from baselines.exact import QPController, solve_velocity_qp
 from baselines.formulations import Formulation, FormulationOptions
 from baselines.results import SolveStatus
 from baselines.simulation import sample_states
-from pa10_gym.observation import KinematicState
+from pa10_gym.state import KinematicState
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ from baselines.exact import EqualityController, QPController, solve_velocity_qp
 from baselines.formulations import Formulation, FormulationOptions
 from baselines.results import SolveStatus
 from baselines.simulation import sample_states
-from pa10_gym.observation import KinematicState
 from pa10_gym.robot import PA10_7C
+from pa10_gym.state import KinematicState
 
 KKT_TOLERANCE = 1e-9
 

@@ -13,8 +13,8 @@ from baselines.formulations import (
 )
 from baselines.simulation import sample_states
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.observation import KinematicState
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
+from pa10_gym.state import KinematicState
 
 
 def _state_near_link(offset: float, obstacle_velocity=(0.0, 0.0, 0.0)) -> KinematicState:

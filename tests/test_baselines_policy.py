@@ -15,8 +15,9 @@ from baselines.policy import POLICY_NAMES, ControllerPolicy, EnvSettings, make_c
 from baselines.simulation import sample_states
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.geometry import proximity
-from pa10_gym.observation import KinematicState, ObservationLayout
+from pa10_gym.observation import ObservationLayout
 from pa10_gym.robot import PA10_7C
+from pa10_gym.state import KinematicState
 from pa10_gym.wrappers import ResidualActionWrapper
 
 

@@ -12,12 +12,12 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pa10_gym
-from pa10_gym.core import INFO_KEYS
 from pa10_gym.env import DEFAULT_REWARD, PA10AvoidEnv
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
 from pa10_gym.obstacles import ObstacleSet
 from pa10_gym.reward import REWARD_TERMS, Reward
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
+from pa10_gym.simulation import INFO_KEYS
 from pa10_gym.trajectories import line
 
 # The checker also opens render_mode="human", which warns (once per process) where no display exists.

@@ -7,9 +7,9 @@ import numpy_oracle as oracle
 import pytest
 from conftest import random_configurations
 
-from pa10_gym.core import integrate_joints
 from pa10_gym.geometry import critical_point_jacobians, proximity
 from pa10_gym.robot import PA10_7C
+from pa10_gym.simulation import integrate_joints
 
 TOL = 1e-12
 
@@ -224,7 +224,7 @@ def test_fused_vector_env_step_equals_the_numpy_composition(env_id):
 
 
 def test_singular_newton_systems_get_the_minimum_norm_least_squares_solution():
-    from baselines.kernels import min_norm_solve, solve_linear
+    from baselines.compiled_qp import min_norm_solve, solve_linear
 
     rng = np.random.default_rng(8)
     for rank in (2, 5, 7):

@@ -10,12 +10,11 @@ import pytest
 
 import pa10_gym
 from baselines.policy import make_policy
-from pa10_gym.core import INFO_KEYS
 from pa10_gym.env import DEFAULT_REWARD, PA10AvoidEnv
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.geometry import critical_point_jacobians, proximity
 from pa10_gym.obstacles import ObstacleSet
-from pa10_gym.reward import DANGER_DISTANCE, REWARD_TERMS, Reward
+from pa10_gym.reward import REWARD_TERMS, Reward
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.scene import DEFAULT_SCENE
 from pa10_gym.scoring import (
@@ -27,6 +26,8 @@ from pa10_gym.scoring import (
     run_episode,
     run_vector_episodes,
 )
+from pa10_gym.simulation import INFO_KEYS
+from pa10_gym.state import DANGER_DISTANCE
 from pa10_gym.tasks import RandomTask, make_task
 from pa10_gym.trajectories import line
 from pa10_gym.vector_env import PA10AvoidVectorEnv
@@ -152,7 +153,8 @@ def test_moving_obstacles_come_into_the_arms_way():
     closer, total = 0, 0
     for seed in range(15):
         sc = task.sample(np.random.default_rng(seed))
-        times, q = nominal_motion(PA10_7C, sc.initial_configuration, sc.trajectory, n_steps=50)
+        times, path, path_velocity = sc.trajectory.samples(50)
+        q = nominal_motion(PA10_7C, sc.initial_configuration, times, path, path_velocity)
         segments = PA10_7C.link_segments(PA10_7C.forward(q))
         centers, _ = sc.obstacles.state(times)
         moving = proximity(*segments, PA10_7C.link_radii, centers, sc.obstacles.radii).clearance

@@ -34,8 +34,8 @@ from baselines.formulations import Formulation, FormulationOptions
 from baselines.policy import POLICY_NAMES, make_controller
 from baselines.results import SolveStatus
 from baselines.simulation import sample_states
-from pa10_gym.observation import KinematicState
 from pa10_gym.robot import PA10_7C
+from pa10_gym.state import KinematicState
 
 BOUNDED = ("qp", "jn", "dual-net", "zero")
 PENALISED = ("dann", "dann-eq10", "dann-floor")

@@ -38,7 +38,8 @@ def test_random_obstacles_are_clear_at_start_and_matter_along_the_nominal_motion
         sc = task.sample(rng)
         assert 1 <= sc.obstacles.count <= 3
         assert PA10_7C.within_position_limits(sc.initial_configuration)
-        times, q = nominal_motion(PA10_7C, sc.initial_configuration, sc.trajectory, n_steps=50)
+        times, path, path_velocity = sc.trajectory.samples(50)
+        q = nominal_motion(PA10_7C, sc.initial_configuration, times, path, path_velocity)
         clearance = _clearance_along(sc, times, q)
         assert clearance[0].min() >= task.initial_clearance - 1e-12  # never in collision at t = 0
         # Each obstacle was placed within the band of some link at some sample of this motion.

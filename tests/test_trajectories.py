@@ -93,7 +93,8 @@ def test_random_closed_paths_stay_in_the_workspace_and_are_trackable(rng):
         excursion = np.max(np.linalg.norm(path - START, axis=-1))
         assert 0.1 - 1e-9 <= excursion <= 0.25 + 1e-3  # the drawn size, checked on 201 samples
         # Reachable: the arm tracks it (resolved rate, no obstacles) to millimetres within limits.
-        times, q = nominal_motion(PA10_7C, PAPER_INITIAL_CONFIGURATION, tr, n_steps=400)
+        times, path, path_velocity = tr.samples(400)
+        q = nominal_motion(PA10_7C, PAPER_INITIAL_CONFIGURATION, times, path, path_velocity)
         error = np.linalg.norm(PA10_7C.end_effector_position(q) - tr.position(times), axis=-1)
         assert error.max() < 2e-3
         assert PA10_7C.within_position_limits(q).all()

@@ -8,9 +8,9 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import pa10_gym
-from pa10_gym.core import INFO_KEYS
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
+from pa10_gym.simulation import INFO_KEYS
 from pa10_gym.vector_env import PA10AvoidVectorEnv
 
 

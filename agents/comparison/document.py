@@ -13,7 +13,7 @@ import numpy as np
 from agents.comparison.compute import ComparisonResults, episodes_text, summary_value
 from agents.comparison.config import ComparisonConfig
 from agents.evaluation import SUITES
-from pa10_gym.reward import DANGER_DISTANCE
+from pa10_gym.state import DANGER_DISTANCE
 
 __all__ = ["render_document", "table", "verdicts"]
 

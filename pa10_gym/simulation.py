@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pa10_gym import kernels
+from pa10_gym import compiled_step
 from pa10_gym.geometry import Proximity
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
@@ -93,9 +93,9 @@ def integrate_joints(model: RobotModel, q: np.ndarray, action: np.ndarray, dt: f
     n = model.n_joints
     batch = np.shape(q)[:-1]
     data = model.kernel_data
-    q_next, velocity, clipped, n_clipped, hit = kernels.integrate_joints(
-        kernels.as_float(q, (-1, n)),
-        kernels.as_float(action, (-1, n)),
+    q_next, velocity, clipped, n_clipped, hit = compiled_step.integrate_joints(
+        compiled_step.as_float(q, (-1, n)),
+        compiled_step.as_float(action, (-1, n)),
         data["velocity_limits"],
         data["position_limits"],
         float(dt),
@@ -175,7 +175,7 @@ def _scene(t: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) ->
 
 
 #: Reward parameters of a measurement without reward (unused by the kernel there).
-_NO_REWARD = np.zeros(len(kernels.REWARD_PARAMETERS))
+_NO_REWARD = np.zeros(len(compiled_step.REWARD_PARAMETERS))
 
 
 def _simulate(
@@ -192,13 +192,13 @@ def _simulate(
     trajectory: Trajectory,
     obstacles: PaddedObstacles,
 ) -> tuple[JointStep, Measurement, np.ndarray, np.ndarray, np.ndarray]:
-    """One call of :func:`pa10_gym.kernels.simulation_step`: ``(joint step, measurement, observation,
+    """One call of :func:`pa10_gym.compiled_step.simulation_step`: ``(joint step, measurement, observation,
     reward terms (N, 6), reward)``; without ``advance`` the state ``q`` is measured as it is."""
     batch, n = q.shape[:-1], model.n_joints
     target, target_velocity, positions, velocities = _scene(t, trajectory, obstacles)
     n_obs = positions.shape[-2]
-    flat, data = kernels.as_batch, model.kernel_data
-    out = kernels.simulation_step(
+    flat, data = compiled_step.as_batch, model.kernel_data
+    out = compiled_step.simulation_step(
         advance,
         flat(q, batch, (n,)),
         flat(action, batch, (n,)),
@@ -386,7 +386,7 @@ class Simulation:
         trajectory: Trajectory,
         obstacles: PaddedObstacles,
     ) -> Transition:
-        """Advance one control period (one call of :func:`pa10_gym.kernels.simulation_step`).
+        """Advance one control period (one call of :func:`pa10_gym.compiled_step.simulation_step`).
 
         Args:
             q: joint positions [rad], ``B + (n,)``.

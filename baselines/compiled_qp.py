@@ -1,7 +1,7 @@
 """Compiled kernels of the controllers: the QP data of every scheme, the annealing network and the
 dual network, each advanced by implicit substeps solved with semismooth Newton.
 
-As in :mod:`pa10_gym.kernels`, every kernel takes a flat batch (leading axis ``N``) of
+As in :mod:`pa10_gym.compiled_step`, every kernel takes a flat batch (leading axis ``N``) of
 C-contiguous float64 / int64 / bool arrays so that it compiles once. The Python classes of
 :mod:`baselines.formulations`, :mod:`baselines.annealing` and :mod:`baselines.dual_network`
 reshape their data to this form and call these kernels.
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from pa10_gym.kernels import fk_into, pair_proximity_into, point_jacobian_into
+from pa10_gym.compiled_step import fk_into, pair_proximity_into, point_jacobian_into
 
 __all__ = [
     "BOUNDS_FOLDED",

@@ -4,7 +4,7 @@ reward, observation, and the whole simulation step fused in one call.
 Every kernel works on a flat batch: a leading axis ``N`` of states, float64 C-contiguous arrays
 and int64 indices, so that each compiles once (``cache=True`` keeps the machine code on disk).
 The batched public functions of :mod:`pa10_gym.robot`, :mod:`pa10_gym.geometry` and
-:mod:`pa10_gym.core` reshape their inputs to this form and call these kernels; the single
+:mod:`pa10_gym.simulation` reshape their inputs to this form and call these kernels; the single
 env, the vector env and the controllers share them.
 """
 
