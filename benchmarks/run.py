@@ -382,7 +382,8 @@ def step_layers(repeats: int) -> list[Row]:
     args = (
         True, q[None], a64[None], jv[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 4, 3)),
         np.zeros((1, 4, 3)), np.zeros((1, 4)), np.ones((1, 4), bool), np.zeros(1), np.ones(1),
-        data["cos_alpha"], data["sin_alpha"], data["dh_d"], data["velocity_limits"], data["position_limits"],
+        data["cos_alpha"], data["sin_alpha"], data["dh_d"], data["joint_offsets"], data["velocity_limits"],
+        data["position_limits"],
         data["link_start"], data["link_end"], data["link_radii"], 0.01, 1e-9, sim.reward.kernel_parameters(),
     )  # fmt: skip
     t_kernel = per_call(lambda: compiled_step.simulation_step(*args), calls, repeats)

@@ -24,6 +24,7 @@ __all__ = [
     "encode_observations",
     "forward_kinematics",
     "integrate_joints",
+    "observe_states",
     "point_hessians",
     "point_jacobians",
     "reward_barrier",
@@ -283,7 +284,8 @@ def integrate_joints(q, action, velocity_limits, position_limits, dt):
 # ----------------------------------------------------------------------------------------------
 # Reward, observation and the fused simulation step
 # ----------------------------------------------------------------------------------------------
-#: Order of :func:`reward_terms`' parameter vector (see :class:`pa10_gym.reward.Reward`).
+#: Order of :func:`reward_terms`' parameter vector (see :class:`pa10_gym.reward.Reward` and
+#: :class:`pa10_gym.reward.RewardV2`). ``kind`` is 1 (v1) or 2 (v2); the coarse entries are v2's.
 REWARD_PARAMETERS = (
     "danger_distance",
     "tracking_weight",
@@ -294,6 +296,10 @@ REWARD_PARAMETERS = (
     "joint_limit_weight",
     "collision_penalty",
     "min_step_reward",
+    "kind",
+    "coarse_weight",
+    "coarse_scale",
+    "worst_error",
 )
 #: Number of reward terms written by :func:`reward_terms_into`.
 N_REWARD_TERMS = 6
@@ -316,10 +322,18 @@ def reward_barrier(clearance, danger_distance):
 
 
 @njit(cache=True)
+def coarse_tracking_value(error, scale, worst):
+    """``1 - ln(1 + e / e0) / ln(1 + D / e0)`` of the error ``e`` clamped to ``[0, D]``: 1 at zero, 0 at ``D``."""
+    e = min(max(error, 0.0), worst)
+    return 1.0 - np.log1p(e / scale) / np.log1p(worst / scale)
+
+
+@njit(cache=True)
 def reward_terms_into(params, tracking_error, min_clearance, action, previous, limit_hit, collision, forfeited, out):
     """The six reward terms of one step into ``out`` (order of ``pa10_gym.reward.REWARD_TERMS``).
 
-    ``params`` follows :data:`REWARD_PARAMETERS`; ``action`` and ``previous`` are ``(n,)``.
+    ``params`` follows :data:`REWARD_PARAMETERS`; ``action`` and ``previous`` are ``(n,)``
+    normalised joint velocities (clipped, and the previous step's applied one).
     """
     n = action.shape[0]
     terminal = collision and forfeited > 0.0
@@ -330,14 +344,25 @@ def reward_terms_into(params, tracking_error, min_clearance, action, previous, l
         effort += action[j] * action[j]
         c = action[j] - previous[j]
         change += c * c
-    out[0] = keep * (params[1] * (1.0 - np.tanh(tracking_error / params[2])))
-    out[1] = keep * (-params[3] * barrier_value(min_clearance, params[0]))
-    out[2] = keep * (-params[4] * (effort / n))
-    out[3] = keep * (-0.25 * params[5] * (change / n))
-    out[4] = keep * (-params[6] * (1.0 if limit_hit else 0.0))
-    if terminal:
-        out[5] = params[8] * forfeited - params[7]
-    else:
+    fine = params[1] * (1.0 - np.tanh(tracking_error / params[2]))
+    barrier = barrier_value(min_clearance, params[0])
+    hit = 1.0 if limit_hit else 0.0
+    if params[9] == 1.0:  # v1: costs below zero, a collision worth the worst case of what it forfeits
+        out[0] = keep * fine
+        out[1] = keep * (-params[3] * barrier)
+        out[2] = keep * (-params[4] * (effort / n))
+        out[3] = keep * (-0.25 * params[5] * (change / n))
+        out[4] = keep * (-params[6] * hit)
+        if terminal:
+            out[5] = params[8] * forfeited - params[7]
+        else:
+            out[5] = -params[7] * (1.0 if collision else 0.0)
+    else:  # v2: every term the share of its weight earned, in [0, weight]; a collision costs the penalty
+        out[0] = keep * (fine + params[10] * coarse_tracking_value(tracking_error, params[11], params[12]))
+        out[1] = keep * (params[3] * (1.0 - barrier))
+        out[2] = keep * (params[4] * (1.0 - effort / n))
+        out[3] = keep * (params[5] * (1.0 - 0.25 * change / n))
+        out[4] = keep * (params[6] * (1.0 - hit))
         out[5] = -params[7] * (1.0 if collision else 0.0)
 
 
@@ -404,8 +429,8 @@ def encode_observations(q, velocity, ee, target, target_velocity, positions, vel
 @njit(cache=True)
 def simulation_step(
     advance, q, action, previous_velocity, target, target_velocity, positions, velocities, radii, mask, phase,
-    forfeited, cos_alpha, sin_alpha, dh_d, velocity_limits, position_limits, link_start, link_end, link_radii,
-    dt, contact_tolerance, reward_params,
+    forfeited, cos_alpha, sin_alpha, dh_d, joint_offsets, velocity_limits, position_limits, link_start, link_end,
+    link_radii, dt, contact_tolerance, reward_params,
 ):  # fmt: skip
     """One control period of ``N`` envs (``advance``) or the measurement at reset (not ``advance``).
 
@@ -417,7 +442,8 @@ def simulation_step(
         q, action, previous_velocity: ``(N, n)``; target, target_velocity: ``(N, 3)``;
             positions, velocities: obstacle centres and velocities ``(N, K, 3)``; radii, mask:
             ``(N, K)``; phase, forfeited: ``(N,)``.
-        cos_alpha .. link_radii: the robot's :attr:`~pa10_gym.robot.RobotModel.kernel_data`.
+        cos_alpha .. link_radii: the robot's :attr:`~pa10_gym.robot.RobotModel.kernel_data` (the
+            kinematics use the angles ``q + joint_offsets``).
         dt: control period [s]; contact_tolerance: clearance [m] counted as contact.
         reward_params: :data:`REWARD_PARAMETERS`.
 
@@ -453,8 +479,11 @@ def simulation_step(
     shown_positions = np.empty((n_obs, 3))
     shown_velocities = np.empty((n_obs, 3))
     previous = np.empty(n)
+    angles = np.empty(n)
     for b in range(count):
-        fk_into(q_next[b], cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
+        for j in range(n):
+            angles[j] = q_next[b, j] + joint_offsets[j]
+        fk_into(angles, cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
         smallest = np.inf
         for link in range(n_links):
             start, end = origins[b, link_start[link]], origins[b, link_end[link]]
@@ -504,3 +533,58 @@ def simulation_step(
         q_next, velocity, clipped, n_clipped, hit, origins, axes, rotations, closest, s, distance, pair_clearance,
         direction, clearance, min_clearance, tracking_error, collision, observation, terms, reward,
     )  # fmt: skip
+
+
+@njit(cache=True)
+def observe_states(
+    q, velocity, target, target_velocity, positions, velocities, radii, mask, phase, cos_alpha, sin_alpha, dh_d,
+    joint_offsets, link_start, link_end, link_radii,
+):  # fmt: skip
+    """Observations of ``N`` states as a controller with the given model sees them (float32 ``(N, D)``).
+
+    The end-effector position, tracking error and clearance vectors are computed from the joint
+    readings ``q`` ``(N, n)`` and the obstacle centres ``positions`` ``(N, K, 3)`` with the given
+    model (the nominal one when the simulated arm differs); padding slots show zeros.
+
+    Args:
+        q, velocity: joint readings [rad] and previous joint velocity [rad/s], ``(N, n)``.
+        target, target_velocity: ``(N, 3)``.
+        positions, velocities: obstacle centres and velocities as observed, ``(N, K, 3)``.
+        radii, mask: ``(N, K)``; phase: ``(N,)``.
+        cos_alpha .. link_radii: the model's :attr:`~pa10_gym.robot.RobotModel.kernel_data`.
+    """
+    count, n = q.shape
+    n_links, n_obs = link_start.shape[0], positions.shape[1]
+    observation = np.empty((count, 2 * n + 13 + n_obs * (8 + 3 * n_links)), dtype=np.float32)
+    origins = np.empty((n + 1, 3))
+    axes = np.empty((n + 1, 3))
+    rotations = np.empty((n + 1, 3, 3))
+    closest = np.empty(3)
+    buf = np.empty(6)
+    vectors = np.empty((n_links, n_obs, 3))
+    shown_positions = np.empty((n_obs, 3))
+    shown_velocities = np.empty((n_obs, 3))
+    angles = np.empty(n)
+    for b in range(count):
+        for j in range(n):
+            angles[j] = q[b, j] + joint_offsets[j]
+        fk_into(angles, cos_alpha, sin_alpha, dh_d, origins, axes, rotations)
+        for link in range(n_links):
+            start, end = origins[link_start[link]], origins[link_end[link]]
+            for k in range(n_obs):
+                if mask[b, k]:
+                    pair_proximity_into(start, end, link_radii[link], positions[b, k], radii[b, k], closest, buf)
+                    for i in range(3):
+                        vectors[link, k, i] = buf[2] * buf[3 + i]
+                else:
+                    for i in range(3):
+                        vectors[link, k, i] = 0.0
+        for k in range(n_obs):
+            for i in range(3):
+                shown_positions[k, i] = positions[b, k, i] if mask[b, k] else 0.0
+                shown_velocities[k, i] = velocities[b, k, i] if mask[b, k] else 0.0
+        encode_into(
+            q[b], velocity[b], origins[n], target[b], target_velocity[b], shown_positions, shown_velocities,
+            radii[b], mask[b], vectors, phase[b], observation[b],
+        )  # fmt: skip
+    return observation

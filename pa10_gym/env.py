@@ -10,19 +10,28 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError, check_positive
+from pa10_gym.actions import ActionMap, make_action_map
+from pa10_gym.errors import (
+    ConfigurationError,
+    NonFiniteError,
+    ShapeError,
+    check_in_range,
+    check_integer,
+    check_positive,
+)
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import ObstacleSet, PaddedObstacles
-from pa10_gym.reward import Reward
+from pa10_gym.reward import Reward, RewardV2, StepReward
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.scene import DEFAULT_SCENE, SceneBox
-from pa10_gym.simulation import Measurement, Simulation, Transition
-from pa10_gym.tasks import Scenario, Task, make_task
+from pa10_gym.simulation import Measurement, Simulation, Transition, delay_actions
+from pa10_gym.tasks import RandomTask, Scenario, Task, make_task
 from pa10_gym.trajectories import Trajectory
 
 __all__ = [
     "DEFAULT_REWARD",
     "RESET_OPTIONS",
+    "REWARDS",
     "EnvCore",
     "PA10AvoidEnv",
     "apply_options",
@@ -34,10 +43,10 @@ __all__ = [
 #: Keys accepted in ``reset(options=...)``.
 RESET_OPTIONS = ("initial_configuration", "trajectory", "obstacles")
 
-#: The reward of every registered id.
+#: The reward of the v1 ids.
 DEFAULT_REWARD = Reward()
-
-_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(Reward))
+#: The rewards by name (``reward="v2"`` in ``gym.make``): what the ids of each version use.
+REWARDS = {"v1": DEFAULT_REWARD, "v2": RewardV2()}
 
 
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -70,6 +79,8 @@ class EnvCore:
         simulation: dynamics, reward, observation and info.
         scene: the scene box bounding the observations.
         action_space, observation_space: the spaces of one env.
+        action_latency: control periods between an action and its effect.
+        truncate_at_horizon: whether the env truncates episodes at the task's horizon itself.
     """
 
     task: Task
@@ -77,6 +88,8 @@ class EnvCore:
     scene: SceneBox
     action_space: spaces.Box
     observation_space: spaces.Box
+    action_latency: int = 0
+    truncate_at_horizon: bool = False
 
     @property
     def layout(self) -> ObservationLayout:
@@ -85,35 +98,75 @@ class EnvCore:
 
     @property
     def robot(self) -> RobotModel:
-        """The robot model."""
+        """The nominal robot model: what a controller knows of the arm."""
+        return self.simulation.nominal
+
+    @property
+    def simulated_robot(self) -> RobotModel:
+        """The arm that is simulated (the nominal one unless ``model_error`` > 0)."""
         return self.simulation.robot
+
+    @property
+    def actions(self) -> ActionMap:
+        """What an action means (:mod:`pa10_gym.actions`)."""
+        return self.simulation.actions
+
+    @property
+    def dt(self) -> float:
+        """The control period [s]: the time one action is held."""
+        return self.simulation.control_period
+
+    def horizon(self, duration: float) -> int:
+        """Control steps of a task of ``duration`` [s]: ``round(T / control period)``."""
+        return round(float(duration) / self.dt)
+
+
+#: Largest ``model_error`` [m and rad] and ``sensor_noise`` [rad and m]: beyond a tenth the arm is another arm.
+MAX_PERTURBATION = 0.1
+#: Largest ``action_latency`` and ``frame_skip`` (a second of delay or of hold at the default ``dt``).
+MAX_PERIODS = 100
 
 
 def make_core(
     task: str | Task = "paper",
     *,
-    reward: Reward = DEFAULT_REWARD,
+    reward: StepReward | str = DEFAULT_REWARD,
     dt: float = 0.01,
     terminate_on_collision: bool = True,
     max_obstacles: int = 4,
     robot: RobotModel = PA10_7C,
     scene: SceneBox = DEFAULT_SCENE,
+    action_mode: str = "joint_velocity",
+    action_fine_speed: float | None = None,
+    frame_skip: int = 1,
+    model_error: float = 0.0,
+    model_error_seed: int = 0,
+    sensor_noise: float = 0.0,
+    action_latency: int = 0,
+    observe_obstacle_velocity: bool = True,
+    obstacle_speed_scale: float = 1.0,
+    truncate_at_horizon: bool = False,
     **reward_settings: float,
 ) -> EnvCore:
     """Validate an env's configuration and build its simulation and spaces (see :class:`PA10AvoidEnv`).
 
     Raises:
         ConfigurationError: naming the argument, the expected and the given value.
-        TypeError: for a keyword that is neither an argument nor a :class:`Reward` field.
+        TypeError: for a keyword that is neither an argument nor a field of the reward.
     """
-    unknown = sorted(set(reward_settings) - set(_REWARD_FIELDS))
+    if isinstance(reward, str):
+        if reward not in REWARDS:
+            raise ConfigurationError(f"reward must be one of {tuple(REWARDS)}, a Reward or a RewardV2, got {reward!r}")
+        reward = REWARDS[reward]
+    if not isinstance(reward, (Reward, RewardV2)):
+        raise ConfigurationError(f"reward must be a Reward or a RewardV2, got {type(reward).__name__}")
+    fields = tuple(f.name for f in dataclasses.fields(reward))
+    unknown = sorted(set(reward_settings) - set(fields))
     if unknown:
         raise TypeError(
             f"unexpected keyword argument {unknown[0]!r}; "
-            f"the reward settings are the fields of Reward: {_REWARD_FIELDS}"
+            f"the reward settings are the fields of {type(reward).__name__}: {fields}"
         )
-    if not isinstance(reward, Reward):
-        raise ConfigurationError(f"reward must be a Reward, got {type(reward).__name__}")
     reward = dataclasses.replace(reward, **reward_settings) if reward_settings else reward
     if not isinstance(robot, RobotModel):
         raise ConfigurationError(f"robot must be a RobotModel, got {type(robot).__name__}")
@@ -126,20 +179,68 @@ def make_core(
         )
     if isinstance(max_obstacles, bool) or not isinstance(max_obstacles, (int, np.integer)) or max_obstacles < 0:
         raise ConfigurationError(f"max_obstacles must be an integer >= 0, got {max_obstacles!r}")
-    if not isinstance(terminate_on_collision, (bool, np.bool_)):
-        raise ConfigurationError(f"terminate_on_collision must be a bool, got {terminate_on_collision!r}")
-    task = make_task(task)
+    for name, flag in (
+        ("terminate_on_collision", terminate_on_collision),
+        ("observe_obstacle_velocity", observe_obstacle_velocity),
+        ("truncate_at_horizon", truncate_at_horizon),
+    ):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise ConfigurationError(f"{name} must be a bool, got {flag!r}")
+    frame_skip = check_integer("frame_skip", frame_skip, 1, MAX_PERIODS)
+    action_latency = check_integer("action_latency", action_latency, 0, MAX_PERIODS)
+    model_error = check_in_range("model_error", model_error, 0.0, MAX_PERTURBATION, "(m and rad)")
+    model_error_seed = check_integer("model_error_seed", model_error_seed, 0)
+    sensor_noise = check_in_range("sensor_noise", sensor_noise, 0.0, MAX_PERTURBATION, "(rad and m)")
+    task = _scaled_task(make_task(task), obstacle_speed_scale, scene)
     dt = check_positive("dt", dt)
+    simulated = robot.perturbed(model_error, model_error_seed) if model_error > 0.0 else robot
+    actions = make_action_map(action_mode, robot, _fine_speed(action_fine_speed, robot))
     layout = ObservationLayout(robot.n_joints, robot.n_links, int(max_obstacles))
-    simulation = Simulation(robot, reward, layout, dt, bool(terminate_on_collision))
+    simulation = Simulation(
+        simulated,
+        reward,
+        layout,
+        dt,
+        bool(terminate_on_collision),
+        actions=actions,
+        frame_skip=frame_skip,
+        nominal=robot,
+        sensor_noise=sensor_noise,
+        observe_obstacle_velocity=bool(observe_obstacle_velocity),
+    )
     low, high = layout.bounds(robot.position_limits, robot.velocity_limits, scene, float(np.max(robot.link_radii)))
     return EnvCore(
         task=task,
         simulation=simulation,
         scene=scene,
-        action_space=spaces.Box(-1.0, 1.0, (robot.n_joints,), np.float32),
+        action_space=spaces.Box(-1.0, 1.0, (actions.size,), np.float32),
         observation_space=spaces.Box(low, high, dtype=np.float32),
+        action_latency=action_latency,
+        truncate_at_horizon=bool(truncate_at_horizon),
     )
+
+
+def _fine_speed(value: float | None, robot: RobotModel) -> float | None:
+    if value is None:
+        return None
+    top = float(np.max(robot.velocity_limits))
+    return check_in_range("action_fine_speed", value, 1e-6, top, "rad/s (None: the v1 linear action)")
+
+
+def _scaled_task(task: Task, scale: float, scene: SceneBox) -> Task:
+    """``task`` with its moving obstacles' top speed times ``scale`` (``scale = 1``: ``task`` itself)."""
+    if isinstance(scale, bool) or not isinstance(scale, (int, float, np.integer, np.floating)):
+        raise ConfigurationError(f"obstacle_speed_scale must be a real number, got {scale!r}")
+    if scale == 1.0:
+        return task
+    if not (isinstance(task, RandomTask) and task.moving):
+        raise ConfigurationError(
+            f"obstacle_speed_scale scales moving obstacles; the {task.name!r} task has none, got {scale!r} "
+            "(use a moving task, e.g. PA10AvoidMoving-v2)"
+        )
+    top = scene.max_speed / task.max_speed
+    scale = check_in_range("obstacle_speed_scale", scale, 1e-3, top, f"(the scene's {scene.max_speed} m/s)")
+    return dataclasses.replace(task, max_speed=task.max_speed * scale)
 
 
 def check_render_size(width: int, height: int) -> tuple[int, int]:
@@ -276,34 +377,19 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self,
         task: str | Task = "paper",
         *,
-        reward: Reward = DEFAULT_REWARD,
-        dt: float = 0.01,
-        terminate_on_collision: bool = True,
-        max_obstacles: int = 4,
-        robot: RobotModel = PA10_7C,
-        scene: SceneBox = DEFAULT_SCENE,
         render_mode: str | None = None,
         render_width: int = 480,
         render_height: int = 480,
-        **reward_settings: float,
+        **settings: Any,
     ) -> None:
-        self.core = make_core(
-            task,
-            reward=reward,
-            dt=dt,
-            terminate_on_collision=terminate_on_collision,
-            max_obstacles=max_obstacles,
-            robot=robot,
-            scene=scene,
-            **reward_settings,
-        )
+        self.core = make_core(task, **settings)
         self.simulation = self.core.simulation
         self.task = self.core.task
         self.reward = self.simulation.reward
-        self.robot = self.simulation.robot
+        self.robot = self.core.robot
         self.layout = self.simulation.layout
         self.scene = self.core.scene
-        self.dt = self.simulation.dt
+        self.dt = self.core.dt
         self.terminate_on_collision = self.simulation.terminate_on_collision
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(
@@ -321,7 +407,9 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obstacles: PaddedObstacles | None = None
         self._q = np.zeros(n)
         self._joint_velocity = np.zeros(n)
+        self._pending = np.zeros((self.core.action_latency, self.action_space.shape[0]))
         self._steps = 0
+        self._horizon = 0
         self._time = 0.0
         self._measurement: Measurement | None = None
         self._trail: list[np.ndarray] = []
@@ -354,8 +442,10 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._trajectory = scenario.trajectory
         self._obstacles = scenario.obstacles.padded(self.layout.max_obstacles)
         self._steps = 0
+        self._horizon = self.core.horizon(self._trajectory.duration)
+        self._pending[:] = 0.0
         q0 = np.array(scenario.initial_configuration, dtype=float)
-        tr = self.simulation.start(q0, self._trajectory, self._obstacles)
+        tr = self.simulation.start(q0, self._trajectory, self._obstacles, self._noise())
         self._accept(tr)
         self._trail = [tr.measurement.ee_position.copy()]
         self._path = None
@@ -369,15 +459,23 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         action = validate_action(action, self.action_space.shape)
         self._steps += 1
+        applied, self._pending = delay_actions(self._pending, action)
         tr = self.simulation.step(
-            self._q, self._joint_velocity, action, np.float64(self._steps), self._trajectory, self._obstacles
+            self._q,
+            self._joint_velocity,
+            applied,
+            np.float64(self._steps),
+            self._trajectory,
+            self._obstacles,
+            self._noise(),
         )
         self._accept(tr)
         if self.render_mode is not None:  # the trail is drawn, not observed: keep it only when rendering
             self._trail.append(tr.measurement.ee_position.copy())
         if self.render_mode == "human":
             self.render()
-        return tr.observation, float(tr.reward), bool(tr.terminated), False, _scalar_info(tr.info)
+        truncated = self.core.truncate_at_horizon and self._steps >= self._horizon
+        return tr.observation, float(tr.reward), bool(tr.terminated), truncated, _scalar_info(tr.info)
 
     def render(self) -> np.ndarray | None:
         """An ``(H, W, 3)`` uint8 frame in ``rgb_array`` mode; draws a window in ``human`` mode."""
@@ -418,6 +516,11 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
             self._renderer = None
 
     # ------------------------------------------------------------------------------------------
+    def _noise(self) -> np.ndarray | None:
+        """Standard normals of the observation's sensor noise, from the env's generator (``None`` without)."""
+        size = self.simulation.noise_size
+        return self.np_random.standard_normal(size) if size else None
+
     def _accept(self, tr: Transition) -> None:
         self._q = tr.q
         self._joint_velocity = tr.joint_velocity

@@ -14,6 +14,8 @@ __all__ = [
     "NonFiniteError",
     "ShapeError",
     "check_finite",
+    "check_in_range",
+    "check_integer",
     "check_non_negative",
     "check_positive",
 ]
@@ -52,6 +54,26 @@ def check_non_negative(name: str, value: float) -> float:
     v = _as_real(name, value)
     if not v >= 0.0:
         raise ConfigurationError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def check_in_range(name: str, value: float, low: float, high: float, unit: str = "") -> float:
+    """Return ``value`` as float, raising :class:`ConfigurationError` unless finite and in ``[low, high]``."""
+    v = _as_real(name, value)
+    if not low <= v <= high:
+        suffix = f" {unit}" if unit else ""
+        raise ConfigurationError(f"{name} must lie in [{low:g}, {high:g}]{suffix}, got {value!r}")
+    return v
+
+
+def check_integer(name: str, value: int, low: int, high: int | None = None) -> int:
+    """Return ``value`` as int, raising :class:`ConfigurationError` unless an integer in ``[low, high]``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ConfigurationError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
+    v = int(value)
+    if v < low or (high is not None and v > high):
+        expected = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ConfigurationError(f"{name} must be an integer {expected}, got {value!r}")
     return v
 
 

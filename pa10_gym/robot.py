@@ -14,12 +14,12 @@ The parameters, limits and the reading of the paper behind them are in ``docs/pa
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from pa10_gym import compiled_step
-from pa10_gym.errors import ConfigurationError, ShapeError
+from pa10_gym.errors import ConfigurationError, ShapeError, check_integer, check_non_negative
 
 __all__ = [
     "PA10_7C",
@@ -110,6 +110,9 @@ class RobotModel:
         link_frames: frame each link is attached to, shape ``(L,)``.
         link_radii: capsule radius of each link [m], shape ``(L,)``, >= 0.
         joint_names: one name per joint.
+        joint_offsets: angle added to each joint's reading before the kinematics [rad], shape
+            ``(n,)`` (default zeros): the joint's true angle is ``q + joint_offsets``. A calibrated
+            model has zeros; :meth:`perturbed` gives an arm with a calibration gap.
 
     ``kernel_data`` holds writable float64/int64 copies of the arrays the compiled kernels take.
     """
@@ -124,6 +127,7 @@ class RobotModel:
     link_frames: np.ndarray
     link_radii: np.ndarray
     joint_names: tuple[str, ...]
+    joint_offsets: np.ndarray | None = None
     _cos_alpha: np.ndarray = field(init=False, repr=False)
     _sin_alpha: np.ndarray = field(init=False, repr=False)
     lower_position_limits: np.ndarray = field(init=False, repr=False)
@@ -141,6 +145,8 @@ class RobotModel:
         set_(self, "link_end", _frozen(self.link_end, "link_end", n_links, int))
         set_(self, "link_frames", _frozen(self.link_frames, "link_frames", n_links, int))
         set_(self, "link_radii", _frozen(self.link_radii, "link_radii", n_links))
+        offsets = np.zeros(n) if self.joint_offsets is None else self.joint_offsets
+        set_(self, "joint_offsets", _frozen(offsets, "joint_offsets", n))
         if np.any(self.position_limits <= 0):
             raise ConfigurationError(f"position_limits must be > 0, got {self.position_limits}")
         if np.any(self.velocity_limits <= 0):
@@ -159,7 +165,7 @@ class RobotModel:
         set_(self, "_cos_alpha", _frozen(np.cos(self.dh_alpha), "cos_alpha", n))
         set_(self, "_sin_alpha", _frozen(np.sin(self.dh_alpha), "sin_alpha", n))
         set_(self, "lower_position_limits", _frozen(-self.position_limits, "lower_position_limits", n))
-        names = ("dh_d", "velocity_limits", "position_limits", "link_radii")
+        names = ("dh_d", "velocity_limits", "position_limits", "link_radii", "joint_offsets")
         data = {name: compiled_step.as_float(getattr(self, name)) for name in names}
         data["cos_alpha"], data["sin_alpha"] = (
             compiled_step.as_float(self._cos_alpha),
@@ -187,6 +193,37 @@ class RobotModel:
         return self.n_joints
 
     @property
+    def calibrated(self) -> bool:
+        """Whether every joint offset is zero (the joint readings are the kinematic angles)."""
+        return not np.any(self.joint_offsets)
+
+    def perturbed(self, std: float, seed: int) -> RobotModel:
+        """This arm with a calibration gap: the same arm, its lengths and joint zeros slightly off.
+
+        Every non-zero DH length ``d_i`` [m] gets a Gaussian error of standard deviation ``std``
+        (the zero ones stay zero, so the arm keeps its structure: links still join frame origins),
+        and every joint gets an angle offset [rad] of the same standard deviation. The errors are
+        a function of ``seed`` only: the same seed gives the same arm.
+
+        Args:
+            std: standard deviation of the errors, in m for the lengths and rad for the offsets, >= 0.
+            seed: seed of the errors, an integer >= 0.
+
+        Raises:
+            ConfigurationError: for a negative or non-finite ``std`` or a seed that is not an integer >= 0.
+        """
+        std = check_non_negative("std", std)
+        rng = np.random.default_rng(check_integer("seed", seed, 0))
+        length_error, offset_error = rng.standard_normal((2, self.n_joints)) * std
+        lengths = np.where(self.dh_d != 0.0, self.dh_d + length_error, 0.0)
+        return replace(
+            self,
+            name=f"{self.name} (calibration gap {std:g}, seed {int(seed)})",
+            dh_d=lengths,
+            joint_offsets=self.joint_offsets + offset_error,
+        )
+
+    @property
     def reach(self) -> float:
         """Sum of the link lengths beyond the shoulder [m]: an upper bound on reach from it."""
         return float(np.sum(self.dh_d[1:]))
@@ -206,8 +243,9 @@ class RobotModel:
             raise ShapeError(f"q must have shape (..., {n}), got {q.shape}")
         batch = q.shape[:-1]
         data = self.kernel_data
+        angles = q if self.calibrated else q + self.joint_offsets
         origins, axes, rotations = compiled_step.forward_kinematics(
-            compiled_step.as_float(q, (-1, n)), data["cos_alpha"], data["sin_alpha"], data["dh_d"]
+            compiled_step.as_float(angles, (-1, n)), data["cos_alpha"], data["sin_alpha"], data["dh_d"]
         )
         return FrameKinematics(
             q=q,

@@ -12,10 +12,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pa10_gym import compiled_step
+from pa10_gym.actions import ActionMap, JointVelocityActions
+from pa10_gym.arrays import map_arrays
+from pa10_gym.errors import ShapeError
 from pa10_gym.geometry import Proximity
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
-from pa10_gym.reward import REWARD_TERMS, Reward, terms_by_name
+from pa10_gym.reward import REWARD_TERMS, StepReward, terms_by_name
 from pa10_gym.robot import FrameKinematics, RobotModel
 from pa10_gym.trajectories import Trajectory
 
@@ -27,6 +30,7 @@ __all__ = [
     "Measurement",
     "Simulation",
     "Transition",
+    "delay_actions",
     "integrate_joints",
     "measure",
     "observe",
@@ -214,6 +218,7 @@ def _simulate(
         data["cos_alpha"],
         data["sin_alpha"],
         data["dh_d"],
+        data["joint_offsets"],
         data["velocity_limits"],
         data["position_limits"],
         data["link_start"],
@@ -343,36 +348,77 @@ class Simulation:
     shape ``()``, :class:`~pa10_gym.vector_env.PA10AvoidVectorEnv` with ``(N,)``.
 
     Args:
-        robot: robot model.
+        robot: the simulated arm (the true one: reward, collisions and info come from it).
         reward: reward definition (carries the danger distance).
         layout: observation layout.
-        dt: control period [s].
+        dt: simulation period [s].
         terminate_on_collision: whether a collision terminates the episode.
+        actions: what an action means (:mod:`pa10_gym.actions`); default the v1 map, the joint
+            velocity over its limit, of ``robot``.
+        frame_skip: simulation periods per control period (the action is held, the rewards of
+            the periods add up), >= 1.
+        nominal: the model the observation is computed with (encoders and the nominal model, as
+            a real controller has them); default ``robot``.
+        sensor_noise: standard deviation of the noise on the observed joint positions [rad] and
+            obstacle centres [m], >= 0; the caller draws the standard normals (:attr:`noise_size`).
+        observe_obstacle_velocity: whether the observation shows the obstacle velocities (else zeros).
 
     ``reward_parameters`` holds the reward's weights as the compiled step takes them.
 
-    The horizon of an episode is ``H = round(T / dt)`` steps (``T`` the task duration); a
-    collision at step ``k`` forfeits ``max(H - k + 1, 1)`` steps of it when it terminates.
+    The horizon of an episode is ``H = round(T / (dt frame_skip))`` control steps (``T`` the task
+    duration); a collision at control step ``k`` forfeits ``max(H - k + 1, 1)`` of them (counted in
+    simulation periods for the v1 reward) when it terminates.
     """
 
     robot: RobotModel
-    reward: Reward
+    reward: StepReward
     layout: ObservationLayout
     dt: float
     terminate_on_collision: bool
+    actions: ActionMap | None = None
+    frame_skip: int = 1
+    nominal: RobotModel | None = None
+    sensor_noise: float = 0.0
+    observe_obstacle_velocity: bool = True
     reward_parameters: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "reward_parameters", self.reward.kernel_parameters())
+        set_ = object.__setattr__
+        set_(self, "reward_parameters", self.reward.kernel_parameters())
+        if self.actions is None:
+            set_(self, "actions", JointVelocityActions(self.robot.velocity_limits))
+        if self.nominal is None:
+            set_(self, "nominal", self.robot)
 
-    def start(self, q0: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> Transition:
-        """The transition of a reset at ``t = 0`` from joint positions ``q0``, ``B + (n,)``."""
+    @property
+    def control_period(self) -> float:
+        """``dt * frame_skip`` [s]: the time one action is held."""
+        return self.dt * self.frame_skip
+
+    @property
+    def observes_truth(self) -> bool:
+        """Whether the observation is the simulated arm's own (no model error, noise or hidden velocity)."""
+        return self.nominal is self.robot and self.sensor_noise == 0.0 and self.observe_obstacle_velocity
+
+    @property
+    def noise_size(self) -> int:
+        """Standard normals one observation needs: ``n + 3 K`` with sensor noise, else 0."""
+        return self.layout.n_joints + 3 * self.layout.max_obstacles if self.sensor_noise > 0.0 else 0
+
+    def start(
+        self, q0: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles, noise: np.ndarray | None = None
+    ) -> Transition:
+        """The transition of a reset at ``t = 0`` from joint positions ``q0``, ``B + (n,)``.
+
+        ``noise``: ``B + (noise_size,)`` standard normals where :attr:`noise_size` > 0.
+        """
         q0 = np.asarray(q0, dtype=float)
         batch = q0.shape[:-1]
         zeros = np.zeros(batch)
         js, m, obs, terms, reward = _simulate(
             self.robot, _NO_REWARD, self.dt, False, q0, q0, q0, zeros, zeros, zeros, trajectory, obstacles
         )
+        obs = self._observe(obs, js.q, js.joint_velocity, m, obstacles, zeros, noise)
         info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, zeros)
         info.update({f"reward_{name}": value for name, value in terms_by_name(terms, batch).items()})
         return Transition(js.q, js.joint_velocity, m, obs, reward, np.zeros(batch, bool), info)
@@ -385,30 +431,139 @@ class Simulation:
         steps: np.ndarray,
         trajectory: Trajectory,
         obstacles: PaddedObstacles,
+        noise: np.ndarray | None = None,
     ) -> Transition:
-        """Advance one control period (one call of :func:`pa10_gym.compiled_step.simulation_step`).
+        """Advance one control period: ``frame_skip`` calls of :func:`pa10_gym.compiled_step.simulation_step`.
 
         Args:
             q: joint positions [rad], ``B + (n,)``.
             joint_velocity: joint velocity applied over the previous step [rad/s], ``B + (n,)``.
-            action: finite normalised actions, ``B + (n,)``.
-            steps: number of steps taken after this one, ``B`` (time is ``steps * dt``).
+            action: finite actions as :attr:`actions` reads them, ``B + (actions.size,)``.
+            steps: number of control steps taken after this one, ``B`` (time is ``steps * control_period``).
             trajectory: trajectories, batch ``B``.
             obstacles: padded obstacles, batch ``B``.
+            noise: ``B + (noise_size,)`` standard normals of the observation's sensor noise, or ``None``
+                without sensor noise.
         """
-        time = steps * self.dt
+        steps = np.asarray(steps, dtype=float)
         duration = trajectory.duration
-        if self.terminate_on_collision:
-            horizon = np.rint(duration / self.dt)
-            forfeited = np.maximum(horizon - steps + 1.0, 1.0)
-        else:
-            forfeited = np.zeros_like(np.asarray(steps, dtype=float))
-        phase = np.minimum(time, duration) / duration
-        js, m, obs, terms, reward = _simulate(
-            self.robot, self.reward_parameters, self.dt, True, q, joint_velocity, action, time, phase, forfeited,
-            trajectory, obstacles,
-        )  # fmt: skip
-        info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, time)
-        info.update({f"reward_{name}": value for name, value in terms_by_name(terms, js.q.shape[:-1]).items()})
+        k = self.frame_skip
+        horizon = np.rint(duration / self.dt)  # simulation periods
+        first = (steps - 1.0) * k  # simulation periods before this control step
+        batch = steps.shape
+        total = np.zeros(batch)
+        total_terms = np.zeros((int(np.prod(batch, dtype=int)), len(REWARD_TERMS)))
+        danger = np.zeros(batch)
+        clipped_actions = None
+        ended = np.zeros(batch, bool)
+        for i in range(k):
+            t = (first + i + 1.0) * self.dt
+            if self.terminate_on_collision:
+                forfeited = np.maximum(horizon - (first + i + 1.0) + 1.0, 1.0)
+            else:
+                forfeited = np.zeros(batch)
+            phase = np.minimum(t, duration) / duration
+            velocity, clipped = self.actions.joint_velocity(action, q)
+            clipped_actions = clipped if clipped_actions is None else clipped_actions
+            js, m, obs, terms, reward = _simulate(
+                self.robot, self.reward_parameters, self.dt, True, q, joint_velocity, velocity, t, phase, forfeited,
+                trajectory, obstacles,
+            )  # fmt: skip
+            if i == 0:
+                last = (js, m, obs, t, phase)
+            else:  # envs whose episode ended at an earlier period keep that period's state
+                js, m, obs, t, phase = _keep(ended, last, (js, m, obs, t, phase))
+                terms = np.where(ended.reshape(-1)[:, None], 0.0, terms)
+                reward = np.where(ended, 0.0, reward)
+                last = (js, m, obs, t, phase)
+            danger = danger + np.where(ended, 1.0, np.asarray(m.min_clearance < self.reward.danger_distance, float))
+            terminal = m.collision & self.terminate_on_collision & ~ended
+            # A control period that ends in a collision is worth what that period's terms say alone.
+            total_terms = np.where(terminal.reshape(-1)[:, None], terms, total_terms + terms)
+            total = np.where(terminal, reward, total + reward)
+            ended = ended | terminal
+            q, joint_velocity = js.q, js.joint_velocity
+        js, m, obs, time, phase = last
+        obs = self._observe(obs, js.q, js.joint_velocity, m, obstacles, phase, noise)
+        info = step_info(
+            js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped + clipped_actions, time
+        )
+        if k > 1:
+            info["cost"] = danger / k
+        info.update({f"reward_{name}": value for name, value in terms_by_name(total_terms, batch).items()})
         terminated = m.collision & self.terminate_on_collision
-        return Transition(js.q, js.joint_velocity, m, obs, reward, terminated, info)
+        return Transition(js.q, js.joint_velocity, m, obs, total.reshape(batch), terminated, info)
+
+    def _observe(
+        self,
+        truth: np.ndarray,
+        q: np.ndarray,
+        joint_velocity: np.ndarray,
+        m: Measurement,
+        obstacles: PaddedObstacles,
+        phase: np.ndarray,
+        noise: np.ndarray | None,
+    ) -> np.ndarray:
+        """The observation: ``truth`` (the simulated arm's) unless the nominal model, noise or hidden
+        obstacle velocities make the controller's view differ."""
+        if self.observes_truth:
+            return truth
+        batch, n, n_obs = q.shape[:-1], self.layout.n_joints, self.layout.max_obstacles
+        positions = m.obstacle_positions
+        if self.sensor_noise > 0.0:
+            if noise is None or np.shape(noise) != batch + (self.noise_size,):
+                raise ShapeError(f"noise must have shape {batch + (self.noise_size,)}, got {np.shape(noise)}")
+            q = q + self.sensor_noise * noise[..., :n]
+            positions = positions + self.sensor_noise * noise[..., n:].reshape(batch + (n_obs, 3))
+        velocities = m.obstacle_velocities if self.observe_obstacle_velocity else np.zeros_like(positions)
+        flat, data = compiled_step.as_batch, self.nominal.kernel_data
+        observation = compiled_step.observe_states(
+            flat(q, batch, (n,)),
+            flat(joint_velocity, batch, (n,)),
+            flat(m.target_position, batch, (3,)),
+            flat(m.target_velocity, batch, (3,)),
+            flat(positions, batch, (n_obs, 3)),
+            flat(velocities, batch, (n_obs, 3)),
+            flat(obstacles.radii, batch, (n_obs,)),
+            flat(obstacles.mask, batch, (n_obs,), np.bool_),
+            flat(phase, batch, ()),
+            data["cos_alpha"],
+            data["sin_alpha"],
+            data["dh_d"],
+            data["joint_offsets"],
+            data["link_start"],
+            data["link_end"],
+            data["link_radii"],
+        )
+        return observation.reshape(batch + (self.layout.size,))
+
+
+def _keep(ended: np.ndarray, kept: tuple, fresh: tuple) -> tuple:
+    """``fresh`` with the batch entries where ``ended`` replaced by those of ``kept`` (nested arrays)."""
+    if not np.any(ended):
+        return fresh
+
+    def pick(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        a, b = np.asarray(a), np.asarray(b)
+        mask = ended.reshape(ended.shape + (1,) * (a.ndim - ended.ndim))
+        return np.where(mask, a, b)
+
+    return tuple(map_arrays(pick, a, b) for a, b in zip(kept, fresh, strict=True))
+
+
+def delay_actions(pending: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The action that takes effect now, and the queue after ``action`` joins it.
+
+    Args:
+        pending: the actions given but not yet applied, oldest first, ``B + (k, m)`` (``k`` the
+            latency in control periods; ``k = 0``: no delay).
+        action: the action given now, ``B + (m,)``.
+
+    Returns:
+        ``(applied, pending)``: the oldest pending action (``action`` itself when ``k = 0``) and
+        the queue without it, ``action`` last.
+    """
+    if pending.shape[-2] == 0:
+        return action, pending
+    applied = pending[..., 0, :]
+    return applied, np.concatenate([pending[..., 1:, :], action[..., None, :]], axis=-2)

@@ -22,7 +22,7 @@ from pa10_gym.env import apply_options, check_options, check_render_size, make_c
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.rendering import ArmRenderer
-from pa10_gym.simulation import Transition
+from pa10_gym.simulation import Transition, delay_actions
 from pa10_gym.tasks import Scenario, sample_scenarios
 from pa10_gym.trajectories import Trajectory
 
@@ -100,7 +100,7 @@ class PA10AvoidVectorEnv(VectorEnv):
         self.task = self.core.task
         self.robot = self.core.robot
         self.layout = self.core.layout
-        self.dt = self.simulation.dt
+        self.dt = self.core.dt
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
@@ -122,6 +122,8 @@ class PA10AvoidVectorEnv(VectorEnv):
         self._obstacles: PaddedObstacles | None = None
         self._q = np.zeros((n, self.robot.n_joints))
         self._steps = np.zeros(n, dtype=np.int64)
+        self._horizon = np.zeros(n, dtype=np.int64)
+        self._pending = np.zeros((n, self.core.action_latency, self.single_action_space.shape[0]))
         self._autoreset = np.zeros(n, dtype=bool)
         self._transition: Transition | None = None
         self._trails: list[list[np.ndarray]] = [[] for _ in range(n)]
@@ -173,13 +175,15 @@ class PA10AvoidVectorEnv(VectorEnv):
                 "DISABLED; reset them with reset(options={'reset_mask': terminated | truncated}) first"
             )
         self._steps += 1
+        applied, self._pending = delay_actions(self._pending, actions)
         tr = self.simulation.step(
             self._q,
             self._transition.joint_velocity,
-            actions,
+            applied,
             self._steps.astype(float),
             self._trajectory,
             self._obstacles,
+            self._noise(np.arange(self.num_envs)),
         )
         self._accept(tr)
         if self.render_mode is not None:
@@ -191,6 +195,8 @@ class PA10AvoidVectorEnv(VectorEnv):
             if self.max_episode_steps is not None
             else np.zeros(self.num_envs, bool)
         )
+        if self.core.truncate_at_horizon:
+            truncated |= self._steps >= self._horizon
         rewards = np.asarray(tr.reward, dtype=np.float64).copy()
         done = terminated | truncated
         if mode == AutoresetMode.NEXT_STEP:
@@ -288,9 +294,11 @@ class PA10AvoidVectorEnv(VectorEnv):
             self._trajectory = self._trajectory.with_rows(index, rows_traj)
             self._obstacles = self._obstacles.with_rows(index, rows_obs)
         self._steps[index] = 0
+        self._horizon[index] = [self.core.horizon(sc.trajectory.duration) for sc in fresh]
+        self._pending[index] = 0.0
         self._autoreset[index] = False
         q0 = np.array([sc.initial_configuration for sc in fresh], dtype=float)
-        start = self.simulation.start(q0, rows_traj, rows_obs)
+        start = self.simulation.start(q0, rows_traj, rows_obs, self._noise(index))
         if self._transition is None or len(index) == self.num_envs:
             merged = _take_transition(start, np.argsort(index))
         else:
@@ -301,6 +309,13 @@ class PA10AvoidVectorEnv(VectorEnv):
                 self._trails[i] = [merged.measurement.ee_position[i].copy()]
                 self._paths.pop(int(i), None)
         return merged
+
+    def _noise(self, index: np.ndarray) -> np.ndarray | None:
+        """Standard normals of the sensor noise of envs ``index``, each from its env's generator (``None`` without)."""
+        size = self.simulation.noise_size
+        if not size:
+            return None
+        return np.stack([self._rngs[i].standard_normal(size) for i in index])
 
     def _accept(self, tr: Transition) -> None:
         self._q = tr.q

@@ -195,10 +195,10 @@ def test_reward_terms_sum_to_the_reward_and_follow_their_definitions():
 
 
 def test_every_step_reward_lies_between_the_stated_bounds():
-    r = DEFAULT_REWARD
     rng = np.random.default_rng(0)
     for env_id in pa10_gym.ENV_IDS:
         env = gym.make(env_id, terminate_on_collision=False, max_episode_steps=200)
+        r = env.unwrapped.reward
         env.reset(seed=1)
         for _ in range(200):
             _, reward, _, truncated, info = env.step(rng.uniform(-1.5, 1.5, 7).astype(np.float32))
@@ -217,7 +217,7 @@ def test_reward_weights_can_be_given_as_a_reward_or_as_keywords():
     assert PA10AvoidEnv().reward == DEFAULT_REWARD
     with pytest.raises(TypeError, match="unexpected keyword argument 'speed'"):
         PA10AvoidEnv(speed=1.0)
-    with pytest.raises(ConfigurationError, match="reward must be a Reward, got dict"):
+    with pytest.raises(ConfigurationError, match="reward must be a Reward or a RewardV2, got dict"):
         PA10AvoidEnv(reward={"tracking_weight": 1.0})
 
 
