@@ -53,6 +53,7 @@ from baselines.dual_network import DualNetworkController
 from baselines.exact import EqualityController, QPController
 from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions, Scheme
 from baselines.results import Controller, ControlResult
+from pa10_gym.actions import ActionMap
 from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.robot import PA10_7C, RobotModel
@@ -78,13 +79,15 @@ class EnvSettings:
         layout: the observation layout.
         dt: control period [s], > 0.
         danger_distance: ``d_T`` [m], > 0.
-        model: the robot model (its velocity limits scale the action).
+        model: the (nominal) robot model.
+        actions: what the env's action means (default: the joint velocity over the model's limits).
     """
 
     layout: ObservationLayout = field(default_factory=ObservationLayout)
     dt: float = 0.01
     danger_distance: float = DANGER_DISTANCE
     model: RobotModel = PA10_7C
+    actions: ActionMap | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -110,7 +113,7 @@ class EnvSettings:
                 return env.get_attr(name)[0]
 
         return cls(layout=read("layout"), dt=float(read("dt")), danger_distance=float(read("danger_distance")),
-                   model=read("robot"))  # fmt: skip
+                   model=read("robot"), actions=read("actions"))  # fmt: skip
 
 
 class ControllerPolicy:
@@ -125,9 +128,18 @@ class ControllerPolicy:
         controller: any :class:`~baselines.results.Controller`.
         layout: decodes the env's observations.
         velocity_limits: joint velocity limits [rad/s] that scale actions to [-1, 1], shape ``(n,)``.
+        actions: the env's action map, which turns the controller's joint velocity into the env's
+            action (:meth:`pa10_gym.actions.ActionMap.action`); ``None``: the joint velocity over
+            ``velocity_limits`` (the v1 action).
     """
 
-    def __init__(self, controller: Controller, layout: ObservationLayout, velocity_limits: np.ndarray) -> None:
+    def __init__(
+        self,
+        controller: Controller,
+        layout: ObservationLayout,
+        velocity_limits: np.ndarray,
+        actions: ActionMap | None = None,
+    ) -> None:
         if not isinstance(controller, Controller):
             raise ConfigurationError(f"controller must follow the Controller protocol, got {type(controller).__name__}")
         limits = np.array(velocity_limits, dtype=float)
@@ -138,6 +150,7 @@ class ControllerPolicy:
         self.controller = controller
         self.layout = layout
         self.velocity_limits = limits
+        self.actions = actions
         self.last_result: ControlResult | None = None
         self.last_excursion: np.ndarray | None = None
         self._batch_shape: tuple[int, ...] | None = None
@@ -146,7 +159,7 @@ class ControllerPolicy:
     def from_env(cls, controller: Controller, env: Any) -> ControllerPolicy:
         """A policy for ``env`` (a Gymnasium env or an SB3 ``VecEnv``)."""
         settings = EnvSettings.from_env(env)
-        return cls(controller, settings.layout, settings.model.velocity_limits)
+        return cls(controller, settings.layout, settings.model.velocity_limits, settings.actions)
 
     def reset(self) -> None:
         """Restart the controller's state for every env."""
@@ -170,9 +183,10 @@ class ControllerPolicy:
             deterministic: unused (every controller is deterministic).
 
         Returns:
-            ``(action, state)``: float32 actions ``q_dot / velocity_limits`` of shape ``(n,)`` or
-            ``(N, n)``, not clipped: entries beyond [-1, 1] are the controller's own excursion past
-            the velocity limits (the env clips and counts them).
+            ``(action, state)``: float32 actions that command the controller's ``q_dot`` through the
+            env's action map (v1: ``q_dot / velocity_limits``), shape ``(m,)`` or ``(N, m)``, not
+            clipped: entries beyond [-1, 1] are the controller's own excursion past the velocity
+            limits (the env clips and counts them).
         """
         obs = np.asarray(observation)
         if obs.ndim not in (1, 2):
@@ -198,6 +212,8 @@ class ControllerPolicy:
         scaled = result.joint_velocity / self.velocity_limits
         self.last_result = result
         self.last_excursion = np.maximum(np.max(np.abs(scaled), axis=-1) - 1.0, 0.0)
+        if self.actions is not None:
+            scaled = self.actions.action(result.joint_velocity, kinematic.q)
         return scaled.astype(np.float32), state
 
 
@@ -396,4 +412,4 @@ def make_policy(
         )
     settings = EnvSettings.from_env(env)
     controller = make_controller(name, settings, formulation=formulation, network=network, **options)
-    return ControllerPolicy(controller, settings.layout, settings.model.velocity_limits)
+    return ControllerPolicy(controller, settings.layout, settings.model.velocity_limits, settings.actions)

@@ -388,6 +388,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self.reward = self.simulation.reward
         self.robot = self.core.robot
         self.layout = self.simulation.layout
+        self.actions = self.core.actions
         self.scene = self.core.scene
         self.dt = self.core.dt
         self.terminate_on_collision = self.simulation.terminate_on_collision

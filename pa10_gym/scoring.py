@@ -27,16 +27,23 @@ metric                     unit      definition
                                      when there is none
 ``danger_time``            s         ``dt`` times the steps with a link inside the danger zone
                                      (``info["cost"]``), the forfeited steps all counted
-``success``                          no collision, ``rms_tracking_error <=``
-                                     :data:`SUCCESS_RMS_ERROR` (5 mm) and ``danger_time <=``
-                                     :data:`SUCCESS_DANGER_TIME` (2 s, a fifth of the paper's
-                                     10 s task)
+``success``                          no collision and ``rms_tracking_error <=``
+                                     :data:`SUCCESS_RMS_ERROR` (5 mm); see below
 ``joint_limit_hits``       steps     steps that stopped a joint at its position limit
 ``actions_clipped``        entries   action entries outside [-1, 1] clipped by the env
 ``action_smoothness``                mean norm of the change of action between steps taken
 ``compute_time_per_step``  s         mean time in ``predict`` per step taken (per env when
                                      batched)
 =========================  ========  ==========================================================
+
+Success is defined once, here, from the quantities the reward pays for: the v2 reward
+(:class:`~pa10_gym.reward.RewardV2`) pays for tracking with a fine kernel whose scale is the
+success tolerance, and a collision ends the episode and costs its penalty. Time in the danger
+zone is not part of success: it is the constraint cost of safe RL (``info["cost"]``), which the
+reward pays for only through its switchable clearance shaping, so a success that counted it
+would mean different things for a reward-driven agent and a constrained one. ``danger_time`` is
+reported beside success instead. (Until this definition, success also required a danger time
+of at most 2 s, which the reward barely charged: return and success disagreed.)
 
 :func:`summarize` gives each metric's mean, standard deviation and worst value over episodes
 (the minimum for ``episode_return``, ``min_clearance``, ``collision_time`` and ``success``,
@@ -57,7 +64,6 @@ from pa10_gym.scene import DEFAULT_SCENE
 
 __all__ = [
     "LOWER_IS_WORSE",
-    "SUCCESS_DANGER_TIME",
     "SUCCESS_RMS_ERROR",
     "EpisodeMetrics",
     "EpisodeRecord",
@@ -70,10 +76,9 @@ __all__ = [
     "summarize",
 ]
 
-#: Largest RMS tracking error of a successful episode [m].
+#: Largest RMS tracking error of a successful episode [m]: the fine tracking kernel's scale
+#: (:attr:`pa10_gym.reward.RewardV2.tracking_scale`).
 SUCCESS_RMS_ERROR = 0.005
-#: Largest danger time of a successful episode [s].
-SUCCESS_DANGER_TIME = 2.0
 
 
 @runtime_checkable
@@ -333,7 +338,7 @@ class EpisodeMetrics:
         collision: whether any link touched an obstacle.
         collision_time: time of the first collision, ``H dt`` without one [s].
         danger_time: time with a link inside the danger zone, forfeited steps included [s].
-        success: no collision, RMS error <= :data:`SUCCESS_RMS_ERROR`, danger time <= :data:`SUCCESS_DANGER_TIME`.
+        success: no collision and RMS error <= :data:`SUCCESS_RMS_ERROR` (the module docstring says why).
         joint_limit_hits: steps that stopped a joint at its limit.
         actions_clipped: action entries clipped by the env.
         action_smoothness: mean norm of the change of the applied action (the given action clipped
@@ -378,7 +383,7 @@ def episode_metrics(record: EpisodeRecord) -> EpisodeMetrics:
         collision=collided,
         collision_time=float(record.time[first]) if first is not None else float(horizon * record.dt),
         danger_time=danger_time,
-        success=(not collided) and rms <= SUCCESS_RMS_ERROR and danger_time <= SUCCESS_DANGER_TIME,
+        success=(not collided) and rms <= SUCCESS_RMS_ERROR,
         joint_limit_hits=int(np.sum(record.joint_limit_hit)),
         actions_clipped=int(np.sum(record.action_clipped)),
         action_smoothness=float(np.mean(np.linalg.norm(da, axis=-1))) if len(da) else 0.0,

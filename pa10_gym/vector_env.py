@@ -100,6 +100,7 @@ class PA10AvoidVectorEnv(VectorEnv):
         self.task = self.core.task
         self.robot = self.core.robot
         self.layout = self.core.layout
+        self.actions = self.core.actions
         self.dt = self.core.dt
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps

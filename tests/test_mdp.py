@@ -18,7 +18,6 @@ from pa10_gym.reward import REWARD_TERMS, Reward
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.scene import DEFAULT_SCENE
 from pa10_gym.scoring import (
-    SUCCESS_DANGER_TIME,
     SUCCESS_RMS_ERROR,
     EpisodeRecord,
     ZeroPolicy,
@@ -327,13 +326,11 @@ def test_an_earlier_collision_never_scores_better():
         previous = m
 
 
-def test_success_needs_all_three_conditions():
-    limit = round(SUCCESS_DANGER_TIME / 0.01)
-    ok = _record(1000, 1000, None, error=0.999 * SUCCESS_RMS_ERROR, cost_steps=limit)
-    assert episode_metrics(ok).success
+def test_success_needs_no_collision_and_tracking_within_the_tolerance_whatever_the_danger_time():
+    ok = _record(1000, 1000, None, error=0.999 * SUCCESS_RMS_ERROR, cost_steps=1000)
+    assert episode_metrics(ok).success and episode_metrics(ok).danger_time == pytest.approx(10.0)
     assert not episode_metrics(_record(1000, 1000, None, error=1.01 * SUCCESS_RMS_ERROR)).success
-    assert not episode_metrics(_record(1000, 1000, None, cost_steps=limit + 1)).success
-    assert not episode_metrics(_record(1000, 1000, 1000)).success
+    assert not episode_metrics(_record(1000, 1000, 1000, error=0.5 * SUCCESS_RMS_ERROR)).success
 
 
 @pytest.mark.parametrize("env_id", ["PA10AvoidRandom-v1", "PA10AvoidMoving-v1"])
