@@ -311,6 +311,7 @@ def test_latency_applies_each_action_that_many_periods_late(latency):
     delayed = np.concatenate([np.zeros((latency, 7), np.float32), actions[:-latency]])
     prompt = _rollout(PA10AvoidEnv("random", reward="v2"), delayed)
     for (obs_a, r_a, info_a), (obs_b, r_b, info_b) in zip(late, prompt, strict=True):
+        np.testing.assert_array_equal(obs_a, obs_b)
         np.testing.assert_array_equal(info_a["q"], info_b["q"])
         assert r_a == r_b
     # A reset empties the queue: the first steps after it apply zeros.
