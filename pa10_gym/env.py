@@ -24,7 +24,7 @@ from pa10_gym.obstacles import ObstacleSet, PaddedObstacles
 from pa10_gym.reward import Reward, RewardV2, StepReward
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.scene import DEFAULT_SCENE, SceneBox
-from pa10_gym.simulation import Measurement, Simulation, Transition, delay_actions
+from pa10_gym.simulation import Measurement, Simulation, Transition, delay_actions, noise_generator
 from pa10_gym.tasks import RandomTask, Scenario, Task, make_task
 from pa10_gym.trajectories import Trajectory
 
@@ -409,6 +409,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._q = np.zeros(n)
         self._joint_velocity = np.zeros(n)
         self._pending = np.zeros((self.core.action_latency, self.action_space.shape[0]))
+        self._noise_rng: np.random.Generator | None = None
         self._steps = 0
         self._horizon = 0
         self._time = 0.0
@@ -438,6 +439,8 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode: draw a scenario from the task (or take it from ``options``)."""
         super().reset(seed=seed)
+        if self.simulation.noise_size and (seed is not None or self._noise_rng is None):
+            self._noise_rng = noise_generator(self.np_random)
         scenario = scenario_from_options(self.core, self.np_random, options)
         self._scenario = scenario
         self._trajectory = scenario.trajectory
@@ -518,9 +521,9 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------------------------------
     def _noise(self) -> np.ndarray | None:
-        """Standard normals of the observation's sensor noise, from the env's generator (``None`` without)."""
+        """Standard normals of the observation's sensor noise (``None`` without), from the noise generator."""
         size = self.simulation.noise_size
-        return self.np_random.standard_normal(size) if size else None
+        return self._noise_rng.standard_normal(size) if size else None
 
     def _accept(self, tr: Transition) -> None:
         self._q = tr.q

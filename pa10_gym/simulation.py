@@ -33,6 +33,7 @@ __all__ = [
     "delay_actions",
     "integrate_joints",
     "measure",
+    "noise_generator",
     "observe",
     "step_info",
 ]
@@ -567,3 +568,13 @@ def delay_actions(pending: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, 
         return action, pending
     applied = pending[..., 0, :]
     return applied, np.concatenate([pending[..., 1:, :], action[..., None, :]], axis=-2)
+
+
+def noise_generator(scenario_rng: np.random.Generator) -> np.random.Generator:
+    """The generator of an env's sensor noise, derived from its scenario generator's seed.
+
+    A child of the scenario generator's seed sequence: it draws nothing from the scenario stream,
+    so sensor noise never changes which scenarios the seeds give, and scenarios can be drawn
+    ahead of the episodes that use them.
+    """
+    return np.random.Generator(np.random.PCG64(scenario_rng.bit_generator.seed_seq.spawn(1)[0]))

@@ -19,14 +19,17 @@ from gymnasium.vector.utils import batch_space
 
 from pa10_gym.arrays import map_arrays
 from pa10_gym.env import apply_options, check_options, check_render_size, make_core, validate_action
-from pa10_gym.errors import ConfigurationError
+from pa10_gym.errors import ConfigurationError, check_integer
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.rendering import ArmRenderer
-from pa10_gym.simulation import Transition, delay_actions
+from pa10_gym.simulation import Transition, delay_actions, noise_generator
 from pa10_gym.tasks import Scenario, sample_scenarios
 from pa10_gym.trajectories import Trajectory
 
-__all__ = ["PA10AvoidVectorEnv"]
+__all__ = ["MAX_AHEAD_PER_ENV", "PA10AvoidVectorEnv"]
+
+#: Scenarios per env that :meth:`PA10AvoidVectorEnv.sample_ahead` keeps at most.
+MAX_AHEAD_PER_ENV = 4
 
 
 class PA10AvoidVectorEnv(VectorEnv):
@@ -118,6 +121,8 @@ class PA10AvoidVectorEnv(VectorEnv):
 
         n = self.num_envs
         self._rngs = [seeding.np_random()[0] for _ in range(n)]
+        self._noise_rngs: list[np.random.Generator | None] = [None] * n
+        self._ahead: dict[int, tuple[Scenario, np.random.Generator]] = {}
         self._scenarios: list[Scenario | None] = [None] * n
         self._trajectory: Trajectory | None = None
         self._obstacles: PaddedObstacles | None = None
@@ -158,11 +163,39 @@ class PA10AvoidVectorEnv(VectorEnv):
         if self._transition is None and not mask.all():
             raise gym.error.ResetNeeded("the first reset must reset every env; drop options['reset_mask']")
         seeds = self._seeds(seed)
+        drawn: dict[int, Scenario] = {}
         for i in np.flatnonzero(mask):
-            if seeds[i] is not None or self._scenarios[i] is None:
+            if seeds[i] is not None and seeds[i] in self._ahead:
+                drawn[int(i)], self._rngs[i] = self._ahead.pop(seeds[i])
+            elif seeds[i] is not None or self._scenarios[i] is None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-        tr = self._reset_envs(np.flatnonzero(mask), options)
+            if self.simulation.noise_size and (seeds[i] is not None or self._noise_rngs[i] is None):
+                self._noise_rngs[i] = noise_generator(self._rngs[i])
+        tr = self._reset_envs(np.flatnonzero(mask), options, drawn)
         return tr.observation.copy(), _vector_info(tr.info)
+
+    def sample_ahead(self, seeds: list[int]) -> None:
+        """Draw the scenarios of ``seeds`` now, in one batch, for the seeded resets that will ask for them.
+
+        A reset of env ``i`` with seed ``s`` then takes the scenario (and the generator state after
+        it) drawn here instead of drawing it alone: the same scenario, at the cost per env of a
+        large batch (:meth:`~pa10_gym.tasks.RandomTask.sample_batch`). At most
+        :data:`MAX_AHEAD_PER_ENV` scenarios per env are kept, the oldest dropped first.
+
+        Raises:
+            ConfigurationError: for a seed that is not an integer >= 0.
+        """
+        fresh = []
+        for seed in dict.fromkeys(seeds):
+            check_integer("seeds", seed, 0)
+            if seed not in self._ahead:
+                fresh.append(int(seed))
+        if not fresh:
+            return
+        rngs = [seeding.np_random(seed)[0] for seed in fresh]
+        self._ahead.update(zip(fresh, zip(sample_scenarios(self.task, rngs), rngs, strict=True), strict=True))
+        for stale in list(self._ahead)[: max(0, len(self._ahead) - MAX_AHEAD_PER_ENV * self.num_envs)]:
+            del self._ahead[stale]
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every env; finished episodes are reset as ``autoreset_mode`` says (see the class docstring)."""
@@ -278,12 +311,17 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise ConfigurationError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")
         return seeds
 
-    def _reset_envs(self, index: np.ndarray, options: dict[str, Any]) -> Transition:
-        """Draw new scenarios for envs ``index`` and return the merged transition of all envs."""
+    def _reset_envs(
+        self, index: np.ndarray, options: dict[str, Any], drawn: dict[int, Scenario] | None = None
+    ) -> Transition:
+        """Draw new scenarios for envs ``index`` (those in ``drawn`` have theirs) and return the merged
+        transition of all envs."""
         k = self.layout.max_obstacles
         check_options(options)
-        drawn = sample_scenarios(self.task, [self._rngs[i] for i in index])
-        fresh = [apply_options(self.core, scenario, options) for scenario in drawn]
+        drawn = dict(drawn or {})
+        pending = [int(i) for i in index if int(i) not in drawn]
+        drawn.update(zip(pending, sample_scenarios(self.task, [self._rngs[i] for i in pending]), strict=True))
+        fresh = [apply_options(self.core, drawn[int(i)], options) for i in index]
         for i, sc in zip(index, fresh, strict=True):
             self._scenarios[i] = sc
         rows_traj = Trajectory.stack([sc.trajectory for sc in fresh])
@@ -312,11 +350,11 @@ class PA10AvoidVectorEnv(VectorEnv):
         return merged
 
     def _noise(self, index: np.ndarray) -> np.ndarray | None:
-        """Standard normals of the sensor noise of envs ``index``, each from its env's generator (``None`` without)."""
+        """Standard normals of the sensor noise of envs ``index``, each from its env's noise generator."""
         size = self.simulation.noise_size
         if not size:
             return None
-        return np.stack([self._rngs[i].standard_normal(size) for i in index])
+        return np.stack([self._noise_rngs[i].standard_normal(size) for i in index])
 
     def _accept(self, tr: Transition) -> None:
         self._q = tr.q
@@ -335,12 +373,18 @@ def _take_transition(tr: Transition, order: np.ndarray) -> Transition:
 
 
 def _merge_transition(base: Transition, index: np.ndarray, rows: Transition) -> Transition:
-    """``base`` with batch entries ``index`` replaced by ``rows``."""
+    """``base`` with batch entries ``index`` replaced by ``rows``, written in place.
+
+    The env owns its transition's arrays (``step`` and ``reset`` hand out copies), so the rows of
+    the envs that reset are written into them instead of copying every env's arrays.
+    """
 
     def put(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        out = np.array(a, copy=True)
-        out[index] = b
-        return out
+        a = np.asarray(a)
+        if not a.flags.writeable or a.ndim == 0:
+            a = np.array(a, copy=True)
+        a[index] = b
+        return a
 
     return map_arrays(put, base, rows)
 

@@ -455,3 +455,27 @@ def test_v2_ids_keep_the_seeds_to_scenarios_map_of_v1():
             np.testing.assert_array_equal(sa.initial_configuration, sb.initial_configuration)
             for f in dataclasses.fields(sa.obstacles):
                 np.testing.assert_array_equal(getattr(sa.obstacles, f.name), getattr(sb.obstacles, f.name))
+
+
+def test_scenarios_sampled_ahead_are_the_scenarios_of_their_seeds():
+    kwargs = {"sensor_noise": 0.01}
+    ahead = gym.make_vec("PA10AvoidMoving-v2", num_envs=4, vectorization_mode="vector_entry_point", **kwargs)
+    plain = gym.make_vec("PA10AvoidMoving-v2", num_envs=4, vectorization_mode="vector_entry_point", **kwargs)
+    seeds = [[10, 11, 12, 13], [20, 21, 22, 23]]
+    ahead.unwrapped.sample_ahead(seeds[0] + seeds[1])
+    rng = np.random.default_rng(0)
+    for round_seeds in seeds:
+        obs_a, _ = ahead.reset(seed=round_seeds)
+        obs_p, _ = plain.reset(seed=round_seeds)
+        np.testing.assert_array_equal(obs_a, obs_p)
+        for _ in range(20):
+            action = rng.uniform(-0.5, 0.5, (4, 7)).astype(np.float32)
+            np.testing.assert_array_equal(ahead.step(action)[0], plain.step(action)[0])
+        # an unseeded reset continues each env's generator as a plain reset does
+        mask = np.array([True, False, True, False])
+        np.testing.assert_array_equal(
+            ahead.reset(options={"reset_mask": mask})[0], plain.reset(options={"reset_mask": mask})[0]
+        )
+    assert ahead.unwrapped._ahead == {}
+    with pytest.raises(ConfigurationError, match="seeds must be an integer"):
+        ahead.unwrapped.sample_ahead([1.5])
