@@ -258,15 +258,33 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     The kinematic obstacle-avoidance problem of Liu & Wang (ISNN 2005): the arm's flange must
     follow a desired path ``r_d(t)`` while every link stays out of each obstacle's danger zone
     (clearance below ``danger_distance``). The arm is velocity-controlled: the action sets the
-    joint velocities for one control period ``dt``. A task (trajectory + obstacles) is drawn at
-    every reset; the robot model, the task and the reward are separate pieces composed here.
+    joint velocities for one control period ``dt * frame_skip``. A task (trajectory + obstacles)
+    is drawn at every reset; the robot model, the action map, the task and the reward are separate
+    pieces composed here. Two versions of the MDP are registered: ``-v2`` (to learn on, the
+    defaults below marked v2) and ``-v1`` (the keyword defaults).
 
     ## Action space
-    ``Box(-1, 1, (7,), float32)``: joint velocity as a fraction of each joint's velocity limit
-    (1, 1, 2, 2, 2, 2 pi, 2 pi rad/s). Entries outside [-1, 1] are clipped (``info["action_clipped"]``
-    counts them); integer dtypes and wrong shapes raise ``ShapeError``, NaN and inf
-    ``NonFiniteError`` (both ``ValueError``). Positions integrate exactly under a zero-order hold,
-    ``q <- q + dt * q_dot``; a joint that would pass its position limit stops there (``info["joint_limit_hit"]``).
+    ``Box(-1, 1, (m,), float32)``, by ``action_mode`` (:mod:`pa10_gym.actions`):
+
+    - ``"joint_velocity"`` (``m = 7``). v1 (``action_fine_speed=None``): the joint velocity as a
+      fraction of each joint's limit (1, 1, 2, 2, 2, 2 pi, 2 pi rad/s). v2 (``action_fine_speed=0.25``
+      rad/s): joint ``j`` moves at ``q_dot_max_j (s_j a + (1 - s_j) a^3)``, ``s_j = min(1, 0.25 /
+      q_dot_max_j)``: one unit of action near zero is 0.25 rad/s on every joint (the size of the
+      annealing network's motions: its median speed maps to ``|a|`` of 0.1-0.4 instead of 0.01-0.13),
+      and ``|a| = 1`` still reaches every limit.
+    - ``"ee_velocity"`` (``m = 10``): a flange velocity (3 entries; the same curve, 0.1 m/s per
+      unit near zero, 1 m/s at ``|a| = 1``) and a joint velocity (7 entries, the joint curve) whose
+      null-space part is added, resolved by damped least squares with the nominal model
+      (``q_dot = J^+ v + (I - J^+ J) q_dot_null``, ``lambda = 0.01`` m).
+
+    Entries outside [-1, 1] are clipped (``info["action_clipped"]`` counts them, and in the
+    end-effector mode the resolved joint velocities beyond their limits); integer dtypes and wrong
+    shapes raise ``ShapeError``, NaN and inf ``NonFiniteError`` (both ``ValueError``). Positions
+    integrate exactly under a zero-order hold, ``q <- q + dt * q_dot``, ``frame_skip`` times per
+    action; a joint that would pass its position limit stops there (``info["joint_limit_hit"]``).
+    With ``action_latency = k`` each action takes effect ``k`` control periods after it is given
+    (zeros before the first; a reset empties the queue). Controllers act through the same map
+    (:meth:`~pa10_gym.actions.ActionMap.action` turns their joint velocity into the action).
 
     ## Observation space
     A flat float32 ``Box`` of length ``27 + 20 K`` (``K = max_obstacles``, default 4, so 107),
@@ -294,61 +312,93 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     with ``c = S.diagonal + max link radius + S.max_radius``. The clearance vector of a link is
     its clearance times the unit vector from the obstacle's centre to the link's critical point.
     Empty obstacle slots are all zeros. :meth:`ObservationLayout.decode` (``env.unwrapped.layout``)
-    names the fields of one observation or a batch. The arm cannot leave the scene box (it holds
-    the ball of the arm's reach); every reset checks that the target and the obstacles stay in it
-    over ``[0, T]`` (closed-form bounds), and after ``T`` both rest, so no observation leaves its
-    bounds. A reset option outside the box raises a ``ConfigurationError`` naming the option,
-    the bound and the value.
+    names the fields of one observation or a batch. The observation is what a real controller
+    has: the joint readings and the nominal PA10-7C model (``env.unwrapped.robot``), from which
+    the end-effector position, the tracking error and the clearance vectors are computed, so
+    under ``model_error`` they differ from the simulated arm's, and under ``sensor_noise`` they
+    follow the noisy readings. The arm cannot leave the scene box (it holds the ball of the arm's
+    reach); every reset checks that the target and the obstacles stay in it over ``[0, T]``
+    (closed-form bounds), and after ``T`` both rest, so no observation leaves its bounds. A reset
+    option outside the box raises a ``ConfigurationError`` naming the option, the bound and the value.
 
     ## Rewards
     ``tracking + clearance + action + smoothness + joint_limit + collision``, each reported as
-    ``info["reward_<name>"]`` (see :class:`~pa10_gym.reward.Reward` for the definitions and the
-    proof): ``tracking_weight * (1 - tanh(||r_d - r|| / tracking_scale))`` in [0, 1] by default,
-    a squared barrier on the smallest clearance inside the danger zone ``d_T = 0.05`` m, small
-    costs of action, of action change and of joint-limit stops, and a collision that ends the
-    episode is worth ``F * r_min - collision_penalty`` with ``F`` the steps it forfeits and
-    ``r_min`` the worst reward of any other step. Every collision-free continuation of any
-    history earns more than colliding, so no policy gains by ending an episode early.
-    ``info["cost"]`` is the safety signal (1 inside the danger zone); pass
-    ``clearance_weight=0`` to keep reward and cost apart for constrained RL.
+    ``info["reward_<name>"]``, summed over the simulation periods of a control step.
+
+    - v2 (:class:`~pa10_gym.reward.RewardV2`, ``reward="v2"``): every term is the share of its
+      weight that the step earns, so every step without collision earns ``r`` in ``[0, 1.7]``;
+      tracking ``0.5 (1 - tanh(e / 5 mm)) + 0.5 (1 - ln(1 + e / 2 cm) / ln(1 + D / 2 cm))`` (``D``
+      the scene's diagonal) has a slope of at least 0.012 per m at every error; clearance
+      ``0.5 (1 - barrier)`` (0 switches the shaping off); action and smoothness ``0.05 (1 - cost)``;
+      joint limit 0.1 unless a joint stopped at its limit. A collision that ends the episode is
+      worth exactly ``-200`` (its other terms zero): since no other step is negative, ending early
+      never pays, and one collision costs 200 plus the steps it forfeits, not thousands of steps.
+    - v1 (:class:`~pa10_gym.reward.Reward`): ``1 - tanh(e / 5 cm)`` in [0, 1], costs below zero, a
+      collision worth ``F * r_min - 10`` with ``F`` the steps it forfeits (about -2150 early on).
+
+    ``info["cost"]`` is the safety signal of constrained RL: the share of the control step's
+    simulation periods with a link inside the danger zone ``d_T = 0.05`` m (1.0 or 0.0 without
+    frame skip, 1.0 on a collision). See the reward classes for the definitions and proofs.
 
     ## Starting state
     The task's initial configuration (the paper's ``[0, -pi/4, 0, pi/2, 0, -pi/4, 0]`` for
     ``task="paper"``, perturbed for random tasks), zero joint velocity, ``t = 0``. Random and
     moving scenarios start safe: every link at least ``d_T`` from every obstacle surface. Moving
     obstacles still come into the arm's way (placed next to a link of the nominal motion, moving
-    toward it, up to 0.2 m/s); with the DANN on the first 100 scenarios of each suite
-    (``python scripts/measure_mdp.py``) the moving suite is the harder test: collision rate 0.11
-    against 0.01, mean smallest clearance 33.3 mm against 43.1 mm, mean return 711 against 966
+    toward it, up to 0.2 m/s times ``obstacle_speed_scale``); with the DANN on the first 100
+    scenarios of each suite (``python scripts/measure_mdp.py``) the moving suite is the harder
+    test: collision rate 0.11 against 0.01, mean smallest clearance 33.3 mm against 43.1 mm
     (danger time 1.54 s against 2.15 s: moving obstacles pass by rather than stay).
 
     ## Episode end
     - Termination: a link touches or overlaps an obstacle (clearance <= 1e-9 m), when
       ``terminate_on_collision`` is true.
-    - Truncation: not by the env; registration's ``max_episode_steps`` (1000 = 10 s at the default
-      ``dt``) ends the episode at the task's end, the horizon ``H = round(T / dt)`` the collision
-      term counts on. With another ``dt`` pass ``max_episode_steps=round(T / dt)`` to
-      ``gym.make``. After ``T`` the target rests at the path's end and the obstacles where they are.
+    - Truncation: at the task's horizon ``H = round(T / (dt * frame_skip))`` control steps (1000 by
+      default), by the env itself with ``truncate_at_horizon`` (v2), else by registration's
+      ``max_episode_steps`` (v1: with another ``dt`` pass ``max_episode_steps=round(T / dt)`` to
+      ``gym.make``). After ``T`` the target rests at the path's end and the obstacles where they are.
 
     ## Info
-    Flat, only scalars and arrays (:data:`pa10_gym.simulation.INFO_KEYS`): ``q``, ``ee_position``,
-    ``target_position``, ``tracking_error`` [m], ``clearance`` (links x obstacle slots [m],
-    ``inf`` for empty slots), ``min_clearance``, ``collision``, ``cost`` (1.0 while any link is
-    inside the danger zone or colliding, else 0.0), ``joint_limit_hit``, ``action_clipped``,
-    ``time`` [s], and ``reward_tracking``, ``reward_clearance``, ``reward_action``,
-    ``reward_smoothness``, ``reward_joint_limit``, ``reward_collision`` (floats summing to the reward).
+    Flat, only scalars and arrays (:data:`pa10_gym.simulation.INFO_KEYS`), all of the simulated
+    arm: ``q``, ``ee_position``, ``target_position``, ``tracking_error`` [m], ``clearance`` (links x
+    obstacle slots [m], ``inf`` for empty slots), ``min_clearance``, ``collision``, ``cost``,
+    ``joint_limit_hit``, ``action_clipped``, ``time`` [s], and ``reward_tracking``,
+    ``reward_clearance``, ``reward_action``, ``reward_smoothness``, ``reward_joint_limit``,
+    ``reward_collision`` (floats summing to the reward). Scores (:mod:`pa10_gym.scoring`) come from it.
 
     ## Arguments
     - ``task``: ``"paper"``, ``"random"``, ``"moving"`` or a :class:`~pa10_gym.tasks.Task`.
-    - ``reward``: the :class:`~pa10_gym.reward.Reward` (default :data:`DEFAULT_REWARD`); any of its
-      fields (``danger_distance``, ``tracking_weight``, ``clearance_weight``, ...) may also be
-      given as a keyword and replaces that field.
-    - ``dt``: control period [s], > 0 (default 0.01).
+    - ``reward``: ``"v1"``, ``"v2"``, a :class:`~pa10_gym.reward.Reward` or a
+      :class:`~pa10_gym.reward.RewardV2` (default v1; v2 ids ``"v2"``); any of its fields
+      (``danger_distance``, ``tracking_weight``, ``clearance_weight``, ...) may also be given as a
+      keyword and replaces that field.
+    - ``dt``: simulation period [s], > 0 (default 0.01).
+    - ``frame_skip``: simulation periods per action, an integer in [1, 100] (default 1).
+    - ``action_mode``: ``"joint_velocity"`` (default) or ``"ee_velocity"``.
+    - ``action_fine_speed``: joint speed of one unit of action near zero [rad/s], or ``None`` for
+      the v1 linear action (default ``None``; v2 ids 0.25).
     - ``terminate_on_collision``: end the episode on collision (default True).
+    - ``truncate_at_horizon``: truncate at the task's horizon (default False; v2 ids True).
     - ``max_obstacles``: obstacle slots in the observation (default 4).
-    - ``robot``: the :class:`~pa10_gym.robot.RobotModel` (default the PA10-7C, point links).
+    - ``robot``: the nominal :class:`~pa10_gym.robot.RobotModel` (default the PA10-7C, point links).
     - ``scene``: the :class:`~pa10_gym.scene.SceneBox` bounding the observations.
     - ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"``; ``render_width``, ``render_height`` [px].
+
+    Handicaps, all off by default, applied the same way to every policy (each raises one
+    ``ConfigurationError`` naming it when out of range):
+
+    - ``model_error`` [m and rad], in [0, 0.1], and ``model_error_seed`` (integer >= 0, default 0): a
+      calibration gap. The simulated arm's non-zero DH lengths and its joint zeros get Gaussian
+      errors of this standard deviation, drawn once from the seed (the same arm at every reset,
+      :meth:`~pa10_gym.robot.RobotModel.perturbed`); the observation and every controller keep
+      the nominal model, while reward, cost, collisions, info and scores are of the simulated arm.
+    - ``sensor_noise`` [rad and m], in [0, 0.1]: Gaussian noise of this standard deviation on the
+      observed joint positions and obstacle centres (drawn each step from a generator derived
+      from the reset seed, apart from the scenario stream).
+    - ``action_latency``: control periods between an action and its effect, an integer in [0, 100].
+    - ``observe_obstacle_velocity`` (default True): False shows zeros for the obstacle velocities.
+    - ``obstacle_speed_scale``: moving obstacles up to this multiple of 0.2 m/s, in (0, 10] (the
+      scene's 2 m/s); only for tasks with moving obstacles.
 
     ``reset(options=...)`` accepts ``initial_configuration`` (shape (7,), within limits),
     ``trajectory`` (a :class:`~pa10_gym.trajectories.Trajectory`) and ``obstacles`` (an
@@ -369,6 +419,13 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
       the static one); finite observation bounds from the scene box (``check_env``
       silent) and reset options checked against it; flat info (``reward_<name>``); phase and
       obstacles rest after ``T``.
+    - v2: a reward a learner can climb from anywhere (every term in ``[0, weight]``, a
+      logarithmic tracking term with slope at every error, a collision worth -200 instead of about
+      -2150: v1's tracking slope at 12 cm was 3 % of its slope at zero, and PPO from scratch scored
+      below standing still); joint actions on a curve whose fine scale fits the task (v1's white
+      exploration noise was larger than the whole signal on five joints); an end-effector action
+      mode; ``frame_skip``; truncation at the horizon; the handicaps; success no longer counts
+      danger time (:mod:`pa10_gym.scoring`). Same scenarios for the same seeds as v1.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
