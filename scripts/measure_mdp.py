@@ -1,6 +1,9 @@
-"""Measurements behind the v1 MDP's documentation: reward shares, suite difficulty, safe starts, reset cost.
+"""Measurements behind the MDP's documentation: reward shares, suite difficulty, safe starts, reset cost,
+and the v2 calibration (anchors, normalised scores, the annealing network under each handicap).
 
     python scripts/measure_mdp.py [--episodes 100] [--share-episodes 20] [--seed 0]
+    python scripts/measure_mdp.py --calibration [--episodes 100] [--sweep-episodes 50] \
+        [--out docs/results/calibration.json --doc docs/mdp-v2.md]
 
 Runs the annealing network (``dann``) on the paper scenario and on the first scenarios of the
 random and moving suites (batched over a vector env), and prints Markdown tables:
@@ -16,7 +19,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import platform
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -24,8 +30,10 @@ import numpy as np
 import pa10_gym  # noqa: F401  (registers the env ids)
 from baselines.policy import make_policy
 from pa10_gym.env import DEFAULT_REWARD
+from pa10_gym.files import write_json, write_text
 from pa10_gym.reward import REWARD_TERMS
-from pa10_gym.scoring import episode_metrics, run_vector_episodes, summarize
+from pa10_gym.scoring import RandomPolicy, episode_metrics, run_vector_episodes, summarize
+from pa10_gym.suites import HANDICAP_SWEEPS, V2_SUITES, Suite
 from pa10_gym.tasks import make_task
 from pa10_gym.vector_env import PA10AvoidVectorEnv
 
@@ -130,12 +138,161 @@ def reset_cost(count: int) -> str:
     return "\n".join(lines)
 
 
+# ----------------------------------------------------------------------------------------------
+# v2 calibration
+# ----------------------------------------------------------------------------------------------
+#: The anchors scored beside the DANN: standing still, uniform random actions, the pseudo-inverse.
+ANCHORS = ("zero", "random", "pinv", "dann")
+#: Metrics of the calibration tables: (key, statistic, title, factor).
+CALIBRATION_METRICS = (
+    ("episode_return", "mean", "return", 1.0),
+    ("rms_tracking_error", "mean", "RMS error [mm]", 1e3),
+    ("collision", "mean", "collision rate", 1.0),
+    ("danger_time", "mean", "danger time [s]", 1.0),
+    ("success", "mean", "success rate", 1.0),
+)
+
+
+def anchor_policy(name: str, vec):
+    """A policy of the vector env ``vec``: a controller by name, or uniform random actions."""
+    if name == "random":
+        return RandomPolicy(vec.single_action_space.shape[0], seed=0)
+    return make_policy(name, vec)
+
+
+def score(suite: Suite, name: str, seeds: list[int], **extra) -> dict[str, float]:
+    """Mean metrics of policy ``name`` on ``suite`` (plus ``extra`` env settings) over ``seeds``."""
+    vec = suite.make_vec(len(seeds), **extra)
+    records = run_vector_episodes(vec, anchor_policy(name, vec), seeds)
+    vec.close()
+    summary = summarize([episode_metrics(r) for r in records])
+    return {key: float(summary[key][stat]) for key, stat, _, _ in CALIBRATION_METRICS}
+
+
+def normalised(value: float, zero: float, dann: float) -> float:
+    """``(R - R_zero) / (R_dann - R_zero)``: 0 for standing still, 1 for the DANN."""
+    return (value - zero) / (dann - zero)
+
+
+def run_calibration(episodes: int, sweep_episodes: int, seed: int, out: str | None, doc: str | None) -> dict:
+    """Score the anchors on every v2 suite and sweep every handicap for the DANN; print (and write) the tables."""
+    started = time.time()
+    load_start = os.getloadavg()
+    seeds = list(range(seed, seed + episodes))
+    suites: dict[str, dict[str, dict[str, float]]] = {}
+    for name, suite in V2_SUITES.items():
+        suite_seeds = [seed] if name == "paper" else seeds
+        suites[name] = {policy: score(suite, policy, suite_seeds) for policy in ANCHORS}
+        zero, dann = suites[name]["zero"]["episode_return"], suites[name]["dann"]["episode_return"]
+        for policy in ANCHORS:
+            suites[name][policy]["score_norm"] = normalised(suites[name][policy]["episode_return"], zero, dann)
+        print(f"calibrated {name} ({time.time() - started:.0f} s)", file=sys.stderr)
+    sweep_seeds = list(range(seed, seed + sweep_episodes))
+    sweeps: dict[str, list[dict[str, float]]] = {}
+    for name, sweep in HANDICAP_SWEEPS.items():
+        base = V2_SUITES[sweep.base]
+        zero = score(base, "zero", sweep_seeds)["episode_return"]
+        rows = [dict(score(base, "dann", sweep_seeds, **{sweep.argument: size}), size=size) for size in sweep.sizes]
+        for row in rows:  # the first size is the handicap's off value
+            row["score_norm"] = normalised(row["episode_return"], zero, rows[0]["episode_return"])
+        sweeps[name] = rows
+        print(f"swept {name} ({time.time() - started:.0f} s)", file=sys.stderr)
+    result = {
+        "command": "python scripts/measure_mdp.py --calibration " + " ".join(sys.argv[2:]),
+        "episodes": episodes,
+        "sweep_episodes": sweep_episodes,
+        "first_seed": seed,
+        "machine": f"{platform.machine()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}",
+        "load_average_start": list(load_start),
+        "load_average_end": list(os.getloadavg()),
+        "wall_time_s": time.time() - started,
+        "suites": {
+            name: {"settings": dict(V2_SUITES[name].settings), "policies": rows} for name, rows in suites.items()
+        },
+        "sweeps": {
+            name: {
+                "argument": HANDICAP_SWEEPS[name].argument,
+                "base": HANDICAP_SWEEPS[name].base,
+                "unit": HANDICAP_SWEEPS[name].unit,
+                "rows": rows,
+            }
+            for name, rows in sweeps.items()
+        },
+    }
+    text = calibration_document(result)
+    print(text)
+    if out:
+        write_json(Path(out), result)
+    if doc:
+        write_text(Path(doc), text)
+    return result
+
+
+def _cell(value: float, factor: float) -> str:
+    return f"{value * factor:.3f}" if factor == 1.0 and abs(value) < 10 else f"{value * factor:.1f}"
+
+
+def calibration_document(result: dict) -> str:
+    """The calibration as Markdown: anchors per suite, then the DANN against each handicap's size."""
+    lines = [
+        "# The v2 MDP, calibrated",
+        "",
+        f"Written by `{result['command']}` in {result['wall_time_s']:.0f} s on {result['machine']}; load average "
+        f"{result['load_average_start'][0]:.1f} at the start and {result['load_average_end'][0]:.1f} at the end.",
+        "",
+        "Every learned result is reported as the normalised score `(R - R_zero) / (R_dann - R_zero)`: 0 is the "
+        "zero-velocity policy (the arm stands still), 1 the annealing network (DANN), both on the same "
+        "scenarios. A score below 0 is worse than not moving. `random` is uniform random actions, `pinv` the "
+        "pseudo-inverse tracker with null-space avoidance.",
+        "",
+        f"## Anchors on every v2 suite ({result['episodes']} scenarios from seed {result['first_seed']}; "
+        "the paper suite is its one scenario)",
+        "",
+        "| suite | settings | policy | score_norm | " + " | ".join(t for _, _, t, _ in CALIBRATION_METRICS) + " |",
+        "| --- | --- | --- | ---: | " + " | ".join("---:" for _ in CALIBRATION_METRICS) + " |",
+    ]
+    for name, entry in result["suites"].items():
+        settings = ", ".join(f"`{k}={v!r}`" for k, v in entry["settings"].items()) or "defaults"
+        for i, (policy, row) in enumerate(entry["policies"].items()):
+            head = f"| {name} | {settings} " if i == 0 else "| | "
+            cells = " | ".join(_cell(row[key], factor) for key, _, _, factor in CALIBRATION_METRICS)
+            lines.append(f"{head}| `{policy}` | {row['score_norm']:.3f} | {cells} |")
+    lines += [
+        "",
+        f"## The DANN under each handicap ({result['sweep_episodes']} scenarios per size)",
+        "",
+        "`score_norm` here is against the zero policy and the unhandicapped DANN on the same base suite: how much "
+        "of its lead over standing still the DANN keeps under the handicap.",
+        "",
+    ]
+    for name, sweep in result["sweeps"].items():
+        unit = f" [{sweep['unit']}]" if sweep["unit"] else ""
+        lines += [
+            f"### {name} (`{sweep['argument']}`{unit}, on {sweep['base']})",
+            "",
+            "| size | score_norm | " + " | ".join(t for _, _, t, _ in CALIBRATION_METRICS) + " |",
+            "| --- | ---: | " + " | ".join("---:" for _ in CALIBRATION_METRICS) + " |",
+        ]
+        for row in sweep["rows"]:
+            cells = " | ".join(_cell(row[key], factor) for key, _, _, factor in CALIBRATION_METRICS)
+            lines.append(f"| {row['size']!r} | {row['score_norm']:.3f} | {cells} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100, help="scenarios per suite for the difficulty table")
     parser.add_argument("--share-episodes", type=int, default=20, help="scenarios per suite for the reward shares")
     parser.add_argument("--seed", type=int, default=0, help="first scenario seed")
+    parser.add_argument("--calibration", action="store_true", help="the v2 calibration instead of the v1 tables")
+    parser.add_argument("--sweep-episodes", type=int, default=50, help="scenarios per handicap size (calibration)")
+    parser.add_argument("--out", default=None, help="write the calibration's numbers to this JSON file")
+    parser.add_argument("--doc", default=None, help="write the calibration's document to this Markdown file")
     args = parser.parse_args()
+    if args.calibration:
+        run_calibration(args.episodes, args.sweep_episodes, args.seed, args.out, args.doc)
+        return
     seeds = list(range(args.seed, args.seed + args.episodes))
     records = {"paper": dann_records(SUITES["paper"], [args.seed])}
     for suite in ("random", "moving"):
