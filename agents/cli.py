@@ -117,8 +117,8 @@ def cmd_rollout(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction`)."""
-    from baselines.reproduction import run_reproduction
+    """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction.experiments`)."""
+    from baselines.reproduction.experiments import run_reproduction
 
     docs = files.check_output_folder(args.docs, "--docs") if args.docs else None
     out = _start_output(args)

@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import pa10_gym
 from agents.training_tasks import TRAINING_TASKS
-from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
+from baselines.policy import CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
 

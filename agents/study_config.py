@@ -54,7 +54,7 @@ from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT, TrainCo
 from agents.evaluation import SUITES
 from agents.registry import load_controller_config
 from agents.training_tasks import TRAINING_TASKS
-from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
+from baselines.policy import CONTROLLER_NAMES
 from pa10_gym import ENV_IDS
 from pa10_gym.errors import ConfigurationError
 

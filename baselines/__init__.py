@@ -3,16 +3,19 @@
 - :mod:`baselines.formulations`: eq. (3), (4), (7/9) and (8) as typed, batched QP data.
 - :mod:`baselines.annealing`: the deterministic annealing network, eq. (10) and (11), stepped per
   control period (:class:`AnnealingController`); its continuous-time run is
-  :func:`baselines.simulation.run_network_ode`.
+  :func:`baselines.reproduction.scenario_runs.run_network_ode`.
 - :mod:`baselines.exact`: the exact QP optimum (quadprog, slack fallback) and eq. (4) solved exactly.
 - :mod:`baselines.dual_network`: eq. (8) by the dual neural network of the paper's reference [4].
 - :mod:`baselines.classical`: pseudo-inverse tracking with null-space escape; the zero command.
 - :mod:`baselines.policy`: the one registry of named controllers, and any controller as a
   stable-baselines3-style policy of the env (options given as ``formulation=``, ``network=`` and
   the controller's own keywords).
-- :mod:`baselines.simulation`: whole-scenario runs and time series.
+- :mod:`baselines.recurrent`: what the two network controllers share (substeps, neurons).
+- :mod:`baselines.scenario_states`: a controller's view of a scenario, one state or a random batch.
+- :mod:`baselines.reproduction`: the paper reproduction (``pa10-gym reproduce``): whole-scenario
+  runs, the paper's experiments and the measurements beyond them, figures and document.
 
-Every controller maps a :class:`~pa10_gym.observation.KinematicState` (one or a batch) to joint
+Every controller maps a :class:`~pa10_gym.state.KinematicState` (one or a batch) to joint
 velocities and a :class:`~baselines.results.ControlResult`; none knows the env.
 """
 
@@ -30,7 +33,7 @@ from baselines.formulations import (
     VelocityQP,
 )
 from baselines.policy import (
-    POLICY_NAMES,
+    CONTROLLER_NAMES,
     ControllerPolicy,
     EnvSettings,
     controller_options,
@@ -39,11 +42,11 @@ from baselines.policy import (
     observation_changer,
 )
 from baselines.results import Controller, ControlResult, SolveStatus
-from baselines.simulation import ScenarioRun, run_controller, run_network_ode, sample_states, scenario_state
+from baselines.scenario_states import sample_states, scenario_state
 
 __all__ = [
+    "CONTROLLER_NAMES",
     "DISCRETE_FEEDBACK_GAIN",
-    "POLICY_NAMES",
     "SCHEMES",
     "AnnealingController",
     "AnnealingNetwork",
@@ -60,7 +63,6 @@ __all__ = [
     "QPController",
     "QPResiduals",
     "QPSolution",
-    "ScenarioRun",
     "SolveStatus",
     "VelocityQP",
     "ZeroController",
@@ -68,8 +70,6 @@ __all__ = [
     "make_controller",
     "make_policy",
     "observation_changer",
-    "run_controller",
-    "run_network_ode",
     "sample_states",
     "scenario_state",
     "solve_velocity_qp",

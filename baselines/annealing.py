@@ -25,7 +25,7 @@ Two ways to run it:
   or implicit Euler throughout), each solved by semismooth Newton
   (:func:`baselines.compiled_qp.advance_annealing`, compiled). It keeps ``u`` between calls, batched
   over a leading axis.
-- :func:`baselines.simulation.run_network_ode` (mode ``ode``): the coupled system ``(theta, u)``
+- :func:`baselines.reproduction.scenario_runs.run_network_ode` (mode ``ode``): the coupled system ``(theta, u)``
   integrated by a stiff scipy integrator with the analytic Jacobian of :func:`network_jacobian`.
 """
 
@@ -38,7 +38,8 @@ import numpy as np
 
 from baselines import compiled_qp
 from baselines.formulations import Formulation, FormulationOptions, ProblemDerivatives, VelocityQP
-from baselines.results import ControlResult, NeuronState, SolveStatus, finish
+from baselines.recurrent import NeuronState, StepMethod, SubstepSettings
+from baselines.results import ControlResult, SolveStatus, finish
 from pa10_gym.compiled_step import as_bool, as_float
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
 from pa10_gym.state import KinematicState
@@ -48,19 +49,13 @@ __all__ = [
     "AnnealingNetwork",
     "NetworkField",
     "PenaltyRows",
-    "check_substep_settings",
-    "coefficient_array",
     "network_field",
     "network_jacobian",
-    "obstacle_weights",
     "penalty_rows",
     "row_weight_rates",
-    "schedule_coefficients",
-    "substep_schedule",
 ]
 
 Weighting = Literal["eq10", "eq11"]
-StepMethod = Literal["euler", "bdf2"]
 
 
 @dataclass(frozen=True)
@@ -118,16 +113,6 @@ class PenaltyRows:
     lower: np.ndarray
     upper: np.ndarray
     columns: np.ndarray
-
-
-def obstacle_weights(problem: VelocityQP, network: AnnealingNetwork) -> np.ndarray:
-    """Weights of the inequality rows, ``B + (I,)``: 1 (eq. 10) or ``gamma ln(d_T / c)`` (eq. 11)."""
-    batch = problem.batch_shape
-    n_in = problem.inequality_active.shape[-1]
-    weights = compiled_qp.obstacle_row_weights(
-        as_bool(problem.inequality_active, (-1, n_in)), *_weight_arguments(problem, network)
-    )
-    return weights.reshape(batch + (n_in,))
 
 
 def _weight_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
@@ -321,53 +306,6 @@ def row_weight_rates(
     return rates[:, rows.columns]
 
 
-def check_substep_settings(substeps: int, substep_ratio: float, method: str, max_newton_iterations: int) -> None:
-    """Validate the implicit-substep settings shared by the recurrent-network controllers.
-
-    Raises:
-        ConfigurationError: naming the setting, its allowed range and the value given.
-    """
-    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
-        raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
-    if not (isinstance(max_newton_iterations, (int, np.integer)) and max_newton_iterations >= 1):
-        raise ConfigurationError(f"max_newton_iterations must be an integer >= 1, got {max_newton_iterations!r}")
-    if not 1.0 <= substep_ratio < 1.0 + np.sqrt(2.0):  # variable-step BDF2 is zero-stable below 1 + sqrt 2
-        raise ConfigurationError(f"substep_ratio must lie in [1, 1 + sqrt 2), got {substep_ratio!r}")
-    if method not in ("euler", "bdf2"):
-        raise ConfigurationError(f"method must be 'euler' or 'bdf2', got {method!r}")
-
-
-def substep_schedule(total: float, count: int, ratio: float) -> np.ndarray:
-    """``count`` substep sizes growing by ``ratio`` that add up to ``total``."""
-    if ratio == 1.0:
-        return np.full(count, total / count)
-    powers = ratio ** np.arange(count)
-    return total * powers / powers.sum()
-
-
-def schedule_coefficients(schedule: np.ndarray, method: StepMethod) -> list[tuple[float, float, float]]:
-    """Per-substep coefficients ``(c, a, b)`` of ``u_{k+1} - c F(u_{k+1}) = a u_k - b u_{k-1}``.
-
-    ``"euler"``: implicit Euler, ``(h_k, 1, 0)``. ``"bdf2"``: the variable-step second-order BDF,
-    ``c = h_k (1 + w) / (1 + 2 w)``, ``a = (1 + w)^2 / (1 + 2 w)``, ``b = w^2 / (1 + 2 w)`` with
-    ``w = h_k / h_{k-1}`` (zero-stable for ``w < 1 + sqrt 2``), started by one implicit-Euler substep.
-    """
-    coefficients = [(float(schedule[0]), 1.0, 0.0)]
-    for k in range(1, len(schedule)):
-        h = float(schedule[k])
-        if method == "euler":
-            coefficients.append((h, 1.0, 0.0))
-            continue
-        w = h / float(schedule[k - 1])
-        coefficients.append((h * (1 + w) / (1 + 2 * w), (1 + w) ** 2 / (1 + 2 * w), w * w / (1 + 2 * w)))
-    return coefficients
-
-
-def coefficient_array(schedule: np.ndarray, method: StepMethod) -> np.ndarray:
-    """:func:`schedule_coefficients` as a float64 array ``(S, 3)`` of rows ``(c, a, b)``, for the compiled_qp."""
-    return np.array(schedule_coefficients(schedule, method), dtype=np.float64).reshape(-1, 3)
-
-
 class AnnealingController:
     """DANN, mode ``step``: the network advanced over one control period per call.
 
@@ -394,6 +332,10 @@ class AnnealingController:
         newton_tolerance: Newton stops when the substep's residual is at most this [rad/s].
         max_newton_iterations: Newton iterations per substep, >= 1; beyond them the state is flagged
             ``NOT_CONVERGED``.
+
+    Attributes:
+        stepping: the period and substep settings above, validated (:class:`~baselines.recurrent.SubstepSettings`).
+        neurons: the neurons ``u`` [rad/s] kept between calls (:class:`~baselines.recurrent.NeuronState`).
     """
 
     def __init__(
@@ -413,35 +355,26 @@ class AnnealingController:
             raise ConfigurationError(f"formulation must be a Formulation, got {type(formulation).__name__}")
         if not isinstance(network, AnnealingNetwork):
             raise ConfigurationError(f"network must be an AnnealingNetwork, got {type(network).__name__}")
-        check_substep_settings(substeps, substep_ratio, method, max_newton_iterations)
-        self.method: StepMethod = method
         self.formulation = formulation
         self.network = network
-        self.period = check_positive("period", period)
-        self.substeps = int(substeps)
-        self.substep_ratio = float(substep_ratio)
-        self.newton_tolerance = check_positive("newton_tolerance", newton_tolerance)
-        self.max_newton_iterations = int(max_newton_iterations)
-        self._schedule = self._make_schedule(self.period)
-        self._coefficients = coefficient_array(self._schedule, method)
-        self._neurons = NeuronState()
+        self.stepping = SubstepSettings(
+            period, substeps, substep_ratio, method, newton_tolerance, max_newton_iterations
+        )
+        self._schedule = self._make_schedule(self.stepping.period)
+        self._coefficients = self.stepping.coefficients(self._schedule)
+        self.neurons = NeuronState()
 
     def _make_schedule(self, period: float) -> np.ndarray:
-        return substep_schedule(period / self.network.epsilon, self.substeps, self.substep_ratio)
+        return self.stepping.schedule(period / self.network.epsilon)
 
     @property
     def options(self) -> FormulationOptions:
         """The formulation's options."""
         return self.formulation.options
 
-    @property
-    def state(self) -> np.ndarray | None:
-        """The neurons ``u`` [rad/s], batch shape of the last call + ``(n,)``, or ``None`` before the first."""
-        return self._neurons.snapshot()
-
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Set ``u = 0`` everywhere (``None``) or where ``mask`` is true (the paper's ``u(0) = 0``)."""
-        self._neurons.reset(mask)
+        self.neurons.reset(mask)
 
     def __call__(self, state: KinematicState) -> ControlResult:
         """Advance the network over one period for ``state`` (batch ``B``)."""
@@ -452,15 +385,15 @@ class AnnealingController:
         problem = self.formulation(state)
         batch = problem.batch_shape
         n = problem.n_variables
-        previous = self._neurons.for_shape(batch + (n,))
+        previous = self.neurons.for_shape(batch + (n,))
         schedule = self._schedule if period is None else self._make_schedule(check_positive("period", period))
         u, iterations, converged, residual = self.advance(problem, previous.reshape(-1, n), schedule)
         u[~np.all(np.isfinite(u), axis=-1)] = 0.0
-        self._neurons.value = u.reshape(batch + (n,))
+        self.neurons.value = u.reshape(batch + (n,))
         status = np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED).reshape(batch)
         return finish(
             problem,
-            self._neurons.snapshot(),
+            self.neurons.snapshot(),
             status,
             iterations=iterations.reshape(batch),
             network_residual=residual.reshape(batch),
@@ -487,9 +420,9 @@ class AnnealingController:
             as_float(problem.lower, (-1, n)),
             as_float(problem.upper, (-1, n)),
             as_float(u, (-1, n)),
-            self._coefficients if schedule is self._schedule else coefficient_array(schedule, self.method),
+            self._coefficients if schedule is self._schedule else self.stepping.coefficients(schedule),
             float(network.alpha),
             float(network.floor),
-            float(self.newton_tolerance),
-            int(self.max_newton_iterations),
+            float(self.stepping.newton_tolerance),
+            self.stepping.max_newton_iterations,
         )

@@ -24,9 +24,9 @@ from __future__ import annotations
 import numpy as np
 
 from baselines import compiled_qp
-from baselines.annealing import StepMethod, check_substep_settings, coefficient_array, substep_schedule
 from baselines.formulations import Formulation, VelocityQP
-from baselines.results import ControlResult, NeuronState, SolveStatus, finish
+from baselines.recurrent import NeuronState, StepMethod, SubstepSettings
+from baselines.results import ControlResult, SolveStatus, finish
 from pa10_gym.compiled_step import as_float
 from pa10_gym.errors import ConfigurationError, check_positive
 from pa10_gym.state import KinematicState
@@ -85,6 +85,10 @@ class DualNetworkController:
         max_newton_iterations: Newton iterations per substep, >= 1; beyond them the state is
             flagged ``NOT_CONVERGED``. How close the network is to its equilibrium (the QP optimum)
             is ``network_residual``, ``max |dy/dtau|``, of the result.
+
+    Attributes:
+        stepping: the period and substep settings above, validated (:class:`~baselines.recurrent.SubstepSettings`).
+        neurons: the neurons ``y`` kept between calls (:class:`~baselines.recurrent.NeuronState`).
     """
 
     def __init__(
@@ -101,24 +105,15 @@ class DualNetworkController:
         self.formulation = Formulation("octant") if formulation is None else formulation
         if not isinstance(self.formulation, Formulation):
             raise ConfigurationError(f"formulation must be a Formulation, got {type(self.formulation).__name__}")
-        check_substep_settings(substeps, substep_ratio, method, max_newton_iterations)
         self.time_constant = check_positive("time_constant", time_constant)
-        self.period = check_positive("period", period)
-        self.substeps = int(substeps)
-        self.substep_ratio = float(substep_ratio)
-        self.method: StepMethod = method
-        self.newton_tolerance = check_positive("newton_tolerance", newton_tolerance)
-        self.max_newton_iterations = int(max_newton_iterations)
-        self._neurons = NeuronState()
-
-    @property
-    def state(self) -> np.ndarray | None:
-        """The neurons ``y``, batch shape of the last call + ``(M,)``, or ``None`` before the first."""
-        return self._neurons.snapshot()
+        self.stepping = SubstepSettings(
+            period, substeps, substep_ratio, method, newton_tolerance, max_newton_iterations
+        )
+        self.neurons = NeuronState()
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Set ``y = 0`` everywhere (``None``) or where ``mask`` is true."""
-        self._neurons.reset(mask)
+        self.neurons.reset(mask)
 
     def __call__(self, state: KinematicState) -> ControlResult:
         """Advance the network over one period for ``state`` (batch ``B``) and return ``E^T y``."""
@@ -126,10 +121,10 @@ class DualNetworkController:
         batch = problem.batch_shape
         matrix, lower, upper = dual_network_system(problem)
         n_states, n_rows, _ = matrix.shape
-        y = self._neurons.for_shape(batch + (n_rows,)).reshape(n_states, n_rows).copy()
+        y = self.neurons.for_shape(batch + (n_rows,)).reshape(n_states, n_rows).copy()
         finite_box = np.isfinite(lower) | np.isfinite(upper)
         keep = np.flatnonzero(np.any(finite_box, axis=0))
-        total = self.period / self.time_constant
+        total = self.stepping.period / self.time_constant
         y_free = y * np.exp(-total)
         y_kept, iterations, converged, residual = self._advance(
             matrix[:, keep], lower[:, keep], upper[:, keep], y[:, keep], total
@@ -137,7 +132,7 @@ class DualNetworkController:
         y = y_free
         y[:, keep] = y_kept
         y[~np.all(np.isfinite(y), axis=-1)] = 0.0
-        self._neurons.value = y.reshape(batch + (n_rows,))
+        self.neurons.value = y.reshape(batch + (n_rows,))
         x = np.einsum("nmi,nm->ni", matrix, y)
         x = np.clip(x, problem.lower.reshape(n_states, -1), problem.upper.reshape(n_states, -1))
         status = np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED).reshape(batch)
@@ -154,13 +149,13 @@ class DualNetworkController:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Integrate ``dy/dtau = P(G y - y) - G y`` over ``total`` scaled time, ``G = E E^T``
         (:func:`baselines.compiled_qp.advance_dual`)."""
-        schedule = substep_schedule(total, self.substeps, self.substep_ratio)
+        stepping = self.stepping
         return compiled_qp.advance_dual(
             as_float(matrix),
             as_float(lower),
             as_float(upper),
             as_float(y),
-            coefficient_array(schedule, self.method),
-            float(self.newton_tolerance),
-            int(self.max_newton_iterations),
+            stepping.coefficients(stepping.schedule(total)),
+            float(stepping.newton_tolerance),
+            stepping.max_newton_iterations,
         )

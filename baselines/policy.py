@@ -12,7 +12,7 @@ where ``episode_start`` is true, so ``stable_baselines3.common.evaluation.evalua
 as is. It reads the env's own observations: :func:`make_policy` refuses an env whose wrappers change
 them (e.g. ``NormalizeObservation``).
 
-Named controllers (:data:`POLICY_NAMES`), built by :func:`make_controller` / :func:`make_policy`:
+Named controllers (:data:`CONTROLLER_NAMES`), built by :func:`make_controller` / :func:`make_policy`:
 
 ==============  ===============================================================================
 name            controller
@@ -59,8 +59,8 @@ from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.state import DANGER_DISTANCE
 
 __all__ = [
+    "CONTROLLER_NAMES",
     "DANN_FLOOR",
-    "POLICY_NAMES",
     "ControllerPolicy",
     "EnvSettings",
     "controller_options",
@@ -262,7 +262,7 @@ _REGISTRY: dict[str, _Entry] = {
 }
 
 #: Names accepted by :func:`make_controller` and :func:`make_policy`.
-POLICY_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 
 
 def controller_options(name: str) -> tuple[str, ...]:
@@ -279,7 +279,7 @@ def controller_options(name: str) -> tuple[str, ...]:
 
 def _entry(name: str) -> _Entry:
     if name not in _REGISTRY:
-        raise ConfigurationError(f"name must be one of {POLICY_NAMES}, got {name!r}")
+        raise ConfigurationError(f"name must be one of {CONTROLLER_NAMES}, got {name!r}")
     return _REGISTRY[name]
 
 
@@ -312,7 +312,7 @@ def make_controller(
     """The named controller for an env with ``settings`` (default: the env's defaults).
 
     Args:
-        name: one of :data:`POLICY_NAMES`.
+        name: one of :data:`CONTROLLER_NAMES`.
         settings: the env's settings.
         formulation: fields of :class:`~baselines.formulations.FormulationOptions`; they override the
             env's ``danger_distance`` and the default feedback gain.

@@ -9,10 +9,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from baselines.formulations import QPResiduals, VelocityQP
-from pa10_gym.errors import ShapeError
 from pa10_gym.state import KinematicState
 
-__all__ = ["ControlResult", "Controller", "NeuronState", "SolveStatus", "finish", "non_finite_input"]
+__all__ = ["ControlResult", "Controller", "SolveStatus", "finish", "non_finite_input"]
 
 
 class SolveStatus(IntEnum):
@@ -152,38 +151,3 @@ def finish(
         slack=zeros if slack is None else np.asarray(slack, dtype=float),
         network_residual=zeros if network_residual is None else np.asarray(network_residual, dtype=float),
     )
-
-
-class NeuronState:
-    """The neurons of a recurrent-network controller, kept between calls and reset per state.
-
-    ``value`` is ``None`` before the first call (and after a full reset), else an array of shape
-    ``B + (M,)`` for the batch shape ``B`` of the last call and ``M`` neurons.
-    """
-
-    def __init__(self) -> None:
-        self.value: np.ndarray | None = None
-
-    def snapshot(self) -> np.ndarray | None:
-        """A copy of the neurons, or ``None`` before the first call."""
-        return None if self.value is None else self.value.copy()
-
-    def for_shape(self, shape: tuple[int, ...]) -> np.ndarray:
-        """The neurons, restarted at zero when their shape is not ``shape`` (a new batch)."""
-        if self.value is None or self.value.shape != shape:
-            self.value = np.zeros(shape)
-        return self.value
-
-    def reset(self, mask: np.ndarray | None = None) -> None:
-        """Zero the neurons everywhere (``mask=None``) or of the states where ``mask`` is true.
-
-        Raises:
-            ShapeError: if ``mask`` does not have the batch shape of the last call.
-        """
-        if mask is None or self.value is None:
-            self.value = None
-            return
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != self.value.shape[:-1]:
-            raise ShapeError(f"mask must have shape {self.value.shape[:-1]}, got {mask.shape}")
-        self.value[mask] = 0.0

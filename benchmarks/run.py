@@ -101,7 +101,7 @@ for env_id in ("PA10Avoid-v1", "PA10AvoidRandom-v1", "PA10AvoidMoving-v1"):
 vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=2, vectorization_mode="vector_entry_point")
 obs, _ = vec.reset(seed=0)
 vec.step(make_policy("dann", vec).predict(obs, episode_start=np.ones(2, bool))[0])
-from baselines.simulation import run_network_ode
+from baselines.reproduction.scenario_runs import run_network_ode
 from pa10_gym.tasks import PaperTask
 run_network_ode(PaperTask().sample(np.random.default_rng(0)), duration=0.05)
 print(t_import, time.perf_counter() - t0, cpu_import)
@@ -190,12 +190,13 @@ def benchmark_envs(quick: bool, repeats: int) -> tuple[list[Row], dict[str, floa
 
 def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[str, float]]:
     """DANN step against quadprog, the paper run against tight LSODA, env + DANN rates."""
-    from baselines.annealing import AnnealingController, substep_schedule
+    from baselines.annealing import AnnealingController
     from baselines.exact import solve_velocity_qp
     from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions
     from baselines.policy import make_policy
-    from baselines.reproduction import ODE_ATOL, ODE_METHOD, ODE_RTOL
-    from baselines.simulation import run_network_ode, sample_states
+    from baselines.reproduction.experiments import ODE_ATOL, ODE_METHOD, ODE_RTOL
+    from baselines.reproduction.scenario_runs import run_network_ode
+    from baselines.scenario_states import sample_states
     from pa10_gym.tasks import PaperTask, RandomTask
 
     rows: list[Row] = []
@@ -205,7 +206,7 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     formulation = Formulation("halfspace", FormulationOptions(0.05, DISCRETE_FEEDBACK_GAIN))
     problems = [formulation(states[i]) for i in range(count)]
     dann = AnnealingController(formulation, period=0.01)
-    schedule = substep_schedule(0.01 / dann.network.epsilon, dann.substeps, dann.substep_ratio)
+    schedule = dann.stepping.schedule(0.01 / dann.network.epsilon)
     zeros = np.zeros((1, 7))
 
     def dann_solves() -> None:

@@ -9,7 +9,7 @@ from baselines.annealing import AnnealingController, AnnealingNetwork, network_f
 from baselines.exact import solve_velocity_qp
 from baselines.formulations import Formulation, FormulationOptions
 from baselines.policy import DANN_FLOOR, make_controller
-from baselines.simulation import sample_states, scenario_state
+from baselines.scenario_states import sample_states, scenario_state
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.tasks import PaperTask
 
@@ -88,7 +88,7 @@ def test_paper_network_keeps_a_feasible_null_space_velocity_and_the_floor_remove
     for floor in (0.0, 1e-2):
         controller = AnnealingController(formulation, AnnealingNetwork(floor=floor), period=0.01)
         controller(state)
-        controller._neurons.value = start.copy()
+        controller.neurons.value = start.copy()
         results[floor] = controller(state).joint_velocity
     np.testing.assert_allclose(results[0.0], start, atol=1e-9)  # every feasible u is an equilibrium
     assert np.linalg.norm(null @ results[1e-2]) < 1e-3 * np.linalg.norm(null @ start)

@@ -10,14 +10,14 @@ from baselines.annealing import (
     AnnealingNetwork,
     network_field,
     network_jacobian,
-    obstacle_weights,
     penalty_rows,
     row_weight_rates,
 )
 from baselines.exact import QPController
 from baselines.formulations import Formulation, FormulationOptions, problem_derivatives
+from baselines.reproduction.scenario_runs import run_controller, run_network_ode
 from baselines.results import SolveStatus
-from baselines.simulation import run_controller, run_network_ode, sample_states, scenario_state
+from baselines.scenario_states import sample_states, scenario_state
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.state import KinematicState
@@ -143,10 +143,10 @@ def test_batched_step_equals_per_state_step(states):
 def test_reset_restarts_only_the_masked_states(states):
     controller = AnnealingController()
     controller(states[:4])
-    before = controller.state
+    before = controller.neurons.snapshot()
     assert np.all(np.any(before != 0.0, axis=-1))
     controller.reset(np.array([True, False, True, False]))
-    after = controller.state
+    after = controller.neurons.snapshot()
     assert np.all(after[[0, 2]] == 0.0)
     np.testing.assert_array_equal(after[[1, 3]], before[[1, 3]])
     with pytest.raises(ShapeError, match="mask"):
@@ -221,11 +221,15 @@ def test_parameters_are_validated():
         run_network_ode(PAPER, formulation=Formulation("escape"))
 
 
-def test_obstacle_weights_follow_eq_11(states):
+def test_obstacle_row_weights_follow_eq_11(states):
     problem = Formulation("halfspace", FormulationOptions(danger_distance=0.1))(states)
     network = AnnealingNetwork(gamma=10.0)
-    weights = obstacle_weights(problem, network)
-    clearance = problem.critical.clearance.reshape(60, -1)
+    rows = penalty_rows(problem, network)
+    n_eq = problem.equality_matrix.shape[-2]
+    obstacle = rows.columns >= n_eq  # the kept inequality rows; a row inactive in every state is dropped
+    weights = np.zeros(problem.inequality_active.shape)
+    weights[:, rows.columns[obstacle] - n_eq] = rows.weight[:, obstacle]
+    clearance = problem.critical.clearance.reshape(60, -1)[:, problem.inequality_pair]
     active = problem.inequality_active
     capped = np.maximum(clearance[active], network.min_clearance)  # overlapping pairs get the capped weight
     assert np.any(clearance[active] <= 0.0)

@@ -9,7 +9,7 @@ from baselines.dual_network import DualNetworkController, dual_network_system
 from baselines.exact import QPController, solve_velocity_qp
 from baselines.formulations import Formulation, FormulationOptions
 from baselines.results import SolveStatus
-from baselines.simulation import sample_states
+from baselines.scenario_states import sample_states
 from pa10_gym.state import KinematicState
 
 

@@ -9,7 +9,7 @@ import pytest
 from baselines.exact import EqualityController, QPController, solve_velocity_qp
 from baselines.formulations import Formulation, FormulationOptions
 from baselines.results import SolveStatus
-from baselines.simulation import sample_states
+from baselines.scenario_states import sample_states
 from pa10_gym.robot import PA10_7C
 from pa10_gym.state import KinematicState
 

@@ -11,7 +11,7 @@ from baselines.formulations import (
     FormulationOptions,
     problem_derivatives,
 )
-from baselines.simulation import sample_states
+from baselines.scenario_states import sample_states
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.state import KinematicState

@@ -11,8 +11,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 import pa10_gym  # noqa: F401  (registers the env ids)
 from baselines.annealing import AnnealingController
 from baselines.formulations import FormulationOptions
-from baselines.policy import POLICY_NAMES, ControllerPolicy, EnvSettings, make_controller, make_policy
-from baselines.simulation import sample_states
+from baselines.policy import CONTROLLER_NAMES, ControllerPolicy, EnvSettings, make_controller, make_policy
+from baselines.scenario_states import sample_states
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.geometry import proximity
 from pa10_gym.observation import ObservationLayout
@@ -48,7 +48,7 @@ def observations() -> np.ndarray:
     return _encode(ObservationLayout(), states)
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_actions_are_the_scaled_joint_velocities_and_batches_match_single_observations(name, observations):
     settings = EnvSettings()
     batch_policy = ControllerPolicy(make_controller(name, settings), settings.layout, PA10_7C.velocity_limits)
@@ -93,7 +93,7 @@ def test_registry_rejects_unknown_names_and_routes_options_by_where_they_are_giv
     controller = make_controller(
         "dann", formulation={"feedback_gain": 0.0, "joint_limit_gain": 2.0}, network={"gamma": 5.0}, substeps=4
     )
-    assert controller.network.gamma == 5.0 and controller.substeps == 4
+    assert controller.network.gamma == 5.0 and controller.stepping.substeps == 4
     assert controller.options.feedback_gain == 0.0 and controller.options.joint_limit_gain == 2.0
     assert make_controller("dann-eq10").network.weighting == "eq10"
     assert make_controller("jn").formulation.scheme == "octant"
@@ -147,7 +147,7 @@ def test_settings_are_read_from_the_env_and_from_a_vec_env():
     assert settings.dt == 0.02 and settings.danger_distance == 0.07
     assert settings.layout == env.unwrapped.layout
     policy = make_policy("dann", env)
-    assert policy.controller.period == 0.02 and policy.controller.options.danger_distance == 0.07
+    assert policy.controller.stepping.period == 0.02 and policy.controller.options.danger_distance == 0.07
     vec = make_vec_env("PA10Avoid-v1", n_envs=2)
     assert EnvSettings.from_env(vec).layout == env.unwrapped.layout
     env.close()

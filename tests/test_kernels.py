@@ -101,9 +101,10 @@ def test_kernels_accept_read_only_and_strided_inputs(rng):
 # ----------------------------------------------------------------------------------------------
 # Controllers: QP data, the annealing network, the dual network
 # ----------------------------------------------------------------------------------------------
-from baselines.annealing import AnnealingController, AnnealingNetwork, _stacked_rows, coefficient_array  # noqa: E402
+from baselines.annealing import AnnealingController, AnnealingNetwork, _stacked_rows  # noqa: E402
 from baselines.formulations import SCHEMES, Formulation, FormulationOptions  # noqa: E402
-from baselines.simulation import sample_states  # noqa: E402
+from baselines.recurrent import coefficient_array  # noqa: E402
+from baselines.scenario_states import sample_states  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -149,10 +150,11 @@ def test_annealing_advance_equals_the_numpy_oracle_to_the_newton_tolerance(contr
     n = 7
     u_ref, it_ref = oracle.annealing_advance(
         matrix, target, weight, always, problem.lower.reshape(-1, n), problem.upper.reshape(-1, n), u0,
-        coefficient_array(schedule, "bdf2"), 1.0, controller.newton_tolerance, controller.max_newton_iterations,
+        coefficient_array(schedule, "bdf2"), 1.0, controller.stepping.newton_tolerance,
+        controller.stepping.max_newton_iterations,
     )  # fmt: skip
     assert converged.all()
-    np.testing.assert_allclose(u, u_ref, rtol=0, atol=10 * controller.newton_tolerance)
+    np.testing.assert_allclose(u, u_ref, rtol=0, atol=10 * controller.stepping.newton_tolerance)
     assert np.abs(iterations - it_ref).max() <= 1  # a rounding-level difference may cost one iteration
     one, *_ = controller.advance(problem[5], u0[5:6], schedule)  # one state, same kernel
     np.testing.assert_array_equal(one[0], u[5])
@@ -247,15 +249,15 @@ def test_dual_network_advance_equals_the_numpy_oracle_to_the_newton_tolerance(co
     keep = np.flatnonzero(np.any(np.isfinite(lower) | np.isfinite(upper), axis=0))
     matrix, lower, upper = matrix[:, keep], lower[:, keep], upper[:, keep]
     y0 = np.random.default_rng(9).normal(scale=0.1, size=(40, len(keep)))
-    total = controller.period / controller.time_constant
+    total = controller.stepping.period / controller.time_constant
     y, iterations, converged, _ = controller._advance(matrix, lower, upper, y0, total)
-    from baselines.annealing import substep_schedule
+    from baselines.recurrent import substep_schedule
 
-    schedule = substep_schedule(total, controller.substeps, controller.substep_ratio)
+    schedule = substep_schedule(total, controller.stepping.substeps, controller.stepping.substep_ratio)
     y_ref, it_ref = oracle.dual_advance(
-        matrix, lower, upper, y0, coefficient_array(schedule, "bdf2"), controller.newton_tolerance,
-        controller.max_newton_iterations,
+        matrix, lower, upper, y0, coefficient_array(schedule, "bdf2"), controller.stepping.newton_tolerance,
+        controller.stepping.max_newton_iterations,
     )  # fmt: skip
     done = converged & (iterations == it_ref)  # a rounding-level difference may cost one iteration elsewhere
     assert done.sum() >= 35 and np.abs(iterations - it_ref).max() <= 1
-    np.testing.assert_allclose(y[done], y_ref[done], rtol=0, atol=10 * controller.newton_tolerance)
+    np.testing.assert_allclose(y[done], y_ref[done], rtol=0, atol=10 * controller.stepping.newton_tolerance)

@@ -10,7 +10,9 @@ import pytest
 
 from baselines.formulations import Formulation, FormulationOptions
 from baselines.policy import ControllerPolicy, EnvSettings, make_controller
-from baselines.reproduction import (
+from baselines.reproduction.document import claim_rows, floor_verdict
+from baselines.reproduction.escape import WeightedEscapeController
+from baselines.reproduction.experiments import (
     DANGER_DISTANCE,
     ZONE_TOLERANCE,
     ReproductionConfig,
@@ -19,10 +21,9 @@ from baselines.reproduction import (
     summarize_run,
     zone_events,
 )
-from baselines.reproduction_document import claim_rows, floor_verdict
-from baselines.reproduction_escape import WeightedEscapeController
+from baselines.reproduction.scenario_runs import ScenarioRun, episode_record, run_controller
 from baselines.results import SolveStatus, finish
-from baselines.simulation import ScenarioRun, episode_record, run_controller, scenario_state
+from baselines.scenario_states import scenario_state
 from pa10_gym.env import PA10AvoidEnv
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C
@@ -238,7 +239,7 @@ def test_claim_verdicts_follow_the_numbers(study):
     metrics = copy.deepcopy(study[2])
 
     def verdict(key: str) -> str:
-        from baselines.reproduction_document import PAPER_CLAIMS
+        from baselines.reproduction.document import PAPER_CLAIMS
 
         return {c: v for c, _m, v in claim_rows(metrics)}[PAPER_CLAIMS[key]]
 

@@ -2,7 +2,7 @@
 
 States are random configurations within the joint limits, targets near or far from the end
 effector, and obstacles near the links (some exactly on them), built by hypothesis; plus states
-along random scenarios from :func:`baselines.simulation.sample_states`.
+along random scenarios from :func:`baselines.scenario_states.sample_states`.
 
 Which controllers keep their output inside the joint velocity bounds ``eta- <= q_dot <= eta+``
 of their problem (asserted below):
@@ -31,9 +31,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from baselines.formulations import Formulation, FormulationOptions
-from baselines.policy import POLICY_NAMES, make_controller
+from baselines.policy import CONTROLLER_NAMES, make_controller
 from baselines.results import SolveStatus
-from baselines.simulation import sample_states
+from baselines.scenario_states import sample_states
 from pa10_gym.robot import PA10_7C
 from pa10_gym.state import KinematicState
 
@@ -49,7 +49,7 @@ SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[Healt
 
 def test_every_registered_controller_is_classified():
     groups = (BOUNDED, PENALISED, UNBOUNDED)
-    assert sorted(name for group in groups for name in group) == sorted(POLICY_NAMES)
+    assert sorted(name for group in groups for name in group) == sorted(CONTROLLER_NAMES)
 
 
 @st.composite
@@ -105,7 +105,7 @@ def _check_result(name: str, state: KinematicState, result) -> None:
         assert np.all(np.abs(x) <= PA10_7C.velocity_limits + BOUND_TOLERANCE)
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 @SETTINGS
 @given(state=kinematic_states())
 def test_controllers_are_finite_bounded_where_they_bound_and_batches_match_single_states(name, state):
@@ -124,7 +124,7 @@ def test_controllers_are_finite_bounded_where_they_bound_and_batches_match_singl
         assert single.degenerate == result.degenerate[i]
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_controllers_stay_finite_on_scenario_states_over_repeated_calls(name):
     state = sample_states(np.random.default_rng(3), 16)
     controller = make_controller(name)

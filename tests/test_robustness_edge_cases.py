@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import pa10_gym  # noqa: F401  (registers the env ids)
-from baselines.policy import POLICY_NAMES, make_policy
+from baselines.policy import CONTROLLER_NAMES, make_policy
 from baselines.results import ControlResult, SolveStatus
 from pa10_gym.robot import PA10_7C
 from pa10_gym.scene import SceneBox
@@ -72,7 +72,7 @@ def _many_obstacles() -> np.ndarray:
     return np.column_stack([points + rng.normal(0.0, 0.03, points.shape), np.full(16, 0.01)])
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_singular_straight_up_pose(name):
     run = _rollout(name, {"initial_configuration": np.zeros(7)})
     first = run.results[0]
@@ -82,7 +82,7 @@ def test_singular_straight_up_pose(name):
         assert first.status == SolveStatus.RELAXED and first.degenerate
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_target_outside_the_reachable_workspace(name):
     far = line(EE0 + [3.0, 0.0, 0.0], EE0 + [3.1, 0.0, 0.0], 2.0)
     assert np.linalg.norm(far.start - KIN0.origins[1]) > PA10_7C.reach
@@ -107,7 +107,7 @@ def test_target_outside_the_reachable_workspace(name):
 
 
 @pytest.mark.parametrize("where", ["link", "joint"])
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_obstacle_centre_exactly_on_a_link_or_a_joint(name, where):
     centre = 0.5 * (STARTS0[2] + ENDS0[2]) if where == "link" else KIN0.origins[3]
     run = _rollout(name, {"initial_configuration": Q0, "obstacles": np.array([[*centre, 0.0]])})
@@ -115,7 +115,7 @@ def test_obstacle_centre_exactly_on_a_link_or_a_joint(name, where):
     assert run.results[0].degenerate, f"{name}: obstacle on the {where} not flagged degenerate"
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_sixteen_obstacles_and_infeasible_obstacle_rows(name):
     run = _rollout(name, {"initial_configuration": Q0, "obstacles": _many_obstacles()}, max_obstacles=16)
     assert run.infos[0]["clearance"].shape == (4, 16)

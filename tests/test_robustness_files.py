@@ -23,7 +23,7 @@ from agents.cli import main
 from agents.config import MAX_LAYER_WIDTH, MAX_TORCH_THREADS, TrainConfig
 from agents.models import MAX_DATA_BYTES, ModelLoadError, load_model, load_policy
 from agents.training import train
-from baselines.policy import POLICY_NAMES, make_policy
+from baselines.policy import CONTROLLER_NAMES, make_policy
 from baselines.results import SolveStatus
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import (
@@ -285,9 +285,9 @@ def test_a_killed_command_leaves_a_running_manifest_not_an_old_complete_one(tmp_
     def killed(*args, **kwargs):
         raise _Died
 
-    import baselines.reproduction
+    import baselines.reproduction.experiments
 
-    monkeypatch.setattr(baselines.reproduction, "run_reproduction", killed)
+    monkeypatch.setattr(baselines.reproduction.experiments, "run_reproduction", killed)
     with pytest.raises(_Died):
         main(["--debug", "reproduce", "--out", str(out)])
     assert read_manifest(out)["status"] == "running"
@@ -297,13 +297,13 @@ def test_a_killed_command_leaves_a_running_manifest_not_an_old_complete_one(tmp_
 def test_destinations_are_checked_before_anything_is_computed(tmp_path, monkeypatch, capsys, command):
     import agents.comparison
     import agents.evaluation
-    import baselines.reproduction
+    import baselines.reproduction.experiments
 
     def computed(*args, **kwargs):
         raise AssertionError("computed before checking the destination")
 
     monkeypatch.setattr(agents.evaluation, "evaluate_policy", computed)
-    monkeypatch.setattr(baselines.reproduction, "run_reproduction", computed)
+    monkeypatch.setattr(baselines.reproduction.experiments, "run_reproduction", computed)
     monkeypatch.setattr(agents.comparison, "run_comparison", computed)
     monkeypatch.setattr(gym, "make", computed)
     blocker = tmp_path / "a-file"
@@ -376,7 +376,7 @@ def _corrupt(obs: np.ndarray, env, field: str, value: float) -> np.ndarray:
     return bad
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 @np.errstate(all="ignore")  # numpy's warnings about the NaN arithmetic are expected here
 def test_every_controller_reports_non_finite_input_as_failed(name):
     env = gym.make("PA10Avoid-v1")

@@ -9,13 +9,13 @@
   the scenario, the env-rate runs, the slow mode of the network, the floor variant and the
   measurements beyond the paper;
 - ``trajectories_<run>.npz``: ``t, q, u, ee, desired, clearance`` of every run;
-- the figures (:mod:`baselines.reproduction_figures`) and, given ``docs``, the document
-  ``paper-reproduction.md`` (:mod:`baselines.reproduction_document`) with the figures beside it.
+- the figures (:mod:`baselines.reproduction.figures`) and, given ``docs``, the document
+  ``paper-reproduction.md`` (:mod:`baselines.reproduction.document`) with the figures beside it.
 
 The faithful runs integrate the coupled network ``(theta, u)`` with a stiff integrator (ODE mode,
 the paper's ``epsilon = 1e-6, alpha = 1, gamma = 10, K = 0``; no position limits, as in the paper).
 The other controllers are stepped at the env's 10 ms through the env's own simulation
-(:func:`baselines.simulation.run_controller`: velocity box, position limits) with the discrete
+(:func:`baselines.reproduction.scenario_runs.run_controller`: velocity box, position limits) with the discrete
 feedback gain ``K = 20 1/s``.
 """
 
@@ -33,18 +33,12 @@ from baselines.annealing import AnnealingNetwork, network_field, penalty_rows
 from baselines.exact import solve_velocity_qp
 from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions
 from baselines.policy import DANN_FLOOR, EnvSettings, make_controller
-from baselines.reproduction_document import render_document
-from baselines.reproduction_escape import WeightedEscapeController
-from baselines.reproduction_figures import write_figures
+from baselines.reproduction.document import render_document
+from baselines.reproduction.escape import WeightedEscapeController
+from baselines.reproduction.figures import write_figures
+from baselines.reproduction.scenario_runs import ScenarioRun, episode_record, run_controller, run_network_ode
 from baselines.results import SolveStatus
-from baselines.simulation import (
-    ScenarioRun,
-    episode_record,
-    run_controller,
-    run_network_ode,
-    sample_states,
-    scenario_state,
-)
+from baselines.scenario_states import sample_states, scenario_state
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_bytes, write_npz, write_text
 from pa10_gym.robot import PA10_7C

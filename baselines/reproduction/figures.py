@@ -1,4 +1,5 @@
-"""Figures of the paper reproduction, drawn from the runs and metrics of :func:`baselines.reproduction.run_study`.
+"""Figures of the paper reproduction, drawn from the runs and metrics of
+:func:`baselines.reproduction.experiments.run_study`.
 
 Figures that mirror the paper's are titled "Fig. N" (Figs. 2-7); the others show what the paper
 did not: every controller on the scenario, joint angles and velocities against their limits, the
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.simulation import ScenarioRun
+from baselines.reproduction.scenario_runs import ScenarioRun
 from pa10_gym.files import write_figure
 from pa10_gym.plotting import new_figure
 from pa10_gym.robot import PA10_7C

@@ -1,6 +1,6 @@
 """The reproduction's Markdown document, every number taken from the study's metrics.
 
-:func:`render_document` turns the ``metrics.json`` of :func:`baselines.reproduction.run_reproduction`
+:func:`render_document` turns the ``metrics.json`` of :func:`baselines.reproduction.experiments.run_reproduction`
 into ``docs/paper-reproduction.md``. Verdicts on the paper's claims follow stated rules
 (:func:`claim_rows`), so that a change of the numbers changes the verdicts.
 """
@@ -223,7 +223,7 @@ def _claims(metrics: dict[str, Any]) -> list[str]:
     lines = [
         "## The paper's claims",
         "",
-        "Verdicts follow the rules of `baselines.reproduction_document.claim_rows`.",
+        "Verdicts follow the rules of `baselines.reproduction.document.claim_rows`.",
         "",
         "| claim (paper) | measured here | verdict |",
         "| --- | --- | --- |",
@@ -450,7 +450,7 @@ def _eq4(metrics: dict[str, Any]) -> list[str]:
     if "eq4-weighted" in runs:
         b = runs["eq4-weighted"]
         lines += [
-            "A fairer variant (`baselines.reproduction_escape.WeightedEscapeController`) weights each escape row",
+            "A fairer variant (`baselines.reproduction.escape.WeightedEscapeController`) weights each escape row",
             "by its depth in the zone, (d_T - c) / d_T (zero at the edge), keeps the joint velocity bounds and",
             "solves by bounded least squares: max error "
             f"{_mm(b['max_tracking_error'], 1)}, minimum clearance {_mm(b['min_clearance'], 1)}, time in the zone "
