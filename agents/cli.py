@@ -5,9 +5,10 @@ Subcommands:
     reproduce: the paper's simulation study and the measurements beyond it (figures, metrics, data).
     train: train a stable-baselines3 agent, from scratch or as a residual on the DANN.
     evaluate: score a controller or a saved agent on a suite; per-episode CSV and a summary.
-    compare: train (or load) agents, score them with every controller, write docs/results/comparison.md.
     study: the study of a config file as Ray Tune trials; statistics, figures and the document.
     tune: search an agent's hyper-parameters (or the DANN's gains) on the validation seeds with Optuna.
+
+``compare`` is retired (:data:`RETIRED`): the comparison is a study (``configs/study-quick.toml``).
 """
 
 from __future__ import annotations
@@ -24,14 +25,14 @@ import gymnasium as gym
 import numpy as np
 
 import pa10_gym
-from agents.registry import CONTROLLER_NAMES, POLICY_NAMES, check_policy_name, make_named_policy
+from agents.registry import POLICY_NAMES, check_policy_name, make_named_policy
 from pa10_gym import files
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
 from pa10_gym.plotting import plot_timeseries
 from pa10_gym.progress import activity, print_summary, written_since
 from pa10_gym.scoring import episode_metrics, run_episode
 
-__all__ = ["USER_ERRORS", "build_parser", "main"]
+__all__ = ["RETIRED", "USER_ERRORS", "build_parser", "main"]
 
 #: Exceptions that are the user's mistake (bad option, bad or missing file, unusable destination):
 #: ``main`` prints them as one line ``pa10-gym: error: ...`` and exits with status 2.
@@ -213,38 +214,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_compare(args: argparse.Namespace) -> int:
-    """Run the comparison (see :mod:`agents.comparison`)."""
-    from agents.comparison import ComparisonConfig, parse_agent, run_comparison
+#: Retired subcommands and the one line each answers with (exit status 2), whatever their options.
+RETIRED: dict[str, str] = {
+    "compare": "compare is retired; the one comparison pipeline is the study, e.g. pa10-gym study --config "
+    "configs/study-quick.toml --out runs/study-quick --docs outputs/study-quick (configs/study.toml is the "
+    "published study)",
+}
 
-    controllers = tuple(args.controllers) if args.controllers else CONTROLLER_NAMES
-    unknown = [name for name in controllers if name not in CONTROLLER_NAMES]
-    if unknown:
-        raise ConfigurationError(f"--controllers must be among {CONTROLLER_NAMES}, got unknown {unknown}")
-    files.check_output_folder(args.runs, "--runs")
-    files.check_output_folder(args.docs, "--docs")
-    command = _command(args)
-    config = ComparisonConfig(
-        agents=tuple(parse_agent(a) for a in args.agents),
-        controllers=controllers,
-        env_id=args.env,
-        suites=tuple(args.suites),
-        episodes=args.episodes,
-        paper_episodes=args.paper_episodes,
-        seed=args.seed,
-        test_seed=args.test_seed,
-        runs=args.runs,
-        docs=args.docs,
-        train=not args.no_train,
-        rescore=args.rescore,
-        eval_every=args.eval_every,
-        checkpoint_every=args.checkpoint_every,
-        command=command,
-    )
-    start = time.time()
-    run_comparison(config, log=lambda text: print(text, flush=True))
-    print_summary("comparison", (), (), written_since([args.docs, args.runs], start))
-    return 0
+
+def cmd_retired(args: argparse.Namespace) -> int:
+    """A retired subcommand: its one-line pointer to what replaces it."""
+    raise ConfigurationError(RETIRED[args.command])
 
 
 class _OneLineErrors(argparse.ArgumentParser):
@@ -294,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_reproduce)
     _add_train(sub)
     _add_evaluate(sub)
-    _add_compare(sub)
+    _add_retired(sub)
     _add_study(sub)
     _add_tune(sub)
     return parser
@@ -352,37 +332,13 @@ def _add_evaluate(sub) -> None:
     p.set_defaults(func=cmd_evaluate)
 
 
-def _add_compare(sub) -> None:
-    from agents.config import TEST_SEED
-    from agents.evaluation import SUITES
-
-    p = sub.add_parser("compare", help="train or load agents, score all policies, write docs/results/comparison.md")
-    p.add_argument(
-        "--agents",
-        nargs="*",
-        default=["ppo-scratch:300000", "ppo-residual:200000", "sac-scratch:60000", "sac-residual:50000"],
-        help="agents as ALGO-MODE:STEPS",
-    )
-    p.add_argument(
-        "--controllers", nargs="*", type=_policy_name, default=None, help="policy names (default: every controller)"
-    )
-    p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="training env id")
-    p.add_argument("--suites", nargs="+", choices=tuple(SUITES), default=list(SUITES), help="scoring suites")
-    p.add_argument("--episodes", type=int, default=20, help="episodes per random suite")
-    p.add_argument("--paper-episodes", type=int, default=1, help="episodes of the deterministic paper suite")
-    p.add_argument("--seed", type=int, default=0, help="run seed of every agent")
-    p.add_argument("--test-seed", type=int, default=TEST_SEED, help="first scenario seed of the suites")
-    p.add_argument("--runs", default="runs/comparison", help="run folders and cached scores")
-    p.add_argument("--docs", default="docs/results", help="where comparison.md and the figures go")
-    p.add_argument("--eval-every", type=int, default=0, help="steps between validations (0: a tenth of the steps)")
-    p.add_argument("--checkpoint-every", type=int, default=0, help="steps between checkpoints (0: a fifth)")
-    p.add_argument("--no-train", action="store_true", help="only load finished models")
-    p.add_argument("--rescore", action="store_true", help="score again even where cached scores exist")
-    p.set_defaults(func=cmd_compare)
+def _add_retired(sub) -> None:
+    for name, message in RETIRED.items():
+        sub.add_parser(name, help=f"retired: {message}", add_help=False).set_defaults(func=cmd_retired)
 
 
 def _add_study(sub) -> None:
-    from agents.study import main_study
+    from agents.study.runner import main_study
 
     p = sub.add_parser("study", help="run a study (configs/study.toml) as Ray Tune trials; write its document")
     p.add_argument("--config", required=True, help="study file (TOML), e.g. configs/study.toml")
@@ -455,6 +411,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command in RETIRED:  # before parsing: a retired command's old options are not errors of their own
+        print(f"pa10-gym: error: {RETIRED[command]}", file=sys.stderr)
+        return 2
     args = build_parser().parse_args(argv)
     args.argv = argv
     if debug:

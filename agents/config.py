@@ -5,7 +5,7 @@ was trained on:
 
 - training: ``[0, TRAINING_SEED_LIMIT)``; run seed ``S`` trains on ``S * SEEDS_PER_RUN + k``;
 - validation (the periodic evaluation during training): from ``VALIDATION_SEED``;
-- test (``pa10-gym evaluate`` and ``compare`` by default): from ``TEST_SEED``.
+- test (``pa10-gym evaluate`` and ``study`` by default): from ``TEST_SEED``.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ SEEDS_PER_RUN = 1_000_000
 TRAINING_SEED_LIMIT = 100 * SEEDS_PER_RUN
 #: First scenario seed of the periodic evaluation during training.
 VALIDATION_SEED = 100_000_000
-#: First scenario seed of the scoring suites (``evaluate``, ``compare``).
+#: First scenario seed of the scoring suites (``evaluate``, ``study``).
 TEST_SEED = 200_000_000
 
 #: Tuned hyper-parameters per algorithm (stable-baselines3 keyword arguments), for 1000-step

@@ -24,8 +24,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from baselines.policy import CONTROLLER_NAMES
-from baselines.policy import make_policy
+from baselines.policy import CONTROLLER_NAMES, make_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import PredictPolicy, RandomPolicy
 

@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from agents.config import VALIDATION_SEED, TrainConfig
-from agents.study_stats import Interval, bootstrap_interval, separation, wilson_interval
-from agents.study_trials import score_policy
+from agents.study.statistics import Interval, bootstrap_interval, separation, wilson_interval
+from agents.study.trials import score_policy
 from agents.training import train
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json, write_text

@@ -1,11 +1,14 @@
-"""The ``train``, ``evaluate`` and ``compare`` subcommands of ``pa10-gym``."""
+"""The ``train`` and ``evaluate`` subcommands of ``pa10-gym``, and the retired ``compare``."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from agents.cli import main
 from agents.config import TrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_train_writes_a_config_that_train_reads_back(tmp_path, capsys):
@@ -78,19 +81,14 @@ def test_evaluate_a_saved_agent_by_path(tmp_path):
     assert (tmp_path / "e" / "episodes.csv").exists()
 
 
-def test_compare_trains_scores_and_writes_the_document(tmp_path, capsys):
+def test_compare_is_retired_in_one_line_that_points_to_the_study(tmp_path, capsys):
+    """``compare`` (with its old options or none) writes nothing and names the study configuration instead."""
     runs, docs = tmp_path / "runs", tmp_path / "docs"
-    args = ["compare", "--agents", "sac-scratch:64", "--controllers", "zero", "--suites", "paper", "random"]
-    args += ["--episodes", "1", "--eval-every", "32", "--runs", str(runs), "--docs", str(docs)]
-    assert main(args) == 0
-    text = (docs / "comparison.md").read_text()
-    assert "pa10-gym compare --agents sac-scratch:64" in text
-    assert "| sac-scratch |" in text and "| zero |" in text and "### Suite `random`" in text
-    assert (docs / "comparison_bars.png").stat().st_size > 10_000
-    assert (docs / "learning_curves.png").stat().st_size > 10_000
-    capsys.readouterr()
-    assert main([*args, "--no-train"]) == 0
-    log = capsys.readouterr().out
-    assert "loading" in log and "scored" not in log  # the second run reuses the model and the cached scores
-    assert main(["compare", "--agents", "ppo:64", "--runs", str(runs), "--docs", str(docs)]) == 2
-    assert "ALGO-MODE:STEPS" in capsys.readouterr().err
+    old = ["compare", "--agents", "sac-scratch:64", "--controllers", "zero", "--runs", str(runs), "--docs", str(docs)]
+    for argv in (["compare"], old, ["--debug", "compare", "--no-train"], ["compare", "--help"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("pa10-gym: error: compare is retired") and err.count("\n") == 1
+        assert "pa10-gym study --config configs/study-quick.toml" in err
+    assert not runs.exists() and not docs.exists()
+    assert (ROOT / "configs" / "study-quick.toml").is_file()

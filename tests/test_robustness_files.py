@@ -293,9 +293,8 @@ def test_a_killed_command_leaves_a_running_manifest_not_an_old_complete_one(tmp_
     assert read_manifest(out)["status"] == "running"
 
 
-@pytest.mark.parametrize("command", ["evaluate", "reproduce", "compare", "rollout"])
+@pytest.mark.parametrize("command", ["evaluate", "reproduce", "rollout"])
 def test_destinations_are_checked_before_anything_is_computed(tmp_path, monkeypatch, capsys, command):
-    import agents.comparison
     import agents.evaluation
     import baselines.reproduction.experiments
 
@@ -304,14 +303,12 @@ def test_destinations_are_checked_before_anything_is_computed(tmp_path, monkeypa
 
     monkeypatch.setattr(agents.evaluation, "evaluate_policy", computed)
     monkeypatch.setattr(baselines.reproduction.experiments, "run_reproduction", computed)
-    monkeypatch.setattr(agents.comparison, "run_comparison", computed)
     monkeypatch.setattr(gym, "make", computed)
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     argv = {
         "evaluate": ["evaluate", "--policy", "qp", "--out", str(blocker)],
         "reproduce": ["reproduce", "--out", str(tmp_path / "ok"), "--docs", str(blocker)],
-        "compare": ["compare", "--agents", "--docs", str(blocker), "--runs", str(tmp_path / "runs")],
         "rollout": ["rollout", "--out", str(blocker / "sub")],
     }[command]
     assert main(argv) == 2
@@ -327,7 +324,7 @@ def test_destinations_are_checked_before_anything_is_computed(tmp_path, monkeypa
     [
         (["rollout", "--max-steps", "0"], "argument --max-steps: must be an integer >= 1, got 0"),
         (["rollout", "--seed", "-1", "--max-steps", "1"], "Seed must be greater or equal to zero"),
-        (["compare", "--controllers", "nope"], "argument --controllers: policy must be one of"),
+        (["evaluate", "--policy", "nope"], "argument --policy: policy must be one of"),
         (["evaluate", "--policy", "missing.zip", "--episodes", "1"], "model file missing.zip does not exist"),
         (["evaluate", "--policy", "qp", "--episodes", "0"], "argument --episodes: must be an integer >= 1"),
         (["train", "--config", "nowhere.json"], "configuration file nowhere.json does not exist"),

@@ -15,8 +15,8 @@ import pytest
 
 from agents.config import TrainConfig
 from agents.registry import load_controller_config
-from agents.study_config import StudyAgent, Trial, load_study_config
-from agents.study_stats import (
+from agents.study.config import StudyAgent, Trial, load_study_config
+from agents.study.statistics import (
     Interval,
     bootstrap_interval,
     iqm,
@@ -27,8 +27,10 @@ from agents.study_stats import (
     stratified_resamples,
     wilson_interval,
 )
-from agents.study_trials import study_trials
+from agents.study.trials import study_trials
+from baselines.policy import CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import OutputError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -140,6 +142,42 @@ def test_published_and_smoke_configs_parse():
     assert smoke.reference == "dann"
 
 
+def test_the_quick_config_is_the_retired_quick_comparison():
+    """``configs/study-quick.toml`` replaces ``pa10-gym compare``: every controller, four agents, one seed."""
+    quick = load_study_config(ROOT / "configs" / "study-quick.toml")
+    assert [a.name for a in quick.agents if not a.learned] == list(CONTROLLER_NAMES)
+    learned = {a.name: a for a in quick.agents if a.learned}
+    assert set(learned) == {"ppo", "ppo-residual", "sac", "sac-residual"}
+    assert all(a.seeds == (0,) for a in learned.values())
+    assert dict(quick.suites) == {"paper": 1, "random": 20, "moving": 20}
+    assert quick.name not in (
+        load_study_config(ROOT / "configs" / name).name for name in ("study.toml", "study-smoke.toml")
+    )
+
+
+def test_a_study_never_replaces_another_studys_document(tmp_path):
+    from agents.study.document import TITLE, documented_study
+    from agents.study.runner import check_docs_folder, run_study
+
+    published = load_study_config(ROOT / "configs" / "study.toml")
+    assert documented_study(ROOT / "docs" / "results" / "comparison.md") == published.name  # the folder is guarded
+    smoke = load_study_config(ROOT / "configs" / "study-smoke.toml")
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    assert documented_study(docs / "comparison.md") is None
+    check_docs_folder(smoke, docs)  # an empty folder takes any study
+    (docs / "comparison.md").write_text(TITLE.format(name=published.name) + "\n\nthe published numbers\n")
+    with pytest.raises(OutputError, match=r"holds the document of study 'published'; study 'smoke' must not"):
+        run_study(smoke, tmp_path / "out", docs)  # refused before any trial runs
+    assert sorted(p.name for p in docs.iterdir()) == ["comparison.md"]
+    (docs / "comparison.md").write_text("# Controllers and learned agents\n")
+    assert documented_study(docs / "comparison.md") == ""
+    with pytest.raises(OutputError, match=r"a comparison\.md that no study wrote"):
+        check_docs_folder(smoke, docs)
+    (docs / "comparison.md").write_text(TITLE.format(name="smoke") + "\n")
+    check_docs_folder(smoke, docs)  # its own document: a rerun writes it again
+
+
 def test_published_trials_resolve_for_every_agent():
     config = load_study_config(ROOT / "configs" / "study.toml")
     trials = study_trials(config)
@@ -159,7 +197,7 @@ def test_published_trials_resolve_for_every_agent():
 
 
 def test_load_result_ignores_a_result_of_another_key(tmp_path):
-    from agents.study_trials import load_result, result_path
+    from agents.study.trials import load_result, result_path
     from pa10_gym.files import write_json
 
     trial = Trial("dann", 0, None, (("random", 4),), 200_000_000, 4)
@@ -325,9 +363,9 @@ def _fake_result(seed: int, returns: np.ndarray, collisions: np.ndarray, learned
 
 
 def test_analysis_and_paragraph_speak_only_where_intervals_separate():
-    from agents.study_analysis import analyse, study_json
-    from agents.study_config import StudyConfig
-    from agents.study_document import suite_paragraph
+    from agents.study.analysis import analyse, study_json
+    from agents.study.config import StudyConfig
+    from agents.study.document import suite_paragraph
 
     rng = np.random.default_rng(0)
     n = 60
@@ -416,7 +454,7 @@ def test_bad_tuned_entries_name_the_parameter(tmp_path):
 
 
 def test_a_tuned_controller_scores_with_its_options(tmp_path):
-    from agents.study_trials import score_policy
+    from agents.study.trials import score_policy
 
     controller, _ = _tuned_files(tmp_path, gain=5.0)
     config = json.loads(controller.read_text())

@@ -1,6 +1,6 @@
 """The numbers of a study, from its trials' results: what ``study.json``, the figures and the document show.
 
-:func:`analyse` turns the trial results (:mod:`agents.study_trials`) into a :class:`StudyAnalysis`;
+:func:`analyse` turns the trial results (:mod:`agents.study.trials`) into a :class:`StudyAnalysis`;
 ``study.json`` is its :attr:`StudyAnalysis.agents` exactly. Every bootstrap is seeded from the
 suite's and policy's names, so the same results give the same numbers.
 """
@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.study_config import StudyConfig
-from agents.study_stats import (
+from agents.study.config import StudyConfig
+from agents.study.statistics import (
     Interval,
     bootstrap_interval,
     performance_profile,
@@ -71,7 +71,7 @@ class StudyAnalysis:
         profiles: suite -> ``{"taus": (K,), policy: (profile (K,), band (2, K))}``.
         curves: learned agent -> ``{"timesteps": (P,), "returns": (seeds, P), "wall_time_s": (seeds, P)}``.
         times: policy -> ``{"train_s": [per seed], "score_s": [per seed], "timesteps": [per seed]}``.
-        codes: the source hashes of the trials (:func:`agents.study_trials.code_hash`).
+        codes: the source hashes of the trials (:func:`agents.study.trials.code_hash`).
         reference_validation: the reference controller's mean return on the learned agents'
             validation seeds (``None`` without learned agents), the reference line of the learning curves.
     """

@@ -36,7 +36,7 @@ as ``pa10-gym tune --agent dann`` writes it) under a name of its own; an agent's
 contents, not their paths, enter the trials' keys.
 
 A controller is a trial with the one "seed" 0; a learned agent has one trial per training seed
-(:func:`agents.study_trials.study_trials`).
+(:func:`agents.study.trials.study_trials`).
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ class Trial:
         suites: (suite, scenarios) pairs.
         test_seed: first scenario seed of every suite.
         score_batch: envs of the scoring vector env.
-        code: hash of the source code that trains and scores (:func:`agents.study_trials.code_hash`).
+        code: hash of the source code that trains and scores (:func:`agents.study.trials.code_hash`).
         controller: a tuned controller's configuration (``None``: the controller called ``agent``, or a learned agent).
         validation: scenario seeds of ``validation_env`` the policy is scored on besides the suites (the
             reference controller: the learned agents' validation seeds, the line of the learning curves).

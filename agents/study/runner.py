@@ -1,6 +1,6 @@
 """``pa10-gym study``: run a study's trials as Ray Tune trials, then write its statistics, figures and document.
 
-1. The trials (:func:`~agents.study_trials.study_trials`: agent x training seed, a
+1. The trials (:func:`~agents.study.trials.study_trials`: agent x training seed, a
    controller with one "seed") whose result file is not yet under ``<docs>/study/trials``
    run as the trials of one Ray Tune experiment, on a local Ray (``num_cpus=2``, no dashboard)
    or on the cluster at ``address``. ``out`` is Tune's storage path: the state of each
@@ -9,11 +9,13 @@
    study killed at any point and started again loses no finished trial and retrains nothing
    that finished; a trial killed during its training resumes it from the run's last checkpoint
    where the training method can resume.
-2. The results give ``<docs>/study.json`` (:func:`~agents.study_analysis.study_json`), the
+2. The results give ``<docs>/study.json`` (:func:`~agents.study.analysis.study_json`), the
    figures (``<docs>/study/*.png``) and ``<docs>/comparison.md``.
 
 Each step only reads the files of the step before, so the document regenerates on a fresh
-clone from the committed result files alone.
+clone from the committed result files alone. A ``docs`` folder holding another study's document
+is refused before anything runs (:func:`check_docs_folder`): a smoke or quick study cannot
+replace the published one.
 """
 
 from __future__ import annotations
@@ -25,12 +27,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.study_config import StudyConfig, Trial, load_study_config
-from agents.study_trials import load_result, run_trial, study_trials
+from agents.study.config import StudyConfig, Trial, load_study_config
+from agents.study.trials import load_result, run_trial, study_trials
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import OutputError, check_output_folder, write_json
 
-__all__ = ["EXPERIMENT_PREFIX", "main_study", "run_study", "run_trials", "write_outputs"]
+__all__ = ["EXPERIMENT_PREFIX", "check_docs_folder", "main_study", "run_study", "run_trials", "write_outputs"]
 
 #: Name prefix of the Tune experiments under ``out``.
 EXPERIMENT_PREFIX = "study-"
@@ -69,7 +71,7 @@ def run_trials(pending: list[Trial], out: Path, results: Path, address: str | No
             ray.init(address=address, log_to_driver=True)
         else:
             # The local Ray's workers inherit the environment of its start: put this checkout on their path.
-            root = str(Path(__file__).resolve().parents[1])
+            root = str(Path(__file__).resolve().parents[2])
             previous = os.environ.get("PYTHONPATH")
             os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, previous) if p)
             try:
@@ -103,9 +105,9 @@ def run_trials(pending: list[Trial], out: Path, results: Path, address: str | No
 def write_outputs(config: StudyConfig, results: dict[str, list[dict[str, Any]]], docs: Path, command: str,
                   wall_time_s: float) -> Path:  # fmt: skip
     """Compute the statistics, then write ``study.json``, the figures and ``comparison.md`` into ``docs``; its path."""
-    from agents.study_analysis import analyse, study_json
-    from agents.study_document import document, write_document
-    from agents.study_figures import write_figures
+    from agents.study.analysis import analyse, study_json
+    from agents.study.document import document, write_document
+    from agents.study.figures import write_figures
 
     analysis = analyse(config, results)
     write_json(docs / "study.json", study_json(analysis))
@@ -114,12 +116,31 @@ def write_outputs(config: StudyConfig, results: dict[str, list[dict[str, Any]]],
     return write_document(docs / "comparison.md", document(analysis, command, figures, wall_time_s))
 
 
+def check_docs_folder(config: StudyConfig, docs: Path) -> None:
+    """Refuse a ``docs`` folder that holds another study's document (or a ``comparison.md`` no study wrote).
+
+    A study writes ``comparison.md``, ``study.json`` and the figures of ``docs`` afresh; where they
+    are another command's published results (the published study's ``docs/results`` for a smoke
+    or quick study), nothing may replace them.
+
+    Raises:
+        OutputError: naming the folder, the study it holds and the study that would replace it.
+    """
+    from agents.study.document import documented_study
+
+    holder = documented_study(Path(docs) / "comparison.md")
+    if holder is not None and holder != config.name:
+        what = f"the document of study {holder!r}" if holder else "a comparison.md that no study wrote"
+        raise OutputError(f"--docs {docs} holds {what}; study {config.name!r} must not replace it: give another --docs")
+
+
 def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = None, command: str = "",
               log=print) -> Path:  # fmt: skip
     """Run the study's missing trials, then write its outputs; the document's path (see the module docstring)."""
     start = time.time()
     out = check_output_folder(out, "--out")
     docs = check_output_folder(docs, "--docs")
+    check_docs_folder(config, docs)
     results_dir = docs / "study" / "trials"
     trials = study_trials(config)
     pending = [t for t in trials if load_result(t, results_dir) is None]

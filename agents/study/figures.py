@@ -1,4 +1,4 @@
-"""The figures of a study, drawn from a :class:`~agents.study_analysis.StudyAnalysis` (nothing is computed here).
+"""The figures of a study, drawn from a :class:`~agents.study.analysis.StudyAnalysis` (nothing is computed here).
 
 - ``iqm.png``: per suite, the IQM of the return of every policy with its 95 % CI;
 - ``profiles.png``: per suite, the performance profiles with their bootstrap bands (controllers
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from agents.study_analysis import StudyAnalysis
+from agents.study.analysis import StudyAnalysis
 from pa10_gym.files import write_figure
 
 __all__ = ["FIGURES", "write_figures"]

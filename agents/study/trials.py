@@ -1,7 +1,7 @@
 """The trials of a study: train a policy for one seed (if learned), score it on every suite, cache the result.
 
 A trial's result is a small JSON file, ``<results>/<agent>/seed-<seed>-<key>.json`` (``key``: the
-hash of everything that determines it, :class:`~agents.study_config.Trial`), holding the
+hash of everything that determines it, :class:`~agents.study.config.Trial`), holding the
 per-episode metrics of every suite (columns of :class:`~pa10_gym.scoring.EpisodeMetrics`), the
 learning curve (the run's ``evaluations.csv``), the wall times and, for the reference controller,
 its scores on the learned agents' validation scenarios (``validation``). It is written atomically and
@@ -28,7 +28,7 @@ from typing import Any
 from agents.agent_names import AGENTS
 from agents.config import TrainConfig
 from agents.evaluation import SUITES
-from agents.study_config import StudyAgent, StudyConfig, Trial
+from agents.study.config import StudyAgent, StudyConfig, Trial
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
 from pa10_gym.scoring import EpisodeMetrics, episode_metrics, run_vector_episodes
@@ -79,17 +79,17 @@ def train_config_of(study: StudyConfig, agent: StudyAgent, seed: int) -> dict[st
 def code_hash() -> str:
     """Hash of the source files that train and score a policy, part of every trial's key.
 
-    Every ``.py`` file of ``pa10_gym``, ``baselines`` and ``agents`` but the study's statistics,
-    figures, document and command line (``agents/study*.py``, ``agents/cli.py``), so that a
-    change of the env, a controller or a training method invalidates the cached results, and a
-    change of the document does not.
+    Every ``.py`` file of ``pa10_gym``, ``baselines`` and ``agents`` but the study's own package and
+    the command line (``agents/study/``, ``agents/cli.py``), so that a change of the env, a
+    controller or a training method invalidates the cached results, and a change of the document
+    does not.
     """
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     digest = hashlib.sha256()
     for package in ("pa10_gym", "baselines", "agents"):
         for path in sorted((root / package).rglob("*.py")):
             relative = path.relative_to(root).as_posix()
-            if relative.startswith("agents/study") or relative == "agents/cli.py":
+            if relative.startswith("agents/study/") or relative == "agents/cli.py":
                 continue
             digest.update(relative.encode() + b"\0" + path.read_bytes().replace(b"\r\n", b"\n") + b"\0")
     return digest.hexdigest()[:12]
