@@ -71,7 +71,7 @@ class AgentSpec:
             raise ConfigurationError(f"method must be one of {METHODS}, got {self.method!r}")
 
 
-#: Every named agent normalises observations with a floor on the scale (:mod:`agents.normalization`).
+#: Every named agent normalises observations with a floor on the scale (:mod:`agents.envs.normalization`).
 _FLOOR = {"normalization": "floor"}
 #: SAC for a residual: one env and one gradient step per transition, a short warm-up.
 _SAC_RESIDUAL_HYPERPARAMETERS = {"learning_starts": 1_000, "train_freq": 1, "gradient_steps": 1}
@@ -163,19 +163,19 @@ def agent_for(algo: str, mode: str) -> str | None:
 def _option_classes(method: str) -> tuple[type, ...]:
     """The configuration classes whose fields are the method's options."""
     if method in ("bc", "ppo-bc"):
-        from agents.imitation_config import BCConfig
+        from agents.methods.imitation_config import BCConfig
 
         return (BCConfig,)
     if method == "dagger":
-        from agents.imitation_config import BCConfig, DAggerConfig
+        from agents.methods.imitation_config import BCConfig, DAggerConfig
 
         return (BCConfig, DAggerConfig)
     if method == "lagrangian":
-        from agents.lagrangian import LagrangianConfig
+        from agents.methods.lagrangian import LagrangianConfig
 
         return (LagrangianConfig,)
     if method == "sac-residual":
-        from agents.residual_rl import ResidualRLConfig
+        from agents.methods.residual_sac import ResidualRLConfig
 
         return (ResidualRLConfig,)
     return ()

@@ -174,7 +174,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     """Train an agent (see :mod:`agents.training`); options given on the command line override ``--config``."""
     from agents.agent_names import agent_for
     from agents.config import TrainConfig
-    from agents.training import train
+    from agents.training.loop import train
 
     given = {name: getattr(args, name) for name in _TRAIN_OPTIONS}
     if args.no_progress_bar:
@@ -380,7 +380,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _add_tune(sub) -> None:
-    from agents.training_tasks import TRAINING_TASKS
+    from agents.envs.tasks import TRAINING_TASKS
     from agents.tuning import TUNABLE
 
     p = sub.add_parser("tune", help="search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)")

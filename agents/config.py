@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any, Literal
 
 import pa10_gym
-from agents.training_tasks import TRAINING_TASKS
+from agents.envs.tasks import TRAINING_TASKS
 from baselines.policy import CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
 
-#: Values of ``normalization``: SB3's running ``VecNormalize``, or a kind of :mod:`agents.normalization`.
+#: Values of ``normalization``: SB3's running ``VecNormalize``, or a kind of :mod:`agents.envs.normalization`.
 NORMALIZATIONS: tuple[str, ...] = ("running", "floor", "bounds")
 
 __all__ = [
@@ -200,11 +200,11 @@ class TrainConfig:
             ``mode`` must be these (:meth:`for_agent` builds a configuration from the name).
         agent_options: the method's own settings (:func:`agents.agent_names.method_options`).
         normalization: ``"running"`` (``VecNormalize``), ``"floor"`` or ``"bounds"``
-            (:mod:`agents.normalization`: a scale of at least ``std_floor`` per input).
+            (:mod:`agents.envs.normalization`: a scale of at least ``std_floor`` per input).
         std_floor: the scale floor of ``"floor"``/``"bounds"`` and of BC's fixed statistics
             (observation units), > 0.
         training_task: ``"env"`` (the task of ``env_id``) or ``"mixed"`` (static and moving
-            obstacles, :class:`agents.training_tasks.MixedTask`); validation always uses ``env_id``.
+            obstacles, :class:`agents.envs.tasks.MixedTask`); validation always uses ``env_id``.
     """
 
     algo: Algorithm = "ppo"

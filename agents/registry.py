@@ -7,7 +7,7 @@ A policy name is one of
   agent's base, ``TrainConfig.base_policy``, is one of them too); ``zero`` is the zero-velocity
   controller everywhere (rollouts, suites, residual bases);
 - ``random``: uniform random actions (:class:`~pa10_gym.scoring.RandomPolicy`), seeded;
-- the path of a saved agent, ``*.zip``, loaded by :func:`agents.models.load_policy`;
+- the path of a saved agent, ``*.zip``, loaded by :func:`agents.models.policy.load_policy`;
 - the path of a controller configuration, ``*.json``: a controller with options, as
   ``pa10-gym tune --agent dann`` writes it (``{"policy": "dann", "formulation": {...},
   "network": {...}}``), read by :func:`load_controller_config`.
@@ -133,7 +133,7 @@ def make_named_policy(name: str, env: Any, seed: int | None = 0, parameter: str 
     Raises:
         ConfigurationError: for a name that is none of them (see :func:`check_policy_name`), or an
             invalid controller configuration.
-        agents.models.ModelLoadError: if a saved agent cannot be loaded.
+        agents.models.archive.ModelLoadError: if a saved agent cannot be loaded.
     """
     check_policy_name(name, parameter)
     if name in CONTROLLER_NAMES:
@@ -142,6 +142,6 @@ def make_named_policy(name: str, env: Any, seed: int | None = 0, parameter: str 
         return RandomPolicy(env.action_space.shape[-1], seed=seed)
     if is_controller_config(name):
         return make_configured_controller(load_controller_config(name), env)
-    from agents.models import load_policy  # stable-baselines3 and torch, only for a saved agent
+    from agents.models.policy import load_policy  # stable-baselines3 and torch, only for a saved agent
 
     return load_policy(name, env)

@@ -1,7 +1,7 @@
 """Hyper-parameter search on the validation seeds, as rl-zoo3 does it (Optuna, ``pa10-gym tune``).
 
 Each trial samples hyper-parameters with Optuna's TPE sampler, trains the agent for
-``steps_per_trial`` env steps (:func:`agents.training.train`) and reports every periodic
+``steps_per_trial`` env steps (:func:`agents.training.loop.train`) and reports every periodic
 evaluation (mean return on the run's validation seeds, ``TrainConfig.validation_seeds``) to a
 median pruner, which stops trials that fall below the median of earlier ones at the same step.
 The objective is the last evaluation's mean return. ``--agent dann`` tunes the DANN's own gains
@@ -69,7 +69,7 @@ class TuneConfig:
         startup_trials: trials sampled at random before TPE, and run before the pruner prunes, >= 0.
         n_envs: parallel training envs of every trial (``None``: the agent's default).
         training_task: ``"env"`` or ``"mixed"``, what every trial trains on
-            (:data:`agents.training_tasks.TRAINING_TASKS`); validation always uses ``env_id``.
+            (:data:`agents.envs.tasks.TRAINING_TASKS`); validation always uses ``env_id``.
         config_out: where the chosen configuration goes (``None``: ``configs/tuned/<agent>-<env>.json``).
     """
 
@@ -177,7 +177,7 @@ def sample_dann(trial) -> dict[str, dict[str, float]]:
 def _rl_objective(tune_config: TuneConfig, out: Path):
     import optuna
 
-    from agents.training import train
+    from agents.training.loop import train
 
     spec = AGENTS[tune_config.agent]
 
@@ -211,7 +211,7 @@ def _dann_objective(tune_config: TuneConfig):
     import gymnasium as gym
     import optuna
 
-    from agents.training import evaluate_agent
+    from agents.training.curves import evaluate_agent
     from baselines.policy import make_policy
 
     seeds = tune_config.base_config("unused").validation_seeds()

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from agents.config import TrainConfig
-from agents.training import train
+from agents.training.loop import train
 
 
 def main(pairs: list[str]) -> None:

@@ -38,8 +38,10 @@ sys.path.insert(0, str(ROOT))
 
 import pa10_gym  # noqa: E402  (registers the env ids)
 from agents.config import TrainConfig  # noqa: E402
-from agents.envs import TrainingSeeds, VecResidualAction, base_policy_of, residual_action_of  # noqa: E402
-from agents.training import build_model, evaluate_agent, normalized_training_env, train  # noqa: E402
+from agents.envs.training_env import TrainingSeeds, VecResidualAction, base_policy_of, residual_action_of  # noqa: E402
+from agents.training.build import build_model, normalized_training_env  # noqa: E402
+from agents.training.curves import evaluate_agent  # noqa: E402
+from agents.training.loop import train  # noqa: E402
 
 ENV_ID = "PA10AvoidRandom-v1"
 
@@ -54,7 +56,7 @@ def dummy_training_env(config: TrainConfig):
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.envs import training_env_kwargs
+    from agents.envs.training_env import training_env_kwargs
 
     def factory(index: int) -> Callable[[], gym.Env]:
         return lambda: Monitor(TrainingSeeds(gym.make(config.env_id, **training_env_kwargs(config)), config, index))
@@ -141,8 +143,8 @@ def plain_sb3_ppo(steps: int, seed: int) -> tuple[float, list[tuple[int, object]
 
 def project_ppo(steps: int, seed: int, out: Path) -> tuple[float, TrainConfig, list[tuple[int, object]]]:
     """``pa10-gym train --agent ppo`` with the project's defaults: wall time and its checkpointed policies."""
-    from agents.models import load_policy
-    from agents.training import live_policy
+    from agents.models.policy import load_policy
+    from agents.training.build import live_policy
 
     config = agent_config("ppo", total_steps=steps, seed=seed, out=str(out))
     t0 = time.perf_counter()

@@ -63,7 +63,6 @@ __all__ = [
     "EpisodeRecord",
     "PredictPolicy",
     "RandomPolicy",
-    "ZeroPolicy",
     "episode_metrics",
     "run_episode",
     "run_vector_episodes",
@@ -89,22 +88,6 @@ class PredictPolicy(Protocol):
     ) -> tuple[np.ndarray, Any]:
         """Actions for ``observation`` (``(D,)`` or ``(N, D)``) and the next recurrent state."""
         ...
-
-
-class ZeroPolicy:
-    """Always the zero action: the arm stands still.
-
-    Args:
-        action_dim: action length ``n``.
-    """
-
-    def __init__(self, action_dim: int = 7) -> None:
-        self.action_dim = action_dim
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """Zeros of shape ``(n,)`` or ``(N, n)``."""
-        obs = np.asarray(observation)
-        return np.zeros(obs.shape[:-1] + (self.action_dim,), dtype=np.float32), state
 
 
 class RandomPolicy:

@@ -4,7 +4,7 @@
 
 Collects DANN data as the ``bc`` agent does (``--envs`` envs of ``PA10AvoidRandom-v1``, ``--steps``
 steps each, expert noise 0.05, clean labels), fits the ``bc`` agent's policy (128 x 128, the
-project's fit, :func:`agents.imitation.fit_bc`), and prints the mean absolute action error
+project's fit, :func:`agents.methods.imitation.fit_bc`), and prints the mean absolute action error
 (actions as fractions of the joint velocity limits) on the training states and on the DANN's
 own states in unseen scenarios, beside the DANN's mean absolute action.
 """
@@ -16,9 +16,10 @@ import argparse
 import numpy as np
 import torch
 
-from agents.imitation import ObservationNormalizer, collect, fit_bc, make_learner, make_vector_env
-from agents.imitation_config import BCConfig
-from agents.normalization import floored_moments
+from agents.envs.normalization import floored_moments
+from agents.methods.imitation import collect, fit_bc, make_learner, make_vector_env
+from agents.methods.imitation_config import BCConfig
+from agents.models.normalizer import ObservationNormalizer
 from baselines.policy import make_policy
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from agents.config import VALIDATION_SEED, TrainConfig
 from agents.study.statistics import Interval, bootstrap_interval, separation, wilson_interval
 from agents.study.trials import score_policy
-from agents.training import train
+from agents.training.loop import train
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json, write_text
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from agents.agent_names import AGENT_NAMES, AGENTS, agent_for, method_options
-from agents.imitation import BCConfig, DAggerConfig
-from agents.lagrangian import LagrangianConfig
-from agents.residual_rl import ResidualRLConfig
+from agents.methods.imitation_config import BCConfig, DAggerConfig
+from agents.methods.lagrangian import LagrangianConfig
+from agents.methods.residual_sac import ResidualRLConfig
 from pa10_gym.errors import ConfigurationError
 
 

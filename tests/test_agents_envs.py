@@ -8,7 +8,7 @@ import pytest
 
 import pa10_gym  # noqa: F401
 from agents.config import TEST_SEED, VALIDATION_SEED, TrainConfig
-from agents.envs import TrainingSeeds, TrainingSeedsVector, VecResidualAction, make_training_env
+from agents.envs.training_env import TrainingSeeds, TrainingSeedsVector, VecResidualAction, make_training_env
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.robot import PA10_7C
 from pa10_gym.wrappers import ResidualAction, ResidualActionWrapper, ResidualConfig

@@ -12,8 +12,9 @@ import pytest
 
 import pa10_gym  # noqa: F401
 from agents.evaluation import METRIC_NAMES, SUITES, evaluate_policy, write_suite_result
+from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.scoring import EpisodeRecord, ZeroPolicy, episode_metrics, run_episode, summarize
+from pa10_gym.scoring import EpisodeRecord, episode_metrics, run_episode, summarize
 
 
 def test_metrics_of_a_hand_made_record():
@@ -64,7 +65,7 @@ def test_metrics_of_a_hand_made_record():
 
 def test_metrics_of_the_arm_standing_still_on_the_paper_scenario():
     env = gym.make("PA10Avoid-v1")
-    record, _ = run_episode(env, ZeroPolicy(), seed=0)
+    record, _ = run_episode(env, make_policy("zero", env), seed=0)
     m = episode_metrics(record)
     trajectory = env.unwrapped.scenario.trajectory
     start = env.unwrapped.robot.end_effector_position(env.unwrapped.scenario.initial_configuration)
@@ -103,9 +104,9 @@ def test_same_seed_same_scenario_for_every_policy():
     from pa10_gym.scoring import RandomPolicy
 
     env = gym.make(SUITES["moving"])
-    still, _ = run_episode(env, ZeroPolicy(), seed=5, max_steps=50)
+    still, _ = run_episode(env, make_policy("zero", env), seed=5, max_steps=50)
     moving, _ = run_episode(env, RandomPolicy(seed=3), seed=5, max_steps=50)
-    other, _ = run_episode(env, ZeroPolicy(), seed=6, max_steps=50)
+    other, _ = run_episode(env, make_policy("zero", env), seed=6, max_steps=50)
     np.testing.assert_array_equal(still.q[0], moving.q[0])
     np.testing.assert_array_equal(still.target_position, moving.target_position)
     assert not np.array_equal(still.q[1:], moving.q[1:])

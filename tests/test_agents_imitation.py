@@ -1,4 +1,4 @@
-"""``agents.imitation``: behaviour cloning and DAgger with the DANN as the expert."""
+"""``agents.methods.imitation``: behaviour cloning and DAgger with the DANN as the expert."""
 
 from __future__ import annotations
 
@@ -8,20 +8,18 @@ import pytest
 import torch
 
 import pa10_gym  # noqa: F401
-from agents.imitation import (
-    BCConfig,
-    DAggerConfig,
+from agents.envs.normalization import floored_moments
+from agents.methods.imitation import (
     Demonstrations,
     beta_schedule,
     collect,
     fit_bc,
     make_learner,
     make_vector_env,
-    train_bc,
     train_dagger,
 )
-from agents.models import ObservationNormalizer
-from agents.normalization import floored_moments
+from agents.methods.imitation_config import BCConfig, DAggerConfig
+from agents.models.normalizer import ObservationNormalizer
 from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import episode_metrics, run_episode
@@ -123,7 +121,7 @@ def test_dagger_rounds_aggregate_with_the_beta_schedule():
 def test_bc_with_noise_injection_tracks_the_paper_task_like_the_dann():
     """DART-style BC from 8 noisy DANN rollouts of the paper task: sub-millimetre tracking, no collision."""
     bc = BCConfig(steps=1000, n_envs=8, epochs=40, expert_noise=0.05)
-    result = train_bc("PA10Avoid-v1", dann, bc, net_arch=(64, 64))
+    result = train_dagger("PA10Avoid-v1", dann, bc, DAggerConfig(rounds=1), net_arch=(64, 64))  # one round: BC
     env = gym.make("PA10Avoid-v1")
     learned = episode_metrics(run_episode(env, ResultPolicy(result), seed=0)[0])
     expert = episode_metrics(run_episode(env, make_policy("dann", env), seed=0)[0])

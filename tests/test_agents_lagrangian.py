@@ -1,4 +1,4 @@
-"""``agents.lagrangian``: PPO-Lagrangian on ``info["cost"]``."""
+"""``agents.methods.lagrangian``: PPO-Lagrangian on ``info["cost"]``."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import pa10_gym  # noqa: F401
-from agents.lagrangian import (
+from agents.methods.lagrangian import (
     LagrangeMultiplier,
     LagrangianCallback,
     LagrangianConfig,

@@ -12,7 +12,7 @@ import pytest
 from agents.agent_names import AGENT_NAMES
 from agents.cli import main
 from agents.config import TrainConfig
-from agents.models import load_policy
+from agents.models.policy import load_policy
 from pa10_gym.errors import ConfigurationError
 
 #: Small settings per agent: a few thousand env steps, tiny networks.
@@ -76,7 +76,7 @@ def test_bc_model_acts_like_its_training_evaluation(tmp_path):
     """The saved BC model, loaded, scores on the validation seed what training scored there."""
     import gymnasium as gym
 
-    from agents.training import evaluate_agent
+    from agents.training.curves import evaluate_agent
 
     config = small_config(tmp_path, "bc")
     assert main(["train", "--config", str(_saved(config, tmp_path))]) == 0
@@ -124,7 +124,7 @@ def test_configuration_of_agents_is_validated():
     with pytest.raises(ConfigurationError, match="cost_limit"):
         TrainConfig.for_agent("ppo-lagrangian", agent_options={"cost_limit": -1.0})
     with pytest.raises(ConfigurationError, match="resume"):
-        from agents.training import train
+        from agents.training.loop import train
 
         train(TrainConfig.for_agent("bc", out="/nonexistent-run"), resume=True)
 
@@ -134,7 +134,7 @@ def test_named_agent_continued_from_its_final_checkpoint_equals_one_longer_run(t
     """Floored normalisation (and, for SAC, a resume inside the burn-in) keep resumed runs exact."""
     import torch
 
-    from agents.training import train
+    from agents.training.loop import train
 
     def config(folder: str, steps: int) -> TrainConfig:
         small = {**SMALL[name], "total_steps": steps, "checkpoint_every": 128}

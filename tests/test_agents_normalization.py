@@ -1,4 +1,4 @@
-"""``agents.normalization`` (floored observation scales) and ``agents.training_tasks`` (the mixed task)."""
+"""``agents.envs.normalization`` (floored observation scales) and ``agents.envs.tasks`` (the mixed task)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import pa10_gym  # noqa: F401
-from agents.models import ObservationNormalizer
-from agents.normalization import FlooredVecNormalize, effective_statistics, floored_moments, std_floor_for
-from agents.training_tasks import MixedTask, training_task
+from agents.envs.normalization import FlooredVecNormalize, effective_statistics, floored_moments, std_floor_for
+from agents.envs.tasks import MixedTask, training_task
+from agents.models.normalizer import ObservationNormalizer
+from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.scoring import ZeroPolicy
 
 
 def _venv(env_id: str = "PA10AvoidRandom-v1", n: int = 2) -> DummyVecEnv:
@@ -137,7 +137,7 @@ def test_mixed_task_in_the_env_and_the_vector_env():
     assert np.abs(layout.decode(obs).obstacle_velocity).max() > 0
     venv = gym.make_vec("PA10AvoidRandom-v1", num_envs=2, vectorization_mode="vector_entry_point", task=MixedTask())
     obs, _ = venv.reset(seed=2)
-    action, _ = ZeroPolicy().predict(obs)
+    action, _ = make_policy("zero", venv).predict(obs)
     assert venv.step(action)[0].shape == obs.shape
     assert training_task("env") is None
     with pytest.raises(ConfigurationError, match="training_task"):

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import json
+import re
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
+import baselines.policy
 import pa10_gym  # noqa: F401
+from agents.agent_names import AGENT_NAMES
 from agents.config import TrainConfig
-from agents.envs import base_policy_of
+from agents.envs.training_env import base_policy_of
 from agents.registry import (
     CONTROLLER_NAMES,
     POLICY_NAMES,
@@ -18,23 +21,48 @@ from agents.registry import (
     load_controller_config,
     make_named_policy,
 )
-from baselines.classical import ZeroController
-from baselines.policy import POLICY_NAMES as BASELINE_NAMES
-from baselines.policy import ControllerPolicy
+from baselines.annealing import AnnealingController
+from baselines.classical import PseudoinverseController, ZeroController
+from baselines.dual_network import DualNetworkController
+from baselines.exact import EqualityController, QPController
+from baselines.policy import DANN_FLOOR, ControllerPolicy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import RandomPolicy
 
+#: What each controller name builds: the class, the formulation's scheme and the network parameters it sets
+#: (the table of :mod:`baselines.policy`).
+EXPECTED_CONTROLLERS = {
+    "dann": (AnnealingController, "halfspace", {"weighting": "eq11", "floor": 0.0}),
+    "dann-eq10": (AnnealingController, "halfspace", {"weighting": "eq10", "floor": 0.0}),
+    "dann-floor": (AnnealingController, "halfspace", {"weighting": "eq11", **DANN_FLOOR}),
+    "qp": (QPController, "halfspace", {}),
+    "eq4": (EqualityController, "escape", {}),
+    "jn": (QPController, "octant", {}),
+    "dual-net": (DualNetworkController, "octant", {}),
+    "pinv": (PseudoinverseController, "tracking", {}),
+    "zero": (ZeroController, "tracking", {}),
+}
+
 
 def test_names_are_the_controllers_of_baselines_and_random():
-    assert CONTROLLER_NAMES == BASELINE_NAMES
-    assert POLICY_NAMES == (*BASELINE_NAMES, "random")
+    """One meaning of each list: the controllers are the table of baselines.policy, the policy names add random."""
+    documented = re.findall(r"^``([a-z0-9-]+)``\s{2,}\S", baselines.policy.__doc__, flags=re.MULTILINE)
+    assert list(CONTROLLER_NAMES) == documented == list(EXPECTED_CONTROLLERS)
+    assert CONTROLLER_NAMES is baselines.policy.CONTROLLER_NAMES  # agents uses the registry's list itself
+    assert POLICY_NAMES == (*documented, "random")
+    assert not set(POLICY_NAMES) & set(AGENT_NAMES)  # an agent is a saved model, never a policy name
 
 
-@pytest.mark.parametrize("name", BASELINE_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_every_controller_name_gives_that_controller_as_a_policy(name):
+    cls, scheme, network = EXPECTED_CONTROLLERS[name]
     env = gym.make("PA10Avoid-v1")
     policy = make_named_policy(name, env)
     assert isinstance(policy, ControllerPolicy)
+    assert type(policy.controller) is cls
+    assert policy.controller.formulation.scheme == scheme
+    for field, value in network.items():
+        assert getattr(policy.controller.network, field) == value
     obs, _ = env.reset(seed=0)
     action, _ = policy.predict(obs)
     expected = policy.last_result.joint_velocity / env.unwrapped.robot.velocity_limits

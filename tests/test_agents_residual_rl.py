@@ -1,4 +1,4 @@
-"""``agents.residual_rl``: critic burn-in, base-policy warm-up and a small initial residual std for SAC."""
+"""``agents.methods.residual_sac``: critic burn-in, base-policy warm-up and a small initial residual std for SAC."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import pa10_gym  # noqa: F401
-from agents.envs import VecResidualAction
-from agents.residual_rl import ResidualRLConfig, ResidualSAC, set_initial_log_std
+from agents.envs.training_env import VecResidualAction
+from agents.methods.residual_sac import ResidualRLConfig, ResidualSAC, set_initial_log_std
 from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.wrappers import ResidualAction, ResidualConfig

@@ -12,10 +12,13 @@ import pytest
 
 import pa10_gym  # noqa: F401
 from agents.config import TrainConfig
-from agents.models import ModelLoadError, load_model, load_policy
-from agents.training import build_model, latest_checkpoint, live_policy, normalized_training_env, train
+from agents.models.archive import ModelLoadError, load_model
+from agents.models.policy import load_policy
+from agents.training.build import build_model, live_policy, normalized_training_env
+from agents.training.checkpoints import latest_checkpoint
+from agents.training.loop import train
+from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.scoring import ZeroPolicy
 
 SMALL = {
     "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 2},
@@ -86,7 +89,7 @@ def test_residual_agents_start_near_the_base_policy(tmp_path, algo):
     policy = live_policy(model, config)
     obs = observations(config.env_id, 20)
     applied, _ = policy.predict(obs)
-    base, _ = ZeroPolicy().predict(obs)
+    base, _ = make_policy("zero", gym.make(config.env_id)).predict(obs)  # the base of small_config
     assert np.max(np.abs(applied - base)) < 0.01 * config.residual_scale
     scratch = small_config(tmp_path, algo, "scratch", net_arch=(64, 64))
     scratch_actions, _ = live_policy(build_model(scratch, normalized_training_env(scratch)), scratch).predict(obs)

@@ -11,7 +11,7 @@ import pytest
 
 from agents.cli import main
 from agents.config import TrainConfig
-from agents.training import evaluate_agent
+from agents.training.curves import evaluate_agent
 from agents.tuning import TuneConfig, tune
 from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError

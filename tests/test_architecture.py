@@ -135,7 +135,7 @@ def test_no_library_module_exits_the_process():
 def test_the_graph_sees_every_module_and_function_level_imports():
     graph = import_graph(ROOT)
     assert {"pa10_gym.env", "baselines.policy", "agents.cli", "agents.registry"} <= set(graph)
-    assert "agents.models" in graph["agents.registry"]  # imported inside make_named_policy
+    assert "agents.models.policy" in graph["agents.registry"]  # imported inside make_named_policy
     assert "baselines.policy" in graph["agents.registry"]
 
 

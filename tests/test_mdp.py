@@ -21,7 +21,6 @@ from pa10_gym.scoring import (
     SUCCESS_DANGER_TIME,
     SUCCESS_RMS_ERROR,
     EpisodeRecord,
-    ZeroPolicy,
     episode_metrics,
     run_episode,
     run_vector_episodes,
@@ -75,7 +74,7 @@ def random_suite_runs() -> dict[str, list[EpisodeRecord]]:
     seeds = list(range(20))
     return {
         "crash": _first_episodes("PA10AvoidRandom-v1", CrashPolicy, seeds),
-        "zero": _first_episodes("PA10AvoidRandom-v1", lambda env: ZeroPolicy(), seeds),
+        "zero": _first_episodes("PA10AvoidRandom-v1", lambda env: make_policy("zero", env), seeds),
         "dann": _first_episodes("PA10AvoidRandom-v1", lambda env: make_policy("dann", env), seeds),
     }
 

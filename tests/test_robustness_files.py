@@ -21,8 +21,9 @@ import pytest
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.cli import main
 from agents.config import MAX_LAYER_WIDTH, MAX_TORCH_THREADS, TrainConfig
-from agents.models import MAX_DATA_BYTES, ModelLoadError, load_model, load_policy
-from agents.training import train
+from agents.models.archive import MAX_DATA_BYTES, ModelLoadError, load_model
+from agents.models.policy import load_policy
+from agents.training.loop import train
 from baselines.policy import CONTROLLER_NAMES, make_policy
 from baselines.results import SolveStatus
 from pa10_gym.errors import ConfigurationError
@@ -409,7 +410,8 @@ def test_non_integer_seeds_and_an_empty_reset_mask_name_the_parameter():
 
 
 def test_observation_statistics_are_capped_and_checked_against_the_observation(trained, tmp_path):
-    from agents.models import MAX_STATS_BYTES, ObservationNormalizer
+    from agents.models.archive import MAX_STATS_BYTES
+    from agents.models.normalizer import ObservationNormalizer
 
     config = trained["ppo"]
     huge = tmp_path / "huge.obs_norm.npz"

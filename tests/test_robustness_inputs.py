@@ -14,7 +14,7 @@ import pytest
 
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.config import TrainConfig
-from agents.models import ObservationNormalizer
+from agents.models.normalizer import ObservationNormalizer
 from pa10_gym.env import PA10AvoidEnv
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
 from pa10_gym.vector_env import PA10AvoidVectorEnv

@@ -26,8 +26,9 @@ import pytest
 import torch
 
 from agents.config import TrainConfig
-from agents.models import ObservationNormalizer
-from agents.training import latest_checkpoint, train
+from agents.models.normalizer import ObservationNormalizer
+from agents.training.checkpoints import latest_checkpoint
+from agents.training.loop import train
 from pa10_gym.files import read_manifest
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,7 +8,7 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
-from agents.sb3_vec_env import SB3VecEnv
+from agents.envs.sb3_vec_env import SB3VecEnv
 
 
 def _vec(n, **kwargs):

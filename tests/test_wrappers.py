@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 import pa10_gym  # noqa: F401
+from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.robot import PA10_7C
-from pa10_gym.scoring import ZeroPolicy, run_episode
+from pa10_gym.scoring import run_episode
 from pa10_gym.wrappers import ResidualAction, ResidualActionWrapper, ResidualConfig
 
 
@@ -155,7 +156,8 @@ def test_vector_autoreset_resets_the_base_policy_state():
 
 
 def test_zero_base_with_residual_acts_like_the_scaled_residual():
-    env = ResidualActionWrapper(gym.make("PA10Avoid-v1"), ZeroPolicy(), scale=0.25)
+    inner = gym.make("PA10Avoid-v1")
+    env = ResidualActionWrapper(inner, make_policy("zero", inner), scale=0.25)
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.full(7, 0.8, dtype=np.float32))
     np.testing.assert_allclose(info["applied_action"], 0.2)

@@ -5,7 +5,7 @@ A study file looks like this (``configs/study.toml`` is the published one)::
     [study]
     name = "published"
     training_env = "PA10AvoidRandom-v1"   # every learned agent trains here (validation too)
-    training_task = "mixed"               # "env", or static and moving obstacles (agents.training_tasks)
+    training_task = "mixed"               # "env", or static and moving obstacles (agents.envs.tasks)
     seeds = [0, 1, 2, 3, 4]               # training seeds of every learned agent
     test_seed = 200000000                 # first held-out scenario seed of every suite
     eval_every = 10000                    # env steps between points of the learning curves
@@ -51,9 +51,9 @@ import tomllib
 
 from agents.agent_names import AGENT_NAMES
 from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT, TrainConfig
+from agents.envs.tasks import TRAINING_TASKS
 from agents.evaluation import SUITES
 from agents.registry import load_controller_config
-from agents.training_tasks import TRAINING_TASKS
 from baselines.policy import CONTROLLER_NAMES
 from pa10_gym import ENV_IDS
 from pa10_gym.errors import ConfigurationError
@@ -254,7 +254,7 @@ class StudyConfig:
         suites: (suite, held-out scenarios) pairs, suite names of :data:`~agents.evaluation.SUITES`.
         training_env: env id every learned agent trains on (and is validated on).
         training_task: ``"env"`` (the task of ``training_env``) or ``"mixed"`` (static and moving
-            obstacles, :class:`agents.training_tasks.MixedTask`), the ``training_task`` of every agent.
+            obstacles, :class:`agents.envs.tasks.MixedTask`), the ``training_task`` of every agent.
         test_seed: first scenario seed of every suite (the held-out range of :mod:`agents.config`).
         eval_every: env steps between points of the learning curves (0: only at the end).
         eval_episodes: validation episodes per point.

@@ -148,7 +148,8 @@ def _curve(path: Path) -> dict[str, list[float]]:
 
 def _train(trial: Trial, runs: Path, log) -> tuple[Path, dict[str, Any]]:
     """Train (or resume, or load) the trial's agent; the model's path and the training record."""
-    from agents.training import latest_checkpoint, train
+    from agents.training.checkpoints import latest_checkpoint
+    from agents.training.loop import train
 
     out = runs / trial.agent / f"seed-{trial.seed}-{trial.key}"
     config = TrainConfig.from_dict({**trial.train_config, "out": str(out)})

@@ -16,7 +16,7 @@ is here is the small core of the two algorithms:
   (imitation's ``LinearBetaSchedule``), so round 0 is plain BC.
 
 The learner is the ``ActorCriticPolicy`` that PPO uses, fed observations normalised by fixed
-statistics of the data with a floor on the scale (:func:`agents.normalization.floored_moments`),
+statistics of the data with a floor on the scale (:func:`agents.envs.normalization.floored_moments`),
 recomputed from the aggregated data before each DAgger fit (the learner's states lie outside the
 expert's statistics, and would be clipped), so it can be saved as a PPO model and PPO can start
 from it (the ``ppo-bc`` agent).
@@ -35,15 +35,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.imitation_config import BCConfig, DAggerConfig
-from agents.models import ObservationNormalizer
-from agents.normalization import floored_moments
+from agents.envs.normalization import floored_moments
+from agents.methods.imitation_config import BCConfig, DAggerConfig
+from agents.models.normalizer import ObservationNormalizer
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.scoring import PredictPolicy
 
 __all__ = [
-    "BCConfig",
-    "DAggerConfig",
     "Demonstrations",
     "ImitationResult",
     "beta_schedule",
@@ -51,7 +49,6 @@ __all__ = [
     "fit_bc",
     "make_learner",
     "make_vector_env",
-    "train_bc",
     "train_dagger",
 ]
 
@@ -275,13 +272,3 @@ def train_dagger(
         result = ImitationResult(policy, normalizer, data, losses, betas)
     venv.close()
     return result
-
-
-def train_bc(
-    env_id: str,
-    expert_factory: Callable[[gym.vector.VectorEnv], PredictPolicy],
-    bc: BCConfig,
-    **kwargs: Any,
-) -> ImitationResult:
-    """Behaviour cloning from expert rollouts: :func:`train_dagger` with one round."""
-    return train_dagger(env_id, expert_factory, bc, DAggerConfig(rounds=1), **kwargs)

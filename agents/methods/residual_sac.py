@@ -2,7 +2,7 @@
 Reinforcement Learning for Robot Control) do it, on stable-baselines3's SAC.
 
 The agent's action is a residual on a base controller (the DANN), applied through
-:func:`agents.envs.make_vec_residual`. What this module adds to plain SAC:
+:func:`agents.envs.training_env.VecResidualAction`. What this module adds to plain SAC:
 
 - **Critic burn-in with the residual held at zero**: for the first ``burn_in_steps`` env steps the
   residual is zero (plus optional small Gaussian noise, ``warmup_noise``), so the data are the base
@@ -18,7 +18,7 @@ The agent's action is a residual on a base controller (the DANN), applied throug
   (the ``sac-residual`` agent's defaults).
 
 The model saves and loads as a plain ``SAC``; the residual settings are not in the zip
-(``agents.models.load_model`` sets them from the run's configuration).
+(``agents.models.archive.load_model`` sets them from the run's configuration).
 """
 
 from __future__ import annotations

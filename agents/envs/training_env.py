@@ -1,7 +1,7 @@
 """Envs for training: scenario seeds from the run's training range, the residual action, monitoring.
 
 The training env is the native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``,
-one batched simulation for all ``n_envs`` envs) behind :class:`~agents.sb3_vec_env.SB3VecEnv`;
+one batched simulation for all ``n_envs`` envs) behind :class:`~agents.envs.sb3_vec_env.SB3VecEnv`;
 :class:`TrainingSeedsVector` gives every episode of every env its scenario seed from the run's
 training range, in full and in masked resets alike.
 
@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.config import TrainConfig
-from agents.training_tasks import training_task
+from agents.envs.tasks import training_task
 from baselines.policy import ControllerPolicy, make_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.scoring import PredictPolicy
@@ -88,7 +88,7 @@ class TrainingSeedsVector(gym.vector.VectorWrapper):
 
     Episode ``k`` of env ``i`` uses ``config.training_seed(i, first_episode + k)``, whether the env
     is reset with all others (a full reset) or alone (``options["reset_mask"]``, the autoresets of
-    :class:`~agents.sb3_vec_env.SB3VecEnv`). A reset with explicit seeds is passed through
+    :class:`~agents.envs.sb3_vec_env.SB3VecEnv`). A reset with explicit seeds is passed through
     unchanged and counts no episode.
 
     Args:
@@ -232,7 +232,7 @@ def make_training_env(config: TrainConfig, first_episode: int = 0, **env_kwargs:
 
     ``gym.make_vec(config.env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")`` (one
     batched simulation step for all envs) with :class:`TrainingSeedsVector` (every episode's
-    scenario seed from the run's training range), :class:`~agents.sb3_vec_env.SB3VecEnv` (the
+    scenario seed from the run's training range), :class:`~agents.envs.sb3_vec_env.SB3VecEnv` (the
     same-step autoreset SB3 expects, with :data:`TRAINING_INFO_KEYS` in the infos),
     :class:`VecTrainingSeeds` and SB3's ``VecMonitor`` (episode returns and lengths). In residual
     mode :class:`VecResidualAction` adds the base policy on top: one batched controller, queried
@@ -246,7 +246,7 @@ def make_training_env(config: TrainConfig, first_episode: int = 0, **env_kwargs:
     """
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.sb3_vec_env import SB3VecEnv
+    from agents.envs.sb3_vec_env import SB3VecEnv
 
     kwargs = {**training_env_kwargs(config), **env_kwargs}
     vector = gym.make_vec(config.env_id, num_envs=config.n_envs, vectorization_mode="vector_entry_point", **kwargs)

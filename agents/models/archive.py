@@ -1,17 +1,14 @@
-"""Saving and loading trained agents, and the ``predict``-style policy of a saved agent.
+"""Loading a saved stable-baselines3 model without executing anything from the file.
 
-A run folder holds ``config.json`` (:class:`~agents.config.TrainConfig`), ``model.zip`` (the
-stable-baselines3 model) and ``model.obs_norm.npz`` (the observation normalisation statistics);
-checkpoints are ``checkpoints/step_NNNNNNNNN.zip`` with their own ``.obs_norm.npz``.
-
-What loading executes: nothing from the file. stable-baselines3 stores a model as a zip of a
-JSON ``data`` entry (with ``cloudpickle`` blobs for what JSON cannot express) and ``.pth`` tensor
-files, and its own ``load`` would unpickle the blobs and pass a stored ``env`` to ``gym.make``
-(which imports the module the id names). :func:`load_model` instead reads the zip entry by entry
-with size caps, keeps only allow-listed entries (training counters, type-checked, and the
-algorithm's tensors, read with ``torch.load(weights_only=True)``), rebuilds everything else from
-the run's configuration and the env, and refuses any other entry. The normalisation statistics
-are plain arrays read with ``allow_pickle=False``; ``config.json`` is JSON, validated (with caps
+stable-baselines3 stores a model as a zip of a JSON ``data`` entry (with ``cloudpickle`` blobs
+for what JSON cannot express) and ``.pth`` tensor files, and its own ``load`` would unpickle the
+blobs and pass a stored ``env`` to ``gym.make`` (which imports the module the id names).
+:func:`load_model` instead reads the zip entry by entry with size caps, keeps only allow-listed
+entries (training counters, type-checked, and the algorithm's tensors, read with
+``torch.load(weights_only=True)``), rebuilds everything else from the run's configuration and the
+env (:mod:`agents.models.algorithms`), and refuses any other entry. The normalisation statistics
+(:class:`~agents.models.normalizer.ObservationNormalizer`) are plain arrays read with
+``allow_pickle=False`` under :data:`MAX_STATS_BYTES`; ``config.json`` is JSON, validated (with caps
 on network and buffer sizes and thread counts) by :class:`~agents.config.TrainConfig`.
 """
 
@@ -21,151 +18,21 @@ import io
 import json
 import math
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 from agents.config import ALGORITHMS, MAX_HIDDEN_PARAMETERS, TrainConfig
-from agents.envs import base_policy_of, observation_space_of, residual_action_of
+from agents.envs.training_env import observation_space_of
+from agents.models.algorithms import action_noise, algorithm_class, policy_kwargs
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import write_npz
-from pa10_gym.scoring import PredictPolicy
 
-__all__ = [
-    "MAX_DATA_BYTES",
-    "MAX_TENSOR_BYTES",
-    "AgentPolicy",
-    "ModelLoadError",
-    "ObservationNormalizer",
-    "algorithm_class",
-    "applied_normalizer",
-    "find_config",
-    "load_model",
-    "load_policy",
-    "policy_kwargs",
-    "stats_path",
-]
+__all__ = ["MAX_DATA_BYTES", "MAX_STATS_BYTES", "MAX_TENSOR_BYTES", "ModelLoadError", "load_model"]
 
 
 class ModelLoadError(ConfigurationError):
     """A saved model cannot be loaded safely or does not match its configuration."""
-
-
-def algorithm_class(algo: str):
-    """The stable-baselines3 class of ``algo``."""
-    from stable_baselines3 import PPO, SAC, TD3
-
-    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
-    if algo not in classes:
-        raise ConfigurationError(f"algo must be one of {tuple(classes)}, got {algo!r}")
-    return classes[algo]
-
-
-def stats_path(model_path: Path) -> Path:
-    """Where the observation normalisation statistics of ``model_path`` (``X.zip``) live: ``X.obs_norm.npz``."""
-    model_path = Path(model_path)
-    return model_path.with_name(model_path.stem + ".obs_norm.npz")
-
-
-def find_config(model_path: Path) -> Path:
-    """``config.json`` of the run that saved ``model_path``: in its folder, or the folder above (checkpoints)."""
-    model_path = Path(model_path)
-    for folder in (model_path.parent, model_path.parent.parent):
-        candidate = folder / "config.json"
-        if candidate.is_file():
-            return candidate
-    raise ModelLoadError(f"no config.json next to {model_path} or in the folder above it")
-
-
-@dataclass(frozen=True, eq=False)
-class ObservationNormalizer:
-    """``clip((obs - mean) / sqrt(var + epsilon), -clip, clip)``, as stable-baselines3's ``VecNormalize``.
-
-    Attributes:
-        mean, var: running statistics, ``(D,)``.
-        count: samples behind the statistics.
-        clip: bound of the normalised observation.
-        epsilon: added to the variance.
-    """
-
-    mean: np.ndarray
-    var: np.ndarray
-    count: float
-    clip: float = 10.0
-    epsilon: float = 1e-8
-
-    def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """Normalise ``(D,)`` or ``(N, D)`` observations (float32)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.shape[-1:] != self.mean.shape:
-            raise ConfigurationError(f"observation must have shape (..., {self.mean.shape[0]}), got {obs.shape}")
-        out = np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)
-        return out.astype(np.float32)
-
-    @classmethod
-    def from_vec_normalize(cls, venv) -> ObservationNormalizer:
-        """A frozen copy of the statistics of a ``VecNormalize``."""
-        rms = venv.obs_rms
-        mean, var = np.array(rms.mean, dtype=np.float64), np.array(rms.var, dtype=np.float64)
-        return cls(mean, var, float(rms.count), float(venv.clip_obs), float(venv.epsilon))
-
-    def save(self, path: Path) -> None:
-        """Write the statistics as a plain ``.npz`` (atomically)."""
-        write_npz(path, mean=self.mean, var=self.var, count=self.count, clip=self.clip, epsilon=self.epsilon)
-
-    @classmethod
-    def load(cls, path: Path) -> ObservationNormalizer:
-        """Read statistics written by :meth:`save` (no pickles; entries capped at :data:`MAX_STATS_BYTES`).
-
-        Raises:
-            ModelLoadError: if the file is not such statistics, holds a pickle, or an entry is too big.
-        """
-        names = {f"{k}.npy" for k in ("mean", "var", "count", "clip", "epsilon")}
-        try:
-            with zipfile.ZipFile(path) as archive:
-                sizes = {info.filename: info.file_size for info in archive.infolist()}
-            if set(sizes) != names:
-                raise ModelLoadError(f"{path} must hold exactly {sorted(names)}, got {sorted(sizes)}")
-            big = {name: size for name, size in sizes.items() if size > MAX_STATS_BYTES}
-            if big:
-                raise ModelLoadError(f"{path}: entries {big} decompress to over the cap of {MAX_STATS_BYTES} bytes")
-            with np.load(path, allow_pickle=False) as data:
-                mean, var = np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64)
-                scalars = [float(data[k]) for k in ("count", "clip", "epsilon")]
-        except (OSError, zipfile.BadZipFile, ValueError, TypeError) as error:
-            if isinstance(error, ModelLoadError):
-                raise
-            raise ModelLoadError(f"{path} is not readable observation statistics ({error})") from error
-        if mean.ndim != 1 or var.shape != mean.shape:
-            raise ModelLoadError(f"{path}: mean and var must be 1-D of one shape, got {mean.shape} and {var.shape}")
-        return cls(mean, var, *scalars)
-
-    def copy_into(self, venv) -> None:
-        """Set a ``VecNormalize``'s running statistics to these."""
-        venv.obs_rms.mean = self.mean.copy()
-        venv.obs_rms.var = self.var.copy()
-        venv.obs_rms.count = self.count
-
-
-def policy_kwargs(config: TrainConfig) -> dict[str, Any]:
-    """The ``policy_kwargs`` of a stable-baselines3 model of ``config`` (network sizes, initial log std)."""
-    arch = list(config.net_arch)
-    if config.algo == "ppo":
-        return {"net_arch": {"pi": arch, "vf": arch}, "log_std_init": config.log_std_init}
-    return {"net_arch": arch}
-
-
-def action_noise(config: TrainConfig, action_space: gym.spaces.Box):
-    """The exploration noise of TD3 (Gaussian, ``sigma = 0.1`` of the action range), ``None`` otherwise."""
-    if config.algo != "td3":
-        return None
-    from stable_baselines3.common.noise import NormalActionNoise
-
-    n = action_space.shape[0]
-    return NormalActionNoise(np.zeros(n), 0.1 * np.ones(n))
 
 
 #: Most bytes of one decompressed entry of an observation statistics ``.npz``.
@@ -420,7 +287,7 @@ def load_model(path: Path, config: TrainConfig, env=None):
     archive = _sanitized_archive(path, config, objects)
     cls = algorithm_class(config.algo)
     if config.method == "sac-residual":
-        from agents.residual_rl import ResidualSAC
+        from agents.methods.residual_sac import ResidualSAC
 
         cls = ResidualSAC
     try:
@@ -431,116 +298,3 @@ def load_model(path: Path, config: TrainConfig, env=None):
         model.burn_in_steps = int(config.agent_options["burn_in_steps"])
         model.warmup_noise = float(config.agent_options["warmup_noise"])
     return model
-
-
-def applied_normalizer(normalizer: ObservationNormalizer | None, config: TrainConfig) -> ObservationNormalizer | None:
-    """The normalisation an agent of ``config`` applies, given its saved running statistics.
-
-    With ``config.normalization`` ``"floor"`` or ``"bounds"`` the statistics pass through
-    :func:`agents.normalization.effective_statistics`; with ``"running"`` they are used as they are.
-    """
-    if normalizer is None or config.normalization == "running":
-        return normalizer
-    from agents.normalization import effective_statistics
-
-    mean, var = effective_statistics(
-        normalizer.mean,
-        normalizer.var,
-        observation_space_of(config),
-        config.std_floor,
-        config.normalization,
-        normalizer.epsilon,
-    )
-    return ObservationNormalizer(mean, var, normalizer.count, normalizer.clip, normalizer.epsilon)
-
-
-class AgentPolicy:
-    """A trained agent as a ``predict``-style policy on the plain env's observations.
-
-    It applies what training applied around the network: in residual mode the base policy's
-    action, the observation and the applied action of :class:`~pa10_gym.wrappers.ResidualAction`
-    (the one residual implementation); then the observation normalisation.
-    Observations may be ``(D,)`` or ``(N, D)``; ``state`` and ``episode_start`` are passed to the
-    base policy.
-
-    Args:
-        model: the stable-baselines3 model.
-        config: its training configuration.
-        normalizer: the observation normalisation, or ``None``.
-        base_policy: the residual base (residual mode only).
-        action_low, action_high: bounds of the env's action, ``(n,)``.
-    """
-
-    def __init__(
-        self,
-        model,
-        config: TrainConfig,
-        normalizer: ObservationNormalizer | None,
-        base_policy: PredictPolicy | None,
-        action_low: np.ndarray,
-        action_high: np.ndarray,
-    ) -> None:
-        if config.residual and base_policy is None:
-            raise ConfigurationError("base_policy must be given for a residual agent, got None")
-        self.model = model
-        self.config = config
-        self.normalizer = normalizer
-        self.base_policy = base_policy
-        self.action_low = np.asarray(action_low, dtype=np.float64)
-        self.action_high = np.asarray(action_high, dtype=np.float64)
-        space = gym.spaces.Box(self.action_low, self.action_high, dtype=np.float64)
-        self.residual_action = residual_action_of(config, space) if config.residual else None
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """Applied actions ``(n,)`` or ``(N, n)`` (float32) and the base policy's state."""
-        obs = np.asarray(observation, dtype=np.float32)
-        base = None
-        net_obs = obs
-        if self.residual_action is not None:
-            base, state = self.residual_action.base(self.base_policy, obs, state, episode_start)
-            net_obs = self.residual_action.observe(obs, base)
-        if self.normalizer is not None:
-            net_obs = self.normalizer(net_obs)
-        action, _ = self.model.predict(net_obs, deterministic=deterministic)
-        if base is None:
-            return np.asarray(action, dtype=np.float32), state
-        return self.residual_action.applied(base, action).astype(np.float32), state
-
-
-def load_policy(path: str | Path, env: gym.Env, config: TrainConfig | None = None) -> AgentPolicy:
-    """A saved model ``.zip`` as a ``predict``-style policy for ``env`` (see :class:`AgentPolicy`).
-
-    Args:
-        path: the model file; its run's ``config.json`` is found with :func:`find_config` unless
-            ``config`` is given, its statistics at :func:`stats_path`.
-        env: the plain env or vector env the policy will act in (gives the action bounds and the
-            residual base).
-        config: the run's configuration, if known.
-
-    Torch is set to the configuration's ``torch_threads`` (process-wide).
-
-    Raises:
-        ModelLoadError: if the file, its configuration or its statistics are missing or unsafe.
-    """
-    import torch
-
-    path = Path(path)
-    if not path.is_file():
-        raise ModelLoadError(f"model file {path} does not exist")
-    config = config or TrainConfig.load(find_config(path))
-    torch.set_num_threads(config.torch_threads)
-    model = load_model(path, config)
-    normalizer = None
-    if config.normalize_observation:
-        stats = stats_path(path)
-        if not stats.is_file():
-            raise ModelLoadError(f"observation statistics {stats} of {path} are missing")
-        normalizer = ObservationNormalizer.load(stats)
-        expected = observation_space_of(config).shape
-        if normalizer.mean.shape != expected:
-            raise ModelLoadError(
-                f"observation statistics {stats} must have shape {expected}, got {normalizer.mean.shape}"
-            )
-        normalizer = applied_normalizer(normalizer, config)
-    space = getattr(env, "single_action_space", env.action_space)  # a vector env's bounds are per env
-    return AgentPolicy(model, config, normalizer, base_policy_of(config, env), space.low, space.high)

@@ -1,4 +1,4 @@
-"""The settings of behaviour cloning and DAgger (:mod:`agents.imitation`), as plain validated data."""
+"""The settings of behaviour cloning and DAgger (:mod:`agents.methods.imitation`), as plain validated data."""
 
 from __future__ import annotations
 

@@ -1,0 +1,67 @@
+"""The learning curve of a training run: ``evaluations.csv``, one row per periodic evaluation on validation seeds."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from pa10_gym.files import write_text
+from pa10_gym.scoring import PredictPolicy, episode_metrics, run_episode, summarize
+
+__all__ = ["EVALUATION_FIELDS", "evaluate_agent", "previous_wall_time", "read_rows", "write_rows"]
+
+#: Columns of ``evaluations.csv``.
+EVALUATION_FIELDS = (
+    "timesteps",
+    "wall_time_s",
+    "return_mean",
+    "return_std",
+    "rms_tracking_error_mean",
+    "max_tracking_error_mean",
+    "min_clearance_worst",
+    "collision_rate",
+    "danger_time_mean",
+)
+
+
+def evaluate_agent(policy: PredictPolicy, env_id: str, seeds: list[int]) -> dict[str, float]:
+    """Score ``policy`` on ``env_id`` for the scenario ``seeds``; the columns of ``evaluations.csv``."""
+    env = gym.make(env_id)
+    metrics = [episode_metrics(run_episode(env, policy, seed=s)[0]) for s in seeds]
+    env.close()
+    summary = summarize(metrics)
+    return {
+        "return_mean": summary["episode_return"]["mean"],
+        "return_std": summary["episode_return"]["std"],
+        "rms_tracking_error_mean": summary["rms_tracking_error"]["mean"],
+        "max_tracking_error_mean": summary["max_tracking_error"]["mean"],
+        "min_clearance_worst": summary["min_clearance"]["worst"],
+        "collision_rate": summary["collision"]["mean"],
+        "danger_time_mean": summary["danger_time"]["mean"],
+    }
+
+
+def read_rows(curve: Path) -> list[dict[str, str]]:
+    if not curve.exists():
+        return []
+    with curve.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def write_rows(curve: Path, rows: list[dict[str, Any]]) -> None:
+    """Rewrite ``evaluations.csv`` with ``rows`` (atomically)."""
+    text = io.StringIO()
+    extra = sorted({key for row in rows for key in row} - set(EVALUATION_FIELDS))  # e.g. lagrange_multiplier
+    writer = csv.DictWriter(text, fieldnames=[*EVALUATION_FIELDS, *extra], lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(curve, text.getvalue())
+
+
+def previous_wall_time(curve: Path) -> float:
+    rows = read_rows(curve)
+    return float(rows[-1]["wall_time_s"]) if rows else 0.0

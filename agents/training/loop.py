@@ -1,0 +1,322 @@
+"""Training of stable-baselines3 agents, from scratch or as residuals on a controller.
+
+:func:`train` writes into ``config.out``:
+
+- ``config.json``: the full configuration (``pa10-gym train --config`` reads it back);
+- ``model.zip`` and ``model.obs_norm.npz``: the final model and its observation statistics;
+- ``checkpoints/step_NNNNNNNNN.zip`` (+ ``.obs_norm.npz``), and for the newest one the training
+  state (``.state.npz``: env actions to replay, normalisation, random generators) and for SAC/TD3
+  the replay buffer (``.replay.npz``), all plain arrays, for ``--resume``;
+- ``evaluations.csv``: the periodic evaluation on validation seeds (the learning curve);
+- ``tb/``: tensorboard logs; ``training.json``: steps, updates and wall time;
+- ``manifest.json``: ``"running"`` from the start, ``"complete"`` with every file's size and
+  SHA-256 once the run is done (written last).
+
+Every file is written under a temporary name and renamed into place (:mod:`pa10_gym.files`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+
+from agents.config import TrainConfig
+from agents.models.policy import AgentPolicy, load_policy
+from agents.training.build import build_model, imitate, live_policy, normalized_training_env, start_from_imitation
+from agents.training.checkpoints import (
+    checkpoint_steps,
+    latest_checkpoint,
+    restore,
+    save_checkpoint,
+    training_state,
+)
+from agents.training.curves import evaluate_agent, previous_wall_time, read_rows, write_rows
+from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import MANIFEST, OutputError, read_manifest, write_json, write_manifest
+
+__all__ = ["RUN_FILES", "TrainResult", "train"]
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run produced.
+
+    Attributes:
+        model_path: the final model.
+        timesteps: env steps trained in total (including those before a resume).
+        wall_time_s: wall time of this invocation [s].
+        policy: the trained model as a policy on the plain env (as :func:`~agents.models.policy.load_policy`
+            would rebuild it from the saved files).
+    """
+
+    model_path: Path
+    timesteps: int
+    wall_time_s: float
+    policy: AgentPolicy | None = field(default=None, repr=False, compare=False)
+
+
+def _bookkeeping_callback(
+    config: TrainConfig,
+    start_time: float,
+    start_steps: int,
+    log,
+    last_evaluation: int | None,
+    extra=None,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
+):
+    """An SB3 callback for the periodic evaluation (``evaluations.csv``, tensorboard) and the checkpoints.
+
+    Checkpoints are saved at the start of a rollout, that is after the update of the previous
+    one (PPO) or after the gradient steps of the previous env step (SAC, TD3), so a resumed run
+    continues with exactly the state an uninterrupted one has there.
+
+    Args:
+        config: the run's configuration.
+        start_time: ``time.time()`` when this invocation started.
+        start_steps: env steps already trained (after a resume).
+        log: the training env's action log (:func:`action_log`).
+        last_evaluation: env steps of the last evaluation row already written, if any.
+        extra: returns more columns of each evaluation row (e.g. the Lagrange multiplier), or ``None``.
+        on_evaluation: called with every evaluation row once it is written (may raise to stop the run).
+    """
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    out = Path(config.out)
+    curve = out / "evaluations.csv"
+
+    class Bookkeeping(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_eval = _next_multiple(start_steps, config.eval_every)
+            self.next_checkpoint = _next_multiple(start_steps, config.checkpoint_every)
+            self.wall_before = previous_wall_time(curve)
+            self.last_evaluation = last_evaluation
+
+        def _on_step(self) -> bool:
+            steps = self.num_timesteps
+            if config.eval_every and steps >= self.next_eval:
+                self.evaluate()
+                self.next_eval = _next_multiple(steps, config.eval_every)
+            return True
+
+        def _on_rollout_start(self) -> None:
+            steps = self.num_timesteps
+            if config.checkpoint_every and steps >= self.next_checkpoint and steps > start_steps:
+                self.checkpoint()
+                self.next_checkpoint = _next_multiple(steps, config.checkpoint_every)
+
+        def checkpoint(self) -> Path:
+            path = out / "checkpoints" / f"step_{self.num_timesteps:09d}.zip"
+            save_checkpoint(self.model, config, path, training_state(self.model, log))
+            return path
+
+        def evaluate(self) -> dict[str, float]:
+            self.last_evaluation = self.num_timesteps
+            policy = live_policy(self.model, config)
+            row = {"timesteps": self.num_timesteps, "wall_time_s": self.wall_before + time.time() - start_time}
+            row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
+            row.update(extra() if extra is not None else {})
+            for key, value in row.items():
+                self.logger.record(f"eval/{key}", value)
+            write_rows(curve, [*read_rows(curve), row])
+            if on_evaluation is not None:
+                on_evaluation(row)
+            return row
+
+    return Bookkeeping()
+
+
+def _next_multiple(steps: int, every: int) -> int:
+    return (steps // every + 1) * every if every else 0
+
+
+#: Files and folders :func:`train` writes into its run folder (``--overwrite`` removes only these).
+RUN_FILES = ("config.json", "model.zip", "model.obs_norm.npz", "evaluations.csv", "training.json", MANIFEST,
+             "checkpoints", "tb")  # fmt: skip
+
+
+def _prepare_fresh_folder(out: Path, overwrite: bool) -> None:
+    """Refuse a non-empty run folder unless ``overwrite``; with it, remove an earlier run's files."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"out must be a folder, got the existing file {out}")
+    present = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    if not present:
+        return
+    if not overwrite:
+        raise OutputError(
+            f"out {out} is not empty (holds {present[:5]}); pass --resume to continue the run in it, "
+            "--overwrite to replace it, or choose another --out"
+        )
+    foreign = [name for name in present if name not in RUN_FILES]
+    if foreign:
+        raise OutputError(f"out {out} holds files that are not a run's ({foreign[:5]}); --overwrite leaves it alone")
+    for name in present:
+        target = out / name
+        shutil.rmtree(target) if target.is_dir() else target.unlink()
+
+
+def _finished_steps(out: Path) -> int | None:
+    """Steps of the finished run in ``out`` (its manifest says complete), else ``None``."""
+    manifest = read_manifest(out)
+    if manifest is None or manifest.get("status") != "complete" or not (out / "model.zip").is_file():
+        return None
+    return int(json.loads((out / "training.json").read_text())["timesteps"])
+
+
+def train(
+    config: TrainConfig,
+    resume: bool = False,
+    overwrite: bool = False,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
+) -> TrainResult:
+    """Train an agent as ``config`` says; with ``resume``, continue from the last checkpoint.
+
+    ``on_evaluation`` is called with each row of ``evaluations.csv`` once written (the
+    hyper-parameter search reports them to its pruner); an exception it raises ends the run there.
+
+    A resumed run continues exactly as if it had never been interrupted: the checkpoint holds the
+    weights, optimisers, counters, normalisation statistics, the replay buffer (SAC, TD3), every
+    random generator, and the training envs' actions, which are replayed into fresh envs. Resuming
+    a finished run (``total_steps`` reached) changes nothing.
+
+    Raises:
+        ConfigurationError: on ``resume`` without a checkpoint, or with a configuration that
+            differs from the saved one in anything but ``total_steps`` and ``progress_bar``.
+        OutputError: on a fresh run into a non-empty folder without ``overwrite``.
+    """
+    import torch
+
+    torch.set_num_threads(config.torch_threads)
+    out = Path(config.out)
+    checkpoint = None
+    if resume:
+        saved_path = out / "config.json"
+        if not saved_path.is_file():
+            raise ConfigurationError(f"--resume needs a run in {out}, found no config.json there")
+        saved = TrainConfig.load(saved_path)
+        ignored = {"total_steps", "progress_bar"}
+        differ = {k for k, v in saved.to_dict().items() if k not in ignored and config.to_dict()[k] != v}
+        if differ:
+            raise ConfigurationError(f"--resume must keep the saved configuration; these differ: {sorted(differ)}")
+        if config.method in ("bc", "dagger", "lagrangian"):
+            raise ConfigurationError(
+                f"--resume is not available for agent {config.agent!r} (its method {config.method!r} keeps "
+                "state outside the checkpoints); start a fresh run"
+            )
+        finished = _finished_steps(out)
+        if finished is not None and finished >= config.total_steps:
+            env = gym.make(config.env_id)
+            return TrainResult(out / "model.zip", finished, 0.0, load_policy(out / "model.zip", env, config))
+        checkpoint = latest_checkpoint(out)
+        if checkpoint is None:
+            raise ConfigurationError(f"--resume needs a checkpoint in {out / 'checkpoints'}, found none")
+    else:
+        _prepare_fresh_folder(out, overwrite)
+        out.mkdir(parents=True, exist_ok=True)
+    config.save(out / "config.json")
+    write_manifest(out, status="running", files=["config.json"])
+
+    start = time.time()
+    if config.method in ("bc", "dagger"):
+        return _train_imitation(config, start)
+    venv = normalized_training_env(config)
+    log = venv.venv
+    done_steps = 0
+    last_evaluation = None
+    if checkpoint is None:
+        model = build_model(config, venv)
+        if config.method == "ppo-bc":
+            start_from_imitation(model, venv, config, imitate(config))
+    else:
+        done_steps = checkpoint_steps(checkpoint)
+        rows = [r for r in read_rows(out / "evaluations.csv") if int(r["timesteps"]) <= done_steps]
+        write_rows(out / "evaluations.csv", rows)  # rows of steps after the checkpoint are written again
+        last_evaluation = int(rows[-1]["timesteps"]) if rows else None
+        model = restore(checkpoint, config, venv, log)
+    callbacks = []
+    extra = None
+    if config.method == "lagrangian":
+        from agents.methods.lagrangian import LagrangianCallback, LagrangianConfig
+
+        lagrangian = LagrangianCallback(LagrangianConfig(**config.agent_options))
+        callbacks.append(lagrangian)
+
+        def extra() -> dict[str, float]:
+            return {"lagrange_multiplier": lagrangian.multiplier}
+
+    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation, extra, on_evaluation)
+    remaining = max(0, config.total_steps - model.num_timesteps)
+    model.learn(
+        total_timesteps=remaining,
+        callback=[*callbacks, callback],
+        reset_num_timesteps=checkpoint is None,
+        progress_bar=config.progress_bar,
+        tb_log_name="run",
+    )
+    if callback.last_evaluation != model.num_timesteps:
+        callback.evaluate()
+    if latest_checkpoint(out) is None or latest_checkpoint(out).name != f"step_{model.num_timesteps:09d}.zip":
+        callback.checkpoint()  # the final state, so that a longer run can continue from it
+    model_path = out / "model.zip"
+    save_checkpoint(model, config, model_path)
+    wall = time.time() - start
+    previous = json.loads((out / "training.json").read_text()) if resume and (out / "training.json").exists() else {}
+    record = {
+        "config": config.to_dict(),
+        "timesteps": int(model.num_timesteps),
+        "updates": int(model._n_updates),
+        "wall_time_s": float(previous.get("wall_time_s", 0.0)) + wall,
+        "invocations": [*previous.get("invocations", []), {"resumed_from": str(checkpoint), "wall_time_s": wall}],
+    }
+    write_json(out / "training.json", record)
+    write_manifest(out, status="complete", extra={"timesteps": int(model.num_timesteps)})
+    policy = live_policy(model, config)
+    venv.close()
+    return TrainResult(model_path, int(model.num_timesteps), wall, policy)
+
+
+def _train_imitation(config: TrainConfig, start: float) -> TrainResult:
+    """Train a BC or DAgger agent on about ``total_steps`` env steps of data, saved as a PPO model with its statistics.
+
+    Each round collects whole episodes in every env (a round of part of an episode would never
+    show the learner the rest of the task): ``ceil(total_steps / (n_envs * rounds * T))`` episodes
+    of ``T`` steps, at least one.
+
+    ``evaluations.csv`` gets one row (validation seeds) at the number of samples; ``training.json``
+    also holds the loss of each epoch of each round and the rounds' ``beta``.
+    """
+    out = Path(config.out)
+    rounds = config.agent_options.get("rounds", 1) if config.method == "dagger" else 1
+    episode = gym.spec(config.env_id).max_episode_steps
+    per_round = episode * max(1, math.ceil(config.total_steps / (config.n_envs * rounds * episode)))
+    result = imitate(config, per_round)
+    venv = normalized_training_env(config)
+    model = build_model(config, venv)
+    start_from_imitation(model, venv, config, result)
+    model.num_timesteps = len(result.data)
+    model.start_time = time.time_ns()  # as learn() would set it (the model is saved without learning)
+    model_path = out / "model.zip"
+    save_checkpoint(model, config, model_path)
+    policy = live_policy(model, config)
+    row = {"timesteps": model.num_timesteps, "wall_time_s": time.time() - start}
+    row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
+    write_rows(out / "evaluations.csv", [row])
+    wall = time.time() - start
+    record = {
+        "config": config.to_dict(),
+        "timesteps": int(model.num_timesteps),
+        "wall_time_s": wall,
+        "losses": result.losses,
+        "betas": result.betas,
+    }
+    write_json(out / "training.json", record)
+    write_manifest(out, status="complete", extra={"timesteps": int(model.num_timesteps)})
+    venv.close()
+    return TrainResult(model_path, int(model.num_timesteps), wall, policy)
