@@ -5,7 +5,7 @@ was trained on:
 
 - training: ``[0, TRAINING_SEED_LIMIT)``; run seed ``S`` trains on ``S * SEEDS_PER_RUN + k``;
 - validation (the periodic evaluation during training): from ``VALIDATION_SEED``;
-- test (``pa10-gym evaluate`` and ``compare`` by default): from ``TEST_SEED``.
+- test (``pa10-gym evaluate`` and ``study`` by default): from ``TEST_SEED``.
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any, Literal
 
 import pa10_gym
-from agents.training_tasks import TRAINING_TASKS
-from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
+from agents.envs.tasks import TRAINING_TASKS
+from baselines.policy import CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
 
-#: Values of ``normalization``: SB3's running ``VecNormalize``, or a kind of :mod:`agents.normalization`.
+#: Values of ``normalization``: SB3's running ``VecNormalize``, or a kind of :mod:`agents.envs.normalization`.
 NORMALIZATIONS: tuple[str, ...] = ("running", "floor", "bounds")
 
 __all__ = [
@@ -54,7 +54,7 @@ SEEDS_PER_RUN = 1_000_000
 TRAINING_SEED_LIMIT = 100 * SEEDS_PER_RUN
 #: First scenario seed of the periodic evaluation during training.
 VALIDATION_SEED = 100_000_000
-#: First scenario seed of the scoring suites (``evaluate``, ``compare``).
+#: First scenario seed of the scoring suites (``evaluate``, ``study``).
 TEST_SEED = 200_000_000
 
 #: Tuned hyper-parameters per algorithm (stable-baselines3 keyword arguments), for 1000-step
@@ -200,11 +200,11 @@ class TrainConfig:
             ``mode`` must be these (:meth:`for_agent` builds a configuration from the name).
         agent_options: the method's own settings (:func:`agents.agent_names.method_options`).
         normalization: ``"running"`` (``VecNormalize``), ``"floor"`` or ``"bounds"``
-            (:mod:`agents.normalization`: a scale of at least ``std_floor`` per input).
+            (:mod:`agents.envs.normalization`: a scale of at least ``std_floor`` per input).
         std_floor: the scale floor of ``"floor"``/``"bounds"`` and of BC's fixed statistics
             (observation units), > 0.
         training_task: ``"env"`` (the task of ``env_id``) or ``"mixed"`` (static and moving
-            obstacles, :class:`agents.training_tasks.MixedTask`); validation always uses ``env_id``.
+            obstacles, :class:`agents.envs.tasks.MixedTask`); validation always uses ``env_id``.
     """
 
     algo: Algorithm = "ppo"

@@ -12,7 +12,7 @@ where ``episode_start`` is true, so ``stable_baselines3.common.evaluation.evalua
 as is. It reads the env's own observations: :func:`make_policy` refuses an env whose wrappers change
 them (e.g. ``NormalizeObservation``).
 
-Named controllers (:data:`POLICY_NAMES`), built by :func:`make_controller` / :func:`make_policy`:
+Named controllers (:data:`CONTROLLER_NAMES`), built by :func:`make_controller` / :func:`make_policy`:
 
 ==============  ===============================================================================
 name            controller
@@ -60,8 +60,8 @@ from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.state import DANGER_DISTANCE
 
 __all__ = [
+    "CONTROLLER_NAMES",
     "DANN_FLOOR",
-    "POLICY_NAMES",
     "ControllerPolicy",
     "EnvSettings",
     "controller_options",
@@ -80,14 +80,14 @@ class EnvSettings:
         dt: control period [s], > 0.
         danger_distance: ``d_T`` [m], > 0.
         model: the (nominal) robot model.
-        actions: what the env's action means (default: the joint velocity over the model's limits).
+        action_map: what the env's action means (default: the joint velocity over the model's limits).
     """
 
     layout: ObservationLayout = field(default_factory=ObservationLayout)
     dt: float = 0.01
     danger_distance: float = DANGER_DISTANCE
     model: RobotModel = PA10_7C
-    actions: ActionMap | None = None
+    action_map: ActionMap | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -113,7 +113,7 @@ class EnvSettings:
                 return env.get_attr(name)[0]
 
         return cls(layout=read("layout"), dt=float(read("dt")), danger_distance=float(read("danger_distance")),
-                   model=read("robot"), actions=read("actions"))  # fmt: skip
+                   model=read("robot"), action_map=read("action_map"))  # fmt: skip
 
 
 class ControllerPolicy:
@@ -128,7 +128,7 @@ class ControllerPolicy:
         controller: any :class:`~baselines.results.Controller`.
         layout: decodes the env's observations.
         velocity_limits: joint velocity limits [rad/s] that scale actions to [-1, 1], shape ``(n,)``.
-        actions: the env's action map, which turns the controller's joint velocity into the env's
+        action_map: the env's action map, which turns the controller's joint velocity into the env's
             action (:meth:`pa10_gym.actions.ActionMap.action`); ``None``: the joint velocity over
             ``velocity_limits`` (the v1 action).
     """
@@ -138,7 +138,7 @@ class ControllerPolicy:
         controller: Controller,
         layout: ObservationLayout,
         velocity_limits: np.ndarray,
-        actions: ActionMap | None = None,
+        action_map: ActionMap | None = None,
     ) -> None:
         if not isinstance(controller, Controller):
             raise ConfigurationError(f"controller must follow the Controller protocol, got {type(controller).__name__}")
@@ -150,7 +150,7 @@ class ControllerPolicy:
         self.controller = controller
         self.layout = layout
         self.velocity_limits = limits
-        self.actions = actions
+        self.action_map = action_map
         self.last_result: ControlResult | None = None
         self.last_excursion: np.ndarray | None = None
         self._batch_shape: tuple[int, ...] | None = None
@@ -159,7 +159,7 @@ class ControllerPolicy:
     def from_env(cls, controller: Controller, env: Any) -> ControllerPolicy:
         """A policy for ``env`` (a Gymnasium env or an SB3 ``VecEnv``)."""
         settings = EnvSettings.from_env(env)
-        return cls(controller, settings.layout, settings.model.velocity_limits, settings.actions)
+        return cls(controller, settings.layout, settings.model.velocity_limits, settings.action_map)
 
     def reset(self) -> None:
         """Restart the controller's state for every env."""
@@ -212,8 +212,8 @@ class ControllerPolicy:
         scaled = result.joint_velocity / self.velocity_limits
         self.last_result = result
         self.last_excursion = np.maximum(np.max(np.abs(scaled), axis=-1) - 1.0, 0.0)
-        if self.actions is not None:
-            scaled = self.actions.action(result.joint_velocity, kinematic.q)
+        if self.action_map is not None:
+            scaled = self.action_map.action(result.joint_velocity, kinematic.q)
         return scaled.astype(np.float32), state
 
 
@@ -278,7 +278,7 @@ _REGISTRY: dict[str, _Entry] = {
 }
 
 #: Names accepted by :func:`make_controller` and :func:`make_policy`.
-POLICY_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+CONTROLLER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 
 
 def controller_options(name: str) -> tuple[str, ...]:
@@ -295,7 +295,7 @@ def controller_options(name: str) -> tuple[str, ...]:
 
 def _entry(name: str) -> _Entry:
     if name not in _REGISTRY:
-        raise ConfigurationError(f"name must be one of {POLICY_NAMES}, got {name!r}")
+        raise ConfigurationError(f"name must be one of {CONTROLLER_NAMES}, got {name!r}")
     return _REGISTRY[name]
 
 
@@ -328,7 +328,7 @@ def make_controller(
     """The named controller for an env with ``settings`` (default: the env's defaults).
 
     Args:
-        name: one of :data:`POLICY_NAMES`.
+        name: one of :data:`CONTROLLER_NAMES`.
         settings: the env's settings.
         formulation: fields of :class:`~baselines.formulations.FormulationOptions`; they override the
             env's ``danger_distance`` and the default feedback gain.
@@ -412,4 +412,4 @@ def make_policy(
         )
     settings = EnvSettings.from_env(env)
     controller = make_controller(name, settings, formulation=formulation, network=network, **options)
-    return ControllerPolicy(controller, settings.layout, settings.model.velocity_limits, settings.actions)
+    return ControllerPolicy(controller, settings.layout, settings.model.velocity_limits, settings.action_map)

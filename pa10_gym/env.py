@@ -107,9 +107,9 @@ class EnvCore:
         return self.simulation.robot
 
     @property
-    def actions(self) -> ActionMap:
+    def action_map(self) -> ActionMap:
         """What an action means (:mod:`pa10_gym.actions`)."""
-        return self.simulation.actions
+        return self.simulation.action_map
 
     @property
     def dt(self) -> float:
@@ -202,7 +202,7 @@ def make_core(
         layout,
         dt,
         bool(terminate_on_collision),
-        actions=actions,
+        action_map=actions,
         frame_skip=frame_skip,
         nominal=robot,
         sensor_noise=sensor_noise,
@@ -445,7 +445,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self.reward = self.simulation.reward
         self.robot = self.core.robot
         self.layout = self.simulation.layout
-        self.actions = self.core.actions
+        self.action_map = self.core.action_map
         self.scene = self.core.scene
         self.dt = self.core.dt
         self.terminate_on_collision = self.simulation.terminate_on_collision

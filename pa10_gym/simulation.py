@@ -354,7 +354,7 @@ class Simulation:
         layout: observation layout.
         dt: simulation period [s].
         terminate_on_collision: whether a collision terminates the episode.
-        actions: what an action means (:mod:`pa10_gym.actions`); default the v1 map, the joint
+        action_map: what an action means (:mod:`pa10_gym.actions`); default the v1 map, the joint
             velocity over its limit, of ``robot``.
         frame_skip: simulation periods per control period (the action is held, the rewards of
             the periods add up), >= 1.
@@ -376,7 +376,7 @@ class Simulation:
     layout: ObservationLayout
     dt: float
     terminate_on_collision: bool
-    actions: ActionMap | None = None
+    action_map: ActionMap | None = None
     frame_skip: int = 1
     nominal: RobotModel | None = None
     sensor_noise: float = 0.0
@@ -386,8 +386,8 @@ class Simulation:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "reward_parameters", self.reward.kernel_parameters())
-        if self.actions is None:
-            set_(self, "actions", JointVelocityActions(self.robot.velocity_limits))
+        if self.action_map is None:
+            set_(self, "action_map", JointVelocityActions(self.robot.velocity_limits))
         if self.nominal is None:
             set_(self, "nominal", self.robot)
 
@@ -439,7 +439,7 @@ class Simulation:
         Args:
             q: joint positions [rad], ``B + (n,)``.
             joint_velocity: joint velocity applied over the previous step [rad/s], ``B + (n,)``.
-            action: finite actions as :attr:`actions` reads them, ``B + (actions.size,)``.
+            action: finite actions as :attr:`action_map` reads them, ``B + (action_map.size,)``.
             steps: number of control steps taken after this one, ``B`` (time is ``steps * control_period``).
             trajectory: trajectories, batch ``B``.
             obstacles: padded obstacles, batch ``B``.
@@ -464,7 +464,7 @@ class Simulation:
             else:
                 forfeited = np.zeros(batch)
             phase = np.minimum(t, duration) / duration
-            velocity, clipped = self.actions.joint_velocity(action, q)
+            velocity, clipped = self.action_map.joint_velocity(action, q)
             clipped_actions = clipped if clipped_actions is None else clipped_actions
             js, m, obs, terms, reward = _simulate(
                 self.robot, self.reward_parameters, self.dt, True, q, joint_velocity, velocity, t, phase, forfeited,

@@ -105,7 +105,7 @@ class CrashPolicy:
 
     def __init__(self, env) -> None:
         base = env.unwrapped
-        self.layout, self.model, self.actions = base.layout, base.robot, base.actions
+        self.layout, self.model, self.actions = base.layout, base.robot, base.action_map
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         obs = np.atleast_2d(observation)
@@ -201,7 +201,7 @@ def test_the_default_fine_speed_spreads_the_dann_over_the_action_range():
         record, _ = run_episode(env, dann, seed=seed)
         actions.append(record.actions)
     a = np.abs(np.concatenate(actions))
-    v1 = velocity_curve(np.clip(a, 0, 1), env.unwrapped.actions.slope)  # the same speeds over the limits
+    v1 = velocity_curve(np.clip(a, 0, 1), env.unwrapped.action_map.slope)  # the same speeds over the limits
     assert np.all(np.median(a, axis=0)[:4] >= 0.1)
     assert np.all(np.median(a, axis=0)[:4] >= 2.0 * np.median(v1, axis=0)[:4])
 
@@ -255,8 +255,8 @@ def test_actions_and_spaces_of_each_mode():
     joint = gym.make("PA10AvoidRandom-v2")
     ee = gym.make("PA10AvoidRandom-v2", action_mode="ee_velocity")
     assert joint.action_space.shape == (7,) and ee.action_space.shape == (10,)
-    assert isinstance(joint.unwrapped.actions, JointVelocityActions)
-    assert isinstance(ee.unwrapped.actions, EndEffectorVelocityActions)
+    assert isinstance(joint.unwrapped.action_map, JointVelocityActions)
+    assert isinstance(ee.unwrapped.action_map, EndEffectorVelocityActions)
     for env in (joint, ee):
         check_env(env.unwrapped, skip_render_check=True)
     with pytest.raises(ConfigurationError, match="action_mode must be one of"):

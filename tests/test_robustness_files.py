@@ -21,9 +21,10 @@ import pytest
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.cli import main
 from agents.config import MAX_LAYER_WIDTH, MAX_TORCH_THREADS, TrainConfig
-from agents.models import MAX_DATA_BYTES, ModelLoadError, load_model, load_policy
-from agents.training import train
-from baselines.policy import POLICY_NAMES, make_policy
+from agents.models.archive import MAX_DATA_BYTES, ModelLoadError, load_model
+from agents.models.policy import load_policy
+from agents.training.loop import train
+from baselines.policy import CONTROLLER_NAMES, make_policy
 from baselines.results import SolveStatus
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import (
@@ -285,33 +286,30 @@ def test_a_killed_command_leaves_a_running_manifest_not_an_old_complete_one(tmp_
     def killed(*args, **kwargs):
         raise _Died
 
-    import baselines.reproduction
+    import baselines.reproduction.experiments
 
-    monkeypatch.setattr(baselines.reproduction, "run_reproduction", killed)
+    monkeypatch.setattr(baselines.reproduction.experiments, "run_reproduction", killed)
     with pytest.raises(_Died):
         main(["--debug", "reproduce", "--out", str(out)])
     assert read_manifest(out)["status"] == "running"
 
 
-@pytest.mark.parametrize("command", ["evaluate", "reproduce", "compare", "rollout"])
+@pytest.mark.parametrize("command", ["evaluate", "reproduce", "rollout"])
 def test_destinations_are_checked_before_anything_is_computed(tmp_path, monkeypatch, capsys, command):
-    import agents.comparison
     import agents.evaluation
-    import baselines.reproduction
+    import baselines.reproduction.experiments
 
     def computed(*args, **kwargs):
         raise AssertionError("computed before checking the destination")
 
     monkeypatch.setattr(agents.evaluation, "evaluate_policy", computed)
-    monkeypatch.setattr(baselines.reproduction, "run_reproduction", computed)
-    monkeypatch.setattr(agents.comparison, "run_comparison", computed)
+    monkeypatch.setattr(baselines.reproduction.experiments, "run_reproduction", computed)
     monkeypatch.setattr(gym, "make", computed)
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     argv = {
         "evaluate": ["evaluate", "--policy", "qp", "--out", str(blocker)],
         "reproduce": ["reproduce", "--out", str(tmp_path / "ok"), "--docs", str(blocker)],
-        "compare": ["compare", "--agents", "--docs", str(blocker), "--runs", str(tmp_path / "runs")],
         "rollout": ["rollout", "--out", str(blocker / "sub")],
     }[command]
     assert main(argv) == 2
@@ -327,7 +325,7 @@ def test_destinations_are_checked_before_anything_is_computed(tmp_path, monkeypa
     [
         (["rollout", "--max-steps", "0"], "argument --max-steps: must be an integer >= 1, got 0"),
         (["rollout", "--seed", "-1", "--max-steps", "1"], "Seed must be greater or equal to zero"),
-        (["compare", "--controllers", "nope"], "argument --controllers: policy must be one of"),
+        (["evaluate", "--policy", "nope"], "argument --policy: policy must be one of"),
         (["evaluate", "--policy", "missing.zip", "--episodes", "1"], "model file missing.zip does not exist"),
         (["evaluate", "--policy", "qp", "--episodes", "0"], "argument --episodes: must be an integer >= 1"),
         (["train", "--config", "nowhere.json"], "configuration file nowhere.json does not exist"),
@@ -376,7 +374,7 @@ def _corrupt(obs: np.ndarray, env, field: str, value: float) -> np.ndarray:
     return bad
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 @np.errstate(all="ignore")  # numpy's warnings about the NaN arithmetic are expected here
 def test_every_controller_reports_non_finite_input_as_failed(name):
     env = gym.make("PA10Avoid-v1")
@@ -412,7 +410,8 @@ def test_non_integer_seeds_and_an_empty_reset_mask_name_the_parameter():
 
 
 def test_observation_statistics_are_capped_and_checked_against_the_observation(trained, tmp_path):
-    from agents.models import MAX_STATS_BYTES, ObservationNormalizer
+    from agents.models.archive import MAX_STATS_BYTES
+    from agents.models.normalizer import ObservationNormalizer
 
     config = trained["ppo"]
     huge = tmp_path / "huge.obs_norm.npz"

@@ -5,7 +5,7 @@ A study file looks like this (``configs/study.toml`` is the published one)::
     [study]
     name = "published"
     training_env = "PA10AvoidRandom-v1"   # every learned agent trains here (validation too)
-    training_task = "mixed"               # "env", or static and moving obstacles (agents.training_tasks)
+    training_task = "mixed"               # "env", or static and moving obstacles (agents.envs.tasks)
     seeds = [0, 1, 2, 3, 4]               # training seeds of every learned agent
     test_seed = 200000000                 # first held-out scenario seed of every suite
     eval_every = 10000                    # env steps between points of the learning curves
@@ -36,7 +36,7 @@ as ``pa10-gym tune --agent dann`` writes it) under a name of its own; an agent's
 contents, not their paths, enter the trials' keys.
 
 A controller is a trial with the one "seed" 0; a learned agent has one trial per training seed
-(:func:`agents.study_trials.study_trials`).
+(:func:`agents.study.trials.study_trials`).
 """
 
 from __future__ import annotations
@@ -51,10 +51,10 @@ import tomllib
 
 from agents.agent_names import AGENT_NAMES
 from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT, TrainConfig
+from agents.envs.tasks import TRAINING_TASKS
 from agents.evaluation import SUITES
 from agents.registry import load_controller_config
-from agents.training_tasks import TRAINING_TASKS
-from baselines.policy import POLICY_NAMES as CONTROLLER_NAMES
+from baselines.policy import CONTROLLER_NAMES
 from pa10_gym import ENV_IDS
 from pa10_gym.errors import ConfigurationError
 
@@ -168,7 +168,7 @@ class Trial:
         suites: (suite, scenarios) pairs.
         test_seed: first scenario seed of every suite.
         score_batch: envs of the scoring vector env.
-        code: hash of the source code that trains and scores (:func:`agents.study_trials.code_hash`).
+        code: hash of the source code that trains and scores (:func:`agents.study.trials.code_hash`).
         controller: a tuned controller's configuration (``None``: the controller called ``agent``, or a learned agent).
         validation: scenario seeds of ``validation_env`` the policy is scored on besides the suites (the
             reference controller: the learned agents' validation seeds, the line of the learning curves).
@@ -254,7 +254,7 @@ class StudyConfig:
         suites: (suite, held-out scenarios) pairs, suite names of :data:`~agents.evaluation.SUITES`.
         training_env: env id every learned agent trains on (and is validated on).
         training_task: ``"env"`` (the task of ``training_env``) or ``"mixed"`` (static and moving
-            obstacles, :class:`agents.training_tasks.MixedTask`), the ``training_task`` of every agent.
+            obstacles, :class:`agents.envs.tasks.MixedTask`), the ``training_task`` of every agent.
         test_seed: first scenario seed of every suite (the held-out range of :mod:`agents.config`).
         eval_every: env steps between points of the learning curves (0: only at the end).
         eval_episodes: validation episodes per point.
