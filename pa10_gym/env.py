@@ -17,7 +17,6 @@ from pa10_gym.errors import (
     ShapeError,
     check_in_range,
     check_integer,
-    check_positive,
 )
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import ObstacleSet, PaddedObstacles
@@ -121,6 +120,10 @@ class EnvCore:
         return round(float(duration) / self.dt)
 
 
+#: Largest ``max_obstacles``: the observation grows by 20 entries and the step by 4 link-obstacle pairs per slot.
+MAX_OBSTACLES = 256
+#: Range of the simulation period ``dt`` [s]: the task lasts 10 s.
+DT_RANGE = (1e-5, 0.5)
 #: Largest ``model_error`` [m and rad] and ``sensor_noise`` [rad and m]: beyond a tenth the arm is another arm.
 MAX_PERTURBATION = 0.1
 #: Largest ``action_latency`` and ``frame_skip`` (a second of delay or of hold at the default ``dt``).
@@ -177,8 +180,7 @@ def make_core(
         raise ConfigurationError(
             f"scene must contain the arm's reach, a ball of {reach:.3f} m about the base, got {scene.low}, {scene.high}"
         )
-    if isinstance(max_obstacles, bool) or not isinstance(max_obstacles, (int, np.integer)) or max_obstacles < 0:
-        raise ConfigurationError(f"max_obstacles must be an integer >= 0, got {max_obstacles!r}")
+    max_obstacles = check_integer("max_obstacles", max_obstacles, 0, MAX_OBSTACLES)
     for name, flag in (
         ("terminate_on_collision", terminate_on_collision),
         ("observe_obstacle_velocity", observe_obstacle_velocity),
@@ -192,7 +194,7 @@ def make_core(
     model_error_seed = check_integer("model_error_seed", model_error_seed, 0)
     sensor_noise = check_in_range("sensor_noise", sensor_noise, 0.0, MAX_PERTURBATION, "(rad and m)")
     task = _scaled_task(make_task(task), obstacle_speed_scale, scene)
-    dt = check_positive("dt", dt)
+    dt = check_in_range("dt", dt, *DT_RANGE, "s")
     simulated = robot.perturbed(model_error, model_error_seed) if model_error > 0.0 else robot
     actions = make_action_map(action_mode, robot, _fine_speed(action_fine_speed, robot))
     layout = ObservationLayout(robot.n_joints, robot.n_links, int(max_obstacles))
@@ -243,12 +245,16 @@ def _scaled_task(task: Task, scale: float, scene: SceneBox) -> Task:
     return dataclasses.replace(task, max_speed=task.max_speed * scale)
 
 
+#: Largest render width and height [px] (a 4096 x 4096 frame is 48 MiB).
+MAX_RENDER_SIZE = 4096
+
+
 def check_render_size(width: int, height: int) -> tuple[int, int]:
-    """``(width, height)`` as ints, or a :class:`ConfigurationError` below 16 px."""
-    size = (int(width), int(height))
-    if min(size) < 16:
-        raise ConfigurationError(f"render_width and render_height must be >= 16 px, got {size}")
-    return size
+    """``(width, height)`` as ints, or a :class:`ConfigurationError` outside [16, :data:`MAX_RENDER_SIZE`] px."""
+    return (
+        check_integer("render_width", width, 16, MAX_RENDER_SIZE),
+        check_integer("render_height", height, 16, MAX_RENDER_SIZE),
+    )
 
 
 class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):

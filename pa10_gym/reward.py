@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pa10_gym import compiled_step
-from pa10_gym.errors import check_non_negative, check_positive
+from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
 from pa10_gym.scene import DEFAULT_SCENE
 from pa10_gym.state import DANGER_DISTANCE
 
@@ -236,11 +236,22 @@ _WEIGHTS = (
 )
 
 
+#: Largest reward weight: beyond it the terms of an episode lose their precision in float64 sums.
+MAX_WEIGHT = 1e6
+#: Largest danger-zone depth and length scale of a reward [m]: the arm is 1.3 m long.
+MAX_LENGTH = 10.0
+
+
 def _validate(reward: StepReward, positive: tuple[str, ...]) -> None:
     for name in positive:
         object.__setattr__(reward, name, check_positive(name, getattr(reward, name)))
-    for name in _WEIGHTS:
-        object.__setattr__(reward, name, check_non_negative(name, getattr(reward, name)))
+        if name != "coarse_weight" and getattr(reward, name) > MAX_LENGTH:
+            raise ConfigurationError(f"{name} must be <= {MAX_LENGTH} m, got {getattr(reward, name)!r}")
+    for name in (*_WEIGHTS, *(("coarse_weight",) if "coarse_weight" in positive else ())):
+        value = check_non_negative(name, getattr(reward, name))
+        if value > MAX_WEIGHT:
+            raise ConfigurationError(f"{name} must be <= {MAX_WEIGHT:g}, got {value!r}")
+        object.__setattr__(reward, name, value)
 
 
 def _parameters(reward: StepReward, **extra: float) -> np.ndarray:

@@ -26,8 +26,10 @@ from pa10_gym.simulation import Transition, delay_actions, noise_generator
 from pa10_gym.tasks import Scenario, sample_scenarios
 from pa10_gym.trajectories import Trajectory
 
-__all__ = ["MAX_AHEAD_PER_ENV", "PA10AvoidVectorEnv"]
+__all__ = ["MAX_AHEAD_PER_ENV", "MAX_ENVS", "PA10AvoidVectorEnv"]
 
+#: Largest ``num_envs``: each env holds a few kilobytes of state and its scenario (2^18 envs: about 3 GiB).
+MAX_ENVS = 2**18
 #: Scenarios per env that :meth:`PA10AvoidVectorEnv.sample_ahead` keeps at most.
 MAX_AHEAD_PER_ENV = 4
 
@@ -85,8 +87,7 @@ class PA10AvoidVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ConfigurationError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        check_integer("num_envs", num_envs, 1, MAX_ENVS)
         if max_episode_steps is not None and (
             not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
         ):

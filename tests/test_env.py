@@ -316,11 +316,16 @@ def test_invalid_reset_options_are_rejected_clearly(options, error, message):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"dt": 0.0}, "dt must be > 0"),
+        ({"dt": 0.0}, r"dt must lie in \[1e-05, 0.5\] s, got 0.0"),
+        ({"dt": 1e300}, r"dt must lie in \[1e-05, 0.5\] s, got 1e\+300"),
         ({"danger_distance": -0.05}, "danger_distance must be > 0"),
+        ({"danger_distance": 1e300}, "danger_distance must be <= 10.0 m"),
         ({"tracking_weight": -1.0}, "tracking_weight must be >= 0"),
+        ({"tracking_weight": 1e300}, "tracking_weight must be <= 1e"),
         ({"collision_penalty": float("nan")}, "collision_penalty must be finite"),
-        ({"max_obstacles": -1}, "max_obstacles must be an integer >= 0"),
+        ({"max_obstacles": -1}, r"max_obstacles must be an integer in \[0, 256\]"),
+        ({"max_obstacles": 10**9}, r"max_obstacles must be an integer in \[0, 256\]"),
+        ({"render_width": 10**5}, r"render_width must be an integer in \[16, 4096\]"),
         ({"task": "maze"}, "task must be one of"),
         ({"render_mode": "ansi"}, "render_mode must be None or one of"),
     ],

@@ -92,12 +92,12 @@ def test_plain_float_sequences_and_low_precision_floats_act_as_the_float32_actio
         ({"clearance_weight": -1.0}, "clearance_weight must be >= 0, got -1.0"),
         ({"action_weight": -0.1}, "action_weight must be >= 0, got -0.1"),
         ({"collision_penalty": -5.0}, "collision_penalty must be >= 0, got -5.0"),
-        ({"max_obstacles": 2.5}, "max_obstacles must be an integer >= 0, got 2.5"),
+        ({"max_obstacles": 2.5}, "max_obstacles must be an integer, got float 2.5"),
         ({"terminate_on_collision": 1}, "terminate_on_collision must be a bool, got 1"),
         ({"task": "Paper"}, r"task must be one of \('paper', 'random', 'moving'\) or a Task, got 'Paper'"),
         ({"task": 3}, "task must be one of .* or a Task, got int"),
         ({"robot": "pa10"}, "robot must be a RobotModel, got str"),
-        ({"render_width": 8}, r"render_width and render_height must be >= 16 px, got \(8, 480\)"),
+        ({"render_width": 8}, r"render_width must be an integer in \[16, 4096\], got 8"),
     ],
 )
 @pytest.mark.parametrize("kind", ["single", "vector"])

@@ -112,9 +112,9 @@ def test_bad_actions_and_arguments_are_rejected_clearly():
         vec.step(np.zeros(7, np.float32))
     with pytest.raises(ValueError, match="action must be finite"):
         vec.step(np.full((2, 7), np.nan, np.float32))
-    with pytest.raises(ConfigurationError, match="num_envs must be an integer >= 1"):
+    with pytest.raises(ConfigurationError, match=r"num_envs must be an integer in \[1, 262144\]"):
         PA10AvoidVectorEnv(0)
-    with pytest.raises(ConfigurationError, match="dt must be > 0"):
+    with pytest.raises(ConfigurationError, match=r"dt must lie in \[1e-05, 0.5\] s, got -1.0"):
         PA10AvoidVectorEnv(2, dt=-1.0)
 
 
