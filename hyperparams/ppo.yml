@@ -24,3 +24,12 @@ PA10AvoidRandom-v1:
 
 PA10AvoidMoving-v1:
   <<: *pa10-ppo
+
+PA10Avoid-v2:
+  <<: *pa10-ppo
+
+PA10AvoidRandom-v2:
+  <<: *pa10-ppo
+
+PA10AvoidMoving-v2:
+  <<: *pa10-ppo

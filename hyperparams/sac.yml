@@ -22,3 +22,12 @@ PA10Avoid-v1:
 
 PA10AvoidMoving-v1:
   <<: *pa10-sac
+
+PA10Avoid-v2:
+  <<: *pa10-sac
+
+PA10AvoidRandom-v2:
+  <<: *pa10-sac
+
+PA10AvoidMoving-v2:
+  <<: *pa10-sac
