@@ -18,6 +18,7 @@ random and moving suites (batched over a vector env), and prints Markdown tables
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -174,7 +175,9 @@ def normalised(value: float, zero: float, dann: float) -> float:
     return (value - zero) / (dann - zero)
 
 
-def run_calibration(episodes: int, sweep_episodes: int, seed: int, out: str | None, doc: str | None) -> dict:
+def run_calibration(
+    episodes: int, sweep_episodes: int, seed: int, out: str | None, doc: str | None, readme: str | None = None
+) -> dict:
     """Score the anchors on every v2 suite and sweep every handicap for the DANN; print (and write) the tables."""
     started = time.time()
     load_start = os.getloadavg()
@@ -225,7 +228,46 @@ def run_calibration(episodes: int, sweep_episodes: int, seed: int, out: str | No
         write_json(Path(out), result)
     if doc:
         write_text(Path(doc), text)
+    if readme:
+        replace_block(Path(readme), "calibration-table", readme_table(result))
     return result
+
+
+def readme_table(result: dict) -> str:
+    """The README's summary of the calibration: the DANN and the anchors on each suite, and what it keeps."""
+    lines = [
+        "| suite | DANN return | zero return | pinv score | DANN success | DANN collisions "
+        "| the DANN keeps of its lead |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for name, entry in result["suites"].items():
+        if name == "paper":
+            continue
+        rows = entry["policies"]
+        settings = ", ".join(f"`{k}={v!r}`" for k, v in entry["settings"].items())
+        label = f"{name} ({settings})" if settings else name
+        keeps = ""
+        if name in result["sweeps"]:
+            size = HANDICAP_SWEEPS[name].study_size
+            kept = [r["score_norm"] for r in result["sweeps"][name]["rows"] if r["size"] == size]
+            keeps = f"{kept[0]:.2f}" if kept else ""
+        lines.append(
+            f"| {label} | {rows['dann']['episode_return']:.1f} | {rows['zero']['episode_return']:.1f} "
+            f"| {rows['pinv']['score_norm']:.2f} | {rows['dann']['success']:.2f} | {rows['dann']['collision']:.2f} "
+            f"| {keeps} |"
+        )
+    return "\n".join(lines)
+
+
+def replace_block(path: Path, marker: str, text: str) -> None:
+    """Replace the text between ``<!-- marker -->`` and ``<!-- /marker -->`` in ``path``."""
+    content = path.read_text()
+    start, end = f"<!-- {marker} -->\n", f"<!-- /{marker} -->"
+    if start not in content or end not in content:
+        raise SystemExit(f"{path} has no {start.strip()} ... {end} block")
+    head, rest = content.split(start, 1)
+    _, tail = rest.split(end, 1)
+    write_text(path, head + start + text + "\n" + end + tail)
 
 
 def _cell(value: float, factor: float) -> str:
@@ -289,9 +331,18 @@ def main() -> None:
     parser.add_argument("--sweep-episodes", type=int, default=50, help="scenarios per handicap size (calibration)")
     parser.add_argument("--out", default=None, help="write the calibration's numbers to this JSON file")
     parser.add_argument("--doc", default=None, help="write the calibration's document to this Markdown file")
+    parser.add_argument("--readme", default=None, help="replace the calibration table of this README")
+    parser.add_argument("--from-json", default=None, help="rewrite --doc/--readme from this calibration JSON")
     args = parser.parse_args()
+    if args.from_json:
+        result = json.loads(Path(args.from_json).read_text())
+        if args.doc:
+            write_text(Path(args.doc), calibration_document(result))
+        if args.readme:
+            replace_block(Path(args.readme), "calibration-table", readme_table(result))
+        return
     if args.calibration:
-        run_calibration(args.episodes, args.sweep_episodes, args.seed, args.out, args.doc)
+        run_calibration(args.episodes, args.sweep_episodes, args.seed, args.out, args.doc, args.readme)
         return
     seeds = list(range(args.seed, args.seed + args.episodes))
     records = {"paper": dann_records(SUITES["paper"], [args.seed])}
