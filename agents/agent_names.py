@@ -85,7 +85,7 @@ _SPECS = (
         "rl",
         "PPO correcting the DANN",
         # Scale and observed base action chosen by scripts/residual_ablation.py
-        # (docs/results/residual-ablation.md): the best of {0.05, 0.1, 0.2} x {observed, not}.
+        # (docs/residual-ablation/residual-ablation.md): the best of {0.05, 0.1, 0.2} x {observed, not}.
         {"residual_scale": 0.05, "observe_base_action": False, "log_std_init": -1.0, **_FLOOR},
     ),
     AgentSpec(

@@ -25,11 +25,11 @@ import gymnasium as gym
 import numpy as np
 
 import pa10_gym
+from agents.progress import activity, print_summary, written_since
 from agents.registry import POLICY_NAMES, check_policy_name, make_named_policy
 from pa10_gym import files
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
 from pa10_gym.plotting import plot_timeseries
-from pa10_gym.progress import activity, print_summary, written_since
 from pa10_gym.scoring import episode_metrics, run_episode
 
 __all__ = ["RETIRED", "USER_ERRORS", "build_parser", "main"]

@@ -11,7 +11,6 @@ was trained on:
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -21,7 +20,7 @@ import pa10_gym
 from agents.envs.tasks import TRAINING_TASKS
 from baselines.policy import CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import write_json
+from pa10_gym.files import read_config_file, write_json
 
 #: Values of ``normalization``: SB3's running ``VecNormalize``, or a kind of :mod:`agents.envs.normalization`.
 NORMALIZATIONS: tuple[str, ...] = ("running", "floor", "bounds")
@@ -410,10 +409,4 @@ class TrainConfig:
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
         """Read a configuration written by :meth:`save`."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except FileNotFoundError as error:
-            raise ConfigurationError(f"configuration file {path} does not exist") from error
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            raise ConfigurationError(f"configuration file {path} must hold valid JSON: {error}") from error
-        return cls.from_dict(data)
+        return cls.from_dict(read_config_file(path, "configuration file"))

@@ -18,10 +18,10 @@ import gymnasium as gym
 import numpy as np
 
 from agents.config import TEST_SEED
+from agents.progress import progress
 from agents.registry import make_named_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_text
-from pa10_gym.progress import progress
 from pa10_gym.scoring import EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
 
 __all__ = [

@@ -19,13 +19,13 @@ given.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from baselines.policy import CONTROLLER_NAMES, make_policy
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import read_config_file
 from pa10_gym.scoring import PredictPolicy, RandomPolicy
 
 __all__ = [
@@ -92,13 +92,7 @@ def load_controller_config(path: str | Path) -> dict[str, Any]:
     Raises:
         ConfigurationError: for a missing, unreadable or malformed file, naming it.
     """
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError as error:
-        raise ConfigurationError(f"controller configuration {path} does not exist") from error
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise ConfigurationError(f"controller configuration {path} must be valid JSON: {error}") from error
+    data = read_config_file(path, "controller configuration")
     return check_controller_config(data, f"controller configuration {path}")
 
 

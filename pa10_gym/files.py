@@ -19,7 +19,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -33,6 +33,7 @@ __all__ = [
     "check_output_folder",
     "file_entry",
     "json_ready",
+    "read_config_file",
     "read_manifest",
     "write_bytes",
     "write_figure",
@@ -199,6 +200,41 @@ def read_manifest(folder: str | Path) -> dict[str, Any] | None:
     if not isinstance(data, dict):
         raise OutputError(f"{path} must hold a JSON object, got {type(data).__name__}")
     return data
+
+
+def read_config_file(path: str | Path, what: str, syntax: Literal["json", "toml"] = "json") -> Any:
+    """The parsed content of a configuration file: what every configuration reader starts from.
+
+    Args:
+        path: the file.
+        what: what the file is, for the messages (e.g. ``"study config"``).
+        syntax: ``"json"`` or ``"toml"``.
+
+    Raises:
+        ConfigurationError: ``"<what> <path> does not exist"``, or ``"<what> <path> must hold
+            valid JSON: ..."`` (or TOML) for a file that is not UTF-8 text in that syntax.
+    """
+    if syntax not in ("json", "toml"):
+        raise ConfigurationError(f"syntax must be 'json' or 'toml', got {syntax!r}")
+    path = Path(path)
+    name = syntax.upper()
+    try:
+        text = path.read_text()
+    except FileNotFoundError as error:
+        raise ConfigurationError(f"{what} {path} does not exist") from error
+    except UnicodeDecodeError as error:
+        raise ConfigurationError(f"{what} {path} must hold valid {name}: {error}") from error
+    if syntax == "json":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ConfigurationError(f"{what} {path} must hold valid {name}: {error}") from error
+    import tomllib  # Python >= 3.11, only where a TOML file is read
+
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigurationError(f"{what} {path} must hold valid {name}: {error}") from error
 
 
 def check_output_folder(folder: str | Path, name: str = "out") -> Path:

@@ -16,7 +16,7 @@ from pa10_gym import compiled_step
 from pa10_gym.compiled_step import DEGENERATE_DISTANCE
 from pa10_gym.robot import FrameKinematics, RobotModel
 
-__all__ = ["DEGENERATE_DISTANCE", "Proximity", "closest_point_on_segments", "critical_point_jacobians", "proximity"]
+__all__ = ["DEGENERATE_DISTANCE", "Proximity", "critical_point_jacobians", "proximity"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,24 +58,6 @@ def _flat_pairs(
         flat(centers, batch, (n_obs, 3)),
         flat(radii, batch, (n_obs,)),
     )
-
-
-def closest_point_on_segments(
-    starts: np.ndarray, ends: np.ndarray, points: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Closest point of each segment to each point.
-
-    Args:
-        starts: segment start points [m], ``B + (L, 3)``.
-        ends: segment end points [m], ``B + (L, 3)``.
-        points: query points [m], ``B + (K, 3)``.
-
-    Returns:
-        ``(closest, s)``: closest points ``B + (L, K, 3)`` and their parameters
-        ``s in [0, 1]`` along the segments, ``B + (L, K)``.
-    """
-    prox = proximity(starts, ends, 0.0, points, 0.0)
-    return prox.critical_points, prox.segment_parameter
 
 
 def proximity(

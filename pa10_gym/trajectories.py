@@ -6,8 +6,9 @@ and a path offset made of a linear term and a few harmonics:
     r_d(t) = start + linear * s + sum_k [ a_k (cos(2 pi k s) - 1) + b_k sin(2 pi k s) ],  k = 1..H
 
 so ``r_d(0) = start``; the path is closed when ``linear = 0``. The paper's circle, a straight
-line, a figure-eight and random smooth closed paths are all instances, which lets a batch of
-different trajectories be evaluated in one array expression.
+line, a figure-eight and random smooth closed paths (the ``closed`` kind of
+:class:`~pa10_gym.tasks.RandomTask`) are all instances, which lets a batch of different
+trajectories be evaluated in one array expression.
 
 Timing laws (``T`` the duration; after ``T`` the target rests at the path's end):
     - ``"smooth"``: ``s = sin^2(pi t / (2T))``, zero speed at both ends (the paper's line of work);
@@ -33,7 +34,6 @@ __all__ = [
     "figure_eight",
     "line",
     "paper_circle",
-    "random_closed_path",
 ]
 
 TimingLaw = Literal["smooth", "constant"]
@@ -390,58 +390,3 @@ class Workspace:
 
 
 PA10_WORKSPACE = Workspace()
-
-
-def random_closed_path(
-    rng: np.random.Generator,
-    start: np.ndarray,
-    size_range: tuple[float, float] = (0.1, 0.25),
-    n_harmonics: int = 3,
-    duration: float = PAPER_TASK_DURATION,
-    timing: TimingLaw = "smooth",
-    workspace: Workspace = PA10_WORKSPACE,
-    max_tries: int = 200,
-) -> Trajectory:
-    """A random smooth closed path from ``start`` that stays inside ``workspace``.
-
-    Harmonic ``k`` gets Gaussian coefficients scaled by ``1/k^2`` (so the path is smooth), and
-    the whole path is scaled so that its largest excursion from ``start`` is a size drawn
-    uniformly from ``size_range``. Paths leaving the workspace are redrawn.
-
-    Args:
-        rng: the random generator (the env's ``np_random``).
-        start: initial end-effector position [m], shape ``(3,)``; must lie inside ``workspace``.
-        size_range: ``(low, high)`` of the largest excursion from ``start`` [m].
-        n_harmonics: number of harmonics ``H`` >= 1.
-        duration: task time [s].
-        timing: timing law.
-        workspace: region the path must stay in.
-        max_tries: draws before giving up.
-
-    Raises:
-        ConfigurationError: if ``start`` is outside the workspace or no path fits in ``max_tries``.
-    """
-    start = _point("start", start)
-    lo, hi = size_range
-    if not 0 < lo <= hi:
-        raise ConfigurationError(f"size_range must satisfy 0 < low <= high, got {size_range}")
-    if n_harmonics < 1:
-        raise ConfigurationError(f"n_harmonics must be >= 1, got {n_harmonics}")
-    if not workspace.contains(start):
-        raise ConfigurationError(f"start must lie inside the workspace {workspace}, got {start}")
-    decay = 1.0 / np.arange(1, n_harmonics + 1) ** 2
-    check_s = np.linspace(0.0, 1.0, 201)
-    for _ in range(max_tries):
-        a = rng.normal(size=(n_harmonics, 3)) * decay[:, None]
-        b = rng.normal(size=(n_harmonics, 3)) * decay[:, None]
-        unit = Trajectory(start, np.zeros(3), a, b, duration, _timing(timing))
-        excursion = np.max(np.linalg.norm(unit.offset(check_s)[0], axis=-1))
-        if excursion < 1e-9:
-            continue
-        scale = rng.uniform(lo, hi) / excursion
-        candidate = Trajectory(start, np.zeros(3), a * scale, b * scale, duration, unit.smooth)
-        if np.all(workspace.contains(start + candidate.offset(check_s)[0])):
-            return candidate
-    raise ConfigurationError(
-        f"no closed path of size {size_range} fits the workspace from start {start} in {max_tries} tries"
-    )

@@ -1,6 +1,6 @@
 """Residual-RL ablation of ``ppo-residual``: the residual scale and whether the base action is observed.
 
-    python scripts/residual_ablation.py --out runs/residual-ablation --docs docs/results
+    python scripts/residual_ablation.py --out runs/residual-ablation --docs docs/residual-ablation
 
 Trains ``ppo-residual`` (PPO correcting the DANN, the study's mixed static + moving training task)
 for every residual scale in ``--scales`` with the DANN's action in the observation and without it,
@@ -8,7 +8,7 @@ for every seed in ``--seeds``, and scores each final policy on held-out *validat
 the random and moving suites (seeds from :data:`ABLATION_SEED`, inside the validation range and
 outside every training run's own validation block, never the study's test scenarios). Writes
 ``<docs>/residual-ablation.md`` and ``<docs>/residual-ablation.json``; every finished run's scores
-are cached in ``<docs>/residual-ablation/`` (keyed by the run's configuration), so a killed run
+are cached in ``<docs>/scores/`` (keyed by the run's configuration), so a killed run
 loses nothing finished and a rerun only rebuilds the document. The setting with the highest
 mean validation return over both suites is the chosen one; the document says whether its
 interval separates from the others'.
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.config import VALIDATION_SEED, TrainConfig
-from agents.study.statistics import Interval, bootstrap_interval, separation, wilson_interval
+from agents.study.statistics import bootstrap_interval, wilson_interval
 from agents.study.trials import score_policy
 from agents.training.loop import train
 from pa10_gym.errors import ConfigurationError
@@ -61,7 +61,7 @@ def run_setting(scale: float, observe: bool, seed: int, args, log=print) -> dict
     identity = {"config": config, "episodes": args.episodes, "first_seed": ABLATION_SEED}
     key = _key(identity)
     name = f"scale-{scale:g}-observe-{'on' if observe else 'off'}-seed-{seed}"
-    cache = Path(args.docs) / "residual-ablation" / f"{name}-{key}.json"
+    cache = Path(args.docs) / "scores" / f"{name}-{key}.json"
     if cache.is_file():
         log(f"{name}: cached in {cache}")
         return json.loads(cache.read_text())
@@ -83,7 +83,7 @@ def run_setting(scale: float, observe: bool, seed: int, args, log=print) -> dict
 def base_scores(args, log=print) -> dict:
     """The base controller alone (the DANN) on the same validation scenarios, cached like a run."""
     identity = {"policy": "dann", "episodes": args.episodes, "first_seed": ABLATION_SEED, "format": 3}
-    cache = Path(args.docs) / "residual-ablation" / f"dann-{_key(identity)}.json"
+    cache = Path(args.docs) / "scores" / f"dann-{_key(identity)}.json"
     if cache.is_file():
         return json.loads(cache.read_text())
     scores = {suite: score_policy("dann", suite, args.episodes, ABLATION_SEED, 50)["metrics"] for suite in SUITES}
@@ -206,13 +206,6 @@ def document(rows: list[dict], base: dict, args, command: str) -> str:
     return "\n".join(lines)
 
 
-def _verdict(difference: dict) -> str:
-    """``better`` / ``worse`` where a paired difference's CI excludes zero, else that the data cannot tell."""
-    zero = Interval(0.0, 0.0, 0.0)
-    verdict = separation(Interval(difference["return_mean"], *difference["return_ci"]), zero)
-    return {"better": "better", "worse": "worse", "cannot tell": "not separable (the interval contains zero)"}[verdict]
-
-
 def _label(row: dict) -> str:
     return f"scale {row['scale']:g} / {'observed' if row['observe_base_action'] else 'not observed'}"
 
@@ -225,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=50, help="validation scenarios per suite")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     parser.add_argument("--out", default="runs/residual-ablation", help="training runs")
-    parser.add_argument("--docs", default="docs/results", help="document, summary and cached scores")
+    parser.add_argument(
+        "--docs", default="docs/residual-ablation", help="document, summary and cached scores (its own folder)"
+    )
     args = parser.parse_args(argv)
     try:
         for name in ("steps", "episodes", "reps"):

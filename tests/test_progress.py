@@ -9,7 +9,7 @@ import time
 import pytest
 
 from agents.cli import main
-from pa10_gym.progress import activity, format_table, print_summary, progress, written_since
+from agents.progress import activity, format_table, print_summary, progress, written_since
 
 
 def test_progress_yields_every_item_in_order_and_reports_on_stderr(capsys):

@@ -26,9 +26,9 @@ def test_a_tiny_ablation_writes_paired_results_and_reruns_from_its_cache(tmp_pat
     summary = json.loads((tmp_path / "docs" / "residual-ablation.json").read_text())
     settings = summary["settings"]
     assert [(s["scale"], s["observe_base_action"]) for s in settings] == [(0.1, False), (0.1, True)]
-    cached = sorted((tmp_path / "docs" / "residual-ablation").glob("scale-*.json"))
+    cached = sorted((tmp_path / "docs" / "scores").glob("scale-*.json"))
     assert len(cached) == 2
-    (dann,) = (tmp_path / "docs" / "residual-ablation").glob("dann-*.json")
+    (dann,) = (tmp_path / "docs" / "scores").glob("dann-*.json")
     base = json.loads(dann.read_text())["suites"]
     base_returns = base["random"]["episode_return"] + base["moving"]["episode_return"]
     assert np.isclose(summary["base"]["overall"]["return_mean"], np.mean(base_returns))

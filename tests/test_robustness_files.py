@@ -233,6 +233,26 @@ def test_a_config_file_pointing_at_an_unrelated_folder_changes_nothing_there(tmp
     assert sorted(p.name for p in unrelated.iterdir()) == ["config.json", "evaluations.csv"]
 
 
+@pytest.mark.parametrize("syntax", ["json", "toml"])
+def test_every_configuration_file_is_read_by_one_reader_that_names_the_file(tmp_path, syntax):
+    """Train configurations, controller configurations and study files: the same three outcomes."""
+    from pa10_gym.files import read_config_file
+
+    good = tmp_path / f"good.{syntax}"
+    good.write_text('{"a": 1}' if syntax == "json" else "a = 1\n")
+    assert read_config_file(good, "test file", syntax) == {"a": 1}
+    missing = tmp_path / "missing"
+    with pytest.raises(ConfigurationError, match=f"^test file {missing} does not exist$"):
+        read_config_file(missing, "test file", syntax)
+    for content in (b"{a = = ", b"\xff\xfe"):  # malformed, not UTF-8
+        bad = tmp_path / "bad"
+        bad.write_bytes(content)
+        with pytest.raises(ConfigurationError, match=f"^test file {bad} must hold valid {syntax.upper()}: "):
+            read_config_file(bad, "test file", syntax)
+    with pytest.raises(ConfigurationError, match="syntax must be 'json' or 'toml', got 'yaml'"):
+        read_config_file(good, "test file", "yaml")
+
+
 def test_the_default_checkpoint_interval_is_a_tenth_of_the_run():
     assert TrainConfig(total_steps=6_000).checkpoint_every == 600
     assert TrainConfig(total_steps=5).checkpoint_every == 1

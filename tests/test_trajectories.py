@@ -8,6 +8,7 @@ import pytest
 from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.motion import nominal_motion
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
+from pa10_gym.tasks import RandomTask
 from pa10_gym.trajectories import (
     PA10_WORKSPACE,
     Trajectory,
@@ -15,10 +16,17 @@ from pa10_gym.trajectories import (
     figure_eight,
     line,
     paper_circle,
-    random_closed_path,
 )
 
 START = PA10_7C.end_effector_position(PAPER_INITIAL_CONFIGURATION)
+#: Random smooth closed paths: the ``closed`` trajectory kind of the random task.
+CLOSED = RandomTask(trajectory_kinds=("closed",))
+
+
+def _closed_from_start(rng) -> Trajectory:
+    """A random closed path of :data:`CLOSED`, moved to start at ``START``."""
+    tr = CLOSED.sample(rng).trajectory
+    return Trajectory(START, tr.linear, tr.cos_coeffs, tr.sin_coeffs, float(tr.duration), bool(tr.smooth))
 
 
 def test_paper_circle_is_the_formula_of_the_notes():
@@ -55,7 +63,7 @@ def _all_kinds(rng):
         "circle": circle(START, 0.15, u, v),
         "line": line(START, START + [0.1, -0.2, 0.05]),
         "figure_eight": figure_eight(START),
-        "closed": random_closed_path(rng, START),
+        "closed": _closed_from_start(rng),
     }
 
 
@@ -87,22 +95,24 @@ def test_smooth_timing_starts_and_stops_at_rest(rng):
 def test_random_closed_paths_stay_in_the_workspace_and_are_trackable(rng):
     check = np.linspace(0.0, 10.0, 1001)
     for _ in range(5):
-        tr = random_closed_path(rng, START)
+        scenario = CLOSED.sample(rng)
+        tr, start = scenario.trajectory, scenario.trajectory.position(0.0)
+        assert np.all(tr.linear == 0.0)  # closed
         path = tr.position(check)
         assert PA10_WORKSPACE.contains(path).all()
-        excursion = np.max(np.linalg.norm(path - START, axis=-1))
+        excursion = np.max(np.linalg.norm(path - start, axis=-1))
         assert 0.1 - 1e-9 <= excursion <= 0.25 + 1e-3  # the drawn size, checked on 201 samples
         # Reachable: the arm tracks it (resolved rate, no obstacles) to millimetres within limits.
         times, path, path_velocity = tr.samples(400)
-        q = nominal_motion(PA10_7C, PAPER_INITIAL_CONFIGURATION, times, path, path_velocity)
+        q = nominal_motion(PA10_7C, scenario.initial_configuration, times, path, path_velocity)
         error = np.linalg.norm(PA10_7C.end_effector_position(q) - tr.position(times), axis=-1)
         assert error.max() < 2e-3
         assert PA10_7C.within_position_limits(q).all()
 
 
 def test_random_paths_depend_only_on_the_generator_state():
-    a = random_closed_path(np.random.default_rng(7), START)
-    b = random_closed_path(np.random.default_rng(7), START)
+    a = CLOSED.sample(np.random.default_rng(7)).trajectory
+    b = CLOSED.sample(np.random.default_rng(7)).trajectory
     np.testing.assert_array_equal(a.sin_coeffs, b.sin_coeffs)
     np.testing.assert_array_equal(a.cos_coeffs, b.cos_coeffs)
 
@@ -128,5 +138,5 @@ def test_bad_arguments_are_named():
         line(np.zeros(2), np.zeros(3))
     with pytest.raises(ConfigurationError, match="duration must be > 0"):
         line(START, START, duration=0.0)
-    with pytest.raises(ConfigurationError, match="start must lie inside the workspace"):
-        random_closed_path(np.random.default_rng(0), np.array([0.0, 0.0, 2.0]))
+    with pytest.raises(ConfigurationError, match="trajectory_kinds must be a non-empty subset"):
+        RandomTask(trajectory_kinds=("spiral",))

@@ -47,8 +47,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
 from agents.agent_names import AGENT_NAMES
 from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT, TrainConfig
 from agents.envs.tasks import TRAINING_TASKS
@@ -57,6 +55,7 @@ from agents.registry import load_controller_config
 from baselines.policy import CONTROLLER_NAMES
 from pa10_gym import ENV_IDS
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import read_config_file
 
 __all__ = ["TUNED_FIELDS", "StudyAgent", "StudyConfig", "Trial", "load_study_config"]
 
@@ -351,12 +350,7 @@ def load_study_config(path: str | Path) -> StudyConfig:
         ConfigurationError: for a missing or malformed file, or any invalid value, naming it.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError as error:
-        raise ConfigurationError(f"study config {path} does not exist") from error
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise ConfigurationError(f"study config {path} must be valid TOML: {error}") from error
+    data = read_config_file(path, "study config", "toml")
     unknown = sorted(set(data) - {"study", "suites", "controllers", "agents"})
     if unknown:
         raise ConfigurationError(f"study config tables must be among study, suites, controllers, agents; got {unknown}")

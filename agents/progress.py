@@ -1,4 +1,4 @@
-"""Progress and end-of-run summaries for the long commands (``reproduce``, ``evaluate``, ``compare``).
+"""Progress and end-of-run summaries of the command line's long commands (``reproduce``, ``evaluate``).
 
 Progress goes to stderr, summaries to stdout. tqdm draws the bars and rich the spinner and the
 tables when they are installed (both come with the ``rl`` extra); without them, or when stderr is
