@@ -17,20 +17,16 @@ import argparse
 import shlex
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 import pa10_gym
 from agents.progress import activity, print_summary, written_since
-from agents.registry import POLICY_NAMES, check_policy_name, make_named_policy
+from agents.registry import POLICY_NAMES, check_policy_name
 from pa10_gym import files
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
-from pa10_gym.plotting import plot_timeseries
-from pa10_gym.scoring import episode_metrics, run_episode
+from pa10_gym.scoring import METRICS
 
 __all__ = ["RETIRED", "USER_ERRORS", "build_parser", "main"]
 
@@ -53,15 +49,6 @@ def _policy_name(text: str) -> str:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
-def write_json(path: Path, data: Any) -> None:
-    """Write ``data`` as indented JSON (non-finite floats as strings), atomically."""
-    files.write_json(path, data)
-
-
-#: The files ``rollout`` writes.
-ROLLOUT_FILES = ("rollout.png", "timeseries.png", "metrics.json")
-
-
 def _command(args: argparse.Namespace) -> str:
     return "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
 
@@ -74,45 +61,18 @@ def _start_output(args: argparse.Namespace) -> Path:
 
 
 def cmd_rollout(args: argparse.Namespace) -> int:
-    """Run one episode and write ``rollout.png``, ``timeseries.png`` and ``metrics.json``."""
+    """Run one episode and write ``rollout.png``, ``timeseries.png`` and ``metrics.json`` (:mod:`agents.rollout`)."""
+    from agents.rollout import ROLLOUT_FILES, write_rollout
+
     out = _start_output(args)
-    env = gym.make(args.env, render_mode="rgb_array")
-    policy = make_named_policy(args.policy, env, seed=args.seed)
-    record, _ = run_episode(env, policy, seed=args.seed, max_steps=args.max_steps)
-    frame = env.render()
-    metrics = episode_metrics(record)
-    if args.html:
-        from pa10_gym.replay import write_episode_replay
-
-        write_episode_replay(args.html, record, env, title=f"{args.policy} on {args.env} (seed {args.seed})")
-    import matplotlib.image
-
-    files.atomic_write(out / "rollout.png", lambda tmp: matplotlib.image.imsave(tmp, frame, format="png"))
-    danger = env.unwrapped.danger_distance
-    title = f"{args.policy} on {args.env} (seed {args.seed})"
-    files.atomic_write(out / "timeseries.png", lambda tmp: plot_timeseries(record, tmp, danger, title=title))
-    clearance = record.clearance
-    pair_min = np.where(np.isfinite(clearance).any(axis=0), np.min(clearance, axis=0), np.inf)
-    write_json(
-        out / "metrics.json",
-        {
-            "env": args.env,
-            "policy": args.policy,
-            "seed": args.seed,
-            "dt": record.dt,
-            "terminated": record.terminated,
-            "truncated": record.truncated,
-            "metrics": asdict(metrics),
-            "min_clearance_per_pair": pair_min,
-        },
-    )
-    env.close()
+    m = write_rollout(args.env, args.policy, args.seed, out, max_steps=args.max_steps, html=args.html)
     files.write_manifest(out, status="complete", command=_command(args), files=ROLLOUT_FILES)
+    error, clearance = METRICS["max_tracking_error"], METRICS["min_clearance"]
     print(
-        f"{args.policy} on {args.env}: {metrics.length} steps, return {metrics.episode_return:.2f}, "
-        f"max tracking error {1e3 * metrics.max_tracking_error:.3f} mm, min clearance {metrics.min_clearance:.4f} m, "
-        f"collision {metrics.collision}; wrote {out}/rollout.png, timeseries.png, metrics.json"
-        + (f", {args.html}" if args.html else "")
+        f"{args.policy} on {args.env}: {m.length} steps, return {m.episode_return:.2f}, {error.title} "
+        f"{error.shown(m.max_tracking_error):.3f} {error.unit}, {clearance.title} "
+        f"{clearance.shown(m.min_clearance):.1f} {clearance.unit}, collision {m.collision}; wrote "
+        f"{out}/{', '.join(ROLLOUT_FILES)}" + (f", {args.html}" if args.html else "")
     )
     return 0
 
@@ -127,23 +87,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     with activity("reproducing the paper's simulation study"):
         metrics = run_reproduction(out, docs=docs, quick=args.quick)
     files.write_manifest(out, status="complete", command=_command(args))
-    columns = (
-        "run",
-        "max tracking error [mm]",
-        "min clearance [m]",
-        "time in danger zone [s]",
-        "final joint speed [rad/s]",
-        "wall time [s]",
-    )
+    shown = [METRICS[name] for name in ("max_tracking_error", "min_clearance", "danger_time")]
+    columns = ("run", *(m.label() for m in shown), "final joint speed [rad/s]", "wall time [s]")
     rows = [
-        (
-            r["label"],
-            1e3 * r["max_tracking_error"],
-            r["min_clearance"],
-            r["danger_time"],
-            r["final_joint_speed"],
-            r["wall_time"],
-        )
+        (r["label"], *(m.shown(r[m.name]) for m in shown), r["final_joint_speed"], r["wall_time"])
         for r in metrics["runs"].values()
     ]
     written = written_since([out] + ([docs] if docs else []), start)
@@ -172,25 +119,15 @@ _TRAIN_OPTIONS = (
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train an agent (see :mod:`agents.training`); options given on the command line override ``--config``."""
-    from agents.agent_names import agent_for
     from agents.config import TrainConfig
     from agents.training.loop import train
 
+    if args.resume and args.overwrite:
+        raise ConfigurationError("--resume and --overwrite exclude each other; give one")
     given = {name: getattr(args, name) for name in _TRAIN_OPTIONS}
     if args.no_progress_bar:
         given["progress_bar"] = False
-    if args.config:
-        config = TrainConfig.load(Path(args.config)).with_overrides(**given, agent=args.agent)
-    else:
-        name = args.agent or agent_for(given["algo"] or "ppo", given["mode"] or "scratch")
-        if name is None:  # an algo/mode pair without a name (td3 residual): plain stable-baselines3 training
-            config = TrainConfig(**{k: v for k, v in given.items() if v is not None})
-        else:
-            config = TrainConfig.for_agent(name, **given)
-    if args.resume and not args.config and (Path(config.out) / "config.json").exists():
-        config = TrainConfig.load(Path(config.out) / "config.json").with_overrides(**given)
-    if args.resume and args.overwrite:
-        raise ConfigurationError("--resume and --overwrite exclude each other; give one")
+    config = TrainConfig.from_options(given, agent=args.agent, config_file=args.config, resume=args.resume)
     result = train(config, resume=args.resume, overwrite=args.overwrite)
     label = f"{config.algo} ({config.mode})" + ("" if config.agent is None else f" as agent {config.agent}")
     print(
@@ -337,9 +274,17 @@ def _add_retired(sub) -> None:
         sub.add_parser(name, help=f"retired: {message}", add_help=False).set_defaults(func=cmd_retired)
 
 
-def _add_study(sub) -> None:
-    from agents.study.runner import main_study
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run a study (see :mod:`agents.study`): its missing trials, then its statistics, figures and document."""
+    from agents.study.config import load_study_config
+    from agents.study.runner import run_study
 
+    config = load_study_config(args.config)
+    run_study(config, Path(args.out), Path(args.docs), args.address, _command(args), log=lambda t: print(t, flush=True))
+    return 0
+
+
+def _add_study(sub) -> None:
     p = sub.add_parser("study", help="run a study (configs/study.toml) as Ray Tune trials; write its document")
     p.add_argument("--config", required=True, help="study file (TOML), e.g. configs/study.toml")
     p.add_argument("--out", default="runs/study", help="Ray Tune storage path: experiment state and training runs")
@@ -349,7 +294,7 @@ def _add_study(sub) -> None:
         default=None,
         help="address of a running Ray cluster whose nodes have pa10-gym installed (default: a local Ray)",
     )
-    p.set_defaults(func=main_study)
+    p.set_defaults(func=cmd_study)
 
 
 def cmd_tune(args: argparse.Namespace) -> int:

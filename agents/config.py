@@ -349,6 +349,37 @@ class TrainConfig:
         values.update(given)
         return cls(agent=agent, **values)
 
+    @classmethod
+    def from_options(
+        cls, options: dict[str, Any], agent: str | None = None, config_file: str | None = None, resume: bool = False
+    ) -> TrainConfig:
+        """The configuration that ``pa10-gym train``'s options describe (``None`` values are not given).
+
+        - With ``config_file``: its values, overridden by ``options`` (and ``agent`` if given).
+        - Otherwise the named agent ``agent``, or the one ``options["algo"]`` / ``options["mode"]``
+          spell (:func:`agents.agent_names.agent_for`; ppo from scratch by default), updated by
+          ``options``; a pair without a name (td3 residual) is plain stable-baselines3 training.
+        - With ``resume`` and no ``config_file``: the ``config.json`` of the run folder ``out``,
+          if there is one, overridden by ``options``.
+
+        Raises:
+            ConfigurationError: for a missing or malformed file, or any invalid value.
+        """
+        from agents.agent_names import agent_for
+
+        if config_file:
+            config = cls.load(Path(config_file)).with_overrides(**options, agent=agent)
+        else:
+            name = agent or agent_for(options.get("algo") or "ppo", options.get("mode") or "scratch")
+            if name is None:
+                config = cls(**{k: v for k, v in options.items() if v is not None})
+            else:
+                config = cls.for_agent(name, **options)
+        saved = Path(config.out) / "config.json"
+        if resume and not config_file and saved.exists():
+            config = cls.load(saved).with_overrides(**options)
+        return config
+
     @property
     def method(self) -> str:
         """The training method (:data:`agents.agent_names.METHODS`): ``"rl"`` without an agent."""

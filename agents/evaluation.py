@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,10 +22,9 @@ from agents.progress import progress
 from agents.registry import make_named_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_text
-from pa10_gym.scoring import EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
+from pa10_gym.scoring import METRICS, EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
 
 __all__ = [
-    "METRIC_NAMES",
     "SUITES",
     "SuiteResult",
     "evaluate_policy",
@@ -35,9 +34,6 @@ __all__ = [
 
 #: Suite name -> env id.
 SUITES: dict[str, str] = {"paper": "PA10Avoid-v1", "random": "PA10AvoidRandom-v1", "moving": "PA10AvoidMoving-v1"}
-
-#: The per-episode metrics, in CSV column order.
-METRIC_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))
 
 
 @dataclass(frozen=True)
@@ -110,7 +106,7 @@ def write_suite_result(result: SuiteResult, out: Path) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     episodes_path = out / "episodes.csv"
     table = io.StringIO()
-    writer = csv.DictWriter(table, fieldnames=("episode", "seed", *METRIC_NAMES), lineterminator="\r\n")
+    writer = csv.DictWriter(table, fieldnames=("episode", "seed", *METRICS), lineterminator="\r\n")
     writer.writeheader()
     for k, (seed, metrics) in enumerate(zip(result.seeds, result.episodes, strict=True)):
         writer.writerow({"episode": k, "seed": seed, **asdict(metrics)})

@@ -57,10 +57,12 @@ from pa10_gym.scene import DEFAULT_SCENE
 
 __all__ = [
     "LOWER_IS_WORSE",
+    "METRICS",
     "SUCCESS_DANGER_TIME",
     "SUCCESS_RMS_ERROR",
     "EpisodeMetrics",
     "EpisodeRecord",
+    "Metric",
     "PredictPolicy",
     "RandomPolicy",
     "episode_metrics",
@@ -369,10 +371,6 @@ def episode_metrics(record: EpisodeRecord) -> EpisodeMetrics:
     )
 
 
-#: Metrics whose smallest value over episodes is the worst.
-LOWER_IS_WORSE = ("episode_return", "min_clearance", "collision_time", "success")
-
-
 def summarize(metrics: list[EpisodeMetrics]) -> dict[str, dict[str, float]]:
     """Mean, standard deviation and worst value of each metric over episodes.
 
@@ -387,3 +385,61 @@ def summarize(metrics: list[EpisodeMetrics]) -> dict[str, dict[str, float]]:
         worst = np.min(values) if key in LOWER_IS_WORSE else np.max(values)
         out[key] = {"mean": float(np.mean(values)), "std": float(np.std(values)), "worst": float(worst)}
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The metric table: what every document calls each metric, its unit, scale and better direction.
+
+
+@dataclass(frozen=True)
+class Metric:
+    """How documents show one per-episode metric of :class:`EpisodeMetrics`.
+
+    Attributes:
+        name: the field of :class:`EpisodeMetrics`.
+        title: what the metric is called in a column, an axis or a sentence (lower case).
+        unit: the unit it is shown in; ``""`` for a count, a flag or a pure number.
+        scale: the shown value is ``scale`` times the metric's value (1000 for a length in m shown in mm).
+        higher_is_better: whether a larger value is better; ``None`` where neither is (``length``: a
+            short episode is worse only when a collision ended it, which ``collision`` says).
+    """
+
+    name: str
+    title: str
+    unit: str
+    scale: float
+    higher_is_better: bool | None
+
+    def label(self, statistic: str = "") -> str:
+        """The title with the unit in brackets and ``statistic`` in parentheses: ``"min clearance [mm] (worst)"``."""
+        unit = f" [{self.unit}]" if self.unit else ""
+        return f"{self.title}{unit}" + (f" ({statistic})" if statistic else "")
+
+    def shown(self, value: float) -> float:
+        """``value`` (the metric's own unit) in the shown unit."""
+        return self.scale * float(value)
+
+
+#: Every metric of :class:`EpisodeMetrics`, in field order: the one table of names, units, scales
+#: and better directions that every document writer uses.
+METRICS: dict[str, Metric] = {
+    metric.name: metric
+    for metric in (
+        Metric("episode_return", "return", "", 1.0, True),
+        Metric("length", "steps taken", "", 1.0, None),
+        Metric("max_tracking_error", "max tracking error", "mm", 1e3, False),
+        Metric("rms_tracking_error", "RMS tracking error", "mm", 1e3, False),
+        Metric("min_clearance", "min clearance", "mm", 1e3, True),
+        Metric("collision", "collision", "", 1.0, False),
+        Metric("collision_time", "time of the first collision", "s", 1.0, True),
+        Metric("danger_time", "danger time", "s", 1.0, False),
+        Metric("success", "success", "", 1.0, True),
+        Metric("joint_limit_hits", "joint-limit hits", "", 1.0, False),
+        Metric("actions_clipped", "clipped action entries", "", 1.0, False),
+        Metric("action_smoothness", "action change per step", "", 1.0, False),
+        Metric("compute_time_per_step", "compute time per step", "ms", 1e3, False),
+    )
+}
+
+#: Metrics whose smallest value over episodes is the worst (:func:`summarize`): the higher-is-better ones.
+LOWER_IS_WORSE: tuple[str, ...] = tuple(name for name, metric in METRICS.items() if metric.higher_is_better)

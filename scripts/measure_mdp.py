@@ -25,7 +25,7 @@ import pa10_gym  # noqa: F401  (registers the env ids)
 from baselines.policy import make_policy
 from pa10_gym.env import DEFAULT_REWARD
 from pa10_gym.reward import REWARD_TERMS
-from pa10_gym.scoring import episode_metrics, run_vector_episodes, summarize
+from pa10_gym.scoring import METRICS, episode_metrics, run_vector_episodes, summarize
 from pa10_gym.tasks import make_task
 from pa10_gym.vector_env import PA10AvoidVectorEnv
 
@@ -69,20 +69,23 @@ def share_table(records_by_suite: dict[str, list], reward) -> str:
 
 
 def difficulty_table(records_by_suite: dict[str, list]) -> str:
-    rows = [
-        ("danger_time", "mean", "danger time [s] (mean)", 1.0, "{:.2f}"),
-        ("min_clearance", "mean", "min clearance [mm] (mean)", 1e3, "{:.1f}"),
-        ("min_clearance", "worst", "min clearance [mm] (worst)", 1e3, "{:.1f}"),
-        ("collision", "mean", "collision rate", 1.0, "{:.2f}"),
-        ("rms_tracking_error", "mean", "RMS error [mm] (mean)", 1e3, "{:.2f}"),
-        ("success", "mean", "success rate", 1.0, "{:.2f}"),
-        ("episode_return", "mean", "return (mean)", 1.0, "{:.1f}"),
+    rows = [  # (metric, statistic, digits): names, units and scales from the metric table
+        ("danger_time", "mean", 2),
+        ("min_clearance", "mean", 1),
+        ("min_clearance", "worst", 1),
+        ("collision", "rate", 2),
+        ("rms_tracking_error", "mean", 2),
+        ("success", "rate", 2),
+        ("episode_return", "mean", 1),
     ]
     summaries = {s: summarize([episode_metrics(r) for r in recs]) for s, recs in records_by_suite.items()}
     suites = list(summaries)
     lines = ["| DANN | " + " | ".join(suites) + " |", "| --- | " + " | ".join("---" for _ in suites) + " |"]
-    for key, stat, title, factor, fmt in rows:
-        cells = " | ".join(fmt.format(summaries[s][key][stat] * factor) for s in suites)
+    for key, stat, digits in rows:
+        metric = METRICS[key]
+        title = f"{metric.title} rate" if stat == "rate" else metric.label(stat)
+        value = "mean" if stat == "rate" else stat
+        cells = " | ".join(f"{metric.shown(summaries[s][key][value]):.{digits}f}" for s in suites)
         lines.append(f"| {title} | {cells} |")
     return "\n".join(lines)
 

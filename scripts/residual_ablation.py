@@ -31,6 +31,7 @@ from agents.study.trials import score_policy
 from agents.training.loop import train
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json, write_text
+from pa10_gym.scoring import METRICS
 
 #: First scenario seed of the ablation's scoring (validation range, after every run's own block).
 ABLATION_SEED = VALIDATION_SEED + 900_000
@@ -115,7 +116,9 @@ def _row(runs: list[dict], reps: int) -> dict:
             "collision_rate": collisions / n,
             "collision_ci": list(wilson_interval(collisions, n)),
             "joint_limit_hits_mean": float(np.mean([m["joint_limit_hits"] for m in metrics])),
-            "rms_tracking_error_mm": 1000 * float(np.mean([m["rms_tracking_error"] for m in metrics])),
+            "rms_tracking_error_mm": METRICS["rms_tracking_error"].shown(
+                np.mean([m["rms_tracking_error"] for m in metrics])
+            ),
         }
     row["matrix"] = np.array([[v for suite in SUITES for v in r["suites"][suite]["episode_return"]] for r in runs])
     row["overall"] = _ci(row["matrix"], reps)
@@ -148,6 +151,7 @@ def document(rows: list[dict], base: dict, args, command: str) -> str:
         lo, hi = values["return_ci"]
         return f"{values['return_mean']:.1f} [{lo:.1f}, {hi:.1f}]"
 
+    ret, collisions = METRICS["episode_return"].title, f"{METRICS['collision'].title}s"
     lines = [
         "# Residual-RL ablation: residual scale and observed base action (`ppo-residual`)",
         "",
@@ -158,9 +162,9 @@ def document(rows: list[dict], base: dict, args, command: str) -> str:
         "Return: mean over seeds x scenarios with its stratified-bootstrap 95 % CI; collision rate with its",
         "Wilson 95 % interval over all episodes; joint-limit hits and RMS tracking error are means per episode.",
         "",
-        "| scale | base action observed | random return | moving return | both suites | random collisions |"
-        " moving collisions | joint-limit hits (random / moving) | RMS error [mm] (random / moving) |"
-        " training [s] |",
+        f"| scale | base action observed | random {ret} | moving {ret} | both suites | random {collisions} |"
+        f" moving {collisions} | {METRICS['joint_limit_hits'].label('random / moving')} |"
+        f" {METRICS['rms_tracking_error'].label('random / moving')} | training [s] |",
         "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row in [{"scale": None, "observe_base_action": None, **base, "training_wall_time_s": None}, *rows]:

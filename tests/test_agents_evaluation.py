@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import asdict
+from dataclasses import asdict, fields
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import pa10_gym  # noqa: F401
-from agents.evaluation import METRIC_NAMES, SUITES, evaluate_policy, write_suite_result
+from agents.evaluation import SUITES, evaluate_policy, write_suite_result
 from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.scoring import EpisodeRecord, episode_metrics, run_episode, summarize
+from pa10_gym.scoring import METRICS, EpisodeMetrics, EpisodeRecord, episode_metrics, run_episode, summarize
 
 
 def test_metrics_of_a_hand_made_record():
@@ -63,6 +63,19 @@ def test_metrics_of_a_hand_made_record():
     assert summary["max_tracking_error"]["worst"] == pytest.approx(0.2)
 
 
+def test_the_metric_table_names_every_metric_and_decides_the_worst_episode():
+    """One row per field of EpisodeMetrics, in field order; summarize's worst follows the better direction."""
+    assert tuple(METRICS) == tuple(f.name for f in fields(EpisodeMetrics))
+    assert all(name == metric.name for name, metric in METRICS.items())
+    assert METRICS["rms_tracking_error"].label("mean") == "RMS tracking error [mm] (mean)"
+    assert METRICS["episode_return"].label() == "return" and METRICS["danger_time"].label() == "danger time [s]"
+    assert METRICS["min_clearance"].shown(0.0123) == pytest.approx(12.3)
+    low, high = (EpisodeMetrics(**dict.fromkeys(METRICS, value)) for value in (0, 1))
+    summary = summarize([low, high])
+    for name, metric in METRICS.items():
+        assert summary[name]["worst"] == (0.0 if metric.higher_is_better else 1.0), name
+
+
 def test_metrics_of_the_arm_standing_still_on_the_paper_scenario():
     env = gym.make("PA10Avoid-v1")
     record, _ = run_episode(env, make_policy("zero", env), seed=0)
@@ -94,7 +107,7 @@ def test_evaluate_is_deterministic_for_a_fixed_seed(tmp_path):
     episodes_path, summary_path = write_suite_result(first, tmp_path)
     with episodes_path.open() as handle:
         rows = list(csv.DictReader(handle))
-    assert [int(r["seed"]) for r in rows] == [41, 42] and set(METRIC_NAMES) <= set(rows[0])
+    assert [int(r["seed"]) for r in rows] == [41, 42] and set(METRICS) <= set(rows[0])
     summary = json.loads(summary_path.read_text())
     assert summary["env_id"] == SUITES["random"] and summary["episodes"] == 2
     assert summary["summary"]["collision_rate"]["mean"] in (0.0, 0.5, 1.0)

@@ -23,6 +23,7 @@ from agents.study.statistics import (
     wilson_interval,
 )
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.scoring import METRICS
 
 __all__ = ["PROFILE_POINTS", "StudyAnalysis", "SuiteRow", "analyse", "study_json"]
 
@@ -131,12 +132,17 @@ def _row(config: StudyConfig, name: str, suite: str, results: list[dict], refere
 
 
 def _verdicts(row: SuiteRow, ref: SuiteRow) -> dict[str, str]:
+    """Against the reference, each in the better direction of its metric (:data:`pa10_gym.scoring.METRICS`)."""
     half = Interval(0.5, 0.5, 0.5)
+
+    def better(metric: str) -> bool:
+        return bool(METRICS[metric].higher_is_better)
+
     return {
-        "return": separation(row.ret, ref.ret),
-        "cost": separation(row.cost, ref.cost, higher_is_better=False),
-        "collision": separation(row.collision, ref.collision, higher_is_better=False),
-        "success": separation(row.success, ref.success),
+        "return": separation(row.ret, ref.ret, better("episode_return")),
+        "cost": separation(row.cost, ref.cost, better("danger_time")),
+        "collision": separation(row.collision, ref.collision, better("collision")),
+        "success": separation(row.success, ref.success, better("success")),
         "poi": separation(row.poi, half) if row.poi is not None else "cannot tell",
     }
 

@@ -16,6 +16,7 @@ import numpy as np
 from agents.evaluation import SUITES
 from agents.study.analysis import StudyAnalysis, SuiteRow
 from agents.study.statistics import Interval
+from pa10_gym.scoring import METRICS
 
 __all__ = ["TITLE", "document", "documented_study", "suite_paragraph", "write_document"]
 
@@ -40,11 +41,15 @@ def _learned(analysis: StudyAnalysis) -> list[str]:
     return [a.name for a in analysis.config.agents if a.learned]
 
 
+#: The metrics of the tables and paragraphs (:data:`pa10_gym.scoring.METRICS`): names, units, better directions.
+_RETURN, _COST, _COLLISION, _SUCCESS = (METRICS[k] for k in ("episode_return", "danger_time", "collision", "success"))
+
+
 def _table(analysis: StudyAnalysis, suite: str) -> str:
     ref = analysis.config.reference
     head = (
-        "| policy | runs x scenarios | return IQM [95 % CI] | P(better than "
-        f"{ref}) [95 % CI] | collisions [Wilson 95 %] | successes [Wilson 95 %] | cost: danger time [s] [95 % CI] |\n"
+        f"| policy | runs x scenarios | {_RETURN.title} IQM [95 % CI] | P(better than {ref}) [95 % CI] | "
+        f"{_COLLISION.title}s [Wilson 95 %] | {_SUCCESS.title}es [Wilson 95 %] | cost: {_COST.label()} [95 % CI] |\n"
         "|---|---|---|---|---|---|---|\n"
     )
     lines = []
@@ -73,8 +78,8 @@ def suite_paragraph(analysis: StudyAnalysis, suite: str) -> str:
     scenarios = ref_row.scenarios
     text = [
         f"On the **{suite}** suite ({scenarios} held-out scenario{'s' if scenarios != 1 else ''}), `{ref}` has a "
-        f"return IQM of {_ci(ref_row.ret)}, {ref_row.collisions} collision(s) in {ref_row.episodes} episodes and a "
-        f"mean danger time of {_ci(ref_row.cost, '{:.2f}')} s."
+        f"{_RETURN.title} IQM of {_ci(ref_row.ret)}, {ref_row.collisions} {_COLLISION.title}(s) in {ref_row.episodes} "
+        f"episodes and a mean {_COST.title} of {_ci(ref_row.cost, '{:.2f}')} {_COST.unit}."
     ]
     if scenarios == 1:
         text.append(
@@ -100,10 +105,14 @@ def suite_paragraph(analysis: StudyAnalysis, suite: str) -> str:
         f"The probability of improvement over `{ref}` is above 1/2 with its interval for {_names(poi_better)}, "
         f"below for {_names(poi_worse)}; for the others the data cannot tell."
     )
-    for metric, label in (("cost", "danger time"), ("collision", "collision rate"), ("success", "success rate")):
-        good = [n for n in learned if rows[n].verdicts[metric] == "better"]
-        bad = [n for n in learned if rows[n].verdicts[metric] == "worse"]
-        words = ("higher", "lower") if metric == "success" else ("lower", "higher")
+    for verdict, metric, label in (
+        ("cost", _COST, _COST.title),
+        ("collision", _COLLISION, f"{_COLLISION.title} rate"),
+        ("success", _SUCCESS, f"{_SUCCESS.title} rate"),
+    ):
+        good = [n for n in learned if rows[n].verdicts[verdict] == "better"]
+        bad = [n for n in learned if rows[n].verdicts[verdict] == "worse"]
+        words = ("higher", "lower") if metric.higher_is_better else ("lower", "higher")
         text.append(
             f"{words[0].capitalize()} {label} than `{ref}`: {_names(good)}; {words[1]}: {_names(bad)}; "
             "the data cannot tell for the rest."

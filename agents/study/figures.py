@@ -15,6 +15,7 @@ from pathlib import Path
 
 from agents.study.analysis import StudyAnalysis
 from pa10_gym.files import write_figure
+from pa10_gym.scoring import METRICS
 
 __all__ = ["FIGURES", "write_figures"]
 
@@ -51,7 +52,7 @@ def _iqm(analysis: StudyAnalysis, names: list[str], colours):
                         color=colours[name], capsize=3)  # fmt: skip
         ax.set_yticks(range(len(names)), names)
         ax.invert_yaxis()
-        ax.set_title(f"{suite}: IQM of the return, 95 % CI")
+        ax.set_title(f"{suite}: IQM of the {METRICS['episode_return'].title}, 95 % CI")
         ax.grid(alpha=0.3)
     return fig
 
@@ -66,8 +67,8 @@ def _profiles(analysis: StudyAnalysis, names: list[str], colours):
             style = "-" if analysis.config.agent(name).learned else "--"
             ax.plot(taus, profile, style, color=colours[name], label=name)
             ax.fill_between(taus, band[0], band[1], color=colours[name], alpha=0.2)
-        ax.set_xlabel("return threshold tau")
-        ax.set_ylabel("fraction of episodes with return > tau")
+        ax.set_xlabel(f"{METRICS['episode_return'].title} threshold tau")
+        ax.set_ylabel(f"fraction of episodes with {METRICS['episode_return'].title} > tau")
         ax.set_title(f"{suite}: performance profiles")
         ax.grid(alpha=0.3)
     axes[-1].legend(fontsize=7, loc="lower left")
@@ -90,7 +91,7 @@ def _curves(analysis: StudyAnalysis, colours):
             label=f"{analysis.config.reference} (same validation scenarios)",
         )
     ax.set_xlabel("env steps")
-    ax.set_ylabel("validation return (mean over seeds; band: min-max)")
+    ax.set_ylabel(f"validation {METRICS['episode_return'].title} (mean over seeds; band: min-max)")
     ax.set_title(f"learning curves on {analysis.config.training_env}")
     ax.grid(alpha=0.3)
     if analysis.curves:
@@ -114,9 +115,9 @@ def _return_cost(analysis: StudyAnalysis, names: list[str], colours):
                 label=name,
                 capsize=2,
             )
-        ax.set_xlabel("mean cost: danger time [s]")
-        ax.set_ylabel("IQM of the return")
-        ax.set_title(f"{suite}: return against cost (95 % CIs)")
+        ax.set_xlabel(f"mean cost: {METRICS['danger_time'].label()}")
+        ax.set_ylabel(f"IQM of the {METRICS['episode_return'].title}")
+        ax.set_title(f"{suite}: {METRICS['episode_return'].title} against cost (95 % CIs)")
         ax.grid(alpha=0.3)
     axes[-1].legend(fontsize=7)
     return fig

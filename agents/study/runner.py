@@ -22,17 +22,16 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shlex
 import time
 from pathlib import Path
 from typing import Any
 
-from agents.study.config import StudyConfig, Trial, load_study_config
+from agents.study.config import StudyConfig, Trial
 from agents.study.trials import load_result, run_trial, study_trials
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import OutputError, check_output_folder, write_json
 
-__all__ = ["EXPERIMENT_PREFIX", "check_docs_folder", "main_study", "run_study", "run_trials", "write_outputs"]
+__all__ = ["EXPERIMENT_PREFIX", "check_docs_folder", "run_study", "run_trials", "write_outputs"]
 
 #: Name prefix of the Tune experiments under ``out``.
 EXPERIMENT_PREFIX = "study-"
@@ -156,11 +155,3 @@ def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = 
     path = write_outputs(config, results, docs, command, time.time() - start)
     log(f"wrote {docs / 'study.json'}, {path} and the figures in {docs / 'study'}")
     return path
-
-
-def main_study(args) -> int:
-    """The ``study`` subcommand (a :class:`ConfigurationError` becomes the CLI's one-line error, exit 2)."""
-    command = "pa10-gym " + " ".join(shlex.quote(a) for a in (getattr(args, "argv", None) or []))
-    config = load_study_config(args.config)
-    run_study(config, Path(args.out), Path(args.docs), args.address, command, log=lambda t: print(t, flush=True))
-    return 0

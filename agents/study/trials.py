@@ -21,7 +21,7 @@ import functools
 import hashlib
 import json
 import time
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -31,10 +31,9 @@ from agents.evaluation import SUITES
 from agents.study.config import StudyAgent, StudyConfig, Trial
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
-from pa10_gym.scoring import EpisodeMetrics, episode_metrics, run_vector_episodes
+from pa10_gym.scoring import METRICS, episode_metrics, run_vector_episodes
 
 __all__ = [
-    "METRICS",
     "code_hash",
     "load_result",
     "run_trial",
@@ -44,8 +43,6 @@ __all__ = [
     "train_config_of",
 ]
 
-#: Per-episode metrics stored for every suite.
-METRICS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))
 #: Version of the result files' layout (part of nothing's key; checked on reading).
 RESULT_FORMAT = 1
 

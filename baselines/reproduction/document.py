@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from pa10_gym.scoring import METRICS
+
 __all__ = ["PAPER_CLAIMS", "PAPER_ERROR_BOUND", "claim_rows", "floor_verdict", "render_document"]
 
 #: The paper's reported tracking error bound [m] (Fig. 3).
@@ -31,6 +33,18 @@ PROMPT_ESCAPE = 0.05
 CONTACT = 1e-9
 #: The floor variant's cost per step may exceed eq. (11)'s by this factor and still count as equal.
 COST_MARGIN = 1.25
+
+
+#: Column heads of the env's metrics, from the one metric table (:data:`pa10_gym.scoring.METRICS`).
+_MAX_ERROR = METRICS["max_tracking_error"].label()
+_RMS_ERROR = METRICS["rms_tracking_error"].label()
+_MIN_CLEARANCE = METRICS["min_clearance"].label()
+_LIMIT_HITS = METRICS["joint_limit_hits"].label()
+
+
+def _cell(name: str, value: float, digits: int) -> str:
+    """``value`` of the env's metric ``name`` in the unit of its column (:data:`pa10_gym.scoring.METRICS`)."""
+    return f"{METRICS[name].shown(value):.{digits}f}"
 
 
 def _mm(x: float, digits: int = 3) -> str:
@@ -177,8 +191,8 @@ def floor_verdict(metrics: dict[str, Any]) -> tuple[bool, list[str]]:
 
 def _run_table(runs: dict[str, Any], pair: tuple[int, int] = (1, 1)) -> list[str]:
     lines = [
-        "| run | mode | K (1/s) | max error (mm) | RMS error (mm) | link 2 / obstacle 2 (mm) | min clearance (mm) | "
-        "time in zone (s) | ||u(T)|| (rad/s) | joint 1 travel | limits | s per call |",
+        f"| run | mode | K [1/s] | {_MAX_ERROR} | {_RMS_ERROR} | link 2 / obstacle 2 [mm] | {_MIN_CLEARANCE} | "
+        "time in zone [s] | ||u(T)|| [rad/s] | joint 1 travel | limits | s per call |",
         "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |",
     ]
     for s in runs.values():
@@ -186,9 +200,11 @@ def _run_table(runs: dict[str, Any], pair: tuple[int, int] = (1, 1)) -> list[str
             "passed" if s["joint_limit_exceeded"] else f"{s['joint_limit_hits']} hits" if s["joint_limit_hits"] else "-"
         )
         lines.append(
-            f"| {s['label']} | {s['mode']} | {s['feedback_gain']:g} | {1e3 * s['max_tracking_error']:.3f} | "
-            f"{1e3 * s['rms_tracking_error']:.3f} | {1e3 * s['min_clearance_pairs'][pair[0]][pair[1]]:.2f} | "
-            f"{1e3 * s['min_clearance']:.2f} | {s['zone_time']:.2f} | {s['final_joint_speed']:.3f} | "
+            f"| {s['label']} | {s['mode']} | {s['feedback_gain']:g} | "
+            f"{_cell('max_tracking_error', s['max_tracking_error'], 3)} | "
+            f"{_cell('rms_tracking_error', s['rms_tracking_error'], 3)} | "
+            f"{_cell('min_clearance', s['min_clearance_pairs'][pair[0]][pair[1]], 2)} | "
+            f"{_cell('min_clearance', s['min_clearance'], 2)} | {s['zone_time']:.2f} | {s['final_joint_speed']:.3f} | "
             f"{_deg(s['joint_travel'][0])} | {limits} | {s['seconds_per_call']:.2e} |"
         )
     return lines
@@ -299,8 +315,8 @@ def _slow_mode(metrics: dict[str, Any]) -> list[str]:
         "dF/du = -alpha ((p + f) I + u grad p^T) - H, H = J^T J + sum_i w_i L_i^T L_i, so a violated obstacle row is",
         "corrected at the rate of H's smallest nonzero eigenvalue lambda, with time constant epsilon / lambda:",
         "",
-        "| network | samples in zone | ||L_i|| (m^2/rad) | part of L_i outside the rows of J (m^2/rad) | "
-        "lambda | epsilon / lambda (s) |",
+        "| network | samples in zone | ||L_i|| [m^2/rad] | part of L_i outside the rows of J [m^2/rad] | "
+        "lambda | epsilon / lambda [s] |",
         "| --- | ---: | --- | --- | --- | --- |",
     ]
     for key, label in (("dann", "eq. (11)"), ("dann-eq10", "eq. (10)")):
@@ -327,15 +343,17 @@ def _slow_mode(metrics: dict[str, Any]) -> list[str]:
         "",
         "Larger gamma shortens the slow mode and cuts the penetration, but the self-motion grows:",
         "",
-        "| gamma | min clearance (mm) | max penetration (mm) | ||u(T)|| (rad/s) | joint 1 travel | joint 6 travel "
-        "| joint limit passed | max error (mm) | RHS evaluations |",
+        f"| gamma | {_MIN_CLEARANCE} | max penetration [mm] | ||u(T)|| [rad/s] | joint 1 travel | joint 6 travel "
+        f"| joint limit passed | {_MAX_ERROR} | RHS evaluations |",
         "| ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: |",
     ]
     for g in metrics["gamma_sweep"]:
         lines.append(
-            f"| {g['gamma']:g} | {1e3 * g['min_clearance']:.2f} | {1e3 * g['max_penetration']:.2f} | "
+            f"| {g['gamma']:g} | {_cell('min_clearance', g['min_clearance'], 2)} | "
+            f"{1e3 * g['max_penetration']:.2f} | "
             f"{g['final_joint_speed']:.3f} | {_deg(g['joint_travel'][0])} | {_deg(g['joint_travel'][5])} | "
-            f"{'yes' if g['joint_limit_exceeded'] else 'no'} | {1e3 * g['max_tracking_error']:.3f} | "
+            f"{'yes' if g['joint_limit_exceeded'] else 'no'} | "
+            f"{_cell('max_tracking_error', g['max_tracking_error'], 3)} | "
             f"{g['rhs_evaluations']} |"
         )
     passed = [g for g in metrics["gamma_sweep"] if g["joint_limit_exceeded"]]
@@ -359,17 +377,20 @@ def _readings(metrics: dict[str, Any]) -> list[str]:
         "## The four readings of the scenario",
         "",
         "The extracted text fixes neither the sign of the circle's tilt nor its timing law. Minimum clearances",
-        "(mm) of every link and obstacle, eq. (11) ODE runs, without and with the obstacle terms:",
+        "[mm] of every link and obstacle, eq. (11) ODE runs, without and with the obstacle terms:",
         "",
         "| tilt | timing | without: link 2 / obs. 2 | without: min | with: link 2 / obs. 2 | with: min "
-        "| max error with (mm) |",
+        f"| with: {_MAX_ERROR} |",
         "| ---: | --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in readings:
         lines.append(
-            f"| {np.degrees(r['tilt']):+.0f} deg | {r['timing']} | {1e3 * r['min_distance_without'][1][1]:.2f} | "
-            f"{1e3 * r['min_clearance_without']:.2f} | {1e3 * r['min_distance_with'][1][1]:.2f} | "
-            f"{1e3 * r['min_clearance_with']:.2f} | {1e3 * r['max_tracking_error_with']:.3f} |"
+            f"| {np.degrees(r['tilt']):+.0f} deg | {r['timing']} | "
+            f"{_cell('min_clearance', r['min_distance_without'][1][1], 2)} | "
+            f"{_cell('min_clearance', r['min_clearance_without'], 2)} | "
+            f"{_cell('min_clearance', r['min_distance_with'][1][1], 2)} | "
+            f"{_cell('min_clearance', r['min_clearance_with'], 2)} | "
+            f"{_cell('max_tracking_error', r['max_tracking_error_with'], 3)} |"
         )
     lines.append("")
     return lines
@@ -384,15 +405,15 @@ def _env_rate(metrics: dict[str, Any]) -> list[str]:
         "",
         "The env runs at 10 ms. The DANN in step mode there (the network advanced over each period, the joints held):",
         "",
-        "| K (1/s) | max error (mm) | RMS error (mm) | min clearance (mm) | ||u(T)|| (rad/s) | joint limit hits | "
-        "s per call |",
+        f"| K [1/s] | {_MAX_ERROR} | {_RMS_ERROR} | {_MIN_CLEARANCE} | ||u(T)|| [rad/s] | {_LIMIT_HITS} | s per call |",
         "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for s in env.values():
         lines.append(
-            f"| {s['feedback_gain']:g} | {1e3 * s['max_tracking_error']:.3f} | {1e3 * s['rms_tracking_error']:.3f} | "
-            f"{1e3 * s['min_clearance']:.2f} | {s['final_joint_speed']:.3f} | {s['joint_limit_hits']} | "
-            f"{s['seconds_per_call']:.2e} |"
+            f"| {s['feedback_gain']:g} | {_cell('max_tracking_error', s['max_tracking_error'], 3)} | "
+            f"{_cell('rms_tracking_error', s['rms_tracking_error'], 3)} | "
+            f"{_cell('min_clearance', s['min_clearance'], 2)} | {s['final_joint_speed']:.3f} | "
+            f"{s['joint_limit_hits']} | {s['seconds_per_call']:.2e} |"
         )
     k0 = env.get("K=0")
     if k0 is not None:
@@ -477,15 +498,16 @@ def _floor(metrics: dict[str, Any]) -> list[str]:
         "feasible velocity. The floor also pulls against the weak obstacle rows, so it comes with a larger gamma "
         f"(here {fv['gamma']:g}). Compared with eq. (11):",
         "",
-        "| setting | network | max error (mm) | min clearance (mm) | ||u(T)|| (rad/s) | joint 1 travel | "
-        "||u - x*|| after (rad/s) | s per call | calls | Newton iterations per call |",
+        f"| setting | network | {_MAX_ERROR} | {_MIN_CLEARANCE} | ||u(T)|| [rad/s] | joint 1 travel | "
+        "||u - x*|| after [rad/s] | s per call | calls | Newton iterations per call |",
         "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for setting, a, b in keys:
         for key, label in ((a, "eq. (11)"), (b, f"+ floor {f:g}, gamma {fv['gamma']:g}")):
             s = runs[key]
             lines.append(
-                f"| {setting} | {label} | {1e3 * s['max_tracking_error']:.3f} | {1e3 * s['min_clearance']:.2f} | "
+                f"| {setting} | {label} | {_cell('max_tracking_error', s['max_tracking_error'], 3)} | "
+                f"{_cell('min_clearance', s['min_clearance'], 2)} | "
                 f"{s['final_joint_speed']:.3f} | {_deg(s['joint_travel'][0])} | {s['optimum']['post']['mean']:.3f} | "
                 f"{s['seconds_per_call']:.2e} | {s['calls']} | {_fmt(s['iterations_per_call'], '.2f')} |"
             )
@@ -520,13 +542,14 @@ def _floor(metrics: dict[str, Any]) -> list[str]:
         "Floor against gamma (ODE, K = 0): the floor alone, at the paper's gamma = 10, trades clearance for "
         "the end of self-motion.",
         "",
-        "| floor | gamma | min clearance (mm) | ||u(T)|| (rad/s) | joint 1 travel | max error (mm) | RHS evaluations |",
+        f"| floor | gamma | {_MIN_CLEARANCE} | ||u(T)|| [rad/s] | joint 1 travel | {_MAX_ERROR} | RHS evaluations |",
         "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for e in metrics["floor_sweep"]:
         lines.append(
-            f"| {e['floor']:g} | {e['gamma']:g} | {1e3 * e['min_clearance']:.2f} | {e['final_joint_speed']:.4f} | "
-            f"{_deg(e['joint_travel'][0])} | {1e3 * e['max_tracking_error']:.3f} | {e['rhs_evaluations']} |"
+            f"| {e['floor']:g} | {e['gamma']:g} | {_cell('min_clearance', e['min_clearance'], 2)} | "
+            f"{e['final_joint_speed']:.4f} | {_deg(e['joint_travel'][0])} | "
+            f"{_cell('max_tracking_error', e['max_tracking_error'], 3)} | {e['rhs_evaluations']} |"
         )
     lines.append("")
     return lines

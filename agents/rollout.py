@@ -1,0 +1,77 @@
+"""One episode of one policy on one env id, with what ``pa10-gym rollout`` writes about it.
+
+:func:`write_rollout` runs the episode (:func:`pa10_gym.scoring.run_episode`) and writes into its
+folder the last rendered frame (``rollout.png``), the time series (``timeseries.png``,
+:func:`pa10_gym.plotting.plot_timeseries`) and the metrics (``metrics.json``: the episode's
+:class:`~pa10_gym.scoring.EpisodeMetrics` and the smallest clearance of every link-obstacle pair),
+each atomically, and optionally the interactive replay (:mod:`pa10_gym.replay`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from agents.registry import make_named_policy
+from pa10_gym import files
+from pa10_gym.plotting import plot_timeseries
+from pa10_gym.scoring import EpisodeMetrics, episode_metrics, run_episode
+
+__all__ = ["ROLLOUT_FILES", "write_rollout"]
+
+#: The files :func:`write_rollout` writes into its folder (the replay goes where it is asked to).
+ROLLOUT_FILES = ("rollout.png", "timeseries.png", "metrics.json")
+
+
+def write_rollout(
+    env_id: str, policy: str, seed: int, out: Path, max_steps: int | None = None, html: str | None = None
+) -> EpisodeMetrics:
+    """Run ``policy`` on ``env_id`` for one episode and write :data:`ROLLOUT_FILES` into ``out``.
+
+    Args:
+        env_id: a registered env id.
+        policy: a policy name (:mod:`agents.registry`).
+        seed: the reset seed (and the seed of ``random``).
+        out: an existing folder.
+        max_steps: stop after this many steps (``None``: the whole episode).
+        html: also write the interactive replay to this file.
+
+    Returns:
+        The episode's metrics.
+    """
+    import matplotlib.image
+
+    out = Path(out)
+    env = gym.make(env_id, render_mode="rgb_array")
+    acting = make_named_policy(policy, env, seed=seed)
+    record, _ = run_episode(env, acting, seed=seed, max_steps=max_steps)
+    frame = env.render()
+    metrics = episode_metrics(record)
+    title = f"{policy} on {env_id} (seed {seed})"
+    if html:
+        from pa10_gym.replay import write_episode_replay
+
+        write_episode_replay(html, record, env, title=title)
+    files.atomic_write(out / "rollout.png", lambda tmp: matplotlib.image.imsave(tmp, frame, format="png"))
+    danger = env.unwrapped.danger_distance
+    files.atomic_write(out / "timeseries.png", lambda tmp: plot_timeseries(record, tmp, danger, title=title))
+    clearance = record.clearance
+    pair_min = np.where(np.isfinite(clearance).any(axis=0), np.min(clearance, axis=0), np.inf)
+    files.write_json(
+        out / "metrics.json",
+        {
+            "env": env_id,
+            "policy": policy,
+            "seed": seed,
+            "dt": record.dt,
+            "terminated": record.terminated,
+            "truncated": record.truncated,
+            "metrics": asdict(metrics),
+            "min_clearance_per_pair": pair_min,
+        },
+    )
+    env.close()
+    return metrics
