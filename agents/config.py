@@ -80,18 +80,9 @@ ALGORITHM_DEFAULTS: dict[str, dict[str, Any]] = {
         "train_freq": 1,
         "gradient_steps": 1,
     },
-    "td3": {
-        "learning_rate": 1e-3,
-        "buffer_size": 300_000,
-        "learning_starts": 5_000,
-        "batch_size": 256,
-        "tau": 0.005,
-        "gamma": 0.99,
-        "train_freq": 1,
-        "gradient_steps": 1,
-        "policy_delay": 2,
-    },
 }
+#: TD3: SAC's replay settings with a larger learning rate and a delayed actor.
+ALGORITHM_DEFAULTS["td3"] = {**ALGORITHM_DEFAULTS["sac"], "learning_rate": 1e-3, "policy_delay": 2}
 
 #: Default network sizes per algorithm (hidden layers of actor and critic).
 NET_ARCH_DEFAULTS: dict[str, tuple[int, ...]] = {"ppo": (128, 128), "sac": (256, 256), "td3": (256, 256)}

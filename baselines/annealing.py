@@ -131,17 +131,7 @@ def _weight_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
 
 def _row_arguments(problem: VelocityQP, network: AnnealingNetwork) -> tuple:
     """The flat arguments of :func:`baselines.compiled_qp.stack_penalty_rows` for ``problem``."""
-    n = problem.n_variables
-    n_eq, n_in = problem.equality_matrix.shape[-2], problem.inequality_matrix.shape[-2]
-    return (
-        as_float(problem.equality_matrix, (-1, n_eq, n)),
-        as_float(problem.equality_target, (-1, n_eq)),
-        as_bool(problem.equality_active, (-1, n_eq)),
-        as_float(problem.inequality_matrix, (-1, n_in, n)),
-        as_float(problem.inequality_bound, (-1, n_in)),
-        as_bool(problem.inequality_active, (-1, n_in)),
-        *_weight_arguments(problem, network),
-    )
+    return (*problem.flat_rows(), *_weight_arguments(problem, network))
 
 
 def _stacked_rows(problem: VelocityQP, network: AnnealingNetwork) -> tuple[np.ndarray, ...]:

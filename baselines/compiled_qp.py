@@ -549,6 +549,17 @@ def substep_residual(y, known, implicit, field, residual):
 
 
 @njit(cache=True)
+def substeps_end(y, field, b, y_out, final):
+    """After a state's substeps: ``y_out[b] = y`` and ``final[b] = max |field|`` (NaN propagates); the same
+    for every network."""
+    worst = 0.0
+    for i in range(y.shape[0]):
+        y_out[b, i] = y[i]
+        worst = nan_max(worst, field[i])
+    final[b] = worst
+
+
+@njit(cache=True)
 def advance_annealing(
     matrix, target, weight, always, lower, upper, u0, coefficients, alpha, floor, tol, max_iterations
 ):
@@ -602,12 +613,7 @@ def advance_annealing(
                 pending = not substep_residual(u, known, implicit, out[n:], residual) <= tol
             if pending:
                 converged[b] = False
-        for j in range(n):
-            u_out[b, j] = u[j]
-        worst = 0.0
-        for j in range(n):
-            worst = nan_max(worst, out[n + j])
-        final[b] = worst
+        substeps_end(u, out[n:], b, u_out, final)
     return u_out, iterations, converged, final
 
 
@@ -722,10 +728,5 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
                 pending = not substep_residual(y, known, implicit, phi, residual) <= bound
             if pending:
                 converged[b] = False
-        for i in range(m):
-            y_out[b, i] = y[i]
-        worst = 0.0
-        for i in range(m):
-            worst = nan_max(worst, phi[i])
-        final[b] = worst
+        substeps_end(y, phi, b, y_out, final)
     return y_out, iterations, converged, final

@@ -222,23 +222,33 @@ class VelocityQP:
         """``r_dot`` [m/s], ``B + (m,)``."""
         return self.equality_target[..., : self.n_tracking]
 
-    def residuals(self, x: np.ndarray) -> QPResiduals:
-        """Constraint residuals of joint velocities ``x`` [rad/s], ``B + (n,)``."""
-        x = np.asarray(x, dtype=float)
-        if x.shape != self.lower.shape:
-            raise ShapeError(f"x must have shape {self.lower.shape}, got {x.shape}")
+    def flat_rows(self) -> tuple[np.ndarray, ...]:
+        """The rows as the compiled kernels take them, the batch flattened to ``N``.
+
+        Returns:
+            ``(equality_matrix (N, E, n), equality_target (N, E), equality_active (N, E),
+            inequality_matrix (N, I, n), inequality_bound (N, I), inequality_active (N, I))``,
+            float64 and bool, C-contiguous.
+        """
         f64, flag = compiled_step.as_float, compiled_step.as_bool
         n, n_eq, n_in = self.n_variables, self.equality_matrix.shape[-2], self.inequality_matrix.shape[-2]
-        equality, inequality, bounds = compiled_qp.qp_residuals(
+        return (
             f64(self.equality_matrix, (-1, n_eq, n)),
             f64(self.equality_target, (-1, n_eq)),
             flag(self.equality_active, (-1, n_eq)),
             f64(self.inequality_matrix, (-1, n_in, n)),
             f64(self.inequality_bound, (-1, n_in)),
             flag(self.inequality_active, (-1, n_in)),
-            f64(self.lower, (-1, n)),
-            f64(self.upper, (-1, n)),
-            f64(x, (-1, n)),
+        )
+
+    def residuals(self, x: np.ndarray) -> QPResiduals:
+        """Constraint residuals of joint velocities ``x`` [rad/s], ``B + (n,)``."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != self.lower.shape:
+            raise ShapeError(f"x must have shape {self.lower.shape}, got {x.shape}")
+        f64, n = compiled_step.as_float, self.n_variables
+        equality, inequality, bounds = compiled_qp.qp_residuals(
+            *self.flat_rows(), f64(self.lower, (-1, n)), f64(self.upper, (-1, n)), f64(x, (-1, n))
         )
         batch = self.batch_shape
         return QPResiduals(equality.reshape(batch), inequality.reshape(batch), bounds.reshape(batch))
@@ -309,12 +319,9 @@ class Formulation:
         (origins, axes, rotations, _jac_e, points, s, distance, clearance, direction, jac_c,
          in_zone, degenerate, immovable, v_obs, eq_matrix, eq_target, eq_active, in_matrix,
          in_bound, in_active, lower, upper) = out  # fmt: skip
-        pairs = batch + (model.n_links, n_obs)
+        pairs, frames = batch + (model.n_links, n_obs), batch + (n + 1,)
         kin = FrameKinematics(
-            q=q,
-            origins=origins.reshape(batch + (n + 1, 3)),
-            axes=axes.reshape(batch + (n + 1, 3)),
-            rotations=rotations.reshape(batch + (n + 1, 3, 3)),
+            q, origins.reshape(frames + (3,)), axes.reshape(frames + (3,)), rotations.reshape(frames + (3, 3))
         )
         crit = CriticalPoints(
             points=points.reshape(pairs + (3,)),
@@ -516,12 +523,4 @@ def problem_derivatives(problem: VelocityQP, formulation: Formulation) -> Proble
         q = kin.q
         d_upper = np.where(np.abs(k * (plim - q)) < vlim, -k, 0.0) + d_upper
         d_lower = np.where(np.abs(k * (-plim - q)) < vlim, -k, 0.0) + d_lower
-    return ProblemDerivatives(
-        equality_matrix=d_eq_matrix,
-        equality_target=d_eq_target,
-        inequality_matrix=d_in_matrix,
-        inequality_bound=d_in_bound,
-        clearance=d_clearance,
-        lower=d_lower,
-        upper=d_upper,
-    )
+    return ProblemDerivatives(d_eq_matrix, d_eq_target, d_in_matrix, d_in_bound, d_clearance, d_lower, d_upper)

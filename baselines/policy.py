@@ -153,13 +153,8 @@ class ControllerPolicy:
         self.controller.reset()
         self._batch_shape = None
 
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
         """Normalised actions for observations.
 
         Args:

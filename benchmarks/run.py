@@ -397,11 +397,13 @@ def parallel_probe(repeats: int) -> list[Row]:
 
     from pa10_gym.compiled_step import fk_into
 
-    def body(q, cos_alpha, sin_alpha, dh_d):
-        count, n = q.shape
-        origins = np.empty((count, n + 1, 3))
-        axes = np.empty((count, n + 1, 3))
-        rotations = np.empty((count, n + 1, 3, 3))
+    def body(q, cos_alpha, sin_alpha, dh_d):  # compiled_step.forward_kinematics with prange over the batch
+        count, frames = q.shape[0], q.shape[1] + 1
+        origins, axes, rotations = (
+            np.empty((count, frames, 3)),
+            np.empty((count, frames, 3)),
+            np.empty((count, frames, 3, 3)),
+        )
         for b in prange(count):
             fk_into(q[b], cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
         return origins, axes, rotations

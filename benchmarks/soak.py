@@ -31,12 +31,12 @@ class SoakReport:
     steps: int = 0
     episodes: int = 0
     errors: int = 0
+    first_errors: list[str] = field(default_factory=list)  # the first five tracebacks of the errors
     non_finite: int = 0
     collisions: int = 0
     joint_limit_hits: int = 0
     peak_memory_mb: float = 0.0
     seconds: float = 0.0
-    first_errors: list[str] = field(default_factory=list)
 
 
 def _count_non_finite(*values) -> int:

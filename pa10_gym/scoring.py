@@ -400,15 +400,16 @@ class Metric:
         title: what the metric is called in a column, an axis or a sentence (lower case).
         unit: the unit it is shown in; ``""`` for a count, a flag or a pure number.
         scale: the shown value is ``scale`` times the metric's value (1000 for a length in m shown in mm).
-        higher_is_better: whether a larger value is better; ``None`` where neither is (``length``: a
-            short episode is worse only when a collision ended it, which ``collision`` says).
+        higher_is_better: whether a larger value is better (default: a smaller one is); ``None`` where
+            neither is (``length``: a short episode is worse only when a collision ended it, which
+            ``collision`` says).
     """
 
     name: str
     title: str
-    unit: str
-    scale: float
-    higher_is_better: bool | None
+    unit: str = ""
+    scale: float = 1.0
+    higher_is_better: bool | None = False
 
     def label(self, statistic: str = "") -> str:
         """The title with the unit in brackets and ``statistic`` in parentheses: ``"min clearance [mm] (worst)"``."""
@@ -425,19 +426,19 @@ class Metric:
 METRICS: dict[str, Metric] = {
     metric.name: metric
     for metric in (
-        Metric("episode_return", "return", "", 1.0, True),
-        Metric("length", "steps taken", "", 1.0, None),
-        Metric("max_tracking_error", "max tracking error", "mm", 1e3, False),
-        Metric("rms_tracking_error", "RMS tracking error", "mm", 1e3, False),
-        Metric("min_clearance", "min clearance", "mm", 1e3, True),
-        Metric("collision", "collision", "", 1.0, False),
-        Metric("collision_time", "time of the first collision", "s", 1.0, True),
-        Metric("danger_time", "danger time", "s", 1.0, False),
-        Metric("success", "success", "", 1.0, True),
-        Metric("joint_limit_hits", "joint-limit hits", "", 1.0, False),
-        Metric("actions_clipped", "clipped action entries", "", 1.0, False),
-        Metric("action_smoothness", "action change per step", "", 1.0, False),
-        Metric("compute_time_per_step", "compute time per step", "ms", 1e3, False),
+        Metric("episode_return", "return", higher_is_better=True),
+        Metric("length", "steps taken", higher_is_better=None),
+        Metric("max_tracking_error", "max tracking error", "mm", 1e3),
+        Metric("rms_tracking_error", "RMS tracking error", "mm", 1e3),
+        Metric("min_clearance", "min clearance", "mm", 1e3, higher_is_better=True),
+        Metric("collision", "collision"),
+        Metric("collision_time", "time of the first collision", "s", higher_is_better=True),
+        Metric("danger_time", "danger time", "s"),
+        Metric("success", "success", higher_is_better=True),
+        Metric("joint_limit_hits", "joint-limit hits"),
+        Metric("actions_clipped", "clipped action entries"),
+        Metric("action_smoothness", "action change per step"),
+        Metric("compute_time_per_step", "compute time per step", "ms", 1e3),
     )
 }
 

@@ -23,12 +23,13 @@ from agents.models.normalizer import ObservationNormalizer
 from baselines.policy import make_policy
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    """Fit BC on ``--envs`` x ``--steps`` DANN transitions; print its action error on them and on unseen scenarios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=64, help="envs (scenarios) of the training data")
     parser.add_argument("--steps", type=int, default=500, help="steps per env of the training data")
     parser.add_argument("--epochs", type=int, default=20, help="passes of the fit")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     torch.set_num_threads(1)
     venv = make_vector_env("PA10AvoidRandom-v1", args.envs)
     expert = make_policy("dann", venv)

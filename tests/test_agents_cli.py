@@ -9,25 +9,14 @@ from agents.cli import main
 from agents.config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
+#: A 16-step training run in one env, without evaluations or a progress bar.
+TINY = ["--total-steps", "16", "--n-envs", "1", "--eval-every", "0", "--eval-episodes", "1", "--no-progress-bar"]
 
 
 def test_train_writes_a_config_that_train_reads_back(tmp_path, capsys):
     out = tmp_path / "run"
-    args = ["train", "--algo", "ppo", "--mode", "scratch", "--env", "PA10Avoid-v1", "--total-steps", "16"]
-    args += [
-        "--seed",
-        "2",
-        "--n-envs",
-        "1",
-        "--out",
-        str(out),
-        "--eval-every",
-        "0",
-        "--eval-episodes",
-        "1",
-        "--no-progress-bar",
-    ]
-    assert main(args) == 0
+    args = ["train", "--algo", "ppo", "--mode", "scratch", "--env", "PA10Avoid-v1", "--seed", "2", *TINY]
+    assert main([*args, "--out", str(out)]) == 0
     config = TrainConfig.load(out / "config.json")
     assert (config.algo, config.env_id, config.seed, config.n_envs) == ("ppo", "PA10Avoid-v1", 2, 1)
     assert "trained ppo (scratch)" in capsys.readouterr().out
@@ -58,22 +47,7 @@ def test_evaluate_writes_episodes_and_summary_and_is_deterministic(tmp_path, cap
 
 def test_evaluate_a_saved_agent_by_path(tmp_path):
     out = tmp_path / "run"
-    main(
-        [
-            "train",
-            "--total-steps",
-            "16",
-            "--n-envs",
-            "1",
-            "--out",
-            str(out),
-            "--eval-every",
-            "0",
-            "--eval-episodes",
-            "1",
-            "--no-progress-bar",
-        ]
-    )
+    assert main(["train", *TINY, "--out", str(out)]) == 0
     model = str(out / "model.zip")
     assert (
         main(["evaluate", "--policy", model, "--suite", "paper", "--episodes", "1", "--out", str(tmp_path / "e")]) == 0

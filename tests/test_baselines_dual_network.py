@@ -22,13 +22,10 @@ def test_equilibrium_condition_holds_exactly_at_the_qp_optimum(states):
     """With ``y* = -lambda`` (the QP's multipliers of ``E x in Omega``), ``E^T y* = x*`` and the field vanishes."""
     formulation = Formulation("octant", FormulationOptions(danger_distance=0.1, joint_limit_gain=3.0))
     problem = formulation(states)
-    checked = 0
-    for i in range(30):
-        p = problem[i]
-        sol = solve_velocity_qp(p)
-        if sol.status != SolveStatus.SOLVED:
-            continue
-        checked += 1
+    solved = [(p, sol) for p, sol in ((problem[i], solve_velocity_qp(problem[i])) for i in range(30))
+              if sol.status == SolveStatus.SOLVED]  # fmt: skip
+    assert len(solved) >= 15
+    for p, sol in solved:
         matrix, lower, upper = dual_network_system(p)
         box = sol.upper_multiplier - sol.lower_multiplier  # normal-cone element of the bounds at x*
         y = -np.concatenate([sol.equality_multiplier, sol.inequality_multiplier, box])
@@ -40,7 +37,6 @@ def test_equilibrium_condition_holds_exactly_at_the_qp_optimum(states):
         moved = y + 1e-3 * np.eye(len(y))[0]
         g_moved = matrix[0] @ matrix[0].T @ moved
         assert np.max(np.abs(np.clip(g_moved - moved, lower[0], upper[0]) - g_moved)) > 1e-6
-    assert checked >= 15
 
 
 def test_network_reaches_the_qp_optimum_of_eq_8(states):

@@ -179,14 +179,20 @@ def test_problem_derivatives_match_finite_differences(scheme):
             np.testing.assert_allclose(clearance_rate[present], d.clearance[present, k], atol=1e-8)
 
 
-def test_options_are_validated():
-    with pytest.raises(ConfigurationError, match="danger_distance"):
-        FormulationOptions(danger_distance=0.0)
-    with pytest.raises(ConfigurationError, match="feedback_gain"):
-        FormulationOptions(feedback_gain=-1.0)
-    with pytest.raises(ConfigurationError, match="joint_limit_gain"):
-        FormulationOptions(joint_limit_gain=0.0)
-    with pytest.raises(ConfigurationError, match="scheme"):
-        Formulation("diamond")
+@pytest.mark.parametrize(
+    ("build", "match"),
+    [
+        (lambda: FormulationOptions(danger_distance=0.0), "danger_distance"),
+        (lambda: FormulationOptions(feedback_gain=-1.0), "feedback_gain"),
+        (lambda: FormulationOptions(joint_limit_gain=0.0), "joint_limit_gain"),
+        (lambda: Formulation("diamond"), "scheme"),
+    ],
+)
+def test_options_are_validated(build, match):
+    with pytest.raises(ConfigurationError, match=match):
+        build()
+
+
+def test_the_escape_scheme_has_no_derivatives():
     with pytest.raises(ConfigurationError, match="escape"):
         problem_derivatives(Formulation("escape")(_state_near_link(0.03)), Formulation("escape"))

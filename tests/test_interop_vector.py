@@ -69,14 +69,14 @@ def test_every_autoreset_mode_matches_sync_vector_env_of_single_envs(env_id, mod
     assert ended >= 2 * N  # several episode ends per env went through the autoreset path
 
 
+def _paper_vec(max_episode_steps: int, autoreset_mode: str):
+    """Two envs of the native vector env on the paper task, ending after ``max_episode_steps``."""
+    return gym.make_vec("PA10Avoid-v1", num_envs=2, vectorization_mode="vector_entry_point",
+                        max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode)  # fmt: skip
+
+
 def test_same_step_returns_the_next_first_observation_and_keeps_the_last_one_in_the_info():
-    vec = gym.make_vec(
-        "PA10Avoid-v1",
-        num_envs=2,
-        vectorization_mode="vector_entry_point",
-        max_episode_steps=3,
-        autoreset_mode="SameStep",
-    )
+    vec = _paper_vec(3, "SameStep")
     single = gym.make("PA10Avoid-v1", max_episode_steps=3)
     first, _ = vec.reset(seed=0)
     single.reset(seed=0)
@@ -97,13 +97,7 @@ def test_same_step_returns_the_next_first_observation_and_keeps_the_last_one_in_
 
 
 def test_disabled_mode_refuses_to_step_an_ended_episode_until_it_is_reset():
-    vec = gym.make_vec(
-        "PA10Avoid-v1",
-        num_envs=2,
-        vectorization_mode="vector_entry_point",
-        max_episode_steps=2,
-        autoreset_mode="Disabled",
-    )
+    vec = _paper_vec(2, "Disabled")
     vec.reset(seed=0)
     zero = np.zeros((2, 7), np.float32)
     vec.step(zero)

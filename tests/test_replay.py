@@ -102,15 +102,9 @@ def test_bad_frame_count_is_rejected(moving):
 
 def test_rollout_command_writes_the_replay(tmp_path):
     target = tmp_path / "replay.html"
-    out = subprocess.run(
-        [sys.executable, "-m", "agents.cli", "rollout", "--policy", "zero", "--max-steps", "15"]
-        + ["--out", str(tmp_path / "out"), "--html", str(target)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    command = [sys.executable, "-m", "agents.cli", "rollout", "--policy", "zero", "--max-steps", "15"]
+    command += ["--out", str(tmp_path / "out"), "--html", str(target)]
+    out = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr
     assert target.stat().st_size > 3_000_000 and str(target) in out.stdout
     assert "zero on PA10Avoid-v1 (seed 0)" in target.read_text()

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -59,20 +59,6 @@ from pa10_gym.files import read_config_file
 
 __all__ = ["TUNED_FIELDS", "StudyAgent", "StudyConfig", "Trial", "load_study_config"]
 
-#: Keys of each table of a study file.
-_STUDY_KEYS = (
-    "name",
-    "training_env",
-    "training_task",
-    "seeds",
-    "test_seed",
-    "eval_every",
-    "eval_episodes",
-    "bootstrap_reps",
-    "reference",
-    "score_batch",
-    "description",
-)
 _AGENT_KEYS = ("total_steps", "config", "seeds", "budget", "tuned")
 #: The TrainConfig values a search chooses (``agents.tuning.sample_hyperparameters``), taken from a ``tuned``
 #: file (``residual_scale`` only from the search of a residual agent).
@@ -313,6 +299,10 @@ class StudyConfig:
             if agent.name == name:
                 return agent
         raise ConfigurationError(f"agent must be one of {[a.name for a in self.agents]}, got {name!r}")
+
+
+#: Keys of the ``[study]`` table: the study's settings (``seeds``: the learned agents' default seeds).
+_STUDY_KEYS = ("seeds", *(f.name for f in fields(StudyConfig) if f.name not in ("agents", "suites", "source")))
 
 
 def _table(data: dict[str, Any], name: str, keys: tuple[str, ...]) -> dict[str, Any]:

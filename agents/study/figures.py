@@ -42,35 +42,44 @@ def _err(interval) -> list[list[float]]:
     return [[interval.value - interval.low], [interval.high - interval.value]]
 
 
-def _iqm(analysis: StudyAnalysis, names: list[str], colours):
+_RETURN, _COST = METRICS["episode_return"], METRICS["danger_time"]
+
+
+def _per_suite(analysis: StudyAnalysis, draw, height: float = 3.8):
+    """One panel per suite, side by side: ``draw(ax, suite)`` on each, then its grid; ``(figure, axes)``."""
     suites = [s for s, _ in analysis.config.suites]
-    fig, axes = _subplots(len(suites), height=0.35 * len(names) + 1.5)
+    fig, axes = _subplots(len(suites), height=height)
     for ax, suite in zip(axes, suites, strict=True):
+        draw(ax, suite)
+        ax.grid(alpha=0.3)
+    return fig, axes
+
+
+def _iqm(analysis: StudyAnalysis, names: list[str], colours):
+    def draw(ax, suite: str) -> None:
         for k, name in enumerate(names):
             ret = analysis.rows[suite][name].ret
-            ax.errorbar(ret.value, k, xerr=_err(ret), fmt="o",
-                        color=colours[name], capsize=3)  # fmt: skip
+            ax.errorbar(ret.value, k, xerr=_err(ret), fmt="o", color=colours[name], capsize=3)
         ax.set_yticks(range(len(names)), names)
         ax.invert_yaxis()
-        ax.set_title(f"{suite}: IQM of the {METRICS['episode_return'].title}, 95 % CI")
-        ax.grid(alpha=0.3)
-    return fig
+        ax.set_title(f"{suite}: IQM of the {_RETURN.title}, 95 % CI")
+
+    return _per_suite(analysis, draw, height=0.35 * len(names) + 1.5)[0]
 
 
 def _profiles(analysis: StudyAnalysis, names: list[str], colours):
-    suites = [s for s, _ in analysis.config.suites]
-    fig, axes = _subplots(len(suites))
-    for ax, suite in zip(axes, suites, strict=True):
+    def draw(ax, suite: str) -> None:
         taus = analysis.profiles[suite]["taus"]
         for name in names:
             profile, band = analysis.profiles[suite][name]
             style = "-" if analysis.config.agent(name).learned else "--"
             ax.plot(taus, profile, style, color=colours[name], label=name)
             ax.fill_between(taus, band[0], band[1], color=colours[name], alpha=0.2)
-        ax.set_xlabel(f"{METRICS['episode_return'].title} threshold tau")
-        ax.set_ylabel(f"fraction of episodes with {METRICS['episode_return'].title} > tau")
+        ax.set_xlabel(f"{_RETURN.title} threshold tau")
+        ax.set_ylabel(f"fraction of episodes with {_RETURN.title} > tau")
         ax.set_title(f"{suite}: performance profiles")
-        ax.grid(alpha=0.3)
+
+    fig, axes = _per_suite(analysis, draw)
     axes[-1].legend(fontsize=7, loc="lower left")
     return fig
 
@@ -91,7 +100,7 @@ def _curves(analysis: StudyAnalysis, colours):
             label=f"{analysis.config.reference} (same validation scenarios)",
         )
     ax.set_xlabel("env steps")
-    ax.set_ylabel(f"validation {METRICS['episode_return'].title} (mean over seeds; band: min-max)")
+    ax.set_ylabel(f"validation {_RETURN.title} (mean over seeds; band: min-max)")
     ax.set_title(f"learning curves on {analysis.config.training_env}")
     ax.grid(alpha=0.3)
     if analysis.curves:
@@ -100,25 +109,16 @@ def _curves(analysis: StudyAnalysis, colours):
 
 
 def _return_cost(analysis: StudyAnalysis, names: list[str], colours):
-    suites = [s for s, _ in analysis.config.suites]
-    fig, axes = _subplots(len(suites))
-    for ax, suite in zip(axes, suites, strict=True):
+    def draw(ax, suite: str) -> None:
         for name in names:
             row = analysis.rows[suite][name]
-            ax.errorbar(
-                row.cost.value,
-                row.ret.value,
-                xerr=_err(row.cost),
-                yerr=_err(row.ret),
-                fmt="o",
-                color=colours[name],
-                label=name,
-                capsize=2,
-            )
-        ax.set_xlabel(f"mean cost: {METRICS['danger_time'].label()}")
-        ax.set_ylabel(f"IQM of the {METRICS['episode_return'].title}")
-        ax.set_title(f"{suite}: {METRICS['episode_return'].title} against cost (95 % CIs)")
-        ax.grid(alpha=0.3)
+            ax.errorbar(row.cost.value, row.ret.value, xerr=_err(row.cost), yerr=_err(row.ret), fmt="o",
+                        color=colours[name], label=name, capsize=2)  # fmt: skip
+        ax.set_xlabel(f"mean cost: {_COST.label()}")
+        ax.set_ylabel(f"IQM of the {_RETURN.title}")
+        ax.set_title(f"{suite}: {_RETURN.title} against cost (95 % CIs)")
+
+    fig, axes = _per_suite(analysis, draw)
     axes[-1].legend(fontsize=7)
     return fig
 

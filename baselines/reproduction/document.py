@@ -383,23 +383,27 @@ def _readings(metrics: dict[str, Any]) -> list[str]:
         f"| with: {_MAX_ERROR} |",
         "| ---: | --- | ---: | ---: | ---: | ---: | ---: |",
     ]
+    clearances = ("min_distance_without", "min_clearance_without", "min_distance_with", "min_clearance_with")
     for r in readings:
-        lines.append(
-            f"| {np.degrees(r['tilt']):+.0f} deg | {r['timing']} | "
-            f"{_cell('min_clearance', r['min_distance_without'][1][1], 2)} | "
-            f"{_cell('min_clearance', r['min_clearance_without'], 2)} | "
-            f"{_cell('min_clearance', r['min_distance_with'][1][1], 2)} | "
-            f"{_cell('min_clearance', r['min_clearance_with'], 2)} | "
-            f"{_cell('max_tracking_error', r['max_tracking_error_with'], 3)} |"
-        )
-    lines.append("")
-    return lines
+        values = [r[key][1][1] if key.startswith("min_distance") else r[key] for key in clearances]  # link 2 / obs. 2
+        cells = [_cell("min_clearance", v, 2) for v in values] + [
+            _cell("max_tracking_error", r["max_tracking_error_with"], 3)
+        ]
+        lines.append(f"| {np.degrees(r['tilt']):+.0f} deg | {r['timing']} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def _env_rate(metrics: dict[str, Any]) -> list[str]:
     env = metrics["env_rate"]
     if not env:
         return []
+    rows = [
+        f"| {s['feedback_gain']:g} | {_cell('max_tracking_error', s['max_tracking_error'], 3)} | "
+        f"{_cell('rms_tracking_error', s['rms_tracking_error'], 3)} | "
+        f"{_cell('min_clearance', s['min_clearance'], 2)} | {s['final_joint_speed']:.3f} | {s['joint_limit_hits']} | "
+        f"{s['seconds_per_call']:.2e} |"
+        for s in env.values()
+    ]
     lines = [
         "## At the env's rate",
         "",
@@ -407,14 +411,8 @@ def _env_rate(metrics: dict[str, Any]) -> list[str]:
         "",
         f"| K [1/s] | {_MAX_ERROR} | {_RMS_ERROR} | {_MIN_CLEARANCE} | ||u(T)|| [rad/s] | {_LIMIT_HITS} | s per call |",
         "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        *rows,
     ]
-    for s in env.values():
-        lines.append(
-            f"| {s['feedback_gain']:g} | {_cell('max_tracking_error', s['max_tracking_error'], 3)} | "
-            f"{_cell('rms_tracking_error', s['rms_tracking_error'], 3)} | "
-            f"{_cell('min_clearance', s['min_clearance'], 2)} | {s['final_joint_speed']:.3f} | "
-            f"{s['joint_limit_hits']} | {s['seconds_per_call']:.2e} |"
-        )
     k0 = env.get("K=0")
     if k0 is not None:
         above = "above" if k0["max_tracking_error"] > PAPER_ERROR_BOUND else "below"
