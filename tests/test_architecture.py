@@ -1,12 +1,15 @@
 """The floor rule: ``pa10_gym`` <- ``baselines`` <- ``agents``, never importing upward, and no import cycles.
 
 Every module of the three packages is parsed with :mod:`ast`; every ``import`` statement counts,
-at module level or inside a function, a class or an ``if TYPE_CHECKING`` block.
+at module level or inside a function, a class or an ``if TYPE_CHECKING`` block. The module list
+of ``docs/architecture.md`` and the table of the README's architecture section are checked
+against the modules on disk, so that both stay true.
 """
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -176,3 +179,59 @@ def test_the_checks_catch_an_upward_import_and_a_cycle_in_a_function(tmp_path):
 def test_import_forms_resolve_to_modules(tmp_path, text, expected):
     _write(tmp_path, {"agents/models.py": "", "agents/x.py": text})
     assert import_graph(tmp_path)["agents.x"] == expected
+
+
+# ---------------------------------------------------------------------------------------------
+# The architecture as documented: docs/architecture.md lists every module, the README every top-level one.
+def documented_modules(text: str) -> list[str]:
+    """The dotted names of the ``- `name`: ...`` lines of the ``## Modules`` section of ``text``."""
+    section = text.split("\n## Modules\n", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"^- `([\w.]+)`:", section, flags=re.MULTILINE)
+
+
+def readme_table(text: str) -> dict[str, tuple[int, list[str]]]:
+    """Package -> (floor, the backticked names of its modules cell) of the README's architecture table.
+
+    Parenthesised notes of a cell are left out; a subpackage is written ``name/``.
+    """
+    section = text.split("\n## Architecture\n", 1)[1].split("\n## ", 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        match = re.fullmatch(r"\| (\d) \| `(\w+)` \| (.+) \|", line)
+        if match:
+            cell = re.sub(r"\([^()]*\)", "", match.group(3))
+            rows[match.group(2)] = (int(match.group(1)), re.findall(r"`([\w/]+)`", cell))
+    return rows
+
+
+def top_level(root: Path, package: str) -> list[str]:
+    """The modules (``name``) and subpackages (``name/``) directly inside ``package``."""
+    folder = root / package
+    modules = [p.stem for p in folder.glob("*.py") if p.name != "__init__.py"]
+    packages = [f"{p.name}/" for p in folder.iterdir() if (p / "__init__.py").is_file()]
+    return sorted(modules + packages)
+
+
+def test_the_architecture_document_lists_every_module_once():
+    documented = documented_modules((ROOT / "docs" / "architecture.md").read_text())
+    assert len(documented) == len(set(documented))
+    assert sorted(documented) == sorted(module_files(ROOT))
+
+
+def test_the_readme_table_names_every_top_level_module_on_its_floor():
+    table = readme_table((ROOT / "README.md").read_text())
+    assert set(table) == set(FLOORS)
+    for package, (floor, names) in table.items():
+        assert floor == FLOORS[package], package
+        assert len(names) == len(set(names)) and sorted(names) == top_level(ROOT, package), package
+
+
+def test_the_documentation_checks_catch_a_module_missing_from_the_lists(tmp_path):
+    _write(tmp_path, {"agents/kept.py": "", "agents/new.py": ""})
+    (tmp_path / "agents" / "sub").mkdir()
+    (tmp_path / "agents" / "sub" / "__init__.py").touch()
+    doc = "# A\n\n## Modules\n\n- `pa10_gym`: x.\n- `baselines`: x.\n- `agents`: x.\n- `agents.kept`: x.\n\n## End\n"
+    assert sorted(documented_modules(doc)) != sorted(module_files(tmp_path))  # agents.new and agents.sub missing
+    readme = "# R\n\n## Architecture\n\n| floor | package | modules |\n| 2 | `agents` | `kept` (a note with `x`), `sub/` |\n"
+    assert readme_table(readme) == {"agents": (2, ["kept", "sub/"])}
+    assert top_level(tmp_path, "agents") == ["kept", "new", "sub/"]
