@@ -232,6 +232,7 @@ def test_the_documentation_checks_catch_a_module_missing_from_the_lists(tmp_path
     (tmp_path / "agents" / "sub" / "__init__.py").touch()
     doc = "# A\n\n## Modules\n\n- `pa10_gym`: x.\n- `baselines`: x.\n- `agents`: x.\n- `agents.kept`: x.\n\n## End\n"
     assert sorted(documented_modules(doc)) != sorted(module_files(tmp_path))  # agents.new and agents.sub missing
-    readme = "# R\n\n## Architecture\n\n| floor | package | modules |\n| 2 | `agents` | `kept` (a note with `x`), `sub/` |\n"
+    readme = "# R\n\n## Architecture\n\n| floor | package | modules |\n"
+    readme += "| 2 | `agents` | `kept` (a note with `x`), `sub/` |\n"
     assert readme_table(readme) == {"agents": (2, ["kept", "sub/"])}
     assert top_level(tmp_path, "agents") == ["kept", "new", "sub/"]
