@@ -11,7 +11,6 @@ was trained on:
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -21,7 +20,7 @@ import pa10_gym
 from agents.envs.tasks import TRAINING_TASKS
 from baselines.policy import CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import write_json
+from pa10_gym.files import read_config_file, write_json
 
 #: Values of ``normalization``: SB3's running ``VecNormalize``, or a kind of :mod:`agents.envs.normalization`.
 NORMALIZATIONS: tuple[str, ...] = ("running", "floor", "bounds")
@@ -81,18 +80,9 @@ ALGORITHM_DEFAULTS: dict[str, dict[str, Any]] = {
         "train_freq": 1,
         "gradient_steps": 1,
     },
-    "td3": {
-        "learning_rate": 1e-3,
-        "buffer_size": 300_000,
-        "learning_starts": 5_000,
-        "batch_size": 256,
-        "tau": 0.005,
-        "gamma": 0.99,
-        "train_freq": 1,
-        "gradient_steps": 1,
-        "policy_delay": 2,
-    },
 }
+#: TD3: SAC's replay settings with a larger learning rate and a delayed actor.
+ALGORITHM_DEFAULTS["td3"] = {**ALGORITHM_DEFAULTS["sac"], "learning_rate": 1e-3, "policy_delay": 2}
 
 #: Default network sizes per algorithm (hidden layers of actor and critic).
 NET_ARCH_DEFAULTS: dict[str, tuple[int, ...]] = {"ppo": (128, 128), "sac": (256, 256), "td3": (256, 256)}
@@ -350,6 +340,37 @@ class TrainConfig:
         values.update(given)
         return cls(agent=agent, **values)
 
+    @classmethod
+    def from_options(
+        cls, options: dict[str, Any], agent: str | None = None, config_file: str | None = None, resume: bool = False
+    ) -> TrainConfig:
+        """The configuration that ``pa10-gym train``'s options describe (``None`` values are not given).
+
+        - With ``config_file``: its values, overridden by ``options`` (and ``agent`` if given).
+        - Otherwise the named agent ``agent``, or the one ``options["algo"]`` / ``options["mode"]``
+          spell (:func:`agents.agent_names.agent_for`; ppo from scratch by default), updated by
+          ``options``; a pair without a name (td3 residual) is plain stable-baselines3 training.
+        - With ``resume`` and no ``config_file``: the ``config.json`` of the run folder ``out``,
+          if there is one, overridden by ``options``.
+
+        Raises:
+            ConfigurationError: for a missing or malformed file, or any invalid value.
+        """
+        from agents.agent_names import agent_for
+
+        if config_file:
+            config = cls.load(Path(config_file)).with_overrides(**options, agent=agent)
+        else:
+            name = agent or agent_for(options.get("algo") or "ppo", options.get("mode") or "scratch")
+            if name is None:
+                config = cls(**{k: v for k, v in options.items() if v is not None})
+            else:
+                config = cls.for_agent(name, **options)
+        saved = Path(config.out) / "config.json"
+        if resume and not config_file and saved.exists():
+            config = cls.load(saved).with_overrides(**options)
+        return config
+
     @property
     def method(self) -> str:
         """The training method (:data:`agents.agent_names.METHODS`): ``"rl"`` without an agent."""
@@ -410,10 +431,4 @@ class TrainConfig:
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
         """Read a configuration written by :meth:`save`."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except FileNotFoundError as error:
-            raise ConfigurationError(f"configuration file {path} does not exist") from error
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            raise ConfigurationError(f"configuration file {path} must hold valid JSON: {error}") from error
-        return cls.from_dict(data)
+        return cls.from_dict(read_config_file(path, "configuration file"))

@@ -33,7 +33,7 @@ from baselines.policy import make_policy
 from pa10_gym.env import DEFAULT_REWARD
 from pa10_gym.files import write_json, write_text
 from pa10_gym.reward import REWARD_TERMS
-from pa10_gym.scoring import RandomPolicy, episode_metrics, run_vector_episodes, summarize
+from pa10_gym.scoring import METRICS, RandomPolicy, episode_metrics, run_vector_episodes, summarize
 from pa10_gym.suites import HANDICAP_SWEEPS, V2_SUITES, Suite
 from pa10_gym.tasks import make_task
 from pa10_gym.vector_env import PA10AvoidVectorEnv
@@ -78,20 +78,23 @@ def share_table(records_by_suite: dict[str, list], reward) -> str:
 
 
 def difficulty_table(records_by_suite: dict[str, list]) -> str:
-    rows = [
-        ("danger_time", "mean", "danger time [s] (mean)", 1.0, "{:.2f}"),
-        ("min_clearance", "mean", "min clearance [mm] (mean)", 1e3, "{:.1f}"),
-        ("min_clearance", "worst", "min clearance [mm] (worst)", 1e3, "{:.1f}"),
-        ("collision", "mean", "collision rate", 1.0, "{:.2f}"),
-        ("rms_tracking_error", "mean", "RMS error [mm] (mean)", 1e3, "{:.2f}"),
-        ("success", "mean", "success rate", 1.0, "{:.2f}"),
-        ("episode_return", "mean", "return (mean)", 1.0, "{:.1f}"),
+    rows = [  # (metric, statistic, digits): names, units and scales from the metric table
+        ("danger_time", "mean", 2),
+        ("min_clearance", "mean", 1),
+        ("min_clearance", "worst", 1),
+        ("collision", "rate", 2),
+        ("rms_tracking_error", "mean", 2),
+        ("success", "rate", 2),
+        ("episode_return", "mean", 1),
     ]
     summaries = {s: summarize([episode_metrics(r) for r in recs]) for s, recs in records_by_suite.items()}
     suites = list(summaries)
     lines = ["| DANN | " + " | ".join(suites) + " |", "| --- | " + " | ".join("---" for _ in suites) + " |"]
-    for key, stat, title, factor, fmt in rows:
-        cells = " | ".join(fmt.format(summaries[s][key][stat] * factor) for s in suites)
+    for key, stat, digits in rows:
+        metric = METRICS[key]
+        title = f"{metric.title} rate" if stat == "rate" else metric.label(stat)
+        value = "mean" if stat == "rate" else stat
+        cells = " | ".join(f"{metric.shown(summaries[s][key][value]):.{digits}f}" for s in suites)
         lines.append(f"| {title} | {cells} |")
     return "\n".join(lines)
 
@@ -144,14 +147,8 @@ def reset_cost(count: int) -> str:
 # ----------------------------------------------------------------------------------------------
 #: The anchors scored beside the DANN: standing still, uniform random actions, the pseudo-inverse.
 ANCHORS = ("zero", "random", "pinv", "dann")
-#: Metrics of the calibration tables: (key, statistic, title, factor).
-CALIBRATION_METRICS = (
-    ("episode_return", "mean", "return", 1.0),
-    ("rms_tracking_error", "mean", "RMS error [mm]", 1e3),
-    ("collision", "mean", "collision rate", 1.0),
-    ("danger_time", "mean", "danger time [s]", 1.0),
-    ("success", "mean", "success rate", 1.0),
-)
+#: Metrics of the calibration tables (means over the episodes; titles, units and scales from ``METRICS``).
+CALIBRATION_METRICS = ("episode_return", "rms_tracking_error", "collision", "danger_time", "success")
 
 
 def anchor_policy(name: str, vec):
@@ -167,7 +164,7 @@ def score(suite: Suite, name: str, seeds: list[int], **extra) -> dict[str, float
     records = run_vector_episodes(vec, anchor_policy(name, vec), seeds)
     vec.close()
     summary = summarize([episode_metrics(r) for r in records])
-    return {key: float(summary[key][stat]) for key, stat, _, _ in CALIBRATION_METRICS}
+    return {key: float(summary[key]["mean"]) for key in CALIBRATION_METRICS}
 
 
 def normalised(value: float, zero: float, dann: float) -> float:
@@ -270,8 +267,18 @@ def replace_block(path: Path, marker: str, text: str) -> None:
     write_text(path, head + start + text + "\n" + end + tail)
 
 
-def _cell(value: float, factor: float) -> str:
-    return f"{value * factor:.3f}" if factor == 1.0 and abs(value) < 10 else f"{value * factor:.1f}"
+def _title(key: str) -> str:
+    metric = METRICS[key]
+    return f"{metric.title} rate" if key in ("collision", "success") else metric.label("mean")
+
+
+def _cell(key: str, value: float) -> str:
+    shown = METRICS[key].shown(value)
+    return f"{shown:.3f}" if abs(shown) < 10 and METRICS[key].scale == 1.0 else f"{shown:.1f}"
+
+
+def _cells(row: dict[str, float]) -> str:
+    return " | ".join(_cell(key, row[key]) for key in CALIBRATION_METRICS)
 
 
 def calibration_document(result: dict) -> str:
@@ -290,15 +297,14 @@ def calibration_document(result: dict) -> str:
         f"## Anchors on every v2 suite ({result['episodes']} scenarios from seed {result['first_seed']}; "
         "the paper suite is its one scenario)",
         "",
-        "| suite | settings | policy | score_norm | " + " | ".join(t for _, _, t, _ in CALIBRATION_METRICS) + " |",
+        "| suite | settings | policy | score_norm | " + " | ".join(_title(key) for key in CALIBRATION_METRICS) + " |",
         "| --- | --- | --- | ---: | " + " | ".join("---:" for _ in CALIBRATION_METRICS) + " |",
     ]
     for name, entry in result["suites"].items():
         settings = ", ".join(f"`{k}={v!r}`" for k, v in entry["settings"].items()) or "defaults"
         for i, (policy, row) in enumerate(entry["policies"].items()):
             head = f"| {name} | {settings} " if i == 0 else "| | "
-            cells = " | ".join(_cell(row[key], factor) for key, _, _, factor in CALIBRATION_METRICS)
-            lines.append(f"{head}| `{policy}` | {row['score_norm']:.3f} | {cells} |")
+            lines.append(f"{head}| `{policy}` | {row['score_norm']:.3f} | {_cells(row)} |")
     lines += [
         "",
         f"## The DANN under each handicap ({result['sweep_episodes']} scenarios per size)",
@@ -312,12 +318,11 @@ def calibration_document(result: dict) -> str:
         lines += [
             f"### {name} (`{sweep['argument']}`{unit}, on {sweep['base']})",
             "",
-            "| size | score_norm | " + " | ".join(t for _, _, t, _ in CALIBRATION_METRICS) + " |",
+            "| size | score_norm | " + " | ".join(_title(key) for key in CALIBRATION_METRICS) + " |",
             "| --- | ---: | " + " | ".join("---:" for _ in CALIBRATION_METRICS) + " |",
         ]
         for row in sweep["rows"]:
-            cells = " | ".join(_cell(row[key], factor) for key, _, _, factor in CALIBRATION_METRICS)
-            lines.append(f"| {row['size']!r} | {row['score_norm']:.3f} | {cells} |")
+            lines.append(f"| {row['size']!r} | {row['score_norm']:.3f} | {_cells(row)} |")
         lines.append("")
     return "\n".join(lines)
 

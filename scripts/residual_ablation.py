@@ -1,6 +1,6 @@
 """Residual-RL ablation of ``ppo-residual``: the residual scale and whether the base action is observed.
 
-    python scripts/residual_ablation.py --out runs/residual-ablation --docs docs/results
+    python scripts/residual_ablation.py --out runs/residual-ablation --docs docs/residual-ablation
 
 Trains ``ppo-residual`` (PPO correcting the DANN, the study's mixed static + moving training task)
 for every residual scale in ``--scales`` with the DANN's action in the observation and without it,
@@ -8,7 +8,7 @@ for every seed in ``--seeds``, and scores each final policy on held-out *validat
 the random and moving suites (seeds from :data:`ABLATION_SEED`, inside the validation range and
 outside every training run's own validation block, never the study's test scenarios). Writes
 ``<docs>/residual-ablation.md`` and ``<docs>/residual-ablation.json``; every finished run's scores
-are cached in ``<docs>/residual-ablation/`` (keyed by the run's configuration), so a killed run
+are cached in ``<docs>/scores/`` (keyed by the run's configuration), so a killed run
 loses nothing finished and a rerun only rebuilds the document. The setting with the highest
 mean validation return over both suites is the chosen one; the document says whether its
 interval separates from the others'.
@@ -26,11 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from agents.config import VALIDATION_SEED, TrainConfig
-from agents.study.statistics import Interval, bootstrap_interval, separation, wilson_interval
+from agents.study.statistics import bootstrap_interval, wilson_interval
 from agents.study.trials import score_policy
 from agents.training.loop import train
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json, write_text
+from pa10_gym.scoring import METRICS
 
 #: First scenario seed of the ablation's scoring (validation range, after every run's own block).
 ABLATION_SEED = VALIDATION_SEED + 900_000
@@ -61,7 +62,7 @@ def run_setting(scale: float, observe: bool, seed: int, args, log=print) -> dict
     identity = {"config": config, "episodes": args.episodes, "first_seed": ABLATION_SEED}
     key = _key(identity)
     name = f"scale-{scale:g}-observe-{'on' if observe else 'off'}-seed-{seed}"
-    cache = Path(args.docs) / "residual-ablation" / f"{name}-{key}.json"
+    cache = Path(args.docs) / "scores" / f"{name}-{key}.json"
     if cache.is_file():
         log(f"{name}: cached in {cache}")
         return json.loads(cache.read_text())
@@ -83,7 +84,7 @@ def run_setting(scale: float, observe: bool, seed: int, args, log=print) -> dict
 def base_scores(args, log=print) -> dict:
     """The base controller alone (the DANN) on the same validation scenarios, cached like a run."""
     identity = {"policy": "dann", "episodes": args.episodes, "first_seed": ABLATION_SEED, "format": 3}
-    cache = Path(args.docs) / "residual-ablation" / f"dann-{_key(identity)}.json"
+    cache = Path(args.docs) / "scores" / f"dann-{_key(identity)}.json"
     if cache.is_file():
         return json.loads(cache.read_text())
     scores = {suite: score_policy("dann", suite, args.episodes, ABLATION_SEED, 50)["metrics"] for suite in SUITES}
@@ -115,7 +116,9 @@ def _row(runs: list[dict], reps: int) -> dict:
             "collision_rate": collisions / n,
             "collision_ci": list(wilson_interval(collisions, n)),
             "joint_limit_hits_mean": float(np.mean([m["joint_limit_hits"] for m in metrics])),
-            "rms_tracking_error_mm": 1000 * float(np.mean([m["rms_tracking_error"] for m in metrics])),
+            "rms_tracking_error_mm": METRICS["rms_tracking_error"].shown(
+                np.mean([m["rms_tracking_error"] for m in metrics])
+            ),
         }
     row["matrix"] = np.array([[v for suite in SUITES for v in r["suites"][suite]["episode_return"]] for r in runs])
     row["overall"] = _ci(row["matrix"], reps)
@@ -148,6 +151,7 @@ def document(rows: list[dict], base: dict, args, command: str) -> str:
         lo, hi = values["return_ci"]
         return f"{values['return_mean']:.1f} [{lo:.1f}, {hi:.1f}]"
 
+    ret, collisions = METRICS["episode_return"].title, f"{METRICS['collision'].title}s"
     lines = [
         "# Residual-RL ablation: residual scale and observed base action (`ppo-residual`)",
         "",
@@ -158,9 +162,9 @@ def document(rows: list[dict], base: dict, args, command: str) -> str:
         "Return: mean over seeds x scenarios with its stratified-bootstrap 95 % CI; collision rate with its",
         "Wilson 95 % interval over all episodes; joint-limit hits and RMS tracking error are means per episode.",
         "",
-        "| scale | base action observed | random return | moving return | both suites | random collisions |"
-        " moving collisions | joint-limit hits (random / moving) | RMS error [mm] (random / moving) |"
-        " training [s] |",
+        f"| scale | base action observed | random {ret} | moving {ret} | both suites | random {collisions} |"
+        f" moving {collisions} | {METRICS['joint_limit_hits'].label('random / moving')} |"
+        f" {METRICS['rms_tracking_error'].label('random / moving')} | training [s] |",
         "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row in [{"scale": None, "observe_base_action": None, **base, "training_wall_time_s": None}, *rows]:
@@ -206,13 +210,6 @@ def document(rows: list[dict], base: dict, args, command: str) -> str:
     return "\n".join(lines)
 
 
-def _verdict(difference: dict) -> str:
-    """``better`` / ``worse`` where a paired difference's CI excludes zero, else that the data cannot tell."""
-    zero = Interval(0.0, 0.0, 0.0)
-    verdict = separation(Interval(difference["return_mean"], *difference["return_ci"]), zero)
-    return {"better": "better", "worse": "worse", "cannot tell": "not separable (the interval contains zero)"}[verdict]
-
-
 def _label(row: dict) -> str:
     return f"scale {row['scale']:g} / {'observed' if row['observe_base_action'] else 'not observed'}"
 
@@ -225,7 +222,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=50, help="validation scenarios per suite")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     parser.add_argument("--out", default="runs/residual-ablation", help="training runs")
-    parser.add_argument("--docs", default="docs/results", help="document, summary and cached scores")
+    parser.add_argument(
+        "--docs", default="docs/residual-ablation", help="document, summary and cached scores (its own folder)"
+    )
     args = parser.parse_args(argv)
     try:
         for name in ("steps", "episodes", "reps"):

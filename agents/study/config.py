@@ -43,11 +43,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
-
-import tomllib
 
 from agents.agent_names import AGENT_NAMES
 from agents.config import SEEDS_PER_RUN, TEST_SEED, TRAINING_SEED_LIMIT, TrainConfig
@@ -57,23 +55,10 @@ from agents.registry import load_controller_config
 from baselines.policy import CONTROLLER_NAMES
 from pa10_gym import ENV_IDS
 from pa10_gym.errors import ConfigurationError
+from pa10_gym.files import read_config_file
 
 __all__ = ["TUNED_FIELDS", "StudyAgent", "StudyConfig", "Trial", "load_study_config"]
 
-#: Keys of each table of a study file.
-_STUDY_KEYS = (
-    "name",
-    "training_env",
-    "training_task",
-    "seeds",
-    "test_seed",
-    "eval_every",
-    "eval_episodes",
-    "bootstrap_reps",
-    "reference",
-    "score_batch",
-    "description",
-)
 _AGENT_KEYS = ("total_steps", "config", "seeds", "budget", "tuned")
 #: The TrainConfig values a search chooses (``agents.tuning.sample_hyperparameters``), taken from a ``tuned``
 #: file (``residual_scale`` only from the search of a residual agent).
@@ -316,6 +301,10 @@ class StudyConfig:
         raise ConfigurationError(f"agent must be one of {[a.name for a in self.agents]}, got {name!r}")
 
 
+#: Keys of the ``[study]`` table: the study's settings (``seeds``: the learned agents' default seeds).
+_STUDY_KEYS = ("seeds", *(f.name for f in fields(StudyConfig) if f.name not in ("agents", "suites", "source")))
+
+
 def _table(data: dict[str, Any], name: str, keys: tuple[str, ...]) -> dict[str, Any]:
     table = data.get(name, {})
     if not isinstance(table, dict):
@@ -351,12 +340,7 @@ def load_study_config(path: str | Path) -> StudyConfig:
         ConfigurationError: for a missing or malformed file, or any invalid value, naming it.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError as error:
-        raise ConfigurationError(f"study config {path} does not exist") from error
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise ConfigurationError(f"study config {path} must be valid TOML: {error}") from error
+    data = read_config_file(path, "study config", "toml")
     unknown = sorted(set(data) - {"study", "suites", "controllers", "agents"})
     if unknown:
         raise ConfigurationError(f"study config tables must be among study, suites, controllers, agents; got {unknown}")
