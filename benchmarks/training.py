@@ -1,27 +1,27 @@
-"""Training speed on the native vector env, against the per-env ``DummyVecEnv`` path and plain SB3 PPO.
+"""Training speed and learning of the parallel trainer (``agents.parallel``), against plain SB3 PPO in the same run.
 
-    python benchmarks/training.py [--steps 32768] [--out BENCHMARKS-training.md] [--figure PATH]
+    python benchmarks/training.py [--ppo-steps 2000000] [--plain-steps 32768] [--off-steps 60000]
+                                  [--learn-steps 5000000] [--out BENCHMARKS-training.md]
 
-Measured in one run on one machine (the ratios are the results; absolute rates depend on the
-machine and its load, which is recorded):
+Measured in one run on one machine; the machine's load is recorded before and after each part
+(other processes may share its cores: the ratios within a run are the results):
 
-1. **Rollout collection** (``collect_rollouts`` of one PPO rollout, ``n_steps x n_envs`` env steps)
-   of the ``ppo`` and ``ppo-residual`` agents with the project's defaults, on the training env of
-   :func:`agents.envs.make_training_env` (native vector env, the batched DANN once per step) and on
-   the per-env path it replaced (``DummyVecEnv`` of ``gym.make`` envs with :class:`agents.envs.TrainingSeeds`
-   and ``Monitor``; the residual base batched on top, as before), same hyper-parameters, same
-   ``VecNormalize``. Target: >= 10x.
-2. **Training wall time** for ``--steps`` env steps: ``pa10-gym train`` of the ``ppo`` agent with the
-   project's defaults (:func:`agents.training.train`, its final validation and checkpoints
-   included) against plain SB3 PPO (SB3's defaults, ``make_vec_env`` with 8 envs). Target: >= 3x.
-   Both learning curves (episode return on the run's validation seeds, after every policy
-   update, evaluated after the timed runs) go to ``--figure``.
+1. **Library choice**: one PPO iteration (collection of ``n_envs x n_steps`` steps and the update) of
+   stable-baselines3, rsl-rl-lib and skrl on the native vector env at the same settings (envs,
+   rollout, epochs, minibatches, network, learning rate, one torch thread), built together and
+   timed alternately; wall-clock and process-CPU rates (needs the ``bench`` extra for the latter two).
+2. **End to end**: ``train_parallel`` of ``ppo`` and ``ppo-residual`` (start-up, evaluations and
+   checkpoints included) and its pure collection-and-update rate, against plain SB3 PPO (SB3's
+   defaults, ``make_vec_env`` with 8 envs) and ``pa10-gym train --agent ppo``; the time spent in env
+   resets is measured inside the runs.
+3. **Off-policy**: ``sac``, ``td3``, ``sac-residual`` end to end.
+4. **Learning**: ``ppo`` on ``PA10AvoidRandom-v1`` without obstacles for ``--learn-steps``; its
+   learning curve and the normalised score ``(R - R_zero) / (R_dann - R_zero)`` on held-out seeds.
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import os
 import platform
 import statistics
@@ -29,322 +29,545 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import pa10_gym  # noqa: E402  (registers the env ids)
-from agents.config import TrainConfig  # noqa: E402
-from agents.envs import TrainingSeeds, VecResidualAction, base_policy_of, residual_action_of  # noqa: E402
-from agents.training import build_model, evaluate_agent, normalized_training_env, train  # noqa: E402
+import pa10_gym  # noqa: E402, F401  (registers the env ids)
+from agents.config import TEST_SEED  # noqa: E402
+from agents.parallel import ParallelConfig, train_parallel  # noqa: E402
 
 ENV_ID = "PA10AvoidRandom-v1"
 
 
-def agent_config(name: str, **changes) -> TrainConfig:
-    """The :class:`TrainConfig` of agent ``name`` with the project's defaults (plus ``changes``)."""
-    return TrainConfig.for_agent(name, env_id=ENV_ID, progress_bar=False, **changes)
+def load() -> str:
+    """The load average (1, 5, 15 min) as text."""
+    return ", ".join(f"{v:.1f}" for v in os.getloadavg())
 
 
-def dummy_training_env(config: TrainConfig):
-    """The per-env training path replaced by the native vector env, built for comparison only."""
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from agents.envs import training_env_kwargs
-
-    def factory(index: int) -> Callable[[], gym.Env]:
-        return lambda: Monitor(TrainingSeeds(gym.make(config.env_id, **training_env_kwargs(config)), config, index))
-
-    venv = DummyVecEnv([factory(i) for i in range(config.n_envs)])
-    if config.residual:
-        venv = VecResidualAction(
-            venv, base_policy_of(config, venv.envs[0]), residual_action_of(config, venv.action_space)
-        )
-    return normalized_training_env(config, envs=venv)
+# ----------------------------------------------------------------------------------------------
+# 1. library choice
 
 
-def rollout_model(config: TrainConfig, venv):
-    """A fresh model of ``config`` on ``venv``, set up to collect rollouts, after a 4-step warm-up."""
+@dataclass(frozen=True)
+class LibrarySettings:
+    """The PPO settings every candidate library runs with (the ``ppo`` agent's defaults)."""
+
+    n_envs: int = 1024
+    n_steps: int = 32
+    epochs: int = 5
+    minibatches: int = 4
+    hidden: tuple[int, ...] = (64, 64)
+    learning_rate: float = 1e-3
+    init_std: float = 0.05
+
+
+def sb3_iteration(s: LibrarySettings) -> Callable[[], float]:
+    """stable-baselines3 PPO on the trainer's own envs (``agents.parallel.train.make_training_env``)."""
+    from agents.parallel.train import build_model, make_training_env
+
+    config = ParallelConfig(
+        agent="ppo",
+        n_envs=s.n_envs,
+        net_arch=s.hidden,
+        log_std_init=float(np.log(s.init_std)),
+        hyperparameters={
+            "n_steps": s.n_steps,
+            "n_epochs": s.epochs,
+            "batch_size": s.n_envs * s.n_steps // s.minibatches,
+            "learning_rate": s.learning_rate,
+        },
+    )
+    model = build_model(config, make_training_env(config))
+    _, callback = model._setup_learn(10**12, None, True, "bench", False)
+    callback.on_training_start(locals(), globals())
+
+    def iteration() -> float:
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=s.n_steps)
+        t0 = time.perf_counter()
+        model.train()
+        return time.perf_counter() - t0
+
+    return iteration
+
+
+def rsl_iteration(s: LibrarySettings) -> Callable[[], float]:
+    """rsl-rl-lib PPO, its runner's loop, on :class:`agents.parallel.vec.ParallelEnv` (its own normaliser)."""
+    import contextlib
+    import io
+
+    import torch
+    from rsl_rl.algorithms import PPO
+    from tensordict import TensorDict
+
+    from agents.parallel.vec import ParallelEnv
+
+    env = ParallelEnv(ENV_ID, s.n_envs, 0, record_actions=False)
+    n = s.n_envs
+
+    class Env:  # rsl_rl.env.VecEnv's interface
+        num_envs = n
+        num_actions = 7
+        max_episode_length = 1000
+        device = "cpu"
+        cfg: dict = {}  # noqa: RUF012
+
+        def __init__(self) -> None:
+            self.obs = torch.from_numpy(env.reset())
+            self.episode_length_buf = torch.zeros(n)
+
+        def get_observations(self):
+            return TensorDict({"policy": self.obs}, batch_size=[n])
+
+        def step(self, actions):
+            st = env.step(actions.numpy())
+            self.obs = torch.from_numpy(st.observation)
+            dones = torch.from_numpy(st.terminated | st.truncated)
+            extras = {"time_outs": torch.from_numpy(st.truncated)}
+            return self.get_observations(), torch.from_numpy(st.reward).float(), dones, extras
+
+    e = Env()
+    model = {"class_name": "MLPModel", "hidden_dims": list(s.hidden), "activation": "tanh", "obs_normalization": True}
+    distribution = {"class_name": "GaussianDistribution", "init_std": s.init_std, "std_type": "log"}
+    cfg = {
+        "algorithm": {
+            "class_name": "PPO",
+            "num_learning_epochs": s.epochs,
+            "num_mini_batches": s.minibatches,
+            "learning_rate": s.learning_rate,
+            "schedule": "fixed",
+        },
+        "actor": {**model, "distribution_cfg": distribution},
+        "critic": dict(model),
+        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+        "num_steps_per_env": s.n_steps,
+        "multi_gpu": None,
+    }
+    with contextlib.redirect_stdout(io.StringIO()):  # it prints the networks
+        alg = PPO.construct_algorithm(e.get_observations(), e, cfg, "cpu")
+    state = {"obs": e.get_observations()}
+
+    def iteration() -> float:
+        obs = state["obs"]
+        with torch.inference_mode():
+            for _ in range(s.n_steps):
+                actions = alg.act(obs)
+                obs, rewards, dones, extras = e.step(actions)
+                alg.process_env_step(obs, rewards, dones, extras)
+            alg.compute_returns(obs)
+        t0 = time.perf_counter()
+        alg.update()
+        state["obs"] = obs
+        return time.perf_counter() - t0
+
+    return iteration
+
+
+def skrl_iteration(s: LibrarySettings) -> Callable[[], float]:
+    """skrl PPO with its ``SequentialTrainer`` and Gymnasium wrapper on the native vector env."""
+    import torch
+    import torch.nn as nn
+    from skrl.agents.torch.ppo import PPO, PPO_CFG
+    from skrl.envs.wrappers.torch import wrap_env
+    from skrl.memories.torch import RandomMemory
+    from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
+    from skrl.resources.preprocessors.torch import RunningStandardScaler
+    from skrl.trainers.torch import SequentialTrainer
+
+    vec = gym.make_vec(ENV_ID, num_envs=s.n_envs, vectorization_mode="vector_entry_point")
+    env = wrap_env(vec, wrapper="gymnasium", verbose=False)
+    width = env.observation_space.shape[0]
+
+    def mlp(out: int) -> nn.Sequential:
+        layers, d = [], width
+        for h in s.hidden:
+            layers += [nn.Linear(d, h), nn.Tanh()]
+            d = h
+        return nn.Sequential(*layers, nn.Linear(d, out))
+
+    class Policy(GaussianMixin, Model):
+        def __init__(self) -> None:
+            Model.__init__(self, observation_space=env.observation_space, action_space=env.action_space, device="cpu")
+            GaussianMixin.__init__(self, clip_actions=False)
+            self.net = mlp(7)
+            self.log_std_parameter = nn.Parameter(torch.full((7,), float(np.log(s.init_std))))
+
+        def compute(self, inputs, role):
+            return self.net(inputs["observations"]), {"log_std": self.log_std_parameter}
+
+    class Value(DeterministicMixin, Model):
+        def __init__(self) -> None:
+            Model.__init__(self, observation_space=env.observation_space, action_space=env.action_space, device="cpu")
+            DeterministicMixin.__init__(self)
+            self.net = mlp(1)
+
+        def compute(self, inputs, role):
+            return self.net(inputs["observations"]), {}
+
+    cfg = PPO_CFG(
+        rollouts=s.n_steps,
+        learning_epochs=s.epochs,
+        mini_batches=s.minibatches,
+        learning_rate=s.learning_rate,
+        observation_preprocessor=RunningStandardScaler,
+        observation_preprocessor_kwargs={"size": env.observation_space, "device": "cpu"},
+        time_limit_bootstrap=True,
+    )
+    cfg.experiment.write_interval = 0
+    cfg.experiment.checkpoint_interval = 0
+    agent = PPO(
+        models={"policy": Policy(), "value": Value()},
+        memory=RandomMemory(memory_size=s.n_steps, num_envs=s.n_envs, device="cpu"),
+        observation_space=env.observation_space,
+        action_space=env.action_space,
+        device="cpu",
+        cfg=cfg,
+    )
+    trainer = SequentialTrainer(
+        env=env, agents=agent, cfg={"timesteps": s.n_steps, "headless": True, "disable_progressbar": True}
+    )
+    spent = [0.0]
+    update = agent.update
+
+    def timed_update(**kwargs) -> None:
+        t0 = time.perf_counter()
+        update(**kwargs)
+        spent[0] += time.perf_counter() - t0
+
+    agent.update = timed_update
+
+    def iteration() -> float:
+        spent[0] = 0.0
+        trainer.train()  # n_steps steps; the update runs at the last one
+        return spent[0]
+
+    return iteration
+
+
+CANDIDATES = {"stable-baselines3": sb3_iteration, "rsl-rl-lib": rsl_iteration, "skrl": skrl_iteration}
+
+
+def library_rates(settings: LibrarySettings, rounds: int) -> dict[str, dict[str, float]]:
+    """Median rates per library [env steps/s]: ``total``, ``collect``, ``update`` (wall) and ``cpu`` (process time)."""
+    from importlib import metadata
+
     import torch
 
-    torch.set_num_threads(config.torch_threads)
-    model = build_model(config, venv)
-    _, callback = model._setup_learn(10**9, None, True, "bench", False)
-    callback.on_training_start(locals(), globals())
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=4)
-    return model, callback
+    torch.set_num_threads(1)
+    iterations = {name: build(settings) for name, build in CANDIDATES.items()}
+    for iterate in iterations.values():
+        iterate()  # warm-up
+    samples: dict[str, list[tuple[float, float, float, float]]] = {name: [] for name in iterations}
+    steps = settings.n_envs * settings.n_steps
+    for _ in range(rounds):
+        for name, iterate in iterations.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            update = iterate()
+            total, cpu = time.perf_counter() - t0, time.process_time() - c0
+            samples[name].append((steps / total, steps / (total - update), steps / update, steps / cpu))
+    out = {}
+    for name, rows in samples.items():
+        package = {"stable-baselines3": "stable_baselines3", "rsl-rl-lib": "rsl-rl-lib", "skrl": "skrl"}[name]
+        medians = [statistics.median(row[k] for row in rows) for k in range(4)]
+        out[name] = dict(zip(("total", "collect", "update", "cpu"), medians, strict=True))
+        out[name]["version"] = metadata.version(package)
+    return out
 
 
-def rollout_rate(model, callback) -> float:
-    """Env steps per second of one full PPO rollout (``n_steps x n_envs`` steps) of ``model``."""
-    t0 = time.perf_counter()
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=model.n_steps)
-    return model.n_steps * model.n_envs / (time.perf_counter() - t0)
+# ----------------------------------------------------------------------------------------------
+# 2.-4. runs
 
 
-def rollout_rates(config: TrainConfig, repeats: int) -> tuple[float, float]:
-    """Median rollout rates [steps/s] on the native and the DummyVecEnv path, timed alternately ``repeats`` times."""
-    native = rollout_model(config, normalized_training_env(config))
-    dummy = rollout_model(config, dummy_training_env(config))
-    rates: dict[str, list[float]] = {"native": [], "dummy": []}
-    for _ in range(repeats):
-        rates["native"].append(rollout_rate(*native))
-        rates["dummy"].append(rollout_rate(*dummy))
-    native[0].env.close()
-    dummy[0].env.close()
-    return statistics.median(rates["native"]), statistics.median(rates["dummy"])
+def parallel_run(agent: str, steps: int, out: Path, **changes) -> dict:
+    """``train_parallel`` of ``agent`` for ``steps``: its timing record (``training.json``'s invocation)."""
+    import json
+
+    config = ParallelConfig(agent=agent, total_steps=steps, **changes)
+    before = load()
+    result = train_parallel(config, out)
+    record = json.loads((out / "training.json").read_text())["invocations"][-1]
+    record.update(agent=agent, config=config, load_before=before, load_after=load(), result=result)
+    return record
 
 
-def reset_cost(config: TrainConfig, episodes: int = 16) -> float:
-    """Seconds per scenario reset (sampling included) of one env, as the per-env path pays it."""
-    env = gym.make(config.env_id)
-    t0 = time.perf_counter()
-    for k in range(episodes):
-        env.reset(seed=config.training_seed(0, k))
-    return (time.perf_counter() - t0) / episodes
-
-
-def plain_sb3_ppo(steps: int, seed: int) -> tuple[float, list[tuple[int, object]]]:
-    """Plain SB3 PPO (SB3 defaults, ``make_vec_env`` with 8 envs): wall time and the policy after each update."""
+def plain_sb3_ppo(steps: int, seed: int) -> tuple[float, int]:
+    """Wall time [s] and env steps of plain SB3 PPO (SB3's defaults, ``make_vec_env`` with 8 envs) for ``steps``
+    env steps (whole rollouts of 2048 x 8 steps)."""
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
-
-    snapshots: list[tuple[int, dict]] = []
-
-    class Snapshots(BaseCallback):
-        def _on_rollout_start(self) -> None:
-            snapshots.append((self.num_timesteps, copy.deepcopy(self.model.policy.state_dict())))
-
-        def _on_step(self) -> bool:
-            return True
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     venv = make_vec_env(ENV_ID, n_envs=8, seed=seed)
-    model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0)
-    model.learn(total_timesteps=steps, callback=Snapshots())
-    wall = time.perf_counter() - t0
-    snapshots.append((model.num_timesteps, copy.deepcopy(model.policy.state_dict())))
-    policies = []
-    for timesteps, state in snapshots:
-        frozen = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0)
-        frozen.policy.load_state_dict(state)
-        policies.append((timesteps, frozen))
-    return wall, policies
+    model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0).learn(total_timesteps=steps)
+    return time.perf_counter() - t0, int(model.num_timesteps)
 
 
-def project_ppo(steps: int, seed: int, out: Path) -> tuple[float, TrainConfig, list[tuple[int, object]]]:
-    """``pa10-gym train --agent ppo`` with the project's defaults: wall time and its checkpointed policies."""
+def project_ppo(steps: int, seed: int, out: Path) -> tuple[float, int]:
+    """Wall time [s] and env steps of ``pa10-gym train --agent ppo`` (its validation included)."""
+    from agents.config import TrainConfig
+    from agents.training import train
+
+    config = TrainConfig.for_agent("ppo", env_id=ENV_ID, total_steps=steps, seed=seed, out=str(out), progress_bar=False)
+    t0 = time.perf_counter()
+    result = train(config)
+    return time.perf_counter() - t0, int(result.timesteps)
+
+
+def normalised_scores(model_path: Path, config: ParallelConfig, episodes: int) -> dict[str, float]:
+    """Mean return of the saved agent, the zero and the DANN policies on ``episodes`` held-out test scenarios
+    of the training distribution (seeds from ``TEST_SEED``), and the agent's normalised score."""
     from agents.models import load_policy
-    from agents.training import live_policy
+    from baselines.policy import make_policy
+    from pa10_gym.scoring import episode_metrics, run_vector_episodes
 
-    config = agent_config("ppo", total_steps=steps, seed=seed, out=str(out))
-    t0 = time.perf_counter()
-    train(config)
-    wall = time.perf_counter() - t0
-    initial = build_model(config.with_overrides(out=str(out.parent / "initial")), normalized_training_env(config))
-    policies = [(0, live_policy(initial, config))]  # the same seeded initial weights as the run's
-    for path in sorted((out / "checkpoints").glob("step_*.zip")):
-        policies.append((int(path.stem.split("_")[1]), load_policy(path, gym.make(ENV_ID), config)))
-    return wall, config, policies
-
-
-#: Functions whose cumulative time the profiles report: label -> (file path ending, function name).
-PROFILED = {
-    "PPO update (`PPO.train`)": ("stable_baselines3/ppo/ppo.py", "train"),
-    "rollout collection (`collect_rollouts`)": ("common/on_policy_algorithm.py", "collect_rollouts"),
-    "vector env step (`PA10AvoidVectorEnv.step`)": ("pa10_gym/vector_env.py", "step"),
-    "scenario sampling at vector env resets (`_reset_envs`)": ("pa10_gym/vector_env.py", "_reset_envs"),
-    "residual base, the batched DANN (`ControllerPolicy.predict`)": ("baselines/policy.py", "predict"),
-    "policy inference (`ActorCriticPolicy.forward`)": ("stable_baselines3/common/policies.py", "forward"),
-    "final validation (`evaluate_agent`)": ("agents/training.py", "evaluate_agent"),
-    "model construction (`build_model`)": ("agents/training.py", "build_model"),
-    "checkpoints (`save_checkpoint`)": ("agents/training.py", "save_checkpoint"),
-}
+    vec = gym.make_vec(ENV_ID, num_envs=episodes, vectorization_mode="vector_entry_point", **config.env_kwargs())
+    seeds = [TEST_SEED + k for k in range(episodes)]
+    policies = {
+        "agent": load_policy(model_path, vec),
+        "zero": make_policy("zero", vec),
+        "dann": make_policy("dann", vec),
+    }
+    means = {}
+    for name, policy in policies.items():
+        returns = [episode_metrics(r).episode_return for r in run_vector_episodes(vec, policy, seeds)]
+        means[name] = float(np.mean(returns))
+    means["score_norm"] = (means["agent"] - means["zero"]) / (means["dann"] - means["zero"])
+    return means
 
 
-def profile(fn: Callable[[], object]) -> tuple[float, dict[str, float]]:
-    """cProfile ``fn()``: its profiled time [s] and the cumulative time of each :data:`PROFILED` function."""
-    import cProfile
-    import pstats
-
-    profiler = cProfile.Profile()
-    t0 = time.perf_counter()
-    profiler.enable()
-    fn()
-    profiler.disable()
-    total = time.perf_counter() - t0
-    stats = pstats.Stats(profiler).stats
-    shares = {}
-    for label, (suffix, function) in PROFILED.items():
-        shares[label] = sum(
-            row[3] for (path, _, name), row in stats.items() if path.endswith(suffix) and name == function
-        )
-    return total, shares
+def rates_row(label: str, record: dict, reference: float) -> str:
+    """A row of the end-to-end table; ``reference`` is plain SB3 PPO's rate [env steps/s]."""
+    seconds = record["seconds"]
+    steps = record["env_steps"]
+    rate = record["env_steps_per_s"]
+    free = steps / max(seconds["learn"] - seconds["resets"], 1e-9)
+    return (
+        f"| {label} | {steps} | {record['wall_time_s']:.1f} | {rate:.0f} | "
+        f"{record['collect_update_steps_per_s']:.0f} | "
+        f"{free:.0f} | {seconds['startup']:.1f} / {seconds['learn']:.1f} / {seconds['evaluation']:.1f} / "
+        f"{seconds['checkpoint']:.1f} / {seconds['resets']:.1f} | {rate / reference:.0f}x | "
+        f"{record['load_before']} -> {record['load_after']} |"
+    )
 
 
-def curve(policies: list[tuple[int, object]], seeds: list[int]) -> list[tuple[int, float]]:
-    """Mean validation return of each ``(timesteps, policy)``."""
-    return [(steps, evaluate_agent(policy, ENV_ID, seeds)["return_mean"]) for steps, policy in policies]
+def ppo_label(config: ParallelConfig) -> str:
+    h = config.hyperparameters
+    minibatches = config.n_envs * h["n_steps"] // h["batch_size"]
+    return (
+        f"{config.n_envs} envs x {h['n_steps']} steps, {h['n_epochs']} epochs x {minibatches} minibatches, "
+        f"({', '.join(map(str, config.net_arch))})"
+    )
 
 
-def plot(curves: dict[str, list[tuple[int, float]]], path: Path) -> None:
+def plot_curve(rows: list[dict[str, str]], zero: float, dann: float, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from pa10_gym.files import write_figure
+
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for label, points in curves.items():
-        ax.plot([p[0] for p in points], [p[1] for p in points], marker="o", label=label)
+    ax.plot(
+        [int(r["timesteps"]) for r in rows], [float(r["return_mean"]) for r in rows], marker="o", label="ppo (parallel)"
+    )
+    ax.axhline(zero, color="grey", linestyle="--", label="zero velocity")
+    ax.axhline(dann, color="black", linestyle=":", label="DANN")
     ax.set_xlabel("env steps")
     ax.set_ylabel("mean validation return")
-    ax.set_title(f"PPO on {ENV_ID}: learning curves")
+    ax.set_title(f"{ENV_ID} without obstacles")
     ax.legend()
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    write_figure(path, fig, dpi=120)
     plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
+    import csv
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=32_768, help="env steps of each training run")
-    parser.add_argument("--seed", type=int, default=0, help="run seed of both trainings")
-    parser.add_argument("--repeats", type=int, default=3, help="timed rollouts per path (median)")
+    parser.add_argument("--ppo-steps", type=int, default=2_000_000, help="env steps of the ppo and ppo-residual runs")
+    parser.add_argument("--plain-steps", type=int, default=32_768, help="env steps of plain SB3 PPO and pa10-gym train")
+    parser.add_argument("--off-steps", type=int, default=60_000, help="env steps of each off-policy run")
+    parser.add_argument("--learn-steps", type=int, default=5_000_000, help="env steps of the learning run")
+    parser.add_argument("--test-episodes", type=int, default=32, help="held-out scenarios of the normalised score")
+    parser.add_argument("--rounds", type=int, default=3, help="timed iterations per library (median)")
+    parser.add_argument("--seed", type=int, default=0, help="run seed")
+    parser.add_argument("--skip-libraries", action="store_true", help="leave out the library comparison")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS-training.md"), help="results file")
-    parser.add_argument("--figure", default=str(ROOT / "docs/figures/training-curves.png"), help="learning curves")
+    parser.add_argument("--figure", default=str(ROOT / "docs/figures/training-curves.png"), help="learning curve")
     args = parser.parse_args(argv)
-    load_before = os.getloadavg()
     started = time.perf_counter()
-    lines = []
+    lines: list[str] = []
+    load_start = load()
 
-    rollout_rows = []
-    for name in ("ppo", "ppo-residual"):
-        config = agent_config(name, out=tempfile.mkdtemp())
-        native, dummy = rollout_rates(config, args.repeats)
-        rollout_rows.append((name, config, native, dummy))
-        print(f"{name}: native {native:.0f} steps/s, DummyVecEnv {dummy:.0f} steps/s", flush=True)
-    per_reset = reset_cost(rollout_rows[0][1])
-    length = pa10_gym.MAX_EPISODE_STEPS
+    libraries = None
+    if not args.skip_libraries:
+        settings = LibrarySettings()
+        before = load()
+        libraries = library_rates(settings, args.rounds)
+        libraries_load = (before, load())
+        print(libraries, flush=True)
 
     with tempfile.TemporaryDirectory() as tmp:
-        ours_wall, config, ours = project_ppo(args.steps, args.seed, Path(tmp) / "run")
-        print(f"pa10-gym train --agent ppo: {ours_wall:.1f} s", flush=True)
-        t0 = time.perf_counter()
-        evaluate_agent(ours[-1][1], ENV_ID, config.validation_seeds())
-        validation_wall = time.perf_counter() - t0
-        plain_wall, plain = plain_sb3_ppo(args.steps, args.seed)
-        print(f"plain SB3 PPO: {plain_wall:.1f} s", flush=True)
-        load_after = os.getloadavg()
-        seeds = config.validation_seeds()
-        curves = {
-            "pa10-gym train --agent ppo": curve(ours, seeds),
-            "plain SB3 PPO (defaults, 8 envs)": curve(plain, seeds),
-        }
-    plot(curves, Path(args.figure))
-    profiles = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        config = agent_config("ppo", total_steps=args.steps, seed=args.seed, out=str(Path(tmp) / "run"))
-        profiles[f"`pa10-gym train --agent ppo`, {args.steps} steps"] = profile(lambda: train(config))
-    residual = agent_config("ppo-residual", out=tempfile.mkdtemp())
-    residual_model = rollout_model(residual, normalized_training_env(residual))
-    profiles[f"`ppo-residual`: one rollout on the native vector env ({residual.n_envs} x 128 steps)"] = profile(
-        lambda: rollout_rate(*residual_model)
-    )
+        tmp = Path(tmp)
+        ppo = parallel_run("ppo", args.ppo_steps, tmp / "ppo", seed=args.seed)
+        print("ppo", ppo["env_steps_per_s"], flush=True)
+        before = load()
+        plain_wall, plain_steps = plain_sb3_ppo(args.plain_steps, args.seed)
+        plain_load = (before, load())
+        print("plain", plain_steps / plain_wall, flush=True)
+        residual = parallel_run("ppo-residual", args.ppo_steps, tmp / "ppo-residual", seed=args.seed)
+        print("ppo-residual", residual["env_steps_per_s"], flush=True)
+        before = load()
+        project_wall, project_steps = project_ppo(args.plain_steps, args.seed, tmp / "project")
+        project_load = (before, load())
+        off = [parallel_run(a, args.off_steps, tmp / a, seed=args.seed) for a in ("sac", "td3", "sac-residual")]
+        print("off", [r["env_steps_per_s"] for r in off], flush=True)
+        learn = parallel_run("ppo", args.learn_steps, tmp / "learn", seed=args.seed, obstacle_count=(0, 0))
+        with (tmp / "learn" / "evaluations.csv").open() as handle:
+            curve = list(csv.DictReader(handle))
+        scores = normalised_scores(tmp / "learn" / "model.zip", learn["config"], args.test_episodes)
+        print("scores", scores, flush=True)
     total = time.perf_counter() - started
+    plot_curve(curve, scores["zero"], scores["dann"], Path(args.figure))
 
+    command = (
+        f"python benchmarks/training.py --ppo-steps {args.ppo_steps} --plain-steps {args.plain_steps} "
+        f"--off-steps {args.off_steps} --learn-steps {args.learn_steps} --seed {args.seed}"
+        + (" --skip-libraries" if args.skip_libraries else "")
+    )
+    plain_rate = plain_steps / plain_wall
     lines += [
         "# Training benchmarks",
         "",
-        f"Written by `python benchmarks/training.py --steps {args.steps} --seed {args.seed}` in {total:.0f} s "
-        f"on {platform.machine()} with {os.cpu_count()} logical CPUs, Python {platform.python_version()}; "
-        f"load average (1, 5, 15 min) {load_before[0]:.1f}, {load_before[1]:.1f}, {load_before[2]:.1f} at the start "
-        f"and {load_after[0]:.1f}, {load_after[1]:.1f}, {load_after[2]:.1f} after the training runs. The machine is "
-        "shared: absolute rates vary with its load, the ratios (same run) are the results.",
+        f"Written by `{command}` in {total:.0f} s on {platform.machine()} with {os.cpu_count()} logical CPUs, "
+        f"Python {platform.python_version()}, torch on the CPU (no GPU was lent to this run); load average "
+        f"(1, 5, 15 min) {load_start} at the start. The machine's cores are shared with other processes: absolute "
+        "rates vary with its load (recorded beside each measurement), the ratios within this run are the results.",
         "",
-        "## Rollout collection: native vector env vs the per-env DummyVecEnv path",
-        "",
-        f"One PPO rollout (`n_steps x n_envs` env steps, policy inference and `VecNormalize` included), median "
-        f"of {args.repeats} timed alternately on the two paths after a 4-step warm-up, same agent defaults on "
-        "both. No episode ends inside these rollouts; in training every env is reset once per "
-        f"{length}-step episode, and a reset (the scenario sampler of the task, the same on both paths) took "
-        f"{1e3 * per_reset:.1f} ms, {1e6 * per_reset / length:.1f} us per env step: the last columns add it.",
-        "",
-        "| agent | n_envs | n_steps | native [steps/s] | DummyVecEnv [steps/s] | ratio | "
-        "ratio with resets | target >= 10x |",
-        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
-    for name, cfg, native, dummy in rollout_rows:
-        ratio = native / dummy
-        amortised = (1 / dummy + per_reset / length) / (1 / native + per_reset / length)
-        verdict = "met" if ratio >= 10 else "missed"
-        lines.append(
-            f"| `{name}` | {cfg.n_envs} | {cfg.algorithm_kwargs()['n_steps']} | {native:.0f} | {dummy:.0f} | "
-            f"{ratio:.1f}x | {amortised:.1f}x | {verdict} |"
+    if libraries is not None:
+        s = LibrarySettings()
+        best = max(libraries, key=lambda name: libraries[name]["cpu"])
+        lines += [
+            "## Choice of the on-policy library",
+            "",
+            f"One PPO iteration ({s.n_envs} envs x {s.n_steps} steps = {s.n_envs * s.n_steps} transitions, then "
+            f"{s.epochs} epochs of {s.minibatches} minibatches; ({', '.join(map(str, s.hidden))}) tanh actor and "
+            "critic, "
+            f"learning rate {s.learning_rate}, initial std {s.init_std}, observation normalisation, one torch thread) "
+            f"on the native vector env, the three libraries built in one process and timed alternately, median of "
+            f"{args.rounds} iterations after a warm-up; load {libraries_load[0]} -> {libraries_load[1]}. Process CPU "
+            "time counts the work done whatever else runs on the machine.",
+            "",
+            "| library | version | steps/s (wall) | collection steps/s | update steps/s | steps per CPU-second "
+            "| verdict |",
+            "|---|---|---:|---:|---:|---:|---|",
+        ]
+        reasons = {
+            "stable-baselines3": "its models are the project's format (`pa10-gym evaluate`, `load_policy` and SB3 "
+            "`predict` need no conversion), it has PPO, SAC and TD3, and it bootstraps a truncation from the value "
+            "of the last observation",
+            "rsl-rl-lib": "no TD3; bootstraps a truncation from the value of the state before it, not of the last "
+            "observation; its models would need conversion",
+            "skrl": "its Gymnasium wrapper records the next-step autoreset step as a transition; its models would "
+            "need conversion",
+        }
+        reference = libraries["stable-baselines3"]["cpu"]
+        for name, r in libraries.items():
+            relative = r["cpu"] / reference
+            verdict = "chosen" if name == "stable-baselines3" else f"not chosen ({relative:.2f}x SB3's CPU-time rate)"
+            lines.append(
+                f"| {name} | {r['version']} | {r['total']:.0f} | {r['collect']:.0f} | {r['update']:.0f} "
+                f"| {r['cpu']:.0f} | {verdict}: {reasons[name]} |"
+            )
+        lines += [
+            "",
+            f"Highest CPU-time rate in this run: {best} ({libraries[best]['cpu'] / reference:.2f}x SB3's). The update "
+            "(the same tanh MLPs and Adam in torch in all three) takes most of an iteration, so the libraries' own "
+            "overheads weigh little; stable-baselines3 is kept unless another library is clearly faster, since a "
+            "faster one would also need its models converted and, for the off-policy agents, a second library.",
+            "",
+        ]
+    header = (
+        "| run | env steps | wall [s] | env steps/s end to end | collection + update steps/s | "
+        "the same without reset time | start-up / learn / evaluation / checkpoints / resets [s] | "
+        "vs plain SB3 PPO | load |"
+    )
+    lines += [
+        "## End to end: the parallel trainer against plain SB3 PPO",
+        "",
+        f"`train_parallel` with each agent's defaults (`agents/parallel/config.py`), start-up, evaluations "
+        f"({ppo['config'].eval_episodes} validation episodes every {ppo['config'].eval_every} steps, batched) and "
+        "checkpoints included; the collection-and-update rate leaves out start-up, evaluations and checkpoints; "
+        "the next column also leaves out the time spent in env resets (scenario sampling), measured inside the "
+        "run, so the gain of resets that cost nothing shows. Plain SB3 PPO: SB3's defaults, `make_vec_env` with 8 "
+        f"envs, {plain_steps} steps in {plain_wall:.1f} s = {plain_rate:.0f} steps/s (load {plain_load[0]} -> "
+        f"{plain_load[1]}); `pa10-gym train --agent ppo` (the project's current trainer, its validation included): "
+        f"{project_steps / project_wall:.0f} steps/s (load {project_load[0]} -> {project_load[1]}).",
+        "",
+        header,
+        "|---|---:|---:|---:|---:|---:|---|---:|---|",
+        rates_row(f"`ppo` ({ppo_label(ppo['config'])})", ppo, plain_rate),
+        rates_row("`ppo-residual` (the same, the batched DANN as base)", residual, plain_rate),
+    ]
+    for record in off:
+        h = record["config"].hyperparameters
+        label = (
+            f"`{record['agent']}` ({record['config'].n_envs} envs, {h['gradient_steps']} gradient steps of "
+            f"{h['batch_size']} per vector step)"
         )
-    final_ours, final_plain = curves["pa10-gym train --agent ppo"][-1], curves["plain SB3 PPO (defaults, 8 envs)"][-1]
-    first_ours, first_plain = curves["pa10-gym train --agent ppo"][0], curves["plain SB3 PPO (defaults, 8 envs)"][0]
-    speedup = plain_wall / ours_wall
-    gained = max(final_ours[1] - first_ours[1], final_plain[1] - first_plain[1])
-    trend = "so neither improves on its initial policy within this budget" if gained < 0 else "see the curves"
+        lines.append(rates_row(label, record, plain_rate))
+    h = off[0]["config"].hyperparameters
+    ratio = residual["env_steps_per_s"] / ppo["env_steps_per_s"]
     lines += [
         "",
-        f"## Training wall time, {args.steps} env steps",
+        f"Targets: `ppo` >= 50,000 env steps/s end to end: {'met' if ppo['env_steps_per_s'] >= 50_000 else 'missed'} "
+        f"({ppo['env_steps_per_s']:.0f}); `ppo-residual` within 1.5x of `ppo`: "
+        f"{'met' if ratio >= 1 / 1.5 else 'missed'} (rate ratio {ratio:.2f}); off-policy agents >= 2,000 env steps/s: "
+        + ", ".join(f"`{r['agent']}` {r['env_steps_per_s']:.0f}" for r in off)
+        + ". The update-to-data ratio of the off-policy agents: `gradient_steps / n_envs` gradient steps per "
+        f"transition ({h['gradient_steps']} / {off[0]['config'].n_envs}), each drawing `batch_size` samples "
+        f"({h['batch_size']}), so a transition is replayed `gradient_steps * batch_size / n_envs` = "
+        f"{h['gradient_steps'] * h['batch_size'] / off[0]['config'].n_envs:.0f} times on average while it is in "
+        "the buffer.",
         "",
-        "| run | wall time [s] | final validation return | evaluated after steps |",
-        "|---|---:|---:|---:|",
-        f"| `pa10-gym train --agent ppo` (project defaults: {config.n_envs} envs, "
-        f"n_steps {config.algorithm_kwargs()['n_steps']}, batch {config.algorithm_kwargs()['batch_size']}) "
-        f"| {ours_wall:.1f} | {final_ours[1]:.2f} | {final_ours[0]} |",
-        f"| plain SB3 PPO (SB3 defaults, `make_vec_env`, 8 envs) | {plain_wall:.1f} | {final_plain[1]:.2f} "
-        f"| {final_plain[0]} |",
+        "## Learning: `ppo` without obstacles",
         "",
-        f"Speed-up: {speedup:.1f}x (target >= 3x: {'met' if speedup >= 3 else 'missed'}). The project's wall time "
-        f"includes its final validation ({config.eval_episodes} episodes on single envs; the same validation "
-        f"timed alone took {validation_wall:.1f} s) and checkpoints; plain SB3 evaluates nothing. Without that "
-        f"validation the speed-up is {plain_wall / (ours_wall - validation_wall):.1f}x. "
-        "Learning: the final mean validation return is "
-        f"{'at least as good' if final_ours[1] >= final_plain[1] else 'worse'} "
-        f"({final_ours[1]:.2f} vs {final_plain[1]:.2f}, validation seeds {seeds[0]}..{seeds[-1]}); from the "
-        f"initial policies ({first_ours[1]:.2f} and {first_plain[1]:.2f}) the project's run changed by "
-        f"{final_ours[1] - first_ours[1]:+.2f} and plain SB3's by {final_plain[1] - first_plain[1]:+.2f}, "
-        f"{trend}.",
+        f"`ppo` with its defaults on `{ENV_ID}` with `obstacle_count=(0, 0)` for {learn['env_steps']} env steps "
+        f"({learn['wall_time_s']:.0f} s, {learn['env_steps_per_s']:.0f} env steps/s end to end, load "
+        f"{learn['load_before']} -> {learn['load_after']}). Validation curve (mean return on "
+        f"{learn['config'].eval_episodes} validation seeds of the same distribution), figure "
+        f"`{Path(args.figure).relative_to(ROOT) if Path(args.figure).is_relative_to(ROOT) else args.figure}`:",
         "",
-        f"Learning curves (mean return on the validation seeds after every policy update): "
-        f"`{Path(args.figure).relative_to(ROOT) if Path(args.figure).is_relative_to(ROOT) else args.figure}`.",
-        "",
-        "| steps | " + " | ".join(curves) + " |",
-        "|---|" + "---:|" * len(curves),
+        "| env steps | mean return | RMS tracking error [m] |",
+        "|---:|---:|---:|",
     ]
-    steps_all = sorted({s for points in curves.values() for s, _ in points})
-    for s in steps_all:
-        cells = []
-        for points in curves.values():
-            value = dict(points).get(s)
-            cells.append("" if value is None else f"{value:.2f}")
-        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    for row in curve:
+        lines.append(
+            f"| {row['timesteps']} | {float(row['return_mean']):.1f} | {float(row['rms_tracking_error_mean']):.4f} |"
+        )
+    verdict = "beats" if scores["agent"] > scores["zero"] else "does not beat"
     lines += [
         "",
-        "## Where the time goes (cProfile, cumulative seconds, share of the profiled run)",
-        "",
-        "Profiled after the timed runs (profiling slows Python-heavy parts more than numpy and torch ones). "
-        "Times are cumulative per function; parts overlap (the env step and inference lie inside the rollout "
-        "collection, the validation's inference inside the final validation).",
+        f"On {args.test_episodes} held-out test scenarios of the same distribution (seeds {TEST_SEED}..."
+        f"{TEST_SEED + args.test_episodes - 1}), the saved model (loaded with `agents.models.load_policy`) returns "
+        f"{scores['agent']:.1f}, the zero-velocity policy {scores['zero']:.1f}, the DANN {scores['dann']:.1f}: "
+        f"normalised score (R - R_zero) / (R_dann - R_zero) = {scores['score_norm']:.3f}; PPO {verdict} the "
+        "zero-velocity policy at this budget. v1's tracking reward `1 - tanh(e / 0.05)` is flat beyond a few "
+        "centimetres, where the zero policy's error lies (issue 20), so most of an episode gives little signal; "
+        "the v2 reward addresses that.",
         "",
     ]
-    for title, (profiled, shares) in profiles.items():
-        lines += [f"**{title}**: {profiled:.1f} s profiled.", "", "| part | time [s] | share |", "|---|---:|---:|"]
-        for label, seconds in shares.items():
-            if seconds > 0:
-                lines.append(f"| {label} | {seconds:.2f} | {100 * seconds / profiled:.0f} % |")
-        lines.append("")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

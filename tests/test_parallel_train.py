@@ -66,7 +66,9 @@ def test_defaults_follow_the_large_batch_recipe():
     assert ppo.n_envs == 1024 and ppo.hyperparameters["n_steps"] == 32
     assert ppo.hyperparameters["batch_size"] == 1024 * 32 // 4 and ppo.hyperparameters["n_epochs"] == 5
     sac = ParallelConfig(agent="sac")
-    assert sac.n_envs == 64 and sac.hyperparameters["gradient_steps"] == 2 and sac.hyperparameters["batch_size"] == 2048
+    assert (
+        sac.n_envs == 256 and sac.hyperparameters["gradient_steps"] == 1 and sac.hyperparameters["batch_size"] == 1024
+    )
     assert ParallelConfig(agent="sac-residual").agent_options["burn_in_steps"] == 50_000
     assert ParallelConfig(agent="ppo-residual").residual_scale == 0.05
 

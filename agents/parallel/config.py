@@ -10,17 +10,20 @@ Defaults per agent (:data:`PARALLEL_DEFAULTS`), in the style of Isaac Lab / legg
 training and of FastTD3 / parallel SAC off-policy training, sized for a 2-core CPU:
 
 - ``ppo``, ``ppo-residual``: 1024 envs x 32 steps per rollout (32768 transitions per update),
-  4 minibatches of 8192, 5 epochs, fixed learning rate 3e-4, gamma 0.99, GAE 0.95, clip 0.2,
+  4 minibatches of 8192, 5 epochs, fixed learning rate 1e-3 (rsl-rl-lib's starting rate; 3e-4
+  learned more slowly on obstacle-free ``PA10AvoidRandom-v1``), gamma 0.99, GAE 0.95, clip 0.2,
   gradient norm 1.0; a (64, 64) tanh actor and critic (stable-baselines3's default network; a
   (128, 128) one halves the rate on 2 cores); truncations bootstrapped from the value of the last
   observation (``terminal_observation``, ``TimeLimit.truncated``). ``ppo`` starts at std
   ``exp(-3) = 0.05`` of the velocity limits, below the DANN's typical |action| on the first joints
   (issue 20); ``ppo-residual`` is the named agent's residual (scale 0.05, base unseen) at std
   ``exp(-1)``.
-- ``sac``, ``td3``, ``sac-residual``: 64 envs, one update round per vector step of
-  ``gradient_steps = 2`` gradient steps on batches of 2048: an update-to-data ratio of
-  ``2 / 64 = 1/32`` gradient steps per transition, each transition drawn ``2 * 2048 / 64 = 64``
-  times on average while it is in the buffer; buffer 300,000, 10,000 warm-up steps, (256, 256) networks.
+- ``sac``, ``td3``, ``sac-residual``: many envs and large batches, few updates per transition (the
+  parallel form of FastTD3 and parallel SAC, scaled to what 2 CPU cores update): 256 envs, one
+  gradient step on a batch of 1024 per vector step, i.e. an update-to-data ratio of 1/256
+  gradient steps per transition, each transition drawn ``1024 / 256 = 4`` times on average while it
+  is in the buffer; buffer 300,000, 10,000 warm-up steps, (128, 128) networks. More gradient
+  steps per vector step (``gradient_steps``) trade env steps/s for updates (rates in ``BENCHMARKS-training.md``).
 
 Observations are normalised with the project's floored statistics (``normalization="floor"``:
 running mean and variance, the scale never below ``max(std_floor, 1 % of the bound range)``), rewards
@@ -66,7 +69,7 @@ PPO_MINIBATCHES = 4
 MAX_PARALLEL_ENVS = 65_536
 
 _PPO = {
-    "learning_rate": 3e-4,
+    "learning_rate": 1e-3,
     "n_steps": 32,
     "n_epochs": 5,
     "gamma": 0.99,
@@ -79,25 +82,25 @@ _OFF_POLICY = {
     "learning_rate": 3e-4,
     "buffer_size": 300_000,
     "learning_starts": 10_000,
-    "batch_size": 2048,
+    "batch_size": 1024,
     "tau": 0.005,
     "gamma": 0.99,
     "train_freq": 1,
-    "gradient_steps": 2,
+    "gradient_steps": 1,
 }
 
 #: Per agent: ``n_envs``, ``net_arch``, ``log_std_init`` and the stable-baselines3 ``hyperparameters``.
 PARALLEL_DEFAULTS: dict[str, dict[str, Any]] = {
     "ppo": {"n_envs": 1024, "net_arch": (64, 64), "log_std_init": -3.0, "hyperparameters": _PPO},
     "ppo-residual": {"n_envs": 1024, "net_arch": (64, 64), "log_std_init": -1.0, "hyperparameters": _PPO},
-    "sac": {"n_envs": 64, "net_arch": (256, 256), "log_std_init": None, "hyperparameters": _OFF_POLICY},
+    "sac": {"n_envs": 256, "net_arch": (128, 128), "log_std_init": None, "hyperparameters": _OFF_POLICY},
     "td3": {
-        "n_envs": 64,
-        "net_arch": (256, 256),
+        "n_envs": 256,
+        "net_arch": (128, 128),
         "log_std_init": None,
         "hyperparameters": {**_OFF_POLICY, "learning_rate": 1e-3, "policy_delay": 2},
     },
-    "sac-residual": {"n_envs": 64, "net_arch": (256, 256), "log_std_init": None, "hyperparameters": _OFF_POLICY},
+    "sac-residual": {"n_envs": 256, "net_arch": (128, 128), "log_std_init": None, "hyperparameters": _OFF_POLICY},
 }
 
 #: The residual settings of the named residual agents (``agents.agent_names``).
@@ -181,7 +184,7 @@ class ParallelConfig:
     std_floor: float = 0.01
     normalize_reward: bool | None = None
     eval_every: int | None = None
-    eval_episodes: int = 16
+    eval_episodes: int = 8
     checkpoint_every: int | None = None
     torch_threads: int = 1
     device: str = "auto"
