@@ -378,8 +378,8 @@ def plot_curve(rows: list[dict[str, str]], zero: float, dann: float, path: Path)
     ax.plot(
         [int(r["timesteps"]) for r in rows], [float(r["return_mean"]) for r in rows], marker="o", label="ppo (parallel)"
     )
-    ax.axhline(zero, color="grey", linestyle="--", label="zero velocity")
-    ax.axhline(dann, color="black", linestyle=":", label="DANN")
+    ax.axhline(zero, color="grey", linestyle="--", label="zero velocity (held-out seeds)")
+    ax.axhline(dann, color="black", linestyle=":", label="DANN (held-out seeds)")
     ax.set_xlabel("env steps")
     ax.set_ylabel("mean validation return")
     ax.set_title(f"{ENV_ID} without obstacles")
@@ -492,9 +492,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         lines += [
             "",
-            f"Highest CPU-time rate in this run: {best} ({libraries[best]['cpu'] / reference:.2f}x SB3's). The update "
-            "(the same tanh MLPs and Adam in torch in all three) takes most of an iteration, so the libraries' own "
-            "overheads weigh little; stable-baselines3 is kept unless another library is clearly faster, since a "
+            f"Highest CPU-time rate in this run: {best} ({libraries[best]['cpu'] / reference:.2f}x SB3's). "
+            "stable-baselines3 is kept unless another library is clearly faster, since a "
             "faster one would also need its models converted and, for the off-policy agents, a second library.",
             "",
         ]
@@ -523,8 +522,8 @@ def main(argv: list[str] | None = None) -> int:
     for record in off:
         h = record["config"].hyperparameters
         label = (
-            f"`{record['agent']}` ({record['config'].n_envs} envs, {h['gradient_steps']} gradient steps of "
-            f"{h['batch_size']} per vector step)"
+            f"`{record['agent']}` ({record['config'].n_envs} envs, {h['gradient_steps']} gradient "
+            f"step{'s' if h['gradient_steps'] != 1 else ''} on a batch of {h['batch_size']} per vector step)"
         )
         lines.append(rates_row(label, record, plain_rate))
     h = off[0]["config"].hyperparameters
@@ -556,16 +555,20 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(
             f"| {row['timesteps']} | {float(row['return_mean']):.1f} | {float(row['rms_tracking_error_mean']):.4f} |"
         )
-    verdict = "beats" if scores["agent"] > scores["zero"] else "does not beat"
+    beats = scores["agent"] > scores["zero"]
+    reason = (
+        ""
+        if beats
+        else " v1's tracking reward `1 - tanh(e / 0.05)` is flat beyond a few centimetres, where the zero policy's "
+        "error lies (issue 20), so most of an episode gives little signal; the v2 reward addresses that."
+    )
     lines += [
         "",
         f"On {args.test_episodes} held-out test scenarios of the same distribution (seeds {TEST_SEED}..."
         f"{TEST_SEED + args.test_episodes - 1}), the saved model (loaded with `agents.models.load_policy`) returns "
         f"{scores['agent']:.1f}, the zero-velocity policy {scores['zero']:.1f}, the DANN {scores['dann']:.1f}: "
-        f"normalised score (R - R_zero) / (R_dann - R_zero) = {scores['score_norm']:.3f}; PPO {verdict} the "
-        "zero-velocity policy at this budget. v1's tracking reward `1 - tanh(e / 0.05)` is flat beyond a few "
-        "centimetres, where the zero policy's error lies (issue 20), so most of an episode gives little signal; "
-        "the v2 reward addresses that.",
+        f"normalised score (R - R_zero) / (R_dann - R_zero) = {scores['score_norm']:.3f}; PPO "
+        f"{'beats' if beats else 'does not beat'} the zero-velocity policy at this budget.{reason}",
         "",
     ]
     Path(args.out).write_text("\n".join(lines) + "\n")
