@@ -70,6 +70,7 @@ class ArmRenderer:
         elevation: float = 20.0,
         azimuth: float = 40.0,
     ) -> None:
+        self._arguments = (width, height, danger_distance, human, limits, elevation, azimuth)
         self.width, self.height = int(width), int(height)
         self.danger_distance = float(danger_distance)
         self.limits = limits
@@ -100,6 +101,15 @@ class ArmRenderer:
         self._build()
         if self._window:
             self._plt.show(block=False)
+
+    def __getstate__(self) -> dict:
+        """What a copy needs: the constructor's arguments. The figure, its cached background (a
+        matplotlib ``BufferRegion``, which cannot be pickled) and the window are made anew."""
+        return {"arguments": self._arguments}
+
+    def __setstate__(self, state: dict) -> None:
+        """A fresh renderer with the same arguments (its first frame redraws the scene)."""
+        self.__init__(*state["arguments"])
 
     # ------------------------------------------------------------------------------------------
     def _build(self) -> None:

@@ -72,6 +72,7 @@ __all__ = [
     "PredictPolicy",
     "RandomPolicy",
     "episode_metrics",
+    "normalised_score",
     "run_episode",
     "run_vector_episodes",
     "summarize",
@@ -374,6 +375,21 @@ def episode_metrics(record: EpisodeRecord) -> EpisodeMetrics:
         action_smoothness=float(np.mean(np.linalg.norm(da, axis=-1))) if len(da) else 0.0,
         compute_time_per_step=float(np.mean(record.compute_time)) if len(record.compute_time) else 0.0,
     )
+
+
+def normalised_score(value, zero, reference):
+    """``(R - R_zero) / (R_ref - R_zero)``: 0 for the zero-velocity policy, 1 for the reference (the DANN).
+
+    The one normalisation every learned result is reported in, with the zero-velocity policy's and
+    the reference's returns on the same scenarios. Works on floats and arrays alike.
+
+    Raises:
+        ValueError: where the reference does not score above the zero policy (the scale is undefined).
+    """
+    zero, reference = np.asarray(zero, dtype=float), np.asarray(reference, dtype=float)
+    if np.any(reference <= zero):
+        raise ValueError(f"reference return must exceed the zero policy's, got {reference} against {zero}")
+    return (np.asarray(value, dtype=float) - zero) / (reference - zero)
 
 
 def summarize(metrics: list[EpisodeMetrics]) -> dict[str, dict[str, float]]:

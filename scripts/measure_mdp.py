@@ -33,7 +33,7 @@ from baselines.policy import make_policy
 from pa10_gym.env import DEFAULT_REWARD
 from pa10_gym.files import write_json, write_text
 from pa10_gym.reward import REWARD_TERMS
-from pa10_gym.scoring import METRICS, RandomPolicy, episode_metrics, run_vector_episodes, summarize
+from pa10_gym.scoring import METRICS, RandomPolicy, episode_metrics, normalised_score, run_vector_episodes, summarize
 from pa10_gym.suites import HANDICAP_SWEEPS, V2_SUITES, Suite
 from pa10_gym.tasks import make_task
 from pa10_gym.vector_env import PA10AvoidVectorEnv
@@ -167,11 +167,6 @@ def score(suite: Suite, name: str, seeds: list[int], **extra) -> dict[str, float
     return {key: float(summary[key]["mean"]) for key in CALIBRATION_METRICS}
 
 
-def normalised(value: float, zero: float, dann: float) -> float:
-    """``(R - R_zero) / (R_dann - R_zero)``: 0 for standing still, 1 for the DANN."""
-    return (value - zero) / (dann - zero)
-
-
 def run_calibration(
     episodes: int, sweep_episodes: int, seed: int, out: str | None, doc: str | None, readme: str | None = None
 ) -> dict:
@@ -185,7 +180,9 @@ def run_calibration(
         suites[name] = {policy: score(suite, policy, suite_seeds) for policy in ANCHORS}
         zero, dann = suites[name]["zero"]["episode_return"], suites[name]["dann"]["episode_return"]
         for policy in ANCHORS:
-            suites[name][policy]["score_norm"] = normalised(suites[name][policy]["episode_return"], zero, dann)
+            suites[name][policy]["score_norm"] = float(
+                normalised_score(suites[name][policy]["episode_return"], zero, dann)
+            )
         print(f"calibrated {name} ({time.time() - started:.0f} s)", file=sys.stderr)
     sweep_seeds = list(range(seed, seed + sweep_episodes))
     sweeps: dict[str, list[dict[str, float]]] = {}
@@ -194,7 +191,7 @@ def run_calibration(
         zero = score(base, "zero", sweep_seeds)["episode_return"]
         rows = [dict(score(base, "dann", sweep_seeds, **{sweep.argument: size}), size=size) for size in sweep.sizes]
         for row in rows:  # the first size is the handicap's off value
-            row["score_norm"] = normalised(row["episode_return"], zero, rows[0]["episode_return"])
+            row["score_norm"] = float(normalised_score(row["episode_return"], zero, rows[0]["episode_return"]))
         sweeps[name] = rows
         print(f"swept {name} ({time.time() - started:.0f} s)", file=sys.stderr)
     result = {

@@ -194,3 +194,41 @@ def test_human_mode_opens_a_window_where_a_display_exists(tmp_path):
     assert backend.lower() == "tkagg" and figures == "1" and window == "Tk"
     assert out.stdout.split()[3] == "0"  # close() closed the window
     assert "cannot open a window" not in out.stderr
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_envs_pickle_and_deepcopy_after_rendering_and_the_copies_render_the_same_frame(vector):
+    """A rendered env holds a matplotlib figure and a cached background (unpicklable): copies get fresh ones."""
+    import copy
+    import pickle
+
+    if vector:
+        env = gym.make_vec("PA10AvoidRandom-v2", num_envs=2, vectorization_mode="vector_entry_point",
+                           render_mode="rgb_array")  # fmt: skip
+        env.reset(seed=0)
+        env.step(np.zeros((2, 7), np.float32))
+    else:
+        env = gym.make("PA10AvoidRandom-v2", render_mode="rgb_array")
+        env.reset(seed=0)
+        env.step(np.zeros(7, np.float32))
+    frame = env.render()
+    for twin in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        np.testing.assert_array_equal(twin.render(), frame)
+        twin.close()
+
+
+def test_gymnasiums_record_video_writes_an_episode_video(tmp_path):
+    pytest.importorskip("moviepy", reason="RecordVideo needs moviepy (the video extra)")
+    env = gym.wrappers.RecordVideo(
+        gym.make("PA10AvoidRandom-v2", render_mode="rgb_array", max_episode_steps=30),
+        str(tmp_path / "videos"),
+        name_prefix="pa10",
+    )
+    env.reset(seed=0)
+    for _ in range(30):
+        *_, terminated, truncated, _ = env.step(np.zeros(7, np.float32))
+        if terminated or truncated:
+            break
+    env.close()
+    videos = sorted((tmp_path / "videos").glob("pa10-episode-0.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
