@@ -8,9 +8,10 @@ A policy name is one of
   controller everywhere (rollouts, suites, residual bases);
 - ``random``: uniform random actions (:class:`~pa10_gym.scoring.RandomPolicy`), seeded;
 - the path of a saved agent, ``*.zip``, loaded by :func:`agents.models.policy.load_policy`;
-- the path of a controller configuration, ``*.json``: a controller with options, as
+- the path of a controller configuration, ``*.json``: any controller with options, as
   ``pa10-gym tune --agent dann`` writes it (``{"policy": "dann", "formulation": {...},
-  "network": {...}}``), read by :func:`load_controller_config`.
+  "network": {...}}``; ``{"policy": "qp"}`` is the ``qp`` controller; ``network`` applies to the
+  annealing network's variants only), read by :func:`load_controller_config`.
 
 The command line and the library call the same functions; an unknown name raises
 :class:`~pa10_gym.errors.ConfigurationError` naming the parameter, the accepted names and the name
@@ -103,7 +104,10 @@ def make_configured_controller(config: Mapping[str, Any], env: Any) -> PredictPo
         ConfigurationError: for an invalid configuration or option.
     """
     config = check_controller_config(config)
-    return make_policy(config["policy"], env, formulation=config["formulation"], network=config["network"])
+    # An empty network table is no network option: every controller, not only the annealing network's
+    # variants, takes a configuration such as ``{"policy": "qp"}``.
+    network = config["network"] or None
+    return make_policy(config["policy"], env, formulation=config["formulation"], network=network)
 
 
 def check_policy_name(name: str, parameter: str = "policy") -> str:
