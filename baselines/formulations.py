@@ -37,12 +37,16 @@ import numpy as np
 
 from baselines import compiled_qp
 from pa10_gym import compiled_step
-from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
+from pa10_gym.errors import ConfigurationError, ShapeError, check_in_range, check_positive
+from pa10_gym.reward import MAX_LENGTH
 from pa10_gym.robot import PA10_7C, FrameKinematics, RobotModel, cross
 from pa10_gym.state import DANGER_DISTANCE, KinematicState
 
 __all__ = [
     "DISCRETE_FEEDBACK_GAIN",
+    "MAX_DANGER_DISTANCE",
+    "MAX_ESCAPE_SPEED",
+    "MAX_GAIN",
     "MIN_DISTANCE",
     "SCHEMES",
     "CriticalPoints",
@@ -67,6 +71,14 @@ DISCRETE_FEEDBACK_GAIN = 20.0
 #: keeps a constraint along the geometry's fallback direction instead of a zero row.
 MIN_DISTANCE = 1e-6
 
+#: Largest danger-zone depth ``d_T`` [m] (the env's cap, :data:`pa10_gym.reward.MAX_LENGTH`): the arm is 1.3 m long.
+MAX_DANGER_DISTANCE = MAX_LENGTH
+#: Largest feedback or joint-limit gain [1/s]: ``2 / dt`` at the env's smallest period (1e-5 s), beyond
+#: which the error map ``e <- (1 - K dt) e`` of a controller stepped at any allowed period diverges.
+MAX_GAIN = 2e5
+#: Largest escape speed [m/s] of eq. (4): above what any joint of the PA10-7C can give a link point.
+MAX_ESCAPE_SPEED = 10.0
+
 #: Critical points whose escape Jacobian ``|J_C^T n|`` is below this [m/rad] cannot be moved by any
 #: joint (the base link, the shoulder point); their rows are left out and flagged.
 MIN_ESCAPE_GAIN = 1e-9
@@ -77,12 +89,15 @@ class FormulationOptions:
     """Options shared by all schemes.
 
     Args:
-        danger_distance: safety threshold ``d_T`` [m], > 0: pairs with clearance below it enter.
-        feedback_gain: task-space gain ``K`` [1/s], >= 0, in ``r_dot = r_dot_d + K (r_d - r_E)``.
-        joint_limit_gain: gain ``k`` [1/s], > 0, folding the position limits into the velocity
-            bounds; ``None`` (the paper) uses the velocity limits alone.
+        danger_distance: safety threshold ``d_T`` [m], in (0, :data:`MAX_DANGER_DISTANCE`]: pairs with
+            clearance below it enter.
+        feedback_gain: task-space gain ``K`` [1/s], in [0, :data:`MAX_GAIN`], in
+            ``r_dot = r_dot_d + K (r_d - r_E)``.
+        joint_limit_gain: gain ``k`` [1/s], in (0, :data:`MAX_GAIN`], folding the position limits into
+            the velocity bounds; ``None`` (the paper) uses the velocity limits alone.
         velocity_bounds: whether the bounds ``eta-, eta+`` apply; ``False`` makes them infinite.
-        escape_speed: speed ``v_esc`` [m/s], >= 0, assigned to critical points by ``escape`` (eq. 4).
+        escape_speed: speed ``v_esc`` [m/s], in [0, :data:`MAX_ESCAPE_SPEED`], assigned to critical
+            points by ``escape`` (eq. 4).
         obstacle_velocity: whether obstacle velocities enter the rows (moving obstacles).
     """
 
@@ -95,10 +110,12 @@ class FormulationOptions:
 
     def __post_init__(self) -> None:
         check_positive("danger_distance", self.danger_distance)
-        check_non_negative("feedback_gain", self.feedback_gain)
-        check_non_negative("escape_speed", self.escape_speed)
+        check_in_range("danger_distance", self.danger_distance, 0.0, MAX_DANGER_DISTANCE, "m")
+        check_in_range("feedback_gain", self.feedback_gain, 0.0, MAX_GAIN, "1/s")
+        check_in_range("escape_speed", self.escape_speed, 0.0, MAX_ESCAPE_SPEED, "m/s")
         if self.joint_limit_gain is not None:
             check_positive("joint_limit_gain", self.joint_limit_gain)
+            check_in_range("joint_limit_gain", self.joint_limit_gain, 0.0, MAX_GAIN, "1/s")
         for name in ("velocity_bounds", "obstacle_velocity"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigurationError(f"{name} must be a bool, got {getattr(self, name)!r}")

@@ -54,7 +54,7 @@ from baselines.exact import EqualityController, QPController
 from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions, Scheme
 from baselines.results import Controller, ControlResult
 from pa10_gym.actions import ActionMap
-from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
+from pa10_gym.errors import ConfigurationError, ShapeError, check_in_range, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.state import DANGER_DISTANCE
@@ -62,6 +62,7 @@ from pa10_gym.state import DANGER_DISTANCE
 __all__ = [
     "CONTROLLER_NAMES",
     "DANN_FLOOR",
+    "NETWORK_RANGES",
     "ControllerPolicy",
     "EnvSettings",
     "controller_options",
@@ -332,8 +333,9 @@ def make_controller(
 
     Raises:
         ConfigurationError: for an unknown name, an option the controller does not take (the message
-            says where a formulation or network field belongs), or ``network`` for a controller without
-            an annealing network.
+            says where a formulation or network field belongs), ``network`` for a controller without
+            an annealing network, a network option outside :data:`NETWORK_RANGES`, or a feedback gain
+            ``K`` with ``K dt >= 2`` at the env's period ``dt``.
     """
     entry = _entry(name)
     settings = EnvSettings() if settings is None else settings
@@ -352,7 +354,33 @@ def make_controller(
         raise ConfigurationError(f"network options apply to the annealing network (dann, dann-eq10), got {name!r}")
     defaults = {"danger_distance": settings.danger_distance, "feedback_gain": DISCRETE_FEEDBACK_GAIN}
     formulation_options = FormulationOptions(**{**defaults, **_group("formulation", formulation, FormulationOptions)})
-    return entry.build(settings, formulation_options, _group("network", network, AnnealingNetwork), options)
+    _check_stepped_gain(formulation_options.feedback_gain, settings.dt)
+    network_options = _group("network", network, AnnealingNetwork)
+    for key, value in network_options.items():
+        if key in NETWORK_RANGES:
+            check_in_range(f"network {key}", value, *NETWORK_RANGES[key])
+    return entry.build(settings, formulation_options, network_options, options)
+
+
+#: Ranges of the annealing network's numeric options given to :func:`make_controller` (a controller
+#: configuration file is untrusted input): ``(low, high, unit)``. Beyond them the network's weights and
+#: time constants leave what its substep integration resolves in float64 (``dann-floor`` uses gamma 1e5).
+NETWORK_RANGES: dict[str, tuple[float, float, str]] = {
+    "epsilon": (1e-12, 1.0, "s"),
+    "alpha": (0.0, 1e6, ""),
+    "gamma": (1e-12, 1e8, ""),
+    "min_clearance": (1e-12, 1.0, "m"),
+    "floor": (0.0, 1e3, ""),
+}
+
+
+def _check_stepped_gain(gain: float, period: float) -> None:
+    """Refuse a task-space gain ``K`` with ``K dt >= 2``: the stepped error map ``e <- (1 - K dt) e`` diverges."""
+    if gain * period >= 2.0:
+        raise ConfigurationError(
+            f"formulation feedback_gain must be below 2 / dt = {2.0 / period:g} 1/s for a controller stepped every "
+            f"dt = {period:g} s (the tracking error map e <- (1 - K dt) e diverges beyond), got {gain!r}"
+        )
 
 
 def observation_changer(env: Any) -> str | None:

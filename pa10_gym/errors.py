@@ -80,7 +80,10 @@ def check_integer(name: str, value: int, low: int, high: int | None = None) -> i
 def _as_real(name: str, value: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ConfigurationError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond float range, e.g. 10**400
+        raise ConfigurationError(f"{name} must be finite, got an integer of {len(str(abs(value)))} digits") from None
     if not np.isfinite(v):
         raise ConfigurationError(f"{name} must be finite, got {value!r}")
     return v

@@ -61,3 +61,35 @@ def test_the_command_line_takes_a_qp_configuration_as_a_policy(tmp_path, capsys)
         data.pop("policy")
         data["metrics"].pop("compute_time_per_step")
     assert file_metrics == name_metrics and file_metrics["metrics"]["length"] == 15
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"formulation": {"feedback_gain": 1e300}}, r"feedback_gain must lie in \[0, 200000\] 1/s, got 1e\+300"),
+        ({"formulation": {"feedback_gain": 10**400}}, r"feedback_gain must be finite, got an integer of 401 digits"),
+        ({"formulation": {"feedback_gain": 250.0}}, r"feedback_gain must be below 2 / dt = 200 1/s .* got 250.0"),
+        ({"formulation": {"danger_distance": 1e300}}, r"danger_distance must lie in \[0, 10\] m, got 1e\+300"),
+        ({"formulation": {"escape_speed": 1e300}}, r"escape_speed must lie in \[0, 10\] m/s, got 1e\+300"),
+        ({"formulation": {"joint_limit_gain": 1e300}}, r"joint_limit_gain must lie in \[0, 200000\] 1/s"),
+        ({"network": {"gamma": 1e300}}, r"network gamma must lie in \[1e-12, 1e\+08\], got 1e\+300"),
+        ({"network": {"epsilon": 5.0}}, r"network epsilon must lie in \[1e-12, 1\] s, got 5.0"),
+        ({"network": {"floor": float("inf")}}, r"network floor must be finite, got inf"),
+    ],
+)
+def test_physical_options_outside_their_ranges_are_one_line_errors(tmp_path, capsys, data, message):
+    """Case 11: ``feedback_gain=1e300`` (and the other physical options) was accepted silently."""
+    path = _file(tmp_path, {"policy": "dann", **data})
+    with pytest.raises(ConfigurationError, match=message):
+        make_named_policy(path, gym.make("PA10Avoid-v1"))
+    assert main(["rollout", "--policy", path, "--max-steps", "2", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("pa10-gym: error: ") and "Traceback" not in err
+
+
+def test_the_stability_limit_follows_the_control_period(tmp_path):
+    """``K dt < 2``: 150 1/s is fine at dt = 0.01 s and refused at a control period of 0.02 s (frame_skip 2)."""
+    path = _file(tmp_path, {"policy": "dann", "formulation": {"feedback_gain": 150.0}})
+    make_named_policy(path, gym.make("PA10Avoid-v2"))
+    with pytest.raises(ConfigurationError, match=r"below 2 / dt = 100 1/s .* dt = 0.02 s"):
+        make_named_policy(path, gym.make("PA10Avoid-v2", frame_skip=2))
