@@ -4,11 +4,14 @@ The page shows the arm in 3-D with the obstacles (spheres at scale), their dange
 depth ``d_T``), the desired path and the end-effector trail; a time slider and a play button step
 through the episode, and the tracking-error and minimum-clearance timelines below carry a cursor
 that follows the slider (clicking a timeline jumps there). plotly.js is embedded in the file, so
-it opens offline. plotly is imported only here (``pip install 'pa10-gym[replay]'``).
+it opens offline and fetches nothing: every user-given string (the title) is HTML-escaped before
+plotly renders it, so a policy file named like markup stays text. plotly is imported only here
+(``pip install 'pa10-gym[replay]'``).
 """
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -278,7 +281,9 @@ def build_replay(data: ReplayData) -> Any:
     animate = {"frame": {"duration": 0, "redraw": True}, "mode": "immediate", "transition": {"duration": 0}}
     play = {"frame": {"duration": 40, "redraw": True}, "fromcurrent": True, "transition": {"duration": 0}}
     fig.update_layout(
-        title={"text": data.title, "x": 0.5},
+        # plotly renders a subset of HTML in text (spans with styles, links); the title is user-given (a
+        # policy's file name), so it is escaped and shown as the characters it holds
+        title={"text": html.escape(data.title, quote=False), "x": 0.5},
         height=980,
         margin={"l": 40, "r": 20, "t": 50, "b": 30},
         legend={"orientation": "h", "y": 1.02, "x": 0.0},

@@ -221,3 +221,39 @@ def test_the_browser_probe_reports_errors_and_a_missing_plot(tmp_path):
     assert found, dom.stdout[-1500:]
     errors = _probe_json(found.group(1))["errors"]
     assert any("notDefined" in e for e in errors) and "no plot" in errors
+
+
+#: A policy file name that is markup with a style that fetches an image (issue 23, case 10).
+HOSTILE_NAME = 'p<span style="background:url(http://x.invalid/a.png)">S</span>.json'
+
+
+def _net_log_of(tmp_path: Path, page: Path) -> tuple[str, str]:
+    """The page's DOM after loading, and Chromium's network log of the load (every request and lookup)."""
+    log = tmp_path / f"net-{len(list(tmp_path.glob('net-*')))}.json"
+    dom = _browser(tmp_path, page, f"--log-net-log={log}", "--dump-dom")
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    return dom.stdout, log.read_text()
+
+
+def test_a_hostile_policy_name_is_shown_as_text_and_the_replay_fetches_nothing(tmp_path, monkeypatch):
+    """The replay's title (the policy's file name) is escaped: no request to the name's host, the name shown as is."""
+    from agents.cli import main
+
+    policy = tmp_path / HOSTILE_NAME  # the name's slashes make folders
+    policy.parent.mkdir(parents=True)
+    policy.write_text(json.dumps({"policy": "zero"}))
+    page = tmp_path / "replay.html"
+    argv = ["rollout", "--policy", str(policy), "--max-steps", "5", "--out", str(tmp_path / "out"), "--html", str(page)]
+    assert main(argv) == 0
+    dom, net = _net_log_of(tmp_path, page)
+    assert "x.invalid" not in net  # neither a lookup nor a request of the name's host
+    shown = re.search(r'<text class="gtitle"[^>]*>(.*?)</text>', dom, re.S)
+    assert shown and html.unescape(shown.group(1)) == f"{policy} on PA10Avoid-v1 (seed 0)"
+
+    # The check has teeth: the same title unescaped makes the page fetch from the name's host.
+    import pa10_gym.replay
+
+    monkeypatch.setattr(pa10_gym.replay, "html", type("Raw", (), {"escape": staticmethod(lambda text, quote: text)}))
+    record, env = _episode("PA10Avoid-v1", 5, policy="zero")
+    raw = write_replay(tmp_path / "raw.html", replay_data(record, env.scenario, env.robot, 0.05, title=HOSTILE_NAME))
+    assert "x.invalid/a.png" in _net_log_of(tmp_path, raw)[1]
