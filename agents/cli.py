@@ -14,10 +14,12 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shlex
 import sys
 import time
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import gymnasium as gym
@@ -54,20 +56,22 @@ def _command(args: argparse.Namespace) -> str:
     return "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
 
 
-def _start_output(args: argparse.Namespace) -> Path:
-    """Check ``--out`` before computing and mark it ``running`` (an earlier manifest no longer vouches for it)."""
-    out = files.check_output_folder(args.out, "--out")
-    files.write_manifest(out, status="running", command=_command(args), files=[])
-    return out
+@contextlib.contextmanager
+def _output(args: argparse.Namespace) -> Iterator[Path]:
+    """Check and lock ``--out`` before computing, and mark it ``running`` (an earlier manifest no longer vouches
+    for it); the lock (:func:`pa10_gym.files.output_lock`) is held until the block ends."""
+    with files.output_lock(args.out, "--out", _command(args)) as out:
+        files.write_manifest(out, status="running", command=_command(args), files=[])
+        yield out
 
 
 def cmd_rollout(args: argparse.Namespace) -> int:
     """Run one episode and write ``rollout.png``, ``timeseries.png`` and ``metrics.json`` (:mod:`agents.rollout`)."""
     from agents.rollout import ROLLOUT_FILES, write_rollout
 
-    out = _start_output(args)
-    m = write_rollout(args.env, args.policy, args.seed, out, max_steps=args.max_steps, html=args.html)
-    files.write_manifest(out, status="complete", command=_command(args), files=ROLLOUT_FILES)
+    with _output(args) as out:
+        m = write_rollout(args.env, args.policy, args.seed, out, max_steps=args.max_steps, html=args.html)
+        files.write_manifest(out, status="complete", command=_command(args), files=ROLLOUT_FILES)
     error, clearance = METRICS["max_tracking_error"], METRICS["min_clearance"]
     print(
         f"{args.policy} on {args.env}: {m.length} steps, return {m.episode_return:.2f}, {error.title} "
@@ -82,12 +86,18 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction.experiments`)."""
     from baselines.reproduction.experiments import run_reproduction
 
-    docs = files.check_output_folder(args.docs, "--docs") if args.docs else None
-    out = _start_output(args)
-    start = time.time()
-    with activity("reproducing the paper's simulation study"):
-        metrics = run_reproduction(out, docs=docs, quick=args.quick)
-    files.write_manifest(out, status="complete", command=_command(args))
+    with contextlib.ExitStack() as held:
+        docs = None
+        if args.docs:
+            same = Path(args.docs).resolve() == Path(args.out).resolve()  # then the lock of --out covers it
+            docs = (
+                Path(args.docs) if same else held.enter_context(files.output_lock(args.docs, "--docs", _command(args)))
+            )
+        out = held.enter_context(_output(args))
+        start = time.time()
+        with activity("reproducing the paper's simulation study"):
+            metrics = run_reproduction(out, docs=docs, quick=args.quick)
+        files.write_manifest(out, status="complete", command=_command(args))
     shown = [METRICS[name] for name in ("max_tracking_error", "min_clearance", "danger_time")]
     columns = ("run", *(m.label() for m in shown), "final joint speed [rad/s]", "wall time [s]")
     rows = [
@@ -142,10 +152,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """Score one policy on one suite; write ``episodes.csv`` and ``summary.json``; print the summary."""
     from agents.evaluation import evaluate_policy, write_suite_result
 
-    out = _start_output(args)
-    result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
-    episodes_path, summary_path = write_suite_result(result, out)
-    files.write_manifest(out, status="complete", command=_command(args), files=[episodes_path, summary_path])
+    with _output(args) as out:
+        result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
+        episodes_path, summary_path = write_suite_result(result, out)
+        files.write_manifest(out, status="complete", command=_command(args), files=[episodes_path, summary_path])
     rows = [(key, s["mean"], s["std"], s["worst"]) for key, s in result.summary.items() if key != "collision"]
     title = f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}"
     print_summary(title, ("metric", "mean", "std", "worst"), rows, (episodes_path, summary_path))

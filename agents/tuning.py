@@ -34,7 +34,7 @@ from typing import Any
 from agents.agent_names import AGENT_NAMES, AGENTS
 from agents.config import TrainConfig
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import write_json, write_text
+from pa10_gym.files import output_lock, write_json, write_text
 
 __all__ = ["TUNABLE", "TUNED_METHODS", "TuneConfig", "TuneResult", "sample_dann", "sample_hyperparameters", "tune"]
 
@@ -302,10 +302,14 @@ def tune(tune_config: TuneConfig) -> TuneResult:
     Raises:
         ConfigurationError: when a resumed study's settings differ, or when no trial completed.
     """
+    with output_lock(tune_config.out, "out"):
+        return _tune(tune_config)
+
+
+def _tune(tune_config: TuneConfig) -> TuneResult:
     import optuna
 
     out = Path(tune_config.out)
-    out.mkdir(parents=True, exist_ok=True)
     study = _study(tune_config, out)
     finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
     done = len(study.get_trials(deepcopy=False, states=finished))

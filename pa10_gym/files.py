@@ -1,4 +1,4 @@
-"""Atomic output files and the ``manifest.json`` of an output folder.
+"""Atomic output files, the ``manifest.json`` and the lock of an output folder, and the configuration reader.
 
 Every file is written under a temporary name in its destination folder (``.partial-<name>``)
 and renamed into place with :func:`os.replace`, so a reader sees either the old file or the
@@ -6,18 +6,25 @@ complete new one, never a truncated file. A folder's ``manifest.json`` is writte
 records the status, the command, package versions and every file with its size and SHA-256,
 so a folder whose manifest is missing, says ``"running"``, or lists files that differ from what
 is on disk is recognisably incomplete.
+
+A command that writes into an output folder holds the folder's lock (:func:`output_lock`) while
+it does: a second writer is refused at once, naming the holder, so two runs never mix their files
+in one folder. The lock is the kernel's advisory ``flock`` on :data:`LOCK`, so it dies with its
+process: the file a killed writer leaves behind is stale and the next writer takes it over.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
 import os
 import platform
+import socket
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, Literal
 
@@ -26,6 +33,7 @@ import numpy as np
 from pa10_gym.errors import ConfigurationError
 
 __all__ = [
+    "LOCK",
     "MANIFEST",
     "PARTIAL_PREFIX",
     "OutputError",
@@ -33,6 +41,7 @@ __all__ = [
     "check_output_folder",
     "file_entry",
     "json_ready",
+    "output_lock",
     "read_config_file",
     "read_manifest",
     "write_bytes",
@@ -47,6 +56,8 @@ __all__ = [
 MANIFEST = "manifest.json"
 #: Prefix of the temporary name a file is written under before it is renamed into place.
 PARTIAL_PREFIX = ".partial-"
+#: Name of the lock file of an output folder (:func:`output_lock`); never listed in a manifest.
+LOCK = ".pa10-gym.lock"
 
 
 class OutputError(ConfigurationError):
@@ -173,7 +184,9 @@ def write_manifest(
         raise ConfigurationError(f"status must be 'complete' or 'running', got {status!r}")
     if files is None:
         paths = sorted(
-            p for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST and not p.name.startswith(PARTIAL_PREFIX)
+            p
+            for p in folder.rglob("*")
+            if p.is_file() and p.name not in (MANIFEST, LOCK) and not p.name.startswith(PARTIAL_PREFIX)
         )
     else:
         paths = sorted({(folder / p) if not Path(p).is_absolute() else Path(p) for p in files})
@@ -258,3 +271,73 @@ def check_output_folder(folder: str | Path, name: str = "out") -> Path:
     except OSError as error:
         raise OutputError(f"{name} must be a writable folder, got {folder} ({error.strerror or error})") from error
     return folder
+
+
+def _holder(descriptor: int) -> str:
+    """What the lock file open at ``descriptor`` says about its holder (pid, host, command, start)."""
+    try:
+        os.lseek(descriptor, 0, os.SEEK_SET)
+        data = json.loads(os.read(descriptor, 4096) or b"{}")
+        return f"pid {data['pid']} on {data['host']} since {data['since']}: {data['command']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "a process that has not written its name yet"
+
+
+@contextlib.contextmanager
+def output_lock(folder: str | Path, name: str = "out", command: str | None = None) -> Iterator[Path]:
+    """Hold the lock of the output folder ``folder`` while the ``with`` block writes into it.
+
+    The folder is checked and created first (:func:`check_output_folder`). The lock is an exclusive,
+    non-blocking ``flock`` on ``folder/.pa10-gym.lock`` (:data:`LOCK`), which records the holder's pid,
+    host, command and start time; it is released and the file removed when the block ends, however
+    it ends. The kernel drops the ``flock`` of a process that dies, so a lock file left by a killed
+    writer is stale: the next writer takes it over. Only one holder per folder, also within one
+    process (a second ``output_lock`` of a held folder is refused like another process's).
+
+    Args:
+        folder: the output folder.
+        name: the option that gave it, for the message (e.g. ``"--out"``).
+        command: the holder's command line, for the message a second writer gets (default: ``sys.argv``).
+
+    Yields:
+        ``folder`` as a ``Path``.
+
+    Raises:
+        OutputError: ``"<name> <folder> is in use by pid N on HOST since T: COMMAND; ..."`` while
+            another writer holds the folder, or if ``folder`` cannot be a writable folder.
+    """
+    import fcntl  # POSIX; only where an output folder is locked
+
+    folder = check_output_folder(folder, name)
+    path = folder / LOCK
+    while True:
+        descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _holder(descriptor)
+            os.close(descriptor)
+            raise OutputError(
+                f"{name} {folder} is in use by {holder}; wait until it ends, or choose another {name}"
+            ) from None
+        try:
+            current = os.stat(path).st_ino
+        except FileNotFoundError:
+            current = None
+        if current == os.fstat(descriptor).st_ino:
+            break
+        os.close(descriptor)  # the holder released and removed the file between our open and our flock
+    record = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "since": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "command": command if command is not None else " ".join(sys.argv),
+    }
+    os.ftruncate(descriptor, 0)
+    os.write(descriptor, json.dumps(record).encode())
+    try:
+        yield folder
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()  # while still held: a writer that opened this file before finds it gone and retries
+        os.close(descriptor)  # releases the flock

@@ -39,7 +39,7 @@ from agents.training.checkpoints import (
 )
 from agents.training.curves import evaluate_agent, previous_wall_time, read_rows, write_rows
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import MANIFEST, OutputError, read_manifest, write_json, write_manifest
+from pa10_gym.files import LOCK, MANIFEST, OutputError, output_lock, read_manifest, write_json, write_manifest
 
 __all__ = ["RUN_FILES", "TrainResult", "train"]
 
@@ -146,7 +146,7 @@ def _prepare_fresh_folder(out: Path, overwrite: bool) -> None:
     """Refuse a non-empty run folder unless ``overwrite``; with it, remove an earlier run's files."""
     if out.exists() and not out.is_dir():
         raise OutputError(f"out must be a folder, got the existing file {out}")
-    present = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    present = sorted(p.name for p in out.iterdir() if p.name != LOCK) if out.exists() else []
     if not present:
         return
     if not overwrite:
@@ -186,11 +186,23 @@ def train(
     random generator, and the training envs' actions, which are replayed into fresh envs. Resuming
     a finished run (``total_steps`` reached) changes nothing.
 
+    The run folder is locked (:func:`pa10_gym.files.output_lock`) from the first check to the last
+    file: a second ``train`` (or any writer) of the same folder is refused while this one runs.
+
     Raises:
         ConfigurationError: on ``resume`` without a checkpoint, or with a configuration that
             differs from the saved one in anything but ``total_steps`` and ``progress_bar``.
-        OutputError: on a fresh run into a non-empty folder without ``overwrite``.
+        OutputError: on a fresh run into a non-empty folder without ``overwrite``, or while another
+            writer holds the run folder's lock.
     """
+    with output_lock(config.out, "out"):
+        return _train(config, resume, overwrite, on_evaluation)
+
+
+def _train(
+    config: TrainConfig, resume: bool, overwrite: bool, on_evaluation: Callable[[dict[str, float]], None] | None
+) -> TrainResult:
+    """:func:`train` while its run folder is locked."""
     import torch
 
     torch.set_num_threads(config.torch_threads)
