@@ -324,13 +324,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
         startup_trials=args.startup_trials,
         n_envs=args.n_envs,
         training_task=args.training_task,
-        config_out=args.config_out,
     )
-    result = tune(config)
+    result = tune(config, publish=args.publish, overwrite=args.overwrite)
+    published = "" if result.published is None else f"; published {result.published} and its .trials.csv"
     print(
         f"tuned {config.agent} on {config.env_id}: trials {result.trials}, best validation return "
         f"{result.best_value:.3f} with {result.best_params}; wrote {result.config_path}, "
-        f"{Path(config.out) / 'trials.csv'}"
+        f"{Path(config.out) / 'trials.csv'}{published}"
     )
     return 0
 
@@ -342,9 +342,11 @@ def _add_tune(sub) -> None:
     p = sub.add_parser("tune", help="search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)")
     p.add_argument("--agent", required=True, choices=TUNABLE, help="agent name, or dann for the DANN's K and gamma")
     p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="env id")
-    p.add_argument("--trials", type=int, default=20, help="trials in the study (a resumed study runs the missing ones)")
+    p.add_argument(
+        "--trials", type=int, default=20, help="finished trials of the study (a resumed study runs the missing ones)"
+    )
     p.add_argument("--steps-per-trial", type=int, default=100_000, help="env steps each trial trains for")
-    p.add_argument("--out", default="runs/tune", help="study folder (study.db, trials.csv, trial runs)")
+    p.add_argument("--out", default="runs/tune", help="study folder (study.db, trials.csv, chosen.json, trial runs)")
     p.add_argument("--seed", type=int, default=0, help="run seed of the trials (picks the validation seeds)")
     p.add_argument("--evaluations", type=int, default=4, help="evaluations per trial (the pruner's steps)")
     p.add_argument("--eval-episodes", type=int, default=4, help="validation episodes per evaluation")
@@ -353,7 +355,13 @@ def _add_tune(sub) -> None:
     p.add_argument(
         "--training-task", choices=TRAINING_TASKS, default="env", help="env: the env's task; mixed: static + moving"
     )
-    p.add_argument("--config-out", default=None, help="chosen configuration (default configs/tuned/AGENT-ENV.json)")
+    p.add_argument(
+        "--publish",
+        default=None,
+        help="also publish the chosen configuration to this .json (e.g. configs/tuned/AGENT-ENV.json) and its "
+        "trials beside it; a search with all its trials runs none and only publishes",
+    )
+    p.add_argument("--overwrite", action="store_true", help="let --publish replace files already published there")
     p.set_defaults(func=cmd_tune)
 
 

@@ -9,22 +9,32 @@ The objective is the last evaluation's mean return. ``--agent dann`` tunes the D
 number of trials and the same validation seeds; a trial scores the DANN on them, reporting the
 running mean after each episode (``steps_per_trial`` is not used: nothing is trained).
 
-:func:`tune` writes into ``out``:
+:func:`tune` writes into ``out`` only (holding its lock, :func:`pa10_gym.files.output_lock`):
 
 - ``study.db``: the Optuna study (SQLite); a second call with the same ``out`` and settings resumes
   it, runs only the trials still missing, and marks a trial left running by a killed call as failed;
 - ``trials/trial_NNNN/``: each trial's training run (its ``evaluations.csv`` is the trial's curve);
 - ``trials.csv``: every trial's number, state, value and parameters;
-- ``best.json``: the chosen values and the study's settings;
+- ``chosen.json``: the chosen configuration, a :class:`~agents.config.TrainConfig` file that
+  ``pa10-gym train --config`` reads, or for ``dann`` a controller configuration (any ``--policy FILE.json``);
+- ``best.json``: the chosen values and the study's settings.
 
-and the chosen configuration to ``config_out`` (default ``configs/tuned/<agent>-<env>.json``, the
-trials table beside it as ``.trials.csv``): a :class:`~agents.config.TrainConfig` file that
-``pa10-gym train --config`` reads, or for ``dann`` the controller's formulation and network options.
+A search is exact across kills: the ``k``-th finished trial draws its parameters from a sampler
+seeded with ``(seed, k)`` (:func:`trial_sampler`) that sees only the finished trials before it, so
+a killed and resumed search draws, prunes and scores every trial as the uninterrupted one does
+(the trial a kill interrupted is marked failed and drawn again; failed trials count for nothing).
+
+Publishing is a separate, explicit step: only with ``publish`` does :func:`tune` copy the chosen
+configuration to that path (e.g. ``configs/tuned/ppo-PA10AvoidRandom-v1.json``, the trials table
+beside it as ``.trials.csv``), and a published file is replaced only with ``overwrite``. The
+destination is checked before any trial runs; a search that has all its trials runs none and
+only publishes.
 """
 
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import math
 from dataclasses import asdict, dataclass
@@ -34,9 +44,22 @@ from typing import Any
 from agents.agent_names import AGENT_NAMES, AGENTS
 from agents.config import TrainConfig
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import output_lock, write_json, write_text
+from pa10_gym.files import OutputError, check_output_folder, output_lock, write_json, write_text
 
-__all__ = ["TUNABLE", "TUNED_METHODS", "TuneConfig", "TuneResult", "sample_dann", "sample_hyperparameters", "tune"]
+__all__ = [
+    "CHOSEN",
+    "MAX_TRIALS",
+    "TUNABLE",
+    "TUNED_METHODS",
+    "TuneConfig",
+    "TuneResult",
+    "check_publish",
+    "published_files",
+    "sample_dann",
+    "sample_hyperparameters",
+    "trial_sampler",
+    "tune",
+]
 
 #: Training methods whose agents ``tune`` searches (those that train an SB3 algorithm on the env;
 #: BC and DAgger fit their policy to the expert with settings of their own).
@@ -44,13 +67,21 @@ TUNED_METHODS: tuple[str, ...] = ("rl", "sac-residual", "ppo-bc", "lagrangian")
 #: Names ``tune`` accepts: the agents of :data:`TUNED_METHODS`, and the DANN.
 TUNABLE: tuple[str, ...] = (*(n for n in AGENT_NAMES if AGENTS[n].method in TUNED_METHODS), "dann")
 
+#: The chosen configuration's file in a search's folder.
+CHOSEN = "chosen.json"
+#: Most trials of a search (TPE's cost per trial grows with the trials before it; 10,000 trials of the
+#: smallest PPO trial are weeks of training on a small machine).
+MAX_TRIALS = 10_000
+
 #: Network sizes the search picks from.
 NET_ARCHS: dict[str, tuple[int, ...]] = {"small": (64, 64), "medium": (128, 128), "large": (256, 256)}
 
 
-def _check_int(name: str, value: Any, low: int) -> None:
+def _check_int(name: str, value: Any, low: int, high: int | None = None) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ConfigurationError(f"{name} must be an integer >= {low}, got {value!r}")
+    if high is not None and value > high:
+        raise ConfigurationError(f"{name} must be at most {high} (cap), got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -60,17 +91,19 @@ class TuneConfig:
     Args:
         agent: one of :data:`TUNABLE`.
         env_id: the env id to train and validate on.
-        trials: trials in the study (a resumed study runs only the missing ones), >= 1.
-        steps_per_trial: env steps each trial trains for, >= 1 (not used for ``dann``).
+        trials: finished (complete or pruned) trials the study holds when done (a resumed study
+            runs only the missing ones), in [1, :data:`MAX_TRIALS`].
+        steps_per_trial: env steps each trial trains for, >= 1 and at most ``TrainConfig``'s
+            ``total_steps`` cap (not used for ``dann``).
         out: folder of the study.
         seed: run seed of every trial (the validation seeds follow from it) and of the sampler.
         evaluations: periodic evaluations per trial, the pruner's intermediate values, >= 1.
-        eval_episodes: validation episodes per evaluation, >= 1.
-        startup_trials: trials sampled at random before TPE, and run before the pruner prunes, >= 0.
+        eval_episodes: validation episodes per evaluation, >= 1 (``TrainConfig``'s cap).
+        startup_trials: trials sampled at random before TPE, and run before the pruner prunes,
+            in [0, :data:`MAX_TRIALS`].
         n_envs: parallel training envs of every trial (``None``: the agent's default).
         training_task: ``"env"`` or ``"mixed"``, what every trial trains on
             (:data:`agents.envs.tasks.TRAINING_TASKS`); validation always uses ``env_id``.
-        config_out: where the chosen configuration goes (``None``: ``configs/tuned/<agent>-<env>.json``).
     """
 
     agent: str
@@ -84,21 +117,20 @@ class TuneConfig:
     startup_trials: int = 5
     n_envs: int | None = None
     training_task: str = "env"
-    config_out: str | None = None
 
     def __post_init__(self) -> None:
         if self.agent not in TUNABLE:
             raise ConfigurationError(f"agent must be one of {TUNABLE}, got {self.agent!r}")
-        for name, low in (("trials", 1), ("steps_per_trial", 1), ("evaluations", 1), ("eval_episodes", 1)):
-            _check_int(name, getattr(self, name), low)
-        _check_int("startup_trials", self.startup_trials, 0)
+        _check_int("trials", self.trials, 1, MAX_TRIALS)
+        for name in ("steps_per_trial", "evaluations", "eval_episodes"):
+            _check_int(name, getattr(self, name), 1)
+        _check_int("startup_trials", self.startup_trials, 0, MAX_TRIALS)
         if self.evaluations > self.steps_per_trial:
             raise ConfigurationError(
                 f"evaluations must be at most steps_per_trial = {self.steps_per_trial}, got {self.evaluations}"
             )
-        self.base_config(self.out)  # validates env_id, seed and eval_episodes
-        if self.config_out is None:
-            object.__setattr__(self, "config_out", f"configs/tuned/{self.agent}-{self.env_id}.json")
+        trained = {} if self.agent == "dann" else {"total_steps": self.steps_per_trial}
+        self.base_config(self.out, **trained)  # validates env_id, seed, eval_episodes (and the trials' steps)
 
     @property
     def eval_every(self) -> int:
@@ -126,14 +158,16 @@ class TuneResult:
     Attributes:
         best_params: the chosen values (Optuna's parameter names).
         best_value: their objective, the mean validation return.
-        config_path: the chosen configuration file.
+        config_path: the chosen configuration file in the search's folder (:data:`CHOSEN`).
         trials: trials in the study, by state (``COMPLETE``, ``PRUNED``, ``FAIL``).
+        published: the published configuration file, or ``None`` when not asked to publish.
     """
 
     best_params: dict[str, Any]
     best_value: float
     config_path: Path
     trials: dict[str, int]
+    published: Path | None = None
 
 
 def sample_hyperparameters(trial, algo: str, residual: bool) -> dict[str, Any]:
@@ -233,11 +267,27 @@ def _dann_objective(tune_config: TuneConfig):
     return objective
 
 
+def trial_sampler(tune_config: TuneConfig, index: int):
+    """The sampler that draws the ``index``-th finished trial (0, 1, ...) of a search.
+
+    A TPE sampler (random for the first ``startup_trials``) seeded with ``(seed, index)``: what it
+    draws depends only on the finished trials before it, never on how many processes the search
+    took, so a resumed search draws what the uninterrupted one draws.
+    """
+    import numpy as np
+    import optuna
+
+    seed = int(np.random.SeedSequence([tune_config.seed, index]).generate_state(1)[0])
+    return optuna.samplers.TPESampler(n_startup_trials=tune_config.startup_trials, seed=seed)
+
+
+_FINISHED = ("COMPLETE", "PRUNED")
+
+
 def _study(tune_config: TuneConfig, out: Path):
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    sampler = optuna.samplers.TPESampler(n_startup_trials=tune_config.startup_trials, seed=tune_config.seed)
     warmup = 1 if tune_config.agent == "dann" else tune_config.eval_every
     pruner = optuna.pruners.MedianPruner(n_startup_trials=tune_config.startup_trials, n_warmup_steps=warmup)
     study = optuna.create_study(
@@ -245,7 +295,7 @@ def _study(tune_config: TuneConfig, out: Path):
         storage=f"sqlite:///{out / 'study.db'}",
         load_if_exists=True,
         direction="maximize",
-        sampler=sampler,
+        sampler=trial_sampler(tune_config, 0),
         pruner=pruner,
     )
     saved = study.user_attrs.get("settings")
@@ -258,6 +308,32 @@ def _study(tune_config: TuneConfig, out: Path):
     for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         study.tell(trial.number, state=optuna.trial.TrialState.FAIL)  # left running by a killed call
     return study
+
+
+def _finished(study) -> int:
+    import optuna
+
+    states = tuple(getattr(optuna.trial.TrialState, name) for name in _FINISHED)
+    return len(study.get_trials(deepcopy=False, states=states))
+
+
+def _run_missing_trials(study, objective, tune_config: TuneConfig) -> None:
+    """Ask, run and tell trials until the study holds ``tune_config.trials`` finished ones."""
+    import optuna
+
+    while (index := _finished(study)) < tune_config.trials:
+        study.sampler = trial_sampler(tune_config, index)
+        trial = study.ask()
+        try:
+            value = objective(trial)
+        except optuna.TrialPruned:
+            study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+        except BaseException:
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            raise
+        else:
+            study.tell(trial, value)
+        gc.collect()
 
 
 def _trials_table(study) -> str:
@@ -274,7 +350,7 @@ def _trials_table(study) -> str:
 
 
 def _chosen_config(tune_config: TuneConfig, best) -> dict[str, Any]:
-    """The file written to ``config_out`` for the best trial."""
+    """The chosen configuration of the best trial (:data:`CHOSEN`, and what is published)."""
     if tune_config.agent == "dann":
         return {"policy": "dann", **sample_dann(_Fixed(best.params))}
     spec = AGENTS[tune_config.agent]
@@ -296,26 +372,61 @@ class _Fixed:
         return self.params[name]
 
 
-def tune(tune_config: TuneConfig) -> TuneResult:
-    """Run (or resume) the search of ``tune_config``; write the study, its trials and the chosen configuration.
+def published_files(publish: str | Path) -> tuple[Path, Path]:
+    """The files a search publishes to ``publish``: the configuration and its trials table (``.trials.csv``)."""
+    path = Path(publish)
+    return path, path.with_suffix(".trials.csv")
+
+
+def check_publish(publish: str | Path, overwrite: bool = False) -> tuple[Path, Path]:
+    """Check, before a search runs, that it may publish to ``publish``.
+
+    Raises:
+        OutputError: for a name not ending in ``.json``, a folder that cannot take files, or a
+            published file already there without ``overwrite``.
+    """
+    path, table = published_files(publish)
+    if path.suffix != ".json":
+        raise OutputError(f"--publish must name a .json file, got {str(publish)!r}")
+    check_output_folder(path.parent, "--publish's folder")
+    present = [str(p) for p in (path, table) if p.exists()]
+    if present and not overwrite:
+        raise OutputError(
+            f"--publish {path} would replace the published {present}; pass --overwrite to replace it, "
+            "or publish elsewhere"
+        )
+    for p in (path, table):
+        if p.is_dir():
+            raise OutputError(f"--publish must name files, but {p} is a folder")
+    return path, table
+
+
+def tune(tune_config: TuneConfig, publish: str | Path | None = None, overwrite: bool = False) -> TuneResult:
+    """Run (or resume) the search of ``tune_config`` in its folder; publish the chosen configuration if asked.
+
+    Args:
+        tune_config: the search.
+        publish: where to publish the chosen configuration (its trials table beside it), or ``None``.
+        overwrite: replace files already published there.
 
     Raises:
         ConfigurationError: when a resumed study's settings differ, or when no trial completed.
+        OutputError: for a ``publish`` destination refused by :func:`check_publish` (before any trial
+            runs), or while another writer holds the search's folder.
     """
+    if publish is not None:
+        check_publish(publish, overwrite)
     with output_lock(tune_config.out, "out"):
-        return _tune(tune_config)
+        return _tune(tune_config, publish)
 
 
-def _tune(tune_config: TuneConfig) -> TuneResult:
+def _tune(tune_config: TuneConfig, publish: str | Path | None) -> TuneResult:
     import optuna
 
     out = Path(tune_config.out)
     study = _study(tune_config, out)
-    finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
-    done = len(study.get_trials(deepcopy=False, states=finished))
     objective = _dann_objective(tune_config) if tune_config.agent == "dann" else _rl_objective(tune_config, out)
-    if done < tune_config.trials:
-        study.optimize(objective, n_trials=tune_config.trials - done, gc_after_trial=True)
+    _run_missing_trials(study, objective, tune_config)
     table = _trials_table(study)
     write_text(out / "trials.csv", table)
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
@@ -323,12 +434,15 @@ def _tune(tune_config: TuneConfig) -> TuneResult:
         raise ConfigurationError(f"no trial of the study in {out} completed (all pruned or failed); run more trials")
     best = study.best_trial
     chosen = _chosen_config(tune_config, best)
-    config_path = Path(tune_config.config_out)
-    write_json(config_path, chosen)
-    write_text(config_path.with_suffix(".trials.csv"), table)
+    config_path = write_json(out / CHOSEN, chosen)
     counts: dict[str, int] = {}
     for t in study.get_trials(deepcopy=False):
         counts[t.state.name] = counts.get(t.state.name, 0) + 1
+    published = None
+    if publish is not None:
+        published, published_table = published_files(publish)
+        write_text(published_table, table)  # the table first: the configuration, written last, vouches for both
+        write_json(published, chosen)
     summary = {
         "best_trial": best.number,
         "best_value": best.value,
@@ -336,6 +450,7 @@ def _tune(tune_config: TuneConfig) -> TuneResult:
         "trials": counts,
         "settings": tune_config.settings(),
         "config": str(config_path),
+        "published": None if published is None else str(published),
     }
     write_json(out / "best.json", summary)
-    return TuneResult(dict(best.params), float(best.value), config_path, counts)
+    return TuneResult(dict(best.params), float(best.value), config_path, counts, published)

@@ -25,8 +25,8 @@ def _rows(path):
 def test_tiny_ppo_search_writes_a_config_train_reads_and_resumes_with_the_missing_trials(tmp_path, capsys):
     out, chosen = tmp_path / "study", tmp_path / "configs" / "ppo.json"
     argv = ["tune", "--agent", "ppo", "--steps-per-trial", "128", "--n-envs", "1", "--evaluations", "2"]
-    argv += ["--eval-episodes", "1", "--out", str(out), "--config-out", str(chosen), "--startup-trials", "1"]
-    assert main([*argv, "--trials", "2"]) == 0
+    argv += ["--eval-episodes", "1", "--out", str(out), "--startup-trials", "1"]
+    assert main([*argv, "--trials", "2", "--publish", str(chosen)]) == 0
     assert "tuned ppo on PA10AvoidRandom-v1" in capsys.readouterr().out
     trials = _rows(out / "trials.csv")
     assert [t["number"] for t in trials] == ["0", "1"] and {t["state"] for t in trials} <= {"COMPLETE", "PRUNED"}
@@ -46,6 +46,7 @@ def test_tiny_ppo_search_writes_a_config_train_reads_and_resumes_with_the_missin
     assert config.log_std_init == best.params["log_std_init"] and config.n_envs == 1
     assert _rows(chosen.with_suffix(".trials.csv")) == trials
     assert json.loads((out / "best.json").read_text())["best_trial"] == best.number
+    assert (out / "chosen.json").read_text() == chosen.read_text()  # the search's own copy
 
     assert main([*argv, "--trials", "3"]) == 0  # resumes: runs the one missing trial
     assert [t["number"] for t in _rows(out / "trials.csv")] == ["0", "1", "2"]
@@ -55,14 +56,14 @@ def test_tiny_ppo_search_writes_a_config_train_reads_and_resumes_with_the_missin
 
 def test_dann_gains_are_tuned_on_the_validation_seeds_and_a_killed_trial_is_marked_failed(tmp_path):
     out = tmp_path / "dann"
-    settings = {"agent": "dann", "eval_episodes": 1, "out": str(out), "config_out": str(tmp_path / "dann.json")}
+    settings = {"agent": "dann", "eval_episodes": 1, "out": str(out)}
     storage = f"sqlite:///{out / 'study.db'}"
     out.mkdir()
     left = optuna.create_study(study_name="dann-PA10AvoidRandom-v1", storage=storage, direction="maximize")
     left.set_user_attr("settings", TuneConfig(trials=1, **settings).settings())
     left.ask()  # a trial a killed call left running
-    result = tune(TuneConfig(trials=2, **settings))
-    assert result.trials == {"FAIL": 1, "COMPLETE": 2}
+    result = tune(TuneConfig(trials=2, **settings), publish=tmp_path / "dann.json")
+    assert result.trials == {"FAIL": 1, "COMPLETE": 2} and result.published == tmp_path / "dann.json"
     chosen = json.loads((tmp_path / "dann.json").read_text())
     gain, weight = chosen["formulation"]["feedback_gain"], chosen["network"]["gamma"]
     assert 1.0 <= gain <= 150.0 and 0.1 <= weight <= 100.0
