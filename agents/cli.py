@@ -187,10 +187,23 @@ def _positive_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text[:40]!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
     return value
+
+
+def _count(cap: int):
+    """An argparse type: an integer in ``[1, cap]`` (a cap sized from what the machine can hold)."""
+
+    def parse(text: str) -> int:
+        value = _positive_int(text)
+        if value > cap:
+            shown = value if value < 10**30 else f"an integer of {len(str(value))} digits"
+            raise argparse.ArgumentTypeError(f"must be at most {cap} (cap), got {shown}")
+        return value
+
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -264,7 +277,7 @@ def _add_train(sub) -> None:
 
 def _add_evaluate(sub) -> None:
     from agents.config import TEST_SEED
-    from agents.evaluation import SUITES
+    from agents.evaluation import MAX_EPISODES, SUITES
 
     p = sub.add_parser("evaluate", help="score a controller or a saved agent on a suite")
     p.add_argument(
@@ -274,7 +287,12 @@ def _add_evaluate(sub) -> None:
         help=f"one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json)",
     )
     p.add_argument("--suite", choices=tuple(SUITES), default="random", help="paper, random or moving")
-    p.add_argument("--episodes", type=_positive_int, default=20, help="episodes (scenario seeds seed .. seed + N - 1)")
+    p.add_argument(
+        "--episodes",
+        type=_count(MAX_EPISODES),
+        default=20,
+        help=f"episodes, at most {MAX_EPISODES} (scenario seeds seed .. seed + N - 1)",
+    )
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"first scenario seed (default {TEST_SEED}, held out)")
     p.add_argument("--out", default="outputs/evaluate", help="output folder")
     p.set_defaults(func=cmd_evaluate)

@@ -28,10 +28,15 @@ NORMALIZATIONS: tuple[str, ...] = ("running", "floor", "bounds")
 __all__ = [
     "ALGORITHMS",
     "ALGORITHM_DEFAULTS",
+    "MAX_EVAL_EPISODES",
     "MAX_HIDDEN_PARAMETERS",
+    "MAX_IMITATION_SAMPLES",
     "MAX_LAYER_WIDTH",
+    "MAX_MAGNITUDE",
     "MAX_N_ENVS",
+    "MAX_ROLLOUT_TRANSITIONS",
     "MAX_TORCH_THREADS",
+    "MAX_TOTAL_STEPS",
     "MODES",
     "SEEDS_PER_RUN",
     "TEST_SEED",
@@ -102,15 +107,55 @@ MAX_IO_WIDTH = 256
 MAX_TORCH_THREADS = 256
 #: Most parallel training envs.
 MAX_N_ENVS = 1024
-#: Caps of integer hyper-parameters that size buffers.
-_HYPERPARAMETER_CAPS = {"buffer_size": 10_000_000, "n_steps": 1_000_000, "batch_size": 1_000_000}
+#: Most env steps of a run. The training envs' action log a checkpoint keeps for the exact resume
+#: holds 7 float32 per env step (2.8 GB at the cap) and is replayed on ``--resume`` (at most as many
+#: env steps as the run trained, without network work): both stay well inside a 24 GiB machine.
+MAX_TOTAL_STEPS = 100_000_000
+#: Most validation episodes per evaluation: run seed ``S`` validates on ``VALIDATION_SEED + 1000 S + k``,
+#: so more would reuse the next run seed's validation scenarios.
+MAX_EVAL_EPISODES = 1000
+#: Largest magnitude of a real-valued setting (hyper-parameters, method options, ``std_floor``): torch
+#: holds them in float32, whose range ends at 3.4e38 (``learning_rate: 1e300`` failed in torch's optimiser).
+MAX_MAGNITUDE = 1e6
+#: Settings that are learning rates: at most 1.
+_LEARNING_RATES = ("learning_rate", "cost_value_lr", "multiplier_lr")
+#: Caps of integer hyper-parameters (buffers and work per update). A PPO rollout buffer of
+#: ``n_steps * n_envs`` transitions (:data:`MAX_ROLLOUT_TRANSITIONS`) and a replay buffer of
+#: ``buffer_size`` transitions hold about 0.5 kB (PPO) and 0.9 kB (SAC/TD3: observation and next
+#: observation) each: 5 GB and 9 GB at the caps.
+_HYPERPARAMETER_CAPS = {
+    "buffer_size": 10_000_000,
+    "n_steps": 1_000_000,
+    "batch_size": 1_000_000,
+    "n_epochs": 10_000,
+    "gradient_steps": 10_000,
+    "train_freq": 1_000_000,
+    "policy_delay": 10_000,
+    "learning_starts": MAX_TOTAL_STEPS,
+}
+#: Most transitions of a PPO rollout buffer, ``n_steps * n_envs``.
+MAX_ROLLOUT_TRANSITIONS = 10_000_000
+#: Most samples an imitation method collects (BC, DAgger: about ``total_steps``; PPO-BC:
+#: ``steps * n_envs``), about 0.5 kB each: 5 GB at the cap.
+MAX_IMITATION_SAMPLES = 10_000_000
+#: Caps of integer method options (``agent_options``); every other integer option is capped at
+#: :data:`MAX_TOTAL_STEPS`.
+_OPTION_CAPS = {
+    "steps": MAX_IMITATION_SAMPLES,
+    "epochs": 10_000,
+    "batch_size": 1_000_000,
+    "rounds": 1000,
+    "rampdown_rounds": 1000,
+    "cost_value_batch": 1_000_000,
+    "cost_value_epochs": 10_000,
+}
 
 
 def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ConfigurationError(f"{name} must be an integer >= {low}, got {value!r}")
     if high is not None and value > high:
-        raise ConfigurationError(f"{name} must be at most {high} (cap), got {value!r}")
+        raise ConfigurationError(f"{name} must be at most {high} (cap), got {_shown(value)}")
     return value
 
 
@@ -133,21 +178,69 @@ def _check_hyperparameter(algo: str, name: str, value: Any) -> None:
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ConfigurationError(f"hyperparameters[{name!r}] must be an integer >= {low}, got {value!r}")
-        cap = _HYPERPARAMETER_CAPS.get(name)
-        if cap is not None and value > cap:
-            raise ConfigurationError(f"hyperparameters[{name!r}] must be at most {cap} (cap), got {value!r}")
+        cap = _HYPERPARAMETER_CAPS[name]
+        if value > cap:
+            raise ConfigurationError(f"hyperparameters[{name!r}] must be at most {cap} (cap), got {_shown(value)}")
         return
-    high = 1.0 if name in _FRACTIONS else math.inf
-    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    high = 1.0 if name in _FRACTIONS or name in _LEARNING_RATES else MAX_MAGNITUDE
+    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and _finite(value)
     if not ok or not (value >= 0 if low == 0 else value > 0) or value > high:
         bound = ">= 0" if low == 0 else "> 0"
-        limit = " and <= 1" if high == 1.0 else ""
-        raise ConfigurationError(f"hyperparameters[{name!r}] must be a finite number {bound}{limit}, got {value!r}")
+        raise ConfigurationError(
+            f"hyperparameters[{name!r}] must be a finite number {bound} and <= {high:g}, got {_shown(value)}"
+        )
+
+
+def _finite(value: int | float) -> bool:
+    """Whether ``value`` is a finite real (an integer beyond float range is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, or the digit count of a huge integer."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return repr(value)
+
+
+def _check_agent_options(options: dict[str, Any]) -> None:
+    """Caps on the method options of a named agent (their own classes check types and signs)."""
+    for name, value in options.items():
+        if isinstance(value, bool) or isinstance(value, str):
+            continue
+        if isinstance(value, int):
+            cap = _OPTION_CAPS.get(name, MAX_TOTAL_STEPS)
+            if value > cap:
+                raise ConfigurationError(f"agent_options[{name!r}] must be at most {cap} (cap), got {_shown(value)}")
+        elif isinstance(value, float):
+            high = 1.0 if name in _LEARNING_RATES else MAX_MAGNITUDE
+            if not _finite(value) or abs(value) > high:
+                raise ConfigurationError(
+                    f"agent_options[{name!r}] must be a finite number within +-{high:g}, got {value!r}"
+                )
+        elif isinstance(value, (list, tuple)) and all(isinstance(h, int) and not isinstance(h, bool) for h in value):
+            _check_layers(f"agent_options[{name!r}]", tuple(value))
+
+
+def _check_layers(name: str, arch: tuple[int, ...]) -> None:
+    """Width and weight caps of hidden layers ``arch`` (:data:`MAX_LAYER_WIDTH`, :data:`MAX_HIDDEN_PARAMETERS`)."""
+    if not arch:
+        return
+    if max(arch) > MAX_LAYER_WIDTH:
+        raise ConfigurationError(f"{name} layers must be at most {MAX_LAYER_WIDTH} wide (cap), got {list(arch)}")
+    if hidden_parameter_count(arch) > MAX_HIDDEN_PARAMETERS:
+        raise ConfigurationError(
+            f"{name} must have at most {MAX_HIDDEN_PARAMETERS} weights (cap), got "
+            f"{hidden_parameter_count(arch)} for {list(arch)}"
+        )
 
 
 def _check_float(name: str, value: Any, low: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= float(value) <= high:
-        raise ConfigurationError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (_finite(value) and low <= value <= high):
+        raise ConfigurationError(f"{name} must be a number in [{low}, {high}], got {_shown(value)}")
     return float(value)
 
 
@@ -231,7 +324,7 @@ class TrainConfig:
             raise ConfigurationError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.env_id not in pa10_gym.ENV_IDS:
             raise ConfigurationError(f"env_id must be one of {pa10_gym.ENV_IDS}, got {self.env_id!r}")
-        _check_int("total_steps", self.total_steps, 1)
+        _check_int("total_steps", self.total_steps, 1, MAX_TOTAL_STEPS)
         _check_int("seed", self.seed, 0)
         if self.seed >= TRAINING_SEED_LIMIT // SEEDS_PER_RUN:
             raise ConfigurationError(
@@ -254,13 +347,7 @@ class TrainConfig:
         arch = NET_ARCH_DEFAULTS[self.algo] if self.net_arch is None else tuple(self.net_arch)
         if not arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in arch):
             raise ConfigurationError(f"net_arch must be a non-empty sequence of positive integers, got {self.net_arch}")
-        if max(arch) > MAX_LAYER_WIDTH:
-            raise ConfigurationError(f"net_arch layers must be at most {MAX_LAYER_WIDTH} wide (cap), got {list(arch)}")
-        if hidden_parameter_count(arch) > MAX_HIDDEN_PARAMETERS:
-            raise ConfigurationError(
-                f"net_arch must have at most {MAX_HIDDEN_PARAMETERS} weights (cap), got "
-                f"{hidden_parameter_count(arch)} for {list(arch)}"
-            )
+        _check_layers("net_arch", arch)
         object.__setattr__(self, "net_arch", arch)
         if self.log_std_init is None:
             object.__setattr__(self, "log_std_init", -1.0 if self.mode == "residual" else 0.0)
@@ -270,11 +357,11 @@ class TrainConfig:
         for name in ("observe_base_action", "normalize_observation", "normalize_reward", "progress_bar"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigurationError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        _check_int("eval_every", self.eval_every, 0)
-        _check_int("eval_episodes", self.eval_episodes, 1)
+        _check_int("eval_every", self.eval_every, 0, MAX_TOTAL_STEPS)
+        _check_int("eval_episodes", self.eval_episodes, 1, MAX_EVAL_EPISODES)
         if self.checkpoint_every is None:
             object.__setattr__(self, "checkpoint_every", max(1, self.total_steps // 10))
-        _check_int("checkpoint_every", self.checkpoint_every, 0)
+        _check_int("checkpoint_every", self.checkpoint_every, 0, MAX_TOTAL_STEPS)
         _check_int("torch_threads", self.torch_threads, 1, MAX_TORCH_THREADS)
         if not isinstance(self.hyperparameters, dict):
             raise ConfigurationError(f"hyperparameters must be a dict, got {type(self.hyperparameters).__name__}")
@@ -286,6 +373,11 @@ class TrainConfig:
             )
         for name, value in self.hyperparameters.items():
             _check_hyperparameter(self.algo, name, value)
+        if self.algo == "ppo" and self.algorithm_kwargs()["n_steps"] * self.n_envs > MAX_ROLLOUT_TRANSITIONS:
+            raise ConfigurationError(
+                f"n_steps * n_envs (the PPO rollout buffer) must be at most {MAX_ROLLOUT_TRANSITIONS} (cap), got "
+                f"{self.algorithm_kwargs()['n_steps']} * {self.n_envs}"
+            )
         if self.validation_seeds()[-1] >= TEST_SEED:
             raise ConfigurationError(f"eval_episodes must keep validation seeds below {TEST_SEED}")
         self._check_agent()
@@ -297,8 +389,10 @@ class TrainConfig:
         if self.normalization not in NORMALIZATIONS:
             raise ConfigurationError(f"normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}")
         floor = self.std_floor
-        if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not (math.isfinite(floor) and floor > 0):
-            raise ConfigurationError(f"std_floor must be a finite number > 0, got {floor!r}")
+        if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not (_finite(floor) and floor > 0):
+            raise ConfigurationError(f"std_floor must be a finite number > 0, got {_shown(floor)}")
+        if floor > MAX_MAGNITUDE:
+            raise ConfigurationError(f"std_floor must be at most {MAX_MAGNITUDE:g}, got {floor!r}")
         if self.training_task not in TRAINING_TASKS:
             raise ConfigurationError(f"training_task must be one of {TRAINING_TASKS}, got {self.training_task!r}")
         if not isinstance(self.agent_options, dict):
@@ -315,7 +409,19 @@ class TrainConfig:
                 f"agent {self.agent!r} is algo {spec.algo!r} in mode {spec.mode!r}, got algo {self.algo!r} "
                 f"in mode {self.mode!r}"
             )
+        _check_agent_options(self.agent_options)
         object.__setattr__(self, "agent_options", method_options(self.agent, self.agent_options))
+        if spec.method in ("bc", "dagger") and self.total_steps > MAX_IMITATION_SAMPLES:
+            raise ConfigurationError(
+                f"total_steps of agent {self.agent!r} (about the samples it collects) must be at most "
+                f"{MAX_IMITATION_SAMPLES} (cap), got {self.total_steps}"
+            )
+        steps = self.agent_options.get("steps")
+        if spec.method == "ppo-bc" and steps is not None and steps * self.n_envs > MAX_IMITATION_SAMPLES:
+            raise ConfigurationError(
+                f"agent_options['steps'] * n_envs (the samples PPO-BC collects) must be at most "
+                f"{MAX_IMITATION_SAMPLES} (cap), got {steps} * {self.n_envs}"
+            )
 
     @classmethod
     def for_agent(cls, agent: str, **overrides: Any) -> TrainConfig:

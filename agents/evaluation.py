@@ -25,12 +25,17 @@ from pa10_gym.files import write_text
 from pa10_gym.scoring import METRICS, EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
 
 __all__ = [
+    "MAX_EPISODES",
     "SUITES",
     "SuiteResult",
     "evaluate_policy",
     "policy_label",
     "write_suite_result",
 ]
+
+#: Most episodes of one evaluation: their metrics (about 0.25 kB each in memory, 0.3 kB a row of
+#: ``episodes.csv``) take 0.3 GB at the cap, and the run itself, 10^9 env steps, days on a small machine.
+MAX_EPISODES = 1_000_000
 
 #: Suite name -> env id.
 SUITES: dict[str, str] = {"paper": "PA10Avoid-v1", "random": "PA10AvoidRandom-v1", "moving": "PA10AvoidMoving-v1"}
@@ -75,7 +80,7 @@ def evaluate_policy(
     Args:
         name: policy name (see :mod:`agents.registry`).
         suite: a key of :data:`SUITES`.
-        episodes: number of episodes, >= 1.
+        episodes: number of episodes, in [1, :data:`MAX_EPISODES`].
         seed: first scenario seed.
         policy: the policy itself, if already built (``name`` is then only its label).
     """
@@ -83,6 +88,8 @@ def evaluate_policy(
         raise ConfigurationError(f"suite must be one of {tuple(SUITES)}, got {suite!r}")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ConfigurationError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if episodes > MAX_EPISODES:
+        raise ConfigurationError(f"episodes must be at most {MAX_EPISODES} (cap), got {episodes}")
     env = gym.make(SUITES[suite])
     policy = policy if policy is not None else make_named_policy(name, env, seed=0)
     seeds = tuple(seed + k for k in range(episodes))

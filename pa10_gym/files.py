@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import io
 import json
+import math
 import os
 import platform
 import socket
@@ -35,6 +35,9 @@ from pa10_gym.errors import ConfigurationError
 __all__ = [
     "LOCK",
     "MANIFEST",
+    "MAX_CONFIG_BYTES",
+    "MAX_CONFIG_DEPTH",
+    "MAX_CONFIG_INTEGER",
     "PARTIAL_PREFIX",
     "OutputError",
     "atomic_write",
@@ -44,6 +47,7 @@ __all__ = [
     "output_lock",
     "read_config_file",
     "read_manifest",
+    "read_npz",
     "write_bytes",
     "write_figure",
     "write_json",
@@ -124,10 +128,14 @@ def write_json(path: str | Path, data: Any) -> Path:
 
 
 def write_npz(path: str | Path, **arrays: Any) -> Path:
-    """Write ``arrays`` as an uncompressed ``.npz`` atomically to ``path`` (``path`` should end in ``.npz``)."""
-    buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
-    return write_bytes(path, buffer.getvalue())
+    """Write ``arrays`` as an uncompressed ``.npz`` atomically to ``path`` (``path`` should end in ``.npz``).
+
+    numpy writes straight into the temporary file (no copy in memory: a 9 GB replay buffer costs 9 GB once).
+    """
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ConfigurationError(f"path must end in .npz, got {path}")
+    return atomic_write(path, lambda tmp: np.savez(tmp, **arrays))
 
 
 def write_figure(path: str | Path, figure, **savefig_kwargs: Any) -> Path:
@@ -215,8 +223,42 @@ def read_manifest(folder: str | Path) -> dict[str, Any] | None:
     return data
 
 
+#: Largest configuration file [bytes] (the study file and a run's ``config.json`` are a few kB);
+#: :func:`read_config_file` reads at most one byte more, so ``/dev/zero`` or a 10 GB file costs 1 MiB.
+MAX_CONFIG_BYTES = 1024 * 1024
+#: Deepest nesting of lists and tables in a configuration file (the project's files nest 3 deep).
+MAX_CONFIG_DEPTH = 32
+#: Largest magnitude of an integer in a configuration file: a signed 64-bit integer; beyond it a
+#: value overflows every float or array conversion downstream.
+MAX_CONFIG_INTEGER = 2**63 - 1
+
+
+def _check_values(value: Any, where: str, describe: Callable[[str], str]) -> None:
+    """Refuse nesting deeper than :data:`MAX_CONFIG_DEPTH`, huge integers and non-finite numbers (iteratively)."""
+    stack = [(value, where, 1)]  # depth: the containers an item is, or is inside
+    while stack:
+        item, key, depth = stack.pop()
+        if isinstance(item, (dict, list)) and depth > MAX_CONFIG_DEPTH:
+            raise ConfigurationError(describe(f"nests deeper than {MAX_CONFIG_DEPTH} levels (cap) at {key}"))
+        if isinstance(item, dict):
+            stack += [(v, f"{key}.{k}" if key else str(k), depth + 1) for k, v in item.items()]
+        elif isinstance(item, list):
+            stack += [(v, f"{key}[{i}]", depth + 1) for i, v in enumerate(item)]
+        elif isinstance(item, bool):
+            continue
+        elif isinstance(item, int) and abs(item) > MAX_CONFIG_INTEGER:
+            digits = len(str(abs(item)))
+            raise ConfigurationError(describe(f"holds at {key} an integer of {digits} digits, beyond +-(2^63 - 1)"))
+        elif isinstance(item, float) and not math.isfinite(item):
+            raise ConfigurationError(describe(f"holds at {key} the non-finite number {item!r}"))
+
+
 def read_config_file(path: str | Path, what: str, syntax: Literal["json", "toml"] = "json") -> Any:
     """The parsed content of a configuration file: what every configuration reader starts from.
+
+    The file is read with caps: at most :data:`MAX_CONFIG_BYTES`, nesting at most
+    :data:`MAX_CONFIG_DEPTH` deep, integers within :data:`MAX_CONFIG_INTEGER`, numbers finite
+    (``NaN``, ``Infinity`` or ``1e400``, which JSON's and TOML's readers turn into ``inf``, are refused).
 
     Args:
         path: the file.
@@ -224,30 +266,109 @@ def read_config_file(path: str | Path, what: str, syntax: Literal["json", "toml"
         syntax: ``"json"`` or ``"toml"``.
 
     Raises:
-        ConfigurationError: ``"<what> <path> does not exist"``, or ``"<what> <path> must hold
-            valid JSON: ..."`` (or TOML) for a file that is not UTF-8 text in that syntax.
+        ConfigurationError: ``"<what> <path> does not exist"``, ``"<what> <path> must hold
+            valid JSON: ..."`` (or TOML) for a file that is not UTF-8 text in that syntax, or
+            ``"<what> <path> ..."`` naming the cap it exceeds and where.
     """
     if syntax not in ("json", "toml"):
         raise ConfigurationError(f"syntax must be 'json' or 'toml', got {syntax!r}")
     path = Path(path)
     name = syntax.upper()
-    try:
-        text = path.read_text()
-    except FileNotFoundError as error:
-        raise ConfigurationError(f"{what} {path} does not exist") from error
-    except UnicodeDecodeError as error:
-        raise ConfigurationError(f"{what} {path} must hold valid {name}: {error}") from error
-    if syntax == "json":
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as error:
-            raise ConfigurationError(f"{what} {path} must hold valid {name}: {error}") from error
-    import tomllib  # Python >= 3.11, only where a TOML file is read
+
+    def describe(problem: str) -> str:
+        return f"{what} {path} {problem}"
 
     try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigurationError(f"{what} {path} must hold valid {name}: {error}") from error
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_CONFIG_BYTES + 1)
+    except FileNotFoundError as error:
+        raise ConfigurationError(describe("does not exist")) from error
+    except IsADirectoryError as error:
+        raise ConfigurationError(describe("must be a file, got a folder")) from error
+    except OSError as error:
+        raise ConfigurationError(describe(f"cannot be read ({error.strerror or error})")) from error
+    if len(data) > MAX_CONFIG_BYTES:
+        raise ConfigurationError(describe(f"is over the cap of {MAX_CONFIG_BYTES} bytes"))
+    try:
+        text = data.decode("utf-8")
+        if syntax == "json":
+            parsed = json.loads(text)
+        else:
+            import tomllib  # Python >= 3.11, only where a TOML file is read
+
+            parsed = tomllib.loads(text)
+    except RecursionError:
+        raise ConfigurationError(describe(f"nests deeper than {MAX_CONFIG_DEPTH} levels (cap)")) from None
+    except ValueError as error:  # JSONDecodeError, TOMLDecodeError, UnicodeDecodeError, over 4300 digits
+        raise ConfigurationError(describe(f"must hold valid {name}: {error}")) from error
+    _check_values(parsed, "", describe)
+    return parsed
+
+
+def read_npz(
+    path: str | Path,
+    what: str,
+    max_bytes: int | dict[str, int],
+    names: Iterable[str] | None = None,
+    optional: Iterable[str] = (),
+) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` read as untrusted data: no pickles, every entry's size capped before it is read.
+
+    Args:
+        path: the file.
+        what: what the file is, for the messages (e.g. ``"checkpoint state"``).
+        max_bytes: the most bytes an entry may decompress to, one cap or one per entry name.
+        names: the entries the file must hold (``None``: any).
+        optional: entries it may hold beyond ``names``.
+
+    Returns:
+        ``{name: array}``.
+
+    Raises:
+        ConfigurationError: naming the file and the entry: a missing or unreadable file, other
+            entries than ``names``, an entry over its cap (from its declared size: nothing is
+            decompressed beyond it), or an entry that is not a plain array (an object array).
+    """
+    import zipfile
+
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            sizes = {info.filename: info.file_size for info in archive.infolist()}
+            duplicated = len(sizes) != len(archive.infolist())
+    except FileNotFoundError as error:
+        raise ConfigurationError(f"{what} {path} does not exist") from error
+    except (OSError, zipfile.BadZipFile) as error:
+        raise ConfigurationError(f"{what} {path} is not an .npz archive ({error})") from error
+    keys = {name.removesuffix(".npy"): size for name, size in sizes.items()}
+    if duplicated or any(not name.endswith(".npy") for name in sizes):
+        raise ConfigurationError(f"{what} {path} must hold only .npy entries, once each, got {sorted(sizes)}")
+    if names is not None:
+        required, allowed = set(names), set(names) | set(optional)
+        if not required <= set(keys) <= allowed:
+            expected = (
+                f"exactly {sorted(required)}"
+                if allowed == required
+                else f"{sorted(required)} (and {sorted(allowed - required)})"
+            )
+            raise ConfigurationError(f"{what} {path} must hold {expected}, got {sorted(keys)}")
+    for key, size in keys.items():
+        cap = max_bytes if isinstance(max_bytes, int) else max_bytes.get(key, 0)
+        if size > cap:
+            raise ConfigurationError(
+                f"{what} {path}: entry {key!r} decompresses to {size} bytes, over the cap of {cap} bytes"
+            )
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            for key in keys:
+                try:
+                    arrays[key] = data[key]
+                except ValueError as error:  # an object array: a pickle
+                    raise ConfigurationError(f"{what} {path}: entry {key!r} is not a plain array ({error})") from error
+    except (OSError, EOFError, zipfile.BadZipFile) as error:
+        raise ConfigurationError(f"{what} {path} is not readable ({error})") from error
+    return arrays
 
 
 def check_output_folder(folder: str | Path, name: str = "out") -> Path:

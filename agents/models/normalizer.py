@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,9 +9,14 @@ import numpy as np
 
 from agents.models.archive import MAX_STATS_BYTES, ModelLoadError
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import write_npz
+from pa10_gym.files import read_npz, write_npz
 
-__all__ = ["ObservationNormalizer"]
+__all__ = ["MAX_CLIP", "ObservationNormalizer"]
+
+#: The entries of a statistics file.
+_ENTRIES = ("mean", "var", "count", "clip", "epsilon")
+#: Largest bound of the normalised observation (stable-baselines3's default is 10).
+MAX_CLIP = 1e6
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,28 +59,50 @@ class ObservationNormalizer:
     def load(cls, path: Path) -> ObservationNormalizer:
         """Read statistics written by :meth:`save` (no pickles; entries capped at :data:`MAX_STATS_BYTES`).
 
+        Every entry is checked: ``mean`` finite and 1-D, ``var`` of its shape, finite and >= 0,
+        ``count`` finite and >= 0, ``clip`` in (0, :data:`MAX_CLIP`], ``epsilon`` in (0, 1].
+
         Raises:
-            ModelLoadError: if the file is not such statistics, holds a pickle, or an entry is too big.
+            ModelLoadError: naming the file and the entry, if the file is not such statistics, holds
+                a pickle, an entry is too big or a value is out of its range.
         """
-        names = {f"{k}.npy" for k in ("mean", "var", "count", "clip", "epsilon")}
         try:
-            with zipfile.ZipFile(path) as archive:
-                sizes = {info.filename: info.file_size for info in archive.infolist()}
-            if set(sizes) != names:
-                raise ModelLoadError(f"{path} must hold exactly {sorted(names)}, got {sorted(sizes)}")
-            big = {name: size for name, size in sizes.items() if size > MAX_STATS_BYTES}
-            if big:
-                raise ModelLoadError(f"{path}: entries {big} decompress to over the cap of {MAX_STATS_BYTES} bytes")
-            with np.load(path, allow_pickle=False) as data:
-                mean, var = np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64)
-                scalars = [float(data[k]) for k in ("count", "clip", "epsilon")]
-        except (OSError, zipfile.BadZipFile, ValueError, TypeError) as error:
-            if isinstance(error, ModelLoadError):
-                raise
-            raise ModelLoadError(f"{path} is not readable observation statistics ({error})") from error
-        if mean.ndim != 1 or var.shape != mean.shape:
-            raise ModelLoadError(f"{path}: mean and var must be 1-D of one shape, got {mean.shape} and {var.shape}")
-        return cls(mean, var, *scalars)
+            data = read_npz(path, "observation statistics", MAX_STATS_BYTES, names=_ENTRIES)
+        except ConfigurationError as error:
+            raise ModelLoadError(str(error)) from error
+        arrays = {}
+        for name in _ENTRIES:
+            value = data[name]
+            if value.dtype.kind not in "fiu" or (name in ("mean", "var")) != (value.ndim == 1) or value.size == 0:
+                shape = "a 1-D real array" if name in ("mean", "var") else "a real scalar"
+                raise ModelLoadError(
+                    f"observation statistics {path}: {name} must be {shape}, got {value.dtype} {value.shape}"
+                )
+            arrays[name] = value.astype(np.float64)
+        mean, var = arrays["mean"], arrays["var"]
+        if var.shape != mean.shape:
+            raise ModelLoadError(
+                f"observation statistics {path}: var must have mean's shape {mean.shape}, got {var.shape}"
+            )
+        for name, ok, expected in (
+            ("mean", np.isfinite(mean), "finite"),
+            ("var", np.isfinite(var) & (var >= 0), "finite and >= 0"),
+        ):
+            if not ok.all():
+                bad = np.flatnonzero(~ok)
+                raise ModelLoadError(
+                    f"observation statistics {path}: {name} must be {expected}, got {float(arrays[name][bad[0]])!r} at "
+                    f"index {bad[0]} ({bad.size} of {ok.size} entries)"
+                )
+        count, clip, epsilon = (float(arrays[k]) for k in ("count", "clip", "epsilon"))
+        for name, value, ok, expected in (
+            ("count", count, np.isfinite(count) and count >= 0, "finite and >= 0"),
+            ("clip", clip, 0 < clip <= MAX_CLIP, f"in (0, {MAX_CLIP:g}]"),
+            ("epsilon", epsilon, 0 < epsilon <= 1, "in (0, 1]"),
+        ):
+            if not ok:
+                raise ModelLoadError(f"observation statistics {path}: {name} must be {expected}, got {value!r}")
+        return cls(mean, var, count, clip, epsilon)
 
     def copy_into(self, venv) -> None:
         """Set a ``VecNormalize``'s running statistics to these."""

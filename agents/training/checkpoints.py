@@ -16,14 +16,23 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import TrainConfig
-from agents.models.archive import load_model
+from agents.config import MAX_TOTAL_STEPS, TrainConfig
+from agents.models.archive import ModelLoadError, load_model
 from agents.models.normalizer import ObservationNormalizer
 from agents.models.policy import stats_path
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import atomic_write, write_npz
+from pa10_gym.files import atomic_write, read_npz, write_npz
 
-__all__ = ["action_log", "checkpoint_steps", "latest_checkpoint", "restore", "save_checkpoint", "training_state"]
+__all__ = [
+    "MAX_STATE_ENTRY_BYTES",
+    "action_log",
+    "checkpoint_steps",
+    "latest_checkpoint",
+    "read_training_state",
+    "restore",
+    "save_checkpoint",
+    "training_state",
+]
 
 _CHECKPOINT = re.compile(r"step_(\d{9})\.zip$")
 
@@ -41,18 +50,42 @@ def _replay_buffer_arrays(model) -> dict[str, np.ndarray]:
     return {**arrays, "pos": np.array(buffer.pos), "full": np.array(buffer.full)}
 
 
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
 def _load_replay_buffer(model, path: Path) -> None:
+    """Fill the model's replay buffer from ``path``, each entry capped by and checked against the buffer's array."""
     buffer = model.replay_buffer
-    with np.load(path, allow_pickle=False) as data:
-        end = data["observations"].shape[0]
-        if end > buffer.buffer_size:
-            raise ConfigurationError(
-                f"replay buffer {path} holds {end} transitions, over buffer_size {buffer.buffer_size}"
+    caps = {name: getattr(buffer, name).nbytes + _NPY_HEADER for name in _BUFFER_ARRAYS}
+    caps.update(pos=_NPY_HEADER, full=_NPY_HEADER)
+    data = _read(path, "replay buffer", caps, (*_BUFFER_ARRAYS, "pos", "full"))
+    end = data["observations"].shape[0] if data["observations"].ndim else -1
+    for name in _BUFFER_ARRAYS:
+        target, value = getattr(buffer, name), data[name]
+        if value.shape != (end, *target.shape[1:]) or not np.can_cast(value.dtype, target.dtype, "same_kind"):
+            expected = (end, *target.shape[1:])
+            raise ModelLoadError(
+                f"replay buffer {path}: {name} must be {target.dtype} of shape {expected} (at most "
+                f"{buffer.buffer_size} rows), got {value.dtype} {value.shape}"
             )
-        for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
-            getattr(buffer, name)[:end] = data[name]
-        buffer.pos = int(data["pos"])
-        buffer.full = bool(data["full"])
+    if end > buffer.buffer_size:
+        raise ModelLoadError(f"replay buffer {path} holds {end} transitions, over buffer_size {buffer.buffer_size}")
+    pos, full = data["pos"], data["full"]
+    if pos.shape != () or pos.dtype.kind not in "iu" or not 0 <= int(pos) < max(buffer.buffer_size, 1):
+        raise ModelLoadError(f"replay buffer {path}: pos must be an integer in [0, {buffer.buffer_size}), got {pos!r}")
+    if full.shape != () or full.dtype != bool or (not bool(full) and int(pos) != end):
+        raise ModelLoadError(
+            f"replay buffer {path}: full must be a bool, and pos the row count unless full; got {full!r}, {pos!r}"
+        )
+    for name in _BUFFER_ARRAYS:
+        getattr(buffer, name)[:end] = data[name]
+    buffer.pos = int(pos)
+    buffer.full = bool(full)
+
+
+#: Action batches per block of the action log: blocks of plain arrays, so the log costs its data
+#: (7 float32 per env step, 2.8 GB at :data:`~agents.config.MAX_TOTAL_STEPS`) and not an object per step.
+_LOG_BLOCK = 4096
 
 
 def action_log(venv):
@@ -67,13 +100,21 @@ def action_log(venv):
     class ActionLog(VecEnvWrapper):
         def __init__(self) -> None:
             super().__init__(venv)
-            self.actions: list[np.ndarray] = []
+            self.blocks: list[np.ndarray] = []  # blocks of action batches; the last one filled up to `filled`
+            self.filled = 0
 
         def reset(self):
             return self.venv.reset()
 
         def step_async(self, actions: np.ndarray) -> None:
-            self.actions.append(np.array(actions, copy=True))
+            batch = np.asarray(actions)
+            if not self.blocks or self.filled == len(self.blocks[-1]) or batch.dtype != self.blocks[-1].dtype:
+                if self.blocks:
+                    self.blocks[-1] = self.blocks[-1][: self.filled]
+                self.blocks.append(np.empty((_LOG_BLOCK, *batch.shape), dtype=batch.dtype))
+                self.filled = 0
+            self.blocks[-1][self.filled] = batch
+            self.filled += 1
             self.venv.step_async(actions)
 
         def step_wait(self):
@@ -81,9 +122,9 @@ def action_log(venv):
 
         def history(self) -> np.ndarray:
             """The recorded actions, ``(T, n_envs, n)``."""
-            if not self.actions:
+            if not self.blocks:
                 return np.zeros((0, self.num_envs, self.action_space.shape[0]), dtype=np.float32)
-            return np.stack(self.actions)
+            return np.concatenate([*self.blocks[:-1], self.blocks[-1][: self.filled]])
 
         def replay(self, seed: int, actions: np.ndarray) -> np.ndarray:
             """Reset with ``seed`` as the model did at the start, step through ``actions``; the last raw observation."""
@@ -92,7 +133,7 @@ def action_log(venv):
             for batch in actions:
                 self.venv.step_async(batch)
                 obs = self.venv.step_wait()[0]
-            self.actions = list(actions)
+            self.blocks, self.filled = [np.asarray(actions)], len(actions)
             return obs
 
     return ActionLog()
@@ -117,22 +158,45 @@ def _rng_state(model) -> dict[str, np.ndarray]:
     }
 
 
-def _set_rng_state(model, state) -> None:
+def _set_rng_state(model, state, path: Path) -> None:
+    """Set every generator from ``state``; a state a generator refuses is an error naming ``path`` and the entry."""
     import random
 
     import torch
 
-    torch.set_rng_state(torch.from_numpy(np.array(state["rng_torch"], dtype=np.uint8)))
-    pos, has_gauss, cached = state["rng_numpy_scalars"]
-    np.random.set_state(  # noqa: NPY002
-        ("MT19937", np.array(state["rng_numpy_keys"], dtype=np.uint32), int(pos), int(has_gauss), cached)
-    )
-    gauss = float(state["rng_python_gauss"])
-    random.setstate((3, tuple(int(v) for v in state["rng_python"]), None if np.isnan(gauss) else gauss))
-    space_state = json.loads(str(state["rng_action_space"]))
-    inner = space_state["state"]
-    space_state["state"] = {k: int(v) for k, v in inner.items()}
-    model.action_space.np_random.bit_generator.state = space_state
+    def set_torch() -> None:
+        torch.set_rng_state(torch.from_numpy(np.array(state["rng_torch"], dtype=np.uint8)))
+
+    def set_numpy() -> None:
+        pos, has_gauss, cached = state["rng_numpy_scalars"]
+        keys = state["rng_numpy_keys"]
+        if keys.dtype.kind not in "iu" or keys.shape != (624,) or keys.min() < 0 or keys.max() >= 2**32:
+            raise ValueError(f"the keys must be 624 integers in [0, 2^32), got {keys.dtype} {keys.shape}")
+        state_tuple = ("MT19937", keys.astype(np.uint32), int(pos), int(has_gauss), float(cached))
+        np.random.set_state(state_tuple)  # noqa: NPY002
+
+    def set_python() -> None:
+        gauss = float(state["rng_python_gauss"])
+        internal = state["rng_python"]
+        if internal.dtype.kind not in "iu" or internal.shape != (625,):
+            raise ValueError(f"the state must be 625 integers, got {internal.dtype} {internal.shape}")
+        random.setstate((3, tuple(int(v) for v in internal), None if np.isnan(gauss) else gauss))
+
+    def set_action_space() -> None:
+        space_state = json.loads(str(state["rng_action_space"]))
+        space_state["state"] = {k: int(v) for k, v in space_state["state"].items()}
+        model.action_space.np_random.bit_generator.state = space_state
+
+    for entry, setter in (
+        ("rng_torch", set_torch),
+        ("rng_numpy_keys, rng_numpy_scalars", set_numpy),
+        ("rng_python, rng_python_gauss", set_python),
+        ("rng_action_space", set_action_space),
+    ):
+        try:
+            setter()
+        except (ValueError, TypeError, KeyError, AttributeError, RuntimeError, OverflowError) as error:
+            raise ModelLoadError(f"checkpoint state {path}: {entry} is not a generator state ({error})") from None
 
 
 def training_state(model, log) -> dict[str, np.ndarray]:
@@ -191,11 +255,87 @@ def latest_checkpoint(out: Path) -> Path | None:
     return resumable[-1] if resumable else None
 
 
+#: Room for an ``.npy`` header beside an entry's data [bytes].
+_NPY_HEADER = 4096
+#: Most bytes of an entry of a checkpoint's state file other than the action log (observations of
+#: 1024 envs take 0.4 MB; torch's generator state 5 kB).
+MAX_STATE_ENTRY_BYTES = 16 * 1024 * 1024
+#: Entries of a checkpoint's state file (:func:`training_state`), and the one it may hold beside them.
+_STATE_ENTRIES = (
+    "actions", "returns", "old_obs", "ret_mean", "ret_var", "ret_count", "last_obs", "last_episode_starts",
+    "rng_torch", "rng_numpy_keys", "rng_numpy_scalars", "rng_python", "rng_python_gauss", "rng_action_space",
+)  # fmt: skip
+_STATE_OPTIONAL = ("last_original_obs",)
+
+
+def _read(path: Path, what: str, caps: dict[str, int], names: tuple[str, ...], optional=()) -> dict[str, np.ndarray]:
+    try:
+        return read_npz(path, what, caps, names=names, optional=optional)
+    except ConfigurationError as error:
+        raise ModelLoadError(str(error)) from error
+
+
+def read_training_state(checkpoint: Path, config: TrainConfig, venv) -> dict[str, np.ndarray]:
+    """The state file of ``checkpoint``, read as untrusted data and checked entry by entry against the run.
+
+    The action log must hold exactly the checkpoint's env steps (``steps / n_envs`` batches of
+    ``n_envs`` actions), at most :data:`~agents.config.MAX_TOTAL_STEPS`: the replay that puts the
+    envs back is never longer than the training that wrote the checkpoint. Every other entry must
+    have the run's shape, be finite where it is a statistic, and fit its generator.
+
+    Raises:
+        ModelLoadError: naming the file and the entry.
+    """
+    import torch
+
+    state_file = _state_path(checkpoint, "state")
+    steps, n_envs = checkpoint_steps(checkpoint), config.n_envs
+    n_actions = venv.action_space.shape[0]
+    if steps > MAX_TOTAL_STEPS or steps % n_envs:
+        raise ModelLoadError(
+            f"checkpoint {checkpoint} is at {steps} env steps, which must be a multiple of n_envs = {n_envs} and at "
+            f"most {MAX_TOTAL_STEPS} (cap)"
+        )
+    caps = dict.fromkeys((*_STATE_ENTRIES, *_STATE_OPTIONAL), MAX_STATE_ENTRY_BYTES)
+    caps["actions"] = steps * n_actions * 8 + _NPY_HEADER
+    state = _read(state_file, "checkpoint state", caps, _STATE_ENTRIES, _STATE_OPTIONAL)
+    observation = (n_envs, *venv.observation_space.shape)
+    shapes = {
+        "actions": ((steps // n_envs, n_envs, n_actions), "f"),
+        "returns": ((n_envs,), "f"),
+        "old_obs": (observation, "f"),
+        "last_original_obs": (observation, "f"),
+        "last_obs": (observation, "f"),
+        "ret_mean": ((), "f"),
+        "ret_var": ((), "f"),
+        "ret_count": ((), "f"),
+        "last_episode_starts": ((n_envs,), "b"),
+        "rng_torch": (tuple(torch.get_rng_state().shape), "u"),
+        "rng_numpy_scalars": ((3,), "f"),
+        "rng_python_gauss": ((), "f"),
+        "rng_action_space": ((), "U"),
+    }
+    for name, (shape, kind) in shapes.items():
+        if name not in state:
+            continue
+        value = state[name]
+        if value.shape != shape or value.dtype.kind != kind:
+            raise ModelLoadError(
+                f"checkpoint state {state_file}: {name} must have shape {shape} and dtype kind {kind!r}, got "
+                f"{value.dtype} {value.shape}"
+                + (f" ({value.shape[0]} batches of actions for {steps} env steps)" if name == "actions" else "")
+            )
+        if kind == "f" and name != "rng_python_gauss" and not np.all(np.isfinite(value)):
+            raise ModelLoadError(f"checkpoint state {state_file}: {name} must be finite")
+    if state["ret_var"] < 0 or state["ret_count"] < 0:
+        raise ModelLoadError(f"checkpoint state {state_file}: ret_var and ret_count must be >= 0")
+    return state
+
+
 def restore(checkpoint: Path, config: TrainConfig, venv, log):
     """The model of ``checkpoint`` on ``venv``, with envs, statistics, buffers and generators as they were."""
     state_file = _state_path(checkpoint, "state")
-    with np.load(state_file, allow_pickle=False) as data:
-        state = {k: data[k] for k in data.files}
+    state = read_training_state(checkpoint, config, venv)
     raw = log.replay(config.seed, state["actions"])
     if not np.array_equal(raw, state["old_obs"]):
         raise ConfigurationError(
@@ -216,5 +356,5 @@ def restore(checkpoint: Path, config: TrainConfig, venv, log):
         model._last_original_obs = state["last_original_obs"].copy()
     if config.algo != "ppo":
         _load_replay_buffer(model, _state_path(checkpoint, "replay"))
-    _set_rng_state(model, state)
+    _set_rng_state(model, state, state_file)
     return model
