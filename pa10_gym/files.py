@@ -38,6 +38,7 @@ __all__ = [
     "MAX_CONFIG_BYTES",
     "MAX_CONFIG_DEPTH",
     "MAX_CONFIG_INTEGER",
+    "MAX_MANIFEST_BYTES",
     "PARTIAL_PREFIX",
     "OutputError",
     "atomic_write",
@@ -215,9 +216,9 @@ def read_manifest(folder: str | Path) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise OutputError(f"{path} must hold valid JSON: {error}") from error
+        data = read_config_file(path, "manifest", max_bytes=MAX_MANIFEST_BYTES)
+    except ConfigurationError as error:
+        raise OutputError(str(error)) from error
     if not isinstance(data, dict):
         raise OutputError(f"{path} must hold a JSON object, got {type(data).__name__}")
     return data
@@ -226,6 +227,8 @@ def read_manifest(folder: str | Path) -> dict[str, Any] | None:
 #: Largest configuration file [bytes] (the study file and a run's ``config.json`` are a few kB);
 #: :func:`read_config_file` reads at most one byte more, so ``/dev/zero`` or a 10 GB file costs 1 MiB.
 MAX_CONFIG_BYTES = 1024 * 1024
+#: Largest manifest [bytes] (about 150 bytes a file: 400,000 files).
+MAX_MANIFEST_BYTES = 64 * 1024 * 1024
 #: Deepest nesting of lists and tables in a configuration file (the project's files nest 3 deep).
 MAX_CONFIG_DEPTH = 32
 #: Largest magnitude of an integer in a configuration file: a signed 64-bit integer; beyond it a
@@ -253,10 +256,12 @@ def _check_values(value: Any, where: str, describe: Callable[[str], str]) -> Non
             raise ConfigurationError(describe(f"holds at {key} the non-finite number {item!r}"))
 
 
-def read_config_file(path: str | Path, what: str, syntax: Literal["json", "toml"] = "json") -> Any:
+def read_config_file(
+    path: str | Path, what: str, syntax: Literal["json", "toml"] = "json", max_bytes: int = MAX_CONFIG_BYTES
+) -> Any:
     """The parsed content of a configuration file: what every configuration reader starts from.
 
-    The file is read with caps: at most :data:`MAX_CONFIG_BYTES`, nesting at most
+    The file is read with caps: at most ``max_bytes`` (:data:`MAX_CONFIG_BYTES`), nesting at most
     :data:`MAX_CONFIG_DEPTH` deep, integers within :data:`MAX_CONFIG_INTEGER`, numbers finite
     (``NaN``, ``Infinity`` or ``1e400``, which JSON's and TOML's readers turn into ``inf``, are refused).
 
@@ -264,6 +269,7 @@ def read_config_file(path: str | Path, what: str, syntax: Literal["json", "toml"
         path: the file.
         what: what the file is, for the messages (e.g. ``"study config"``).
         syntax: ``"json"`` or ``"toml"``.
+        max_bytes: the file's size cap [bytes].
 
     Raises:
         ConfigurationError: ``"<what> <path> does not exist"``, ``"<what> <path> must hold
@@ -280,15 +286,15 @@ def read_config_file(path: str | Path, what: str, syntax: Literal["json", "toml"
 
     try:
         with open(path, "rb") as handle:
-            data = handle.read(MAX_CONFIG_BYTES + 1)
+            data = handle.read(max_bytes + 1)
     except FileNotFoundError as error:
         raise ConfigurationError(describe("does not exist")) from error
     except IsADirectoryError as error:
         raise ConfigurationError(describe("must be a file, got a folder")) from error
     except OSError as error:
         raise ConfigurationError(describe(f"cannot be read ({error.strerror or error})")) from error
-    if len(data) > MAX_CONFIG_BYTES:
-        raise ConfigurationError(describe(f"is over the cap of {MAX_CONFIG_BYTES} bytes"))
+    if len(data) > max_bytes:
+        raise ConfigurationError(describe(f"is over the cap of {max_bytes} bytes"))
     try:
         text = data.decode("utf-8")
         if syntax == "json":

@@ -263,3 +263,20 @@ def test_observation_statistics_out_of_range_name_the_file_and_the_entry(run, tm
         ObservationNormalizer.load(stats)
     argv = ["evaluate", "--policy", str(folder / "model.zip"), "--episodes", "1", "--out", str(tmp_path / "e")]
     _one_line_error(capsys, argv, f"observation statistics {stats}:")
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("evaluations.csv", "timesteps,wall_time_s\n64,1e400\n", "learning curve {}: line 2 must hold an integer"),
+        ("evaluations.csv", "timesteps,wall_time_s\nmany,1\n", "learning curve {}: line 2 must hold an integer"),
+        ("evaluations.csv", "timesteps\n" + "x" * 200_000 + "\n", "learning curve {} is not a CSV table"),
+        ("training.json", '{"timesteps": "64", "wall_time_s": 1.0}', "run record {}: timesteps must be an integer"),
+        ("training.json", "[" * 100 + "]" * 100, "run record {} nests deeper than 32 levels"),
+        ("manifest.json", '{"status": "complete", "x": NaN}', "manifest {} holds at x the non-finite number nan"),
+    ],
+)
+def test_the_files_a_resume_reads_back_are_checked(run, tmp_path, capsys, name, content, message):
+    folder = _copy(run, tmp_path)
+    (folder / name).write_text(content)
+    _one_line_error(capsys, _resume(folder), message.format(folder / name))

@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 
+from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_text
 from pa10_gym.scoring import PredictPolicy, episode_metrics, run_episode, summarize
 
-__all__ = ["EVALUATION_FIELDS", "evaluate_agent", "previous_wall_time", "read_rows", "write_rows"]
+__all__ = ["EVALUATION_FIELDS", "MAX_CURVE_BYTES", "evaluate_agent", "previous_wall_time", "read_rows", "write_rows"]
 
 #: Columns of ``evaluations.csv``.
 EVALUATION_FIELDS = (
@@ -45,11 +47,39 @@ def evaluate_agent(policy: PredictPolicy, env_id: str, seeds: list[int]) -> dict
     }
 
 
+#: Largest ``evaluations.csv`` read back on a resume [bytes] (about 200 bytes a row: 300,000 evaluations).
+MAX_CURVE_BYTES = 64 * 1024 * 1024
+
+
 def read_rows(curve: Path) -> list[dict[str, str]]:
+    """The rows of ``evaluations.csv`` (none if it does not exist), each with an integer ``timesteps``
+    and a finite ``wall_time_s``.
+
+    Raises:
+        ConfigurationError: naming the file and the row, for a file over :data:`MAX_CURVE_BYTES`, not a
+            CSV table, or a row without those two values.
+    """
+    curve = Path(curve)
     if not curve.exists():
         return []
-    with curve.open(newline="") as handle:
-        return list(csv.DictReader(handle))
+    if curve.stat().st_size > MAX_CURVE_BYTES:
+        raise ConfigurationError(f"learning curve {curve} is over the cap of {MAX_CURVE_BYTES} bytes")
+    try:
+        with curve.open(newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    except (csv.Error, UnicodeDecodeError) as error:
+        raise ConfigurationError(f"learning curve {curve} is not a CSV table ({error})") from error
+    for k, row in enumerate(rows, start=2):
+        try:
+            steps, wall = int(row["timesteps"]), float(row["wall_time_s"])
+        except (KeyError, TypeError, ValueError):
+            steps, wall = -1, math.nan
+        if steps < 0 or not math.isfinite(wall):
+            raise ConfigurationError(
+                f"learning curve {curve}: line {k} must hold an integer timesteps >= 0 and a finite wall_time_s, got "
+                f"{str(row.get('timesteps'))[:40]!r} and {str(row.get('wall_time_s'))[:40]!r}"
+            )
+    return rows
 
 
 def write_rows(curve: Path, rows: list[dict[str, Any]]) -> None:

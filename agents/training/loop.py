@@ -17,7 +17,6 @@ Every file is written under a temporary name and renamed into place (:mod:`pa10_
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 import time
@@ -39,7 +38,16 @@ from agents.training.checkpoints import (
 )
 from agents.training.curves import evaluate_agent, previous_wall_time, read_rows, write_rows
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import LOCK, MANIFEST, OutputError, output_lock, read_manifest, write_json, write_manifest
+from pa10_gym.files import (
+    LOCK,
+    MANIFEST,
+    OutputError,
+    output_lock,
+    read_config_file,
+    read_manifest,
+    write_json,
+    write_manifest,
+)
 
 __all__ = ["RUN_FILES", "TrainResult", "train"]
 
@@ -167,7 +175,21 @@ def _finished_steps(out: Path) -> int | None:
     manifest = read_manifest(out)
     if manifest is None or manifest.get("status") != "complete" or not (out / "model.zip").is_file():
         return None
-    return int(json.loads((out / "training.json").read_text())["timesteps"])
+    return _run_record(out)["timesteps"]
+
+
+def _run_record(out: Path) -> dict:
+    """``training.json`` of the run in ``out`` (read with the configuration reader's caps), its counters checked."""
+    path = out / "training.json"
+    record = read_config_file(path, "run record")
+    steps, wall = (record.get(k) if isinstance(record, dict) else None for k in ("timesteps", "wall_time_s"))
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise ConfigurationError(f"run record {path}: timesteps must be an integer >= 0, got {steps!r}")
+    if isinstance(wall, bool) or not isinstance(wall, (int, float)) or wall < 0:
+        raise ConfigurationError(f"run record {path}: wall_time_s must be a number >= 0, got {wall!r}")
+    if not isinstance(record.get("invocations", []), list):
+        raise ConfigurationError(f"run record {path}: invocations must be a list")
+    return record
 
 
 def train(
@@ -279,7 +301,7 @@ def _train(
     model_path = out / "model.zip"
     save_checkpoint(model, config, model_path)
     wall = time.time() - start
-    previous = json.loads((out / "training.json").read_text()) if resume and (out / "training.json").exists() else {}
+    previous = _run_record(out) if resume and (out / "training.json").exists() else {}
     record = {
         "config": config.to_dict(),
         "timesteps": int(model.num_timesteps),
