@@ -33,8 +33,9 @@ __all__ = [
     "write_suite_result",
 ]
 
-#: Most episodes of one evaluation: their metrics (about 0.25 kB each in memory, 0.3 kB a row of
-#: ``episodes.csv``) take 0.3 GB at the cap, and the run itself, 10^9 env steps, days on a small machine.
+#: Most episodes of one evaluation: their metrics (13 numbers an episode, kept in memory and written
+#: as a row of ``episodes.csv``) stay under 1 GB at the cap, and the run itself, 10^9 env steps, takes
+#: days on a small machine.
 MAX_EPISODES = 1_000_000
 
 #: Suite name -> env id.
