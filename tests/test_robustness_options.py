@@ -8,6 +8,7 @@ a value outside is a one-line error naming the option, its range and the value.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -17,6 +18,7 @@ import pytest
 import pa10_gym  # noqa: F401  (registers the env ids)
 from agents.cli import main
 from agents.registry import CONTROLLER_NAMES, make_named_policy
+from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
 
 
@@ -78,9 +80,16 @@ def test_the_command_line_takes_a_qp_configuration_as_a_policy(tmp_path, capsys)
     ],
 )
 def test_physical_options_outside_their_ranges_are_one_line_errors(tmp_path, capsys, data, message):
-    """Case 11: ``feedback_gain=1e300`` (and the other physical options) was accepted silently."""
-    path = _file(tmp_path, {"policy": "dann", **data})
+    """Case 11: ``feedback_gain=1e300`` (and the other physical options) was accepted silently.
+
+    Given in code, each value is refused by the controller's own checks; given in a file, by those checks
+    or already by the configuration reader (a 401-digit integer, ``inf``), always in one line.
+    """
     with pytest.raises(ConfigurationError, match=message):
+        make_policy("dann", gym.make("PA10Avoid-v1"), **data)
+    path = _file(tmp_path, {"policy": "dann", **data})
+    refused_by_reader = "401 digits" in message or "got inf" in message  # the reader names the file and key
+    with pytest.raises(ConfigurationError, match=re.escape(path) if refused_by_reader else message):
         make_named_policy(path, gym.make("PA10Avoid-v1"))
     assert main(["rollout", "--policy", path, "--max-steps", "2", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
