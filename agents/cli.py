@@ -14,10 +14,12 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shlex
 import sys
 import time
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import gymnasium as gym
@@ -54,20 +56,22 @@ def _command(args: argparse.Namespace) -> str:
     return "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
 
 
-def _start_output(args: argparse.Namespace) -> Path:
-    """Check ``--out`` before computing and mark it ``running`` (an earlier manifest no longer vouches for it)."""
-    out = files.check_output_folder(args.out, "--out")
-    files.write_manifest(out, status="running", command=_command(args), files=[])
-    return out
+@contextlib.contextmanager
+def _output(args: argparse.Namespace) -> Iterator[Path]:
+    """Check and lock ``--out`` before computing, and mark it ``running`` (an earlier manifest no longer vouches
+    for it); the lock (:func:`pa10_gym.files.output_lock`) is held until the block ends."""
+    with files.output_lock(args.out, "--out", _command(args)) as out:
+        files.write_manifest(out, status="running", command=_command(args), files=[])
+        yield out
 
 
 def cmd_rollout(args: argparse.Namespace) -> int:
     """Run one episode and write ``rollout.png``, ``timeseries.png`` and ``metrics.json`` (:mod:`agents.rollout`)."""
     from agents.rollout import ROLLOUT_FILES, write_rollout
 
-    out = _start_output(args)
-    m = write_rollout(args.env, args.policy, args.seed, out, max_steps=args.max_steps, html=args.html)
-    files.write_manifest(out, status="complete", command=_command(args), files=ROLLOUT_FILES)
+    with _output(args) as out:
+        m = write_rollout(args.env, args.policy, args.seed, out, max_steps=args.max_steps, html=args.html)
+        files.write_manifest(out, status="complete", command=_command(args), files=ROLLOUT_FILES)
     error, clearance = METRICS["max_tracking_error"], METRICS["min_clearance"]
     print(
         f"{args.policy} on {args.env}: {m.length} steps, return {m.episode_return:.2f}, {error.title} "
@@ -82,12 +86,18 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction.experiments`)."""
     from baselines.reproduction.experiments import run_reproduction
 
-    docs = files.check_output_folder(args.docs, "--docs") if args.docs else None
-    out = _start_output(args)
-    start = time.time()
-    with activity("reproducing the paper's simulation study"):
-        metrics = run_reproduction(out, docs=docs, quick=args.quick)
-    files.write_manifest(out, status="complete", command=_command(args))
+    with contextlib.ExitStack() as held:
+        docs = None
+        if args.docs:
+            same = Path(args.docs).resolve() == Path(args.out).resolve()  # then the lock of --out covers it
+            docs = (
+                Path(args.docs) if same else held.enter_context(files.output_lock(args.docs, "--docs", _command(args)))
+            )
+        out = held.enter_context(_output(args))
+        start = time.time()
+        with activity("reproducing the paper's simulation study"):
+            metrics = run_reproduction(out, docs=docs, quick=args.quick)
+        files.write_manifest(out, status="complete", command=_command(args))
     shown = [METRICS[name] for name in ("max_tracking_error", "min_clearance", "danger_time")]
     columns = ("run", *(m.label() for m in shown), "final joint speed [rad/s]", "wall time [s]")
     rows = [
@@ -142,10 +152,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """Score one policy on one suite; write ``episodes.csv`` and ``summary.json``; print the summary."""
     from agents.evaluation import evaluate_policy, write_suite_result
 
-    out = _start_output(args)
-    result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
-    episodes_path, summary_path = write_suite_result(result, out)
-    files.write_manifest(out, status="complete", command=_command(args), files=[episodes_path, summary_path])
+    with _output(args) as out:
+        result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
+        episodes_path, summary_path = write_suite_result(result, out)
+        files.write_manifest(out, status="complete", command=_command(args), files=[episodes_path, summary_path])
     rows = [(key, s["mean"], s["std"], s["worst"]) for key, s in result.summary.items() if key != "collision"]
     title = f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}"
     print_summary(title, ("metric", "mean", "std", "worst"), rows, (episodes_path, summary_path))
@@ -177,10 +187,23 @@ def _positive_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text[:40]!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
     return value
+
+
+def _count(cap: int):
+    """An argparse type: an integer in ``[1, cap]`` (a cap sized from what the machine can hold)."""
+
+    def parse(text: str) -> int:
+        value = _positive_int(text)
+        if value > cap:
+            shown = value if value < 10**30 else f"an integer of {len(str(value))} digits"
+            raise argparse.ArgumentTypeError(f"must be at most {cap} (cap), got {shown}")
+        return value
+
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -254,7 +277,7 @@ def _add_train(sub) -> None:
 
 def _add_evaluate(sub) -> None:
     from agents.config import TEST_SEED
-    from agents.evaluation import SUITES
+    from agents.evaluation import MAX_EPISODES, SUITES
 
     p = sub.add_parser("evaluate", help="score a controller or a saved agent on a suite")
     p.add_argument(
@@ -264,7 +287,12 @@ def _add_evaluate(sub) -> None:
         help=f"one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json)",
     )
     p.add_argument("--suite", choices=tuple(SUITES), default="random", help="paper, random or moving")
-    p.add_argument("--episodes", type=_positive_int, default=20, help="episodes (scenario seeds seed .. seed + N - 1)")
+    p.add_argument(
+        "--episodes",
+        type=_count(MAX_EPISODES),
+        default=20,
+        help=f"episodes, at most {MAX_EPISODES} (scenario seeds seed .. seed + N - 1)",
+    )
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"first scenario seed (default {TEST_SEED}, held out)")
     p.add_argument("--out", default="outputs/evaluate", help="output folder")
     p.set_defaults(func=cmd_evaluate)
@@ -314,13 +342,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
         startup_trials=args.startup_trials,
         n_envs=args.n_envs,
         training_task=args.training_task,
-        config_out=args.config_out,
     )
-    result = tune(config)
+    result = tune(config, publish=args.publish, overwrite=args.overwrite)
+    published = "" if result.published is None else f"; published {result.published} and its .trials.csv"
     print(
         f"tuned {config.agent} on {config.env_id}: trials {result.trials}, best validation return "
         f"{result.best_value:.3f} with {result.best_params}; wrote {result.config_path}, "
-        f"{Path(config.out) / 'trials.csv'}"
+        f"{Path(config.out) / 'trials.csv'}{published}"
     )
     return 0
 
@@ -332,9 +360,11 @@ def _add_tune(sub) -> None:
     p = sub.add_parser("tune", help="search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)")
     p.add_argument("--agent", required=True, choices=TUNABLE, help="agent name, or dann for the DANN's K and gamma")
     p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="env id")
-    p.add_argument("--trials", type=int, default=20, help="trials in the study (a resumed study runs the missing ones)")
+    p.add_argument(
+        "--trials", type=int, default=20, help="finished trials of the study (a resumed study runs the missing ones)"
+    )
     p.add_argument("--steps-per-trial", type=int, default=100_000, help="env steps each trial trains for")
-    p.add_argument("--out", default="runs/tune", help="study folder (study.db, trials.csv, trial runs)")
+    p.add_argument("--out", default="runs/tune", help="study folder (study.db, trials.csv, chosen.json, trial runs)")
     p.add_argument("--seed", type=int, default=0, help="run seed of the trials (picks the validation seeds)")
     p.add_argument("--evaluations", type=int, default=4, help="evaluations per trial (the pruner's steps)")
     p.add_argument("--eval-episodes", type=int, default=4, help="validation episodes per evaluation")
@@ -343,7 +373,13 @@ def _add_tune(sub) -> None:
     p.add_argument(
         "--training-task", choices=TRAINING_TASKS, default="env", help="env: the env's task; mixed: static + moving"
     )
-    p.add_argument("--config-out", default=None, help="chosen configuration (default configs/tuned/AGENT-ENV.json)")
+    p.add_argument(
+        "--publish",
+        default=None,
+        help="also publish the chosen configuration to this .json (e.g. configs/tuned/AGENT-ENV.json) and its "
+        "trials beside it; a search with all its trials runs none and only publishes",
+    )
+    p.add_argument("--overwrite", action="store_true", help="let --publish replace files already published there")
     p.set_defaults(func=cmd_tune)
 
 

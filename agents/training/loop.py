@@ -17,7 +17,6 @@ Every file is written under a temporary name and renamed into place (:mod:`pa10_
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 import time
@@ -39,7 +38,16 @@ from agents.training.checkpoints import (
 )
 from agents.training.curves import evaluate_agent, previous_wall_time, read_rows, write_rows
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import MANIFEST, OutputError, read_manifest, write_json, write_manifest
+from pa10_gym.files import (
+    LOCK,
+    MANIFEST,
+    OutputError,
+    output_lock,
+    read_config_file,
+    read_manifest,
+    write_json,
+    write_manifest,
+)
 
 __all__ = ["RUN_FILES", "TrainResult", "train"]
 
@@ -146,7 +154,7 @@ def _prepare_fresh_folder(out: Path, overwrite: bool) -> None:
     """Refuse a non-empty run folder unless ``overwrite``; with it, remove an earlier run's files."""
     if out.exists() and not out.is_dir():
         raise OutputError(f"out must be a folder, got the existing file {out}")
-    present = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    present = sorted(p.name for p in out.iterdir() if p.name != LOCK) if out.exists() else []
     if not present:
         return
     if not overwrite:
@@ -167,7 +175,21 @@ def _finished_steps(out: Path) -> int | None:
     manifest = read_manifest(out)
     if manifest is None or manifest.get("status") != "complete" or not (out / "model.zip").is_file():
         return None
-    return int(json.loads((out / "training.json").read_text())["timesteps"])
+    return _run_record(out)["timesteps"]
+
+
+def _run_record(out: Path) -> dict:
+    """``training.json`` of the run in ``out`` (read with the configuration reader's caps), its counters checked."""
+    path = out / "training.json"
+    record = read_config_file(path, "run record")
+    steps, wall = (record.get(k) if isinstance(record, dict) else None for k in ("timesteps", "wall_time_s"))
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise ConfigurationError(f"run record {path}: timesteps must be an integer >= 0, got {steps!r}")
+    if isinstance(wall, bool) or not isinstance(wall, (int, float)) or wall < 0:
+        raise ConfigurationError(f"run record {path}: wall_time_s must be a number >= 0, got {wall!r}")
+    if not isinstance(record.get("invocations", []), list):
+        raise ConfigurationError(f"run record {path}: invocations must be a list")
+    return record
 
 
 def train(
@@ -186,11 +208,23 @@ def train(
     random generator, and the training envs' actions, which are replayed into fresh envs. Resuming
     a finished run (``total_steps`` reached) changes nothing.
 
+    The run folder is locked (:func:`pa10_gym.files.output_lock`) from the first check to the last
+    file: a second ``train`` (or any writer) of the same folder is refused while this one runs.
+
     Raises:
         ConfigurationError: on ``resume`` without a checkpoint, or with a configuration that
             differs from the saved one in anything but ``total_steps`` and ``progress_bar``.
-        OutputError: on a fresh run into a non-empty folder without ``overwrite``.
+        OutputError: on a fresh run into a non-empty folder without ``overwrite``, or while another
+            writer holds the run folder's lock.
     """
+    with output_lock(config.out, "out"):
+        return _train(config, resume, overwrite, on_evaluation)
+
+
+def _train(
+    config: TrainConfig, resume: bool, overwrite: bool, on_evaluation: Callable[[dict[str, float]], None] | None
+) -> TrainResult:
+    """:func:`train` while its run folder is locked."""
     import torch
 
     torch.set_num_threads(config.torch_threads)
@@ -267,7 +301,7 @@ def train(
     model_path = out / "model.zip"
     save_checkpoint(model, config, model_path)
     wall = time.time() - start
-    previous = json.loads((out / "training.json").read_text()) if resume and (out / "training.json").exists() else {}
+    previous = _run_record(out) if resume and (out / "training.json").exists() else {}
     record = {
         "config": config.to_dict(),
         "timesteps": int(model.num_timesteps),
