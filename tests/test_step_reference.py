@@ -1,0 +1,69 @@
+"""The env's step, single and batched, against the reference rollouts of ``tests/data/step_reference.npz``.
+
+The file was recorded by ``tests/step_reference.py`` from the revision it names (the Python step
+of ``pa10_gym.simulation`` before the step became one compiled call); every rollout is replayed
+here and must give the same observations, rewards, flags and info: float64 values to 1e-12,
+float32 observations, bools and integers exactly. The annealing network's actions on the
+recorded observations may differ only within its Newton tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import step_reference as reference
+
+TOL = 1e-12
+
+REVISION, CASES = reference.load_reference()
+ROLLOUTS = {name: entry for name, entry in reference.all_cases().items() if not name.startswith("dann/")}
+DANN = {name: entry for name, entry in reference.all_cases().items() if name.startswith("dann/")}
+
+
+def test_the_reference_file_names_its_revision_and_holds_every_rollout():
+    assert len(REVISION) >= 40 and "+changes" not in REVISION
+    assert set(CASES) == set(reference.all_cases())
+
+
+def _compare(name: str, field: str, got: np.ndarray, want: np.ndarray) -> None:
+    label = f"{name}: {field}"
+    assert got.shape == want.shape, f"{label}: shape {got.shape} != {want.shape}"
+    assert got.dtype == want.dtype, f"{label}: dtype {got.dtype} != {want.dtype}"
+    if got.dtype.kind == "f" and got.dtype.itemsize == 8:
+        np.testing.assert_allclose(got, want, rtol=TOL, atol=TOL, err_msg=label)
+    else:
+        np.testing.assert_array_equal(got, want, err_msg=label)
+
+
+@pytest.mark.parametrize("name", sorted(ROLLOUTS))
+def test_rollout_equals_the_reference(name):
+    runner, case = ROLLOUTS[name]
+    got, want = runner(case), CASES[name]
+    assert set(got) == set(want)
+    for field in sorted(want):
+        _compare(name, field, got[field], want[field])
+
+
+def test_the_rollouts_cover_collisions_truncations_clipping_and_every_autoreset_mode():
+    collided = {
+        name for name, data in CASES.items() if "step/info.collision" in data and data["step/info.collision"].any()
+    }
+    assert {"single/collision-v1", "single/collision-v2/frame_skip", "vector/collision-v2"} <= collided
+    assert CASES["single/moving-v2/horizon"]["step/truncated"].any()
+    assert CASES["single/collision-v1/no_termination"]["step/info.collision"].sum() > 1
+    assert not CASES["single/collision-v1/no_termination"]["step/terminated"].any()
+    assert CASES["single/PA10Avoid-v2"]["step/info.action_clipped"].max() > 0
+    assert "step/info.final_obs" in CASES["vector/random-v2/SameStep"]
+    assert len(CASES["vector/random-v2/Disabled"]["reset/obs"]) > 1
+
+
+@pytest.mark.parametrize("name", sorted(DANN))
+def test_the_annealing_networks_actions_equal_the_reference_within_its_tolerance(name):
+    runner, case = DANN[name]
+    want = CASES[name]
+    got = runner(case, want["observations"], want["starts"])
+    assert got["actions"].shape == want["actions"].shape and got["actions"].dtype == np.float32
+    # Each substep's Newton solve stops at a residual of 1e-7 rad/s; the neurons carry the
+    # difference from period to period. 2e-5 of an action is 2e-5 rad/s on the slowest joints.
+    np.testing.assert_allclose(got["actions"], want["actions"], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(got["excursion"], want["excursion"], rtol=0, atol=2e-5)
