@@ -303,6 +303,8 @@ REWARD_PARAMETERS = (
 )
 #: Number of reward terms written by :func:`reward_terms_into`.
 N_REWARD_TERMS = 6
+#: Length of the reward's parameter vector.
+N_REWARD_PARAMETERS = len(REWARD_PARAMETERS)
 
 
 @njit(cache=True)
@@ -588,3 +590,512 @@ def observe_states(
             radii[b], mask[b], vectors, phase[b], observation[b],
         )  # fmt: skip
     return observation
+
+
+# ----------------------------------------------------------------------------------------------
+# The env's step in preallocated buffers: one call per reset and per control step of N envs
+# ----------------------------------------------------------------------------------------------
+# Each env owns one row of the float64 buffers ``scene`` (its scenario) and ``state`` (its state
+# and every value the step reports; the env's info is built from views of it), and of the float32
+# ``observation``; ``config`` (the scalars, the joint action curve, the reward parameters, the
+# simulated and the nominal model) and the int64 layout ``lay`` (sizes and offsets, built by
+# :class:`pa10_gym.simulation.SimulationBatch`) are shared.
+LAY_N, LAY_LINKS, LAY_OBS, LAY_HARMONICS, LAY_LATENCY, LAY_ACTION = 0, 1, 2, 3, 4, 5
+LAY_SLOPES, LAY_REWARD, LAY_TRUE, LAY_NOMINAL = 6, 7, 8, 9
+LAY_Q, LAY_JV, LAY_EE, LAY_TARGET, LAY_SCALARS, LAY_CLEARANCE, LAY_PENDING = 10, 11, 12, 13, 14, 15, 16
+N_LAYOUT = 17
+# Scalars of ``config``.
+CF_DT, CF_FRAME_SKIP, CF_TERMINATE, CF_CONTACT, CF_DANGER, CF_NOISE, CF_SHOW_VELOCITY, CF_TRUTH = 0, 1, 2, 3, 4, 5, 6, 7
+CF_MODE, CF_EE_SLOPE, CF_EE_SPEED, CF_DAMPING = 8, 9, 10, 11
+N_CONFIG_SCALARS = 12
+# Blocks of a model in ``config`` from its offset, each ``n`` long (the link radii ``L``), in this order.
+MD_DH_D, MD_COS_ALPHA, MD_SIN_ALPHA, MD_OFFSETS, MD_VELOCITY, MD_POSITION, MD_RADII = 0, 1, 2, 3, 4, 5, 6
+# Scalars of a state row from ``lay[LAY_SCALARS]`` on.
+SV_ERROR, SV_MIN_CLEARANCE, SV_COST, SV_TIME, SV_TERMS = 0, 1, 2, 3, 4  # SV_TERMS: the six reward terms
+SV_REWARD, SV_COLLISION, SV_LIMIT_HIT, SV_CLIPPED, SV_TERMINATED, SV_STEPS = 10, 11, 12, 13, 14, 15
+N_STATE_SCALARS = 16
+# A scene row: the trajectory (``SC_HARMONICS``: cosine then sine coefficients, ``3 H`` each), then
+# ``OB_SIZE`` values per obstacle slot.
+SC_START, SC_LINEAR, SC_DURATION, SC_SMOOTH, SC_HORIZON, SC_HARMONICS = 0, 3, 6, 7, 8, 9
+OB_CENTER, OB_VELOCITY, OB_AMPLITUDE, OB_RADIUS, OB_FREQUENCY, OB_PHASE, OB_SIN_PHASE, OB_MASK, OB_MOVING = (
+    0, 3, 6, 9, 10, 11, 12, 13, 14,
+)  # fmt: skip
+OB_SIZE = 15
+#: Action modes of the compiled action map.
+MODE_JOINT, MODE_END_EFFECTOR = 0, 1
+
+
+@njit(cache=True)
+def scratch_size(n, n_links, n_obs, m):
+    """Length of one scratch row of :func:`step_envs` (see :func:`scratch_views`)."""
+    return 15 * (n + 1) + 12 * n + 3 * n_links * n_obs + 17 * n_obs + 2 * m + 39
+
+
+@njit(cache=True)
+def scratch_views(w, n, n_links, n_obs, m):
+    """The working arrays of one env's step, as views of a scratch row ``w`` (:func:`scratch_size`)."""
+    o = 0
+    origins = w[o : o + 3 * (n + 1)].reshape((n + 1, 3))
+    o += 3 * (n + 1)
+    axes = w[o : o + 3 * (n + 1)].reshape((n + 1, 3))
+    o += 3 * (n + 1)
+    rotations = w[o : o + 9 * (n + 1)].reshape((n + 1, 3, 3))
+    o += 9 * (n + 1)
+    jac = w[o : o + 3 * n].reshape((3, n))
+    o += 3 * n
+    pinv_t = w[o : o + 3 * n].reshape((3, n))
+    o += 3 * n
+    vectors = w[o : o + 3 * n_links * n_obs].reshape((n_links, n_obs, 3))
+    o += 3 * n_links * n_obs
+    positions = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    o += 3 * n_obs
+    velocities = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    o += 3 * n_obs
+    shown_positions = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    o += 3 * n_obs
+    shown_velocities = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    o += 3 * n_obs
+    read_positions = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    o += 3 * n_obs
+    radii = w[o : o + n_obs]
+    o += n_obs
+    mask = w[o : o + n_obs]
+    o += n_obs
+    gram = w[o : o + 9].reshape((3, 3))
+    o += 9
+    # vectors of n: angles, null, read_q, command, clipped, previous
+    angles = w[o : o + n]
+    null = w[o + n : o + 2 * n]
+    read_q = w[o + 2 * n : o + 3 * n]
+    command = w[o + 3 * n : o + 4 * n]
+    clipped = w[o + 4 * n : o + 5 * n]
+    previous = w[o + 5 * n : o + 6 * n]
+    o += 6 * n
+    small = w[o : o + 30]  # closest (3), pair buffer (6), flange (3), target velocity (3), terms (6), spare
+    applied = w[o + 30 : o + 30 + m]
+    clipped_action = w[o + 30 + m : o + 30 + 2 * m]
+    return (
+        origins, axes, rotations, jac, pinv_t, vectors, positions, velocities, shown_positions, shown_velocities,
+        read_positions, radii, mask, gram, angles, null, read_q, command, clipped, previous, small[0:3], small[3:9],
+        small[9:12], small[12:15], small[15:21], applied, clipped_action,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def trajectory_into(scene, n_harmonics, t, target, velocity):
+    """Desired position and velocity at ``t`` [s] of a scene row's trajectory (as
+    :meth:`pa10_gym.trajectories.Trajectory.evaluate`), into ``target`` and ``velocity`` ``(3,)``."""
+    duration = scene[SC_DURATION]
+    raw = t / duration
+    tau = min(max(raw, 0.0), 1.0)
+    if scene[SC_SMOOTH] != 0.0:
+        root = np.sin(0.5 * np.pi * tau)
+        s = root * root
+        rate = (0.5 * np.pi / duration) * np.sin(np.pi * tau)
+    else:
+        s = tau
+        rate = 1.0 / duration
+    if raw != tau:
+        rate = 0.0
+    for i in range(3):
+        target[i] = scene[SC_LINEAR + i] * s
+        velocity[i] = scene[SC_LINEAR + i]
+    sines = SC_HARMONICS + 3 * n_harmonics
+    for h in range(n_harmonics):
+        a, b = SC_HARMONICS + 3 * h, sines + 3 * h
+        if scene[a] == 0.0 and scene[a + 1] == 0.0 and scene[a + 2] == 0.0:
+            if scene[b] == 0.0 and scene[b + 1] == 0.0 and scene[b + 2] == 0.0:
+                continue  # a padding harmonic adds nothing
+        rate_k = (2.0 * np.pi) * (h + 1.0)
+        angle = s * rate_k
+        c, sn = np.cos(angle), np.sin(angle)
+        for i in range(3):
+            target[i] += (c - 1.0) * scene[a + i] + sn * scene[b + i]
+            velocity[i] += (-sn * rate_k) * scene[a + i] + (c * rate_k) * scene[b + i]
+    for i in range(3):
+        target[i] = scene[SC_START + i] + target[i]
+        velocity[i] = velocity[i] * rate
+
+
+@njit(cache=True)
+def obstacles_into(scene, first, n_obs, t, positions, velocities):
+    """Centres and velocities ``(K, 3)`` of a scene row's obstacles (from ``first``) at ``t`` [s];
+    after the task's duration they rest where they are at its end (as
+    :meth:`pa10_gym.obstacles.PaddedObstacles.state` at ``min(t, T)``, velocities zero after ``T``)."""
+    duration = scene[SC_DURATION]
+    held = min(t, duration)
+    after = t > duration
+    for k in range(n_obs):
+        o = first + OB_SIZE * k
+        if scene[o + OB_MOVING] != 0.0:
+            arg = scene[o + OB_FREQUENCY] * held + scene[o + OB_PHASE]
+            swing = np.sin(arg) - scene[o + OB_SIN_PHASE]
+            turn = scene[o + OB_FREQUENCY] * np.cos(arg)
+            for i in range(3):
+                drift = scene[o + OB_CENTER + i] + scene[o + OB_VELOCITY + i] * held
+                positions[k, i] = drift + scene[o + OB_AMPLITUDE + i] * swing
+                velocities[k, i] = scene[o + OB_VELOCITY + i] + scene[o + OB_AMPLITUDE + i] * turn
+        else:  # no periodic part: the amplitude's terms are exactly zero
+            for i in range(3):
+                positions[k, i] = scene[o + OB_CENTER + i] + scene[o + OB_VELOCITY + i] * held
+                velocities[k, i] = scene[o + OB_VELOCITY + i]
+        if after:
+            for i in range(3):
+                velocities[k, i] = 0.0
+
+
+@njit(cache=True)
+def solve3_into(matrix, rhs, out):
+    """``matrix^-1 rhs`` of a ``(3, 3)`` matrix and ``rhs`` ``(3, c)`` into ``out`` ``(3, c)``, by LU
+    with partial pivoting (as LAPACK's ``gesv``); ``matrix`` is overwritten by its factors."""
+    cols = rhs.shape[1]
+    for r in range(3):
+        for c in range(cols):
+            out[r, c] = rhs[r, c]
+    for col in range(3):
+        pivot = col
+        best = abs(matrix[col, col])
+        for r in range(col + 1, 3):
+            if abs(matrix[r, col]) > best:
+                best, pivot = abs(matrix[r, col]), r
+        if pivot != col:
+            for c in range(3):
+                matrix[col, c], matrix[pivot, c] = matrix[pivot, c], matrix[col, c]
+            for c in range(cols):
+                out[col, c], out[pivot, c] = out[pivot, c], out[col, c]
+        for r in range(col + 1, 3):
+            f = matrix[r, col] / matrix[col, col]
+            for c in range(col + 1, 3):
+                matrix[r, c] -= f * matrix[col, c]
+            for c in range(cols):
+                out[r, c] -= f * out[col, c]
+    for r in range(2, -1, -1):
+        for c in range(cols):
+            acc = out[r, c]
+            for k in range(r + 1, 3):
+                acc -= matrix[r, k] * out[k, c]
+            out[r, c] = acc / matrix[r, r]
+
+
+@njit(cache=True)
+def model_fk_into(config, base, n, q, angles, origins, axes, rotations):
+    """Forward kinematics of the model stored at ``config[base:]`` at joint readings ``q`` (the
+    kinematic angles are ``q + joint_offsets``)."""
+    for j in range(n):
+        angles[j] = q[j] + config[base + MD_OFFSETS * n + j]
+    fk_into(
+        angles,
+        config[base + MD_COS_ALPHA * n : base + (MD_COS_ALPHA + 1) * n],
+        config[base + MD_SIN_ALPHA * n : base + (MD_SIN_ALPHA + 1) * n],
+        config[base + MD_DH_D * n : base + (MD_DH_D + 1) * n],
+        origins,
+        axes,
+        rotations,
+    )
+
+
+@njit(cache=True)
+def map_action_into(lay, config, action, q, velocity, ws):
+    """The action map (:mod:`pa10_gym.actions`): the normalised joint velocity ``(n,)`` that
+    ``action`` ``(m,)`` commands at joint readings ``q``, into ``velocity``; returns the number of
+    action entries outside [-1, 1]. ``ws``: :func:`scratch_views`."""
+    n, m = lay[LAY_N], lay[LAY_ACTION]
+    slopes = lay[LAY_SLOPES]
+    count = 0
+    if config[CF_MODE] == MODE_JOINT:
+        for j in range(n):
+            a = action[j]
+            c = min(max(a, -1.0), 1.0)
+            if c != a:
+                count += 1
+            s = config[slopes + j]
+            velocity[j] = c * (s + (1.0 - s) * c * c)
+        return count
+    origins, axes, rotations, jac, pinv_t = ws[0], ws[1], ws[2], ws[3], ws[4]
+    gram, angles, null, flange, clipped = ws[13], ws[14], ws[15], ws[22], ws[26]
+    for i in range(m):
+        a = action[i]
+        c = min(max(a, -1.0), 1.0)
+        if c != a:
+            count += 1
+        clipped[i] = c
+    nominal = lay[LAY_NOMINAL]
+    limits = config[nominal + MD_VELOCITY * n : nominal + (MD_VELOCITY + 1) * n]
+    model_fk_into(config, nominal, n, q, angles, origins, axes, rotations)
+    point_jacobian_into(origins, axes, origins[n], n, jac)
+    slope, top = config[CF_EE_SLOPE], config[CF_EE_SPEED]
+    for i in range(3):
+        c = clipped[i]
+        flange[i] = top * (c * (slope + (1.0 - slope) * c * c))
+    for j in range(n):
+        c = clipped[3 + j]
+        s = config[slopes + j]
+        null[j] = c * (s + (1.0 - s) * c * c) * limits[j]
+    damping_sq = config[CF_DAMPING] * config[CF_DAMPING]
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for j in range(n):
+                acc += jac[r, j] * jac[c, j]
+            gram[r, c] = acc + (damping_sq if r == c else 0.0)
+    solve3_into(gram, jac, pinv_t)  # (J J^T + lambda^2 I)^-1 J, the transpose of J^+
+    for r in range(3):
+        acc = 0.0
+        for j in range(n):
+            acc += jac[r, j] * null[j]
+        flange[r] = flange[r] - acc
+    for j in range(n):
+        acc = 0.0
+        for r in range(3):
+            acc += pinv_t[r, j] * flange[r]
+        velocity[j] = (null[j] + acc) / limits[j]
+    return count
+
+
+@njit(cache=True)
+def measure_env_into(lay, config, links, scene_row, q, t, ws, clearance, target, target_velocity, ee):
+    """The simulated arm at ``q`` and the scene at ``t`` [s]: writes the target, the obstacle centres
+    and velocities (``ws``), the flange position, the clearances (``+inf`` in padding) and the
+    clearance vectors (zero in padding); returns ``(min clearance, tracking error)``."""
+    n, n_links, n_obs, n_harm = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_HARMONICS]
+    origins, axes, rotations, vectors, positions, velocities = ws[0], ws[1], ws[2], ws[5], ws[6], ws[7]
+    angles, closest, buf = ws[14], ws[20], ws[21]
+    true = lay[LAY_TRUE]
+    first = SC_HARMONICS + 6 * n_harm
+    trajectory_into(scene_row, n_harm, t, target, target_velocity)
+    obstacles_into(scene_row, first, n_obs, t, positions, velocities)
+    model_fk_into(config, true, n, q, angles, origins, axes, rotations)
+    radii = config[true + MD_RADII * n : true + MD_RADII * n + n_links]
+    smallest = np.inf
+    for link in range(n_links):
+        start, end = origins[links[link]], origins[links[n_links + link]]
+        for k in range(n_obs):
+            ob = first + OB_SIZE * k
+            pair_proximity_into(start, end, radii[link], positions[k], scene_row[ob + OB_RADIUS], closest, buf)
+            if scene_row[ob + OB_MASK] != 0.0:
+                clearance[link * n_obs + k] = buf[2]
+                smallest = min(smallest, buf[2])
+                for i in range(3):
+                    vectors[link, k, i] = buf[2] * buf[3 + i]
+            else:
+                clearance[link * n_obs + k] = np.inf
+                for i in range(3):
+                    vectors[link, k, i] = 0.0
+    for i in range(3):
+        ee[i] = origins[n, i]
+    ex, ey, ez = target[0] - ee[0], target[1] - ee[1], target[2] - ee[2]
+    return smallest, np.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@njit(cache=True)
+def observe_env_into(lay, config, links, scene_row, q, jv, ee, target, target_velocity, phase, noise, ws, out):
+    """One env's observation into ``out`` (float32), after :func:`measure_env_into`: the simulated
+    arm's own, or, where the nominal model, sensor noise or hidden obstacle velocities make the
+    controller's view differ, the nominal model's view of the (noisy) encoder and obstacle readings."""
+    n, n_links, n_obs, n_harm = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_HARMONICS]
+    origins, axes, rotations, vectors, positions, velocities = ws[0], ws[1], ws[2], ws[5], ws[6], ws[7]
+    shown_positions, shown_velocities, read_positions, radii, mask = ws[8], ws[9], ws[10], ws[11], ws[12]
+    angles, read_q, closest, buf = ws[14], ws[16], ws[20], ws[21]
+    first = SC_HARMONICS + 6 * n_harm
+    for k in range(n_obs):
+        radii[k] = scene_row[first + OB_SIZE * k + OB_RADIUS]
+        mask[k] = scene_row[first + OB_SIZE * k + OB_MASK]
+    if config[CF_TRUTH] != 0.0:
+        for k in range(n_obs):
+            present = mask[k] != 0.0
+            for i in range(3):
+                shown_positions[k, i] = positions[k, i] if present else 0.0
+                shown_velocities[k, i] = velocities[k, i] if present else 0.0
+        encode_masked_into(q, jv, ee, target, target_velocity, shown_positions, shown_velocities, radii, mask,
+                           vectors, phase, out)  # fmt: skip
+        return
+    nominal = lay[LAY_NOMINAL]
+    sigma = config[CF_NOISE]
+    for j in range(n):
+        read_q[j] = q[j] + sigma * noise[j] if sigma > 0.0 else q[j]
+    for k in range(n_obs):
+        for i in range(3):
+            read_positions[k, i] = positions[k, i] + sigma * noise[n + 3 * k + i] if sigma > 0.0 else positions[k, i]
+    model_fk_into(config, nominal, n, read_q, angles, origins, axes, rotations)
+    link_radii = config[nominal + MD_RADII * n : nominal + MD_RADII * n + n_links]
+    for link in range(n_links):
+        start, end = origins[links[link]], origins[links[n_links + link]]
+        for k in range(n_obs):
+            if mask[k] != 0.0:
+                pair_proximity_into(start, end, link_radii[link], read_positions[k], radii[k], closest, buf)
+                for i in range(3):
+                    vectors[link, k, i] = buf[2] * buf[3 + i]
+            else:
+                for i in range(3):
+                    vectors[link, k, i] = 0.0
+    show_velocity = config[CF_SHOW_VELOCITY] != 0.0
+    for k in range(n_obs):
+        present = mask[k] != 0.0
+        for i in range(3):
+            shown_positions[k, i] = read_positions[k, i] if present else 0.0
+            shown_velocities[k, i] = velocities[k, i] if (present and show_velocity) else 0.0
+    encode_masked_into(read_q, jv, origins[n], target, target_velocity, shown_positions, shown_velocities, radii,
+                       mask, vectors, phase, out)  # fmt: skip
+
+
+@njit(cache=True)
+def encode_masked_into(
+    q, velocity, ee, target, target_velocity, positions, velocities, radii, mask, vectors, phase, out
+):
+    """:func:`encode_into` with the mask as floats (1 present, 0 padding)."""
+    n = q.shape[0]
+    n_links, n_obs = vectors.shape[0], vectors.shape[1]
+    for j in range(n):
+        out[j] = q[j]
+        out[n + j] = velocity[j]
+    h = 2 * n
+    for i in range(3):
+        out[h + i] = ee[i]
+        out[h + 3 + i] = target[i]
+        out[h + 6 + i] = target_velocity[i]
+        out[h + 9 + i] = target[i] - ee[i]
+    h += 12
+    size = 8 + 3 * n_links
+    for k in range(n_obs):
+        o = h + k * size
+        for i in range(3):
+            out[o + i] = positions[k, i]
+            out[o + 3 + i] = velocities[k, i]
+        out[o + 6] = radii[k]
+        out[o + 7] = 1.0 if mask[k] != 0.0 else 0.0
+        for link in range(n_links):
+            for i in range(3):
+                out[o + 8 + 3 * link + i] = vectors[link, k, i]
+    out[out.shape[0] - 1] = phase
+
+
+@njit(cache=True)
+def step_env(advance, b, lay, config, links, scene, state, action, noise, observation, ws):
+    """Env ``b``'s reset (not ``advance``: its state's ``q`` measured at ``t = 0``) or control step
+    (``advance``: ``frame_skip`` simulation periods of the action that takes effect now, the
+    rewards of the periods added up), into its rows of ``state`` and ``observation``; the MDP of
+    :class:`pa10_gym.simulation.Simulation`. ``ws``: :func:`scratch_views` of a scratch row."""
+    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
+    latency = lay[LAY_LATENCY]
+    row = state[b]
+    scene_row = scene[b]
+    q = row[lay[LAY_Q] : lay[LAY_Q] + n]
+    jv = row[lay[LAY_JV] : lay[LAY_JV] + n]
+    ee = row[lay[LAY_EE] : lay[LAY_EE] + 3]
+    target = row[lay[LAY_TARGET] : lay[LAY_TARGET] + 3]
+    sv = row[lay[LAY_SCALARS] : lay[LAY_SCALARS] + N_STATE_SCALARS]
+    clearance = row[lay[LAY_CLEARANCE] : lay[LAY_CLEARANCE] + n_links * n_obs]
+    command, clipped, previous = ws[17], ws[18], ws[19]
+    target_velocity, terms, applied = ws[23], ws[24], ws[25]
+    danger_distance, contact = config[CF_DANGER], config[CF_CONTACT]
+    terminate = config[CF_TERMINATE] != 0.0
+    if not advance:
+        for j in range(n):
+            jv[j] = 0.0
+        smallest, error = measure_env_into(lay, config, links, scene_row, q, 0.0, ws, clearance, target,
+                                           target_velocity, ee)  # fmt: skip
+        sv[SV_ERROR], sv[SV_MIN_CLEARANCE] = error, smallest
+        sv[SV_COST] = 1.0 if smallest < danger_distance else 0.0
+        sv[SV_TIME] = 0.0
+        for i in range(6):
+            sv[SV_TERMS + i] = 0.0
+        sv[SV_REWARD] = 0.0
+        sv[SV_COLLISION] = 1.0 if smallest <= contact else 0.0
+        sv[SV_LIMIT_HIT], sv[SV_CLIPPED], sv[SV_TERMINATED], sv[SV_STEPS] = 0.0, 0.0, 0.0, 0.0
+        observe_env_into(lay, config, links, scene_row, q, jv, ee, target, target_velocity, 0.0, noise[b], ws,
+                         observation[b])  # fmt: skip
+        return
+    # The action that takes effect now: the oldest in the queue (the given one without latency).
+    if latency == 0:
+        for i in range(m):
+            applied[i] = action[b * m + i]
+    else:
+        pending = row[lay[LAY_PENDING] : lay[LAY_PENDING] + latency * m]
+        for i in range(m):
+            applied[i] = pending[i]
+        for i in range((latency - 1) * m):
+            pending[i] = pending[m + i]
+        for i in range(m):
+            pending[(latency - 1) * m + i] = action[b * m + i]
+    true = lay[LAY_TRUE]
+    limits = config[true + MD_VELOCITY * n : true + (MD_VELOCITY + 1) * n]
+    position_limits = config[true + MD_POSITION * n : true + (MD_POSITION + 1) * n]
+    reward_params = config[lay[LAY_REWARD] : lay[LAY_REWARD] + N_REWARD_PARAMETERS]
+    steps = sv[SV_STEPS] + 1.0
+    sv[SV_STEPS] = steps
+    periods = int(config[CF_FRAME_SKIP])
+    dt = config[CF_DT]
+    duration, horizon = scene_row[SC_DURATION], scene_row[SC_HORIZON]
+    first = (steps - 1.0) * periods  # simulation periods before this control step
+    danger = 0.0
+    total = 0.0
+    for i in range(N_REWARD_TERMS):
+        sv[SV_TERMS + i] = 0.0
+    mapped = 0
+    t = phase = error = 0.0
+    smallest = np.inf
+    n_clipped = 0
+    hit = collision = False
+    for i in range(periods):
+        t = (first + i + 1.0) * dt
+        forfeited = max(horizon - (first + i + 1.0) + 1.0, 1.0) if terminate else 0.0
+        phase = min(t, duration) / duration
+        count = map_action_into(lay, config, applied, q, command, ws)
+        if i == 0:
+            mapped = count
+        # Zero-order hold of the normalised velocity, stopped at the position limits.
+        n_clipped = 0
+        hit = False
+        for j in range(n):
+            a = command[j]
+            c = min(max(a, -1.0), 1.0)
+            if c != a:
+                n_clipped += 1
+            clipped[j] = c
+            commanded = c * limits[j]
+            free = q[j] + dt * commanded
+            limit = position_limits[j]
+            nxt = min(max(free, -limit), limit)
+            previous[j] = jv[j] / limits[j]
+            if nxt != free:
+                hit = True
+                jv[j] = (nxt - q[j]) / dt
+            else:
+                jv[j] = commanded
+            q[j] = nxt
+        smallest, error = measure_env_into(lay, config, links, scene_row, q, t, ws, clearance, target,
+                                           target_velocity, ee)  # fmt: skip
+        collision = smallest <= contact
+        reward_terms_into(reward_params, error, smallest, clipped, previous, hit, collision, forfeited, terms)
+        reward = 0.0
+        for k in range(N_REWARD_TERMS):
+            reward += terms[k]
+        danger += 1.0 if smallest < danger_distance else 0.0
+        if collision and terminate:  # a period that ends in a collision is worth its own terms alone
+            for k in range(N_REWARD_TERMS):
+                sv[SV_TERMS + k] = terms[k]
+            total = reward
+            danger += periods - 1 - i  # the periods it forfeits count as danger time
+            break
+        for k in range(N_REWARD_TERMS):
+            sv[SV_TERMS + k] = sv[SV_TERMS + k] + terms[k]
+        total = total + reward
+    sv[SV_ERROR], sv[SV_MIN_CLEARANCE] = error, smallest
+    sv[SV_COST] = danger / periods
+    sv[SV_TIME] = t
+    sv[SV_REWARD] = total
+    sv[SV_COLLISION] = 1.0 if collision else 0.0
+    sv[SV_LIMIT_HIT] = 1.0 if hit else 0.0
+    sv[SV_CLIPPED] = n_clipped + mapped
+    sv[SV_TERMINATED] = 1.0 if (collision and terminate) else 0.0
+    observe_env_into(lay, config, links, scene_row, q, jv, ee, target, target_velocity, phase, noise[b], ws,
+                     observation[b])  # fmt: skip
+
+
+@njit(cache=True)
+def step_envs(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
+    """:func:`step_env` of the envs ``index`` in turn, with one scratch row (``scratch`` ``(1, W)``)."""
+    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
+    ws = scratch_views(scratch[0], n, n_links, n_obs, m)
+    for i in range(index.shape[0]):
+        step_env(advance, index[i], lay, config, links, scene, state, action, noise, observation, ws)

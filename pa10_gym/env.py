@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from pa10_gym import compiled_step
 from pa10_gym.actions import ActionMap, make_action_map
 from pa10_gym.errors import (
     ConfigurationError,
@@ -23,7 +24,7 @@ from pa10_gym.obstacles import ObstacleSet, PaddedObstacles
 from pa10_gym.reward import Reward, RewardV2, StepReward
 from pa10_gym.robot import PA10_7C, RobotModel
 from pa10_gym.scene import DEFAULT_SCENE, SceneBox
-from pa10_gym.simulation import Measurement, Simulation, Transition, delay_actions, noise_generator
+from pa10_gym.simulation import Measurement, Simulation, SimulationBatch, measure, noise_generator
 from pa10_gym.tasks import RandomTask, Scenario, Task, make_task
 from pa10_gym.trajectories import Trajectory
 
@@ -464,19 +465,17 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.dt))}
         self.action_space = self.core.action_space
         self.observation_space = self.core.observation_space
-        n = self.robot.n_joints
-
         self._scenario: Scenario | None = None
         self._trajectory: Trajectory | None = None
         self._obstacles: PaddedObstacles | None = None
-        self._q = np.zeros(n)
-        self._joint_velocity = np.zeros(n)
-        self._pending = np.zeros((self.core.action_latency, self.action_space.shape[0]))
+        self._buffers = self.simulation.batch(1, self.core.action_latency)
+        self._action_shape = self.action_space.shape
+        self._info_layout = _InfoLayout.of(self._buffers)
         self._noise_rng: np.random.Generator | None = None
+        self._started = False
         self._steps = 0
         self._horizon = 0
         self._time = 0.0
-        self._measurement: Measurement | None = None
         self._trail: list[np.ndarray] = []
         self._path: np.ndarray | None = None
         self._renderer = None
@@ -509,40 +508,35 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._trajectory = scenario.trajectory
         self._obstacles = scenario.obstacles.padded(self.layout.max_obstacles)
         self._steps = 0
+        self._time = 0.0
         self._horizon = self.core.horizon(self._trajectory.duration)
-        self._pending[:] = 0.0
+        buffers = self._buffers
+        buffers.load(buffers.all_envs, Trajectory.stack([self._trajectory]), PaddedObstacles.stack([self._obstacles]))
         q0 = np.array(scenario.initial_configuration, dtype=float)
-        tr = self.simulation.start(q0, self._trajectory, self._obstacles, self._noise())
-        self._accept(tr)
-        self._trail = [tr.measurement.ee_position.copy()]
+        buffers.start(buffers.all_envs, q0[None], self._noise())
+        self._started = True
+        observation, _, _, info = self._outputs()
+        self._trail = [info["ee_position"].copy()]
         self._path = None
         if self.render_mode == "human":
             self.render()
-        return tr.observation, _scalar_info(tr.info)
+        return observation, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply ``action`` for one control period; see the class docstring for the MDP."""
-        if self._measurement is None:
+        if not self._started:
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
-        action = validate_action(action, self.action_space.shape)
+        action = validate_action(action, self._action_shape)
         self._steps += 1
-        applied, self._pending = delay_actions(self._pending, action)
-        tr = self.simulation.step(
-            self._q,
-            self._joint_velocity,
-            applied,
-            np.float64(self._steps),
-            self._trajectory,
-            self._obstacles,
-            self._noise(),
-        )
-        self._accept(tr)
+        self._time = self._steps * self.dt
+        self._buffers.step(action, self._noise())
+        observation, reward, terminated, info = self._outputs()
         if self.render_mode is not None:  # the trail is drawn, not observed: keep it only when rendering
-            self._trail.append(tr.measurement.ee_position.copy())
+            self._trail.append(info["ee_position"].copy())
         if self.render_mode == "human":
             self.render()
         truncated = self.core.truncate_at_horizon and self._steps >= self._horizon
-        return tr.observation, float(tr.reward), bool(tr.terminated), truncated, _scalar_info(tr.info)
+        return observation, reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """An ``(H, W, 3)`` uint8 frame in ``rgb_array`` mode; draws a window in ``human`` mode."""
@@ -551,7 +545,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
                 "render() called without a render_mode; pass render_mode='rgb_array' or 'human' to gym.make"
             )
             return None
-        if self._measurement is None:
+        if not self._started:
             raise gym.error.ResetNeeded("render() called before reset(); call reset() first")
         from pa10_gym.rendering import ArmRenderer
 
@@ -584,20 +578,83 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------------------------------
     def _noise(self) -> np.ndarray | None:
-        """Standard normals of the observation's sensor noise (``None`` without), from the noise generator."""
+        """Standard normals of the observation's sensor noise, ``(1, noise_size)`` (``None`` without),
+        from the noise generator."""
         size = self.simulation.noise_size
-        return self._noise_rng.standard_normal(size) if size else None
+        return self._noise_rng.standard_normal(size)[None] if size else None
 
-    def _accept(self, tr: Transition) -> None:
-        self._q = tr.q
-        self._joint_velocity = tr.joint_velocity
-        self._measurement = tr.measurement
-        self._time = self._steps * self.dt
+    def _outputs(self) -> tuple[np.ndarray, float, bool, dict[str, Any]]:
+        """``(observation, reward, terminated, info)`` of the last reset or step, copied out of the buffers."""
+        buffers = self._buffers
+        return buffers.first_observation.copy(), *self._info_layout.scalar_info(buffers.first_state.copy())
+
+    @property
+    def _q(self) -> np.ndarray:
+        """Joint positions [rad], ``(n,)`` (a view of the buffers)."""
+        return self._buffers.q[0]
+
+    @property
+    def _joint_velocity(self) -> np.ndarray:
+        """Joint velocity applied over the last step [rad/s], ``(n,)`` (a view of the buffers)."""
+        return self._buffers.joint_velocity[0]
+
+    @property
+    def _measurement(self) -> Measurement:
+        """The simulated arm and the scene at the current state (what :meth:`render` draws)."""
+        time = float(self._buffers.time[0])
+        return measure(self.simulation.robot, self._q.copy(), np.float64(time), self._trajectory, self._obstacles)
 
 
-def _scalar_info(info: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Info of one env: 0-d arrays as Python scalars, others as they are."""
-    return {key: value.item() if value.ndim == 0 else value for key, value in info.items()}
+@dataclass(frozen=True)
+class _InfoLayout:
+    """Where each info key of a single env sits in its state row (:class:`~pa10_gym.simulation.SimulationBatch`)."""
+
+    q: slice
+    ee_position: slice
+    target_position: slice
+    clearance: slice
+    clearance_shape: tuple[int, int]
+    scalars: slice
+
+    @classmethod
+    def of(cls, buffers: SimulationBatch) -> _InfoLayout:
+        offsets = buffers.offsets
+        layout = buffers.simulation.layout
+        n, pairs = layout.n_joints, layout.n_links * layout.max_obstacles
+        return cls(
+            q=slice(offsets["q"], offsets["q"] + n),
+            ee_position=slice(offsets["ee_position"], offsets["ee_position"] + 3),
+            target_position=slice(offsets["target_position"], offsets["target_position"] + 3),
+            clearance=slice(offsets["clearance"], offsets["clearance"] + pairs),
+            clearance_shape=(layout.n_links, layout.max_obstacles),
+            scalars=slice(offsets["scalars"], offsets["scalars"] + compiled_step.N_STATE_SCALARS),
+        )
+
+    def scalar_info(self, values: np.ndarray) -> tuple[float, bool, dict[str, Any]]:
+        """``(reward, terminated, info)`` from a copy ``values`` of a state row: the arrays are views
+        of it, the scalars Python numbers (the types a single env's info has)."""
+        (error, smallest, cost, time, tracking, clearance, action, smoothness, joint_limit, collision_term,
+         reward, collision, hit, clipped, terminated, _steps) = values[self.scalars].tolist()  # fmt: skip
+        info = {
+            "q": values[self.q],
+            "ee_position": values[self.ee_position],
+            "target_position": values[self.target_position],
+            "tracking_error": error,
+            "clearance": values[self.clearance].reshape(self.clearance_shape),
+            "min_clearance": smallest,
+            "collision": collision != 0.0,
+            "cost": cost,
+            "joint_limit_hit": hit != 0.0,
+            "action_clipped": int(clipped),
+            "time": time,
+            "reward_tracking": tracking,
+            "reward_clearance": clearance,
+            "reward_action": action,
+            "reward_smoothness": smoothness,
+            "reward_joint_limit": joint_limit,
+            "reward_collision": collision_term,
+        }
+        return reward, terminated != 0.0, info
 
 
 def scenario_from_options(core: EnvCore, rng: np.random.Generator, options: dict[str, Any] | None) -> Scenario:

@@ -1,24 +1,31 @@
-"""The simulation step shared by the single and the vector environment, batched over leading axes.
+"""The simulation step shared by the single and the vector environment.
 
-:func:`integrate_joints` advances the joints under a zero-order hold; :func:`measure` evaluates
-everything the observation, reward and info need at one instant. Both accept a batch shape
-``B`` (``()`` for the single env, ``(N,)`` for the vector env).
+:class:`SimulationBatch` holds the state, scenarios and outputs of ``N`` envs in preallocated
+buffers; a reset and a control step of all of them are each one compiled call
+(:func:`pa10_gym.compiled_step.step_envs`: the target and obstacle motion, the action map, the
+``frame_skip`` periods of integration, the kinematics of the simulated arm, the link-obstacle
+proximity, the reward and the observation, the nominal model's view included). The single env
+holds one of ``N = 1``, the vector env one of ``N = num_envs``. :class:`Simulation` is the
+configuration, with a batch-shaped :meth:`~Simulation.start` and :meth:`~Simulation.step` on top
+of the same call; :func:`measure` evaluates the arm and the scene at one instant (for rendering
+and the reproduction) and :func:`integrate_joints` the zero-order hold alone.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from pa10_gym import compiled_step
-from pa10_gym.actions import ActionMap, JointVelocityActions
+from pa10_gym.actions import ActionMap, EndEffectorVelocityActions, JointVelocityActions
 from pa10_gym.arrays import map_arrays
-from pa10_gym.errors import ShapeError
+from pa10_gym.errors import ConfigurationError, ShapeError
 from pa10_gym.geometry import Proximity
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
-from pa10_gym.reward import REWARD_TERMS, StepReward, terms_by_name
+from pa10_gym.reward import REWARD_TERMS, StepReward
 from pa10_gym.robot import FrameKinematics, RobotModel
 from pa10_gym.trajectories import Trajectory
 
@@ -29,13 +36,12 @@ __all__ = [
     "JointStep",
     "Measurement",
     "Simulation",
+    "SimulationBatch",
     "Transition",
     "delay_actions",
     "integrate_joints",
     "measure",
     "noise_generator",
-    "observe",
-    "step_info",
 ]
 
 
@@ -268,55 +274,6 @@ def _simulate(
     return js, m, observation.reshape(batch + (observation.shape[-1],)), terms, total.reshape(batch)
 
 
-def observe(
-    layout: ObservationLayout,
-    q: np.ndarray,
-    joint_velocity: np.ndarray,
-    m: Measurement,
-    obstacles: PaddedObstacles,
-    phase: np.ndarray,
-) -> np.ndarray:
-    """The flat float32 observation, ``B + (layout.size,)``; see :mod:`pa10_gym.observation`."""
-    mask = obstacles.mask
-    return layout.encode(
-        q=q,
-        joint_velocity=joint_velocity,
-        ee_position=m.ee_position,
-        target_position=m.target_position,
-        target_velocity=m.target_velocity,
-        obstacle_position=np.where(mask[..., None], m.obstacle_positions, 0.0),
-        obstacle_velocity=np.where(mask[..., None], m.obstacle_velocities, 0.0),
-        obstacle_radius=obstacles.radii,
-        obstacle_mask=mask,
-        clearance_vectors=m.clearance_vectors(mask),
-        phase=phase,
-    )
-
-
-def step_info(
-    q: np.ndarray,
-    m: Measurement,
-    danger_distance: float,
-    joint_limit_hit: np.ndarray,
-    action_clipped: np.ndarray,
-    time: np.ndarray,
-) -> dict[str, np.ndarray]:
-    """The env's state ``info`` entries (:data:`STATE_INFO_KEYS`) as arrays of batch shape ``B``."""
-    return {
-        "q": q,
-        "ee_position": m.ee_position,
-        "target_position": m.target_position,
-        "tracking_error": m.tracking_error,
-        "clearance": m.clearance,
-        "min_clearance": m.min_clearance,
-        "collision": m.collision,
-        "cost": np.asarray(m.min_clearance < danger_distance, dtype=float),
-        "joint_limit_hit": joint_limit_hit,
-        "action_clipped": action_clipped,
-        "time": time,
-    }
-
-
 @dataclass(frozen=True, eq=False)
 class Transition:
     """What one reset or step produces, batch shape ``B``.
@@ -382,6 +339,7 @@ class Simulation:
     sensor_noise: float = 0.0
     observe_obstacle_velocity: bool = True
     reward_parameters: np.ndarray = field(init=False, repr=False)
+    _kernel_config: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -390,6 +348,7 @@ class Simulation:
             set_(self, "action_map", JointVelocityActions(self.robot.velocity_limits))
         if self.nominal is None:
             set_(self, "nominal", self.robot)
+        set_(self, "_kernel_config", _kernel_config(self))
 
     @property
     def control_period(self) -> float:
@@ -406,6 +365,16 @@ class Simulation:
         """Standard normals one observation needs: ``n + 3 K`` with sensor noise, else 0."""
         return self.layout.n_joints + 3 * self.layout.max_obstacles if self.sensor_noise > 0.0 else 0
 
+    @property
+    def kernel_config(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(config, links)``: the compiled step's shared float64 parameters and int64 link indices
+        (:mod:`pa10_gym.compiled_step`, "the env's step in preallocated buffers")."""
+        return self._kernel_config
+
+    def batch(self, num_envs: int, latency: int = 0) -> SimulationBatch:
+        """:class:`SimulationBatch` buffers for ``num_envs`` envs, with ``latency`` control periods of action delay."""
+        return SimulationBatch(self, num_envs, latency)
+
     def start(
         self, q0: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles, noise: np.ndarray | None = None
     ) -> Transition:
@@ -415,14 +384,9 @@ class Simulation:
         """
         q0 = np.asarray(q0, dtype=float)
         batch = q0.shape[:-1]
-        zeros = np.zeros(batch)
-        js, m, obs, terms, reward = _simulate(
-            self.robot, _NO_REWARD, self.dt, False, q0, q0, q0, zeros, zeros, zeros, trajectory, obstacles
-        )
-        obs = self._observe(obs, js.q, js.joint_velocity, m, obstacles, zeros, noise)
-        info = step_info(js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped, zeros)
-        info.update({f"reward_{name}": value for name, value in terms_by_name(terms, batch).items()})
-        return Transition(js.q, js.joint_velocity, m, obs, reward, np.zeros(batch, bool), info)
+        buffers = self._loaded(batch, trajectory, obstacles)
+        buffers.start(buffers.all_envs, q0.reshape(-1, self.layout.n_joints), self._flat_noise(noise, batch))
+        return buffers.transition(batch, trajectory, obstacles)
 
     def step(
         self,
@@ -434,7 +398,13 @@ class Simulation:
         obstacles: PaddedObstacles,
         noise: np.ndarray | None = None,
     ) -> Transition:
-        """Advance one control period: ``frame_skip`` calls of :func:`pa10_gym.compiled_step.simulation_step`.
+        """Advance one control period: ``frame_skip`` simulation periods in one compiled call
+        (:func:`pa10_gym.compiled_step.step_envs`).
+
+        Each period maps the action at the current joint positions (:attr:`action_map`), integrates
+        it under a zero-order hold and measures the arm, the scene and the reward; the rewards of
+        the periods add up. A period that ends in a terminating collision ends the control step
+        there: its own terms are the step's, and the periods it forfeits count as danger time.
 
         Args:
             q: joint positions [rad], ``B + (n,)``.
@@ -447,109 +417,303 @@ class Simulation:
                 without sensor noise.
         """
         steps = np.asarray(steps, dtype=float)
-        duration = trajectory.duration
-        k = self.frame_skip
-        horizon = np.rint(duration / self.dt)  # simulation periods
-        first = (steps - 1.0) * k  # simulation periods before this control step
         batch = steps.shape
-        total = np.zeros(batch)
-        total_terms = np.zeros((int(np.prod(batch, dtype=int)), len(REWARD_TERMS)))
-        danger = np.zeros(batch)
-        clipped_actions = None
-        ended = np.zeros(batch, bool)
-        for i in range(k):
-            t = (first + i + 1.0) * self.dt
-            if self.terminate_on_collision:
-                forfeited = np.maximum(horizon - (first + i + 1.0) + 1.0, 1.0)
-            else:
-                forfeited = np.zeros(batch)
-            phase = np.minimum(t, duration) / duration
-            velocity, clipped = self.action_map.joint_velocity(action, q)
-            clipped_actions = clipped if clipped_actions is None else clipped_actions
-            js, m, obs, terms, reward = _simulate(
-                self.robot, self.reward_parameters, self.dt, True, q, joint_velocity, velocity, t, phase, forfeited,
-                trajectory, obstacles,
-            )  # fmt: skip
-            if i == 0:
-                last = (js, m, obs, t, phase)
-            else:  # envs whose episode ended at an earlier period keep that period's state
-                js, m, obs, t, phase = _keep(ended, last, (js, m, obs, t, phase))
-                terms = np.where(ended.reshape(-1)[:, None], 0.0, terms)
-                reward = np.where(ended, 0.0, reward)
-                last = (js, m, obs, t, phase)
-            danger = danger + np.where(ended, 1.0, np.asarray(m.min_clearance < self.reward.danger_distance, float))
-            terminal = m.collision & self.terminate_on_collision & ~ended
-            # A control period that ends in a collision is worth what that period's terms say alone.
-            total_terms = np.where(terminal.reshape(-1)[:, None], terms, total_terms + terms)
-            total = np.where(terminal, reward, total + reward)
-            ended = ended | terminal
-            q, joint_velocity = js.q, js.joint_velocity
-        js, m, obs, time, phase = last
-        obs = self._observe(obs, js.q, js.joint_velocity, m, obstacles, phase, noise)
-        info = step_info(
-            js.q, m, self.reward.danger_distance, js.joint_limit_hit, js.action_clipped + clipped_actions, time
+        n = self.layout.n_joints
+        buffers = self._loaded(batch, trajectory, obstacles)
+        buffers.q[:] = np.broadcast_to(q, batch + (n,)).reshape(-1, n)
+        buffers.joint_velocity[:] = np.broadcast_to(joint_velocity, batch + (n,)).reshape(-1, n)
+        buffers.steps[:] = steps.reshape(-1) - 1.0
+        size = self.action_map.size
+        buffers.step(np.asarray(action, dtype=float).reshape(-1, size), self._flat_noise(noise, batch))
+        return buffers.transition(batch, trajectory, obstacles)
+
+    def _loaded(self, batch: tuple[int, ...], trajectory: Trajectory, obstacles: PaddedObstacles) -> SimulationBatch:
+        """A :class:`SimulationBatch` of ``prod(B)`` envs with the scenarios loaded."""
+        count = int(np.prod(batch, dtype=int))
+        buffers = SimulationBatch(self, count)
+        buffers.load(buffers.all_envs, _flat_rows(trajectory, batch), _flat_rows(obstacles, batch))
+        return buffers
+
+    def _flat_noise(self, noise: np.ndarray | None, batch: tuple[int, ...]) -> np.ndarray | None:
+        if self.noise_size == 0:
+            return None
+        if noise is None or np.shape(noise) != batch + (self.noise_size,):
+            raise ShapeError(f"noise must have shape {batch + (self.noise_size,)}, got {np.shape(noise)}")
+        return np.asarray(noise, dtype=float).reshape(-1, self.noise_size)
+
+
+def _flat_rows(rows: Trajectory | PaddedObstacles, batch: tuple[int, ...]) -> Trajectory | PaddedObstacles:
+    """A batch ``B`` of trajectories or obstacles as a flat batch ``(prod(B),)``."""
+    count = int(np.prod(batch, dtype=int))
+    return map_arrays(lambda a: np.reshape(a, (count,) + np.shape(a)[len(batch) :]), rows)
+
+
+def _kernel_config(simulation: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled step's ``config`` vector and link indices of ``simulation`` (layout in
+    :mod:`pa10_gym.compiled_step`: scalars, joint curve slopes, reward parameters, the simulated
+    model, the nominal model)."""
+    cs = compiled_step
+    actions = simulation.action_map
+    scalars = np.zeros(cs.N_CONFIG_SCALARS)
+    scalars[cs.CF_DT] = simulation.dt
+    scalars[cs.CF_FRAME_SKIP] = simulation.frame_skip
+    scalars[cs.CF_TERMINATE] = float(simulation.terminate_on_collision)
+    scalars[cs.CF_CONTACT] = CONTACT_TOLERANCE
+    scalars[cs.CF_DANGER] = simulation.reward.danger_distance
+    scalars[cs.CF_NOISE] = simulation.sensor_noise
+    scalars[cs.CF_SHOW_VELOCITY] = float(simulation.observe_obstacle_velocity)
+    scalars[cs.CF_TRUTH] = float(simulation.observes_truth)
+    if isinstance(actions, JointVelocityActions):
+        scalars[cs.CF_MODE] = cs.MODE_JOINT
+        slopes = actions.slope
+    elif isinstance(actions, EndEffectorVelocityActions):
+        if actions.model.n_joints != simulation.robot.n_joints:
+            raise ConfigurationError(
+                f"action_map's model must have the robot's {simulation.robot.n_joints} joints, "
+                f"got {actions.model.n_joints}"
+            )
+        scalars[cs.CF_MODE] = cs.MODE_END_EFFECTOR
+        scalars[cs.CF_EE_SLOPE] = actions.fine_speed / actions.max_speed
+        scalars[cs.CF_EE_SPEED] = actions.max_speed
+        scalars[cs.CF_DAMPING] = actions.damping
+        slopes = actions.joint.slope
+    else:
+        raise ConfigurationError(
+            f"action_map must be a JointVelocityActions or an EndEffectorVelocityActions, got {type(actions).__name__}"
         )
-        if k > 1:
-            info["cost"] = danger / k
-        info.update({f"reward_{name}": value for name, value in terms_by_name(total_terms, batch).items()})
-        terminated = m.collision & self.terminate_on_collision
-        return Transition(js.q, js.joint_velocity, m, obs, total.reshape(batch), terminated, info)
+    nominal = actions.model if isinstance(actions, EndEffectorVelocityActions) else simulation.nominal
 
-    def _observe(
-        self,
-        truth: np.ndarray,
-        q: np.ndarray,
-        joint_velocity: np.ndarray,
-        m: Measurement,
-        obstacles: PaddedObstacles,
-        phase: np.ndarray,
-        noise: np.ndarray | None,
-    ) -> np.ndarray:
-        """The observation: ``truth`` (the simulated arm's) unless the nominal model, noise or hidden
-        obstacle velocities make the controller's view differ."""
-        if self.observes_truth:
-            return truth
-        batch, n, n_obs = q.shape[:-1], self.layout.n_joints, self.layout.max_obstacles
-        positions = m.obstacle_positions
-        if self.sensor_noise > 0.0:
-            if noise is None or np.shape(noise) != batch + (self.noise_size,):
-                raise ShapeError(f"noise must have shape {batch + (self.noise_size,)}, got {np.shape(noise)}")
-            q = q + self.sensor_noise * noise[..., :n]
-            positions = positions + self.sensor_noise * noise[..., n:].reshape(batch + (n_obs, 3))
-        velocities = m.obstacle_velocities if self.observe_obstacle_velocity else np.zeros_like(positions)
-        flat, data = compiled_step.as_batch, self.nominal.kernel_data
-        observation = compiled_step.observe_states(
-            flat(q, batch, (n,)),
-            flat(joint_velocity, batch, (n,)),
-            flat(m.target_position, batch, (3,)),
-            flat(m.target_velocity, batch, (3,)),
-            flat(positions, batch, (n_obs, 3)),
-            flat(velocities, batch, (n_obs, 3)),
-            flat(obstacles.radii, batch, (n_obs,)),
-            flat(obstacles.mask, batch, (n_obs,), np.bool_),
-            flat(phase, batch, ()),
-            data["cos_alpha"],
-            data["sin_alpha"],
-            data["dh_d"],
-            data["joint_offsets"],
-            data["link_start"],
-            data["link_end"],
-            data["link_radii"],
+    def model_block(model: RobotModel) -> np.ndarray:
+        data = model.kernel_data
+        names = ("dh_d", "cos_alpha", "sin_alpha", "joint_offsets", "velocity_limits", "position_limits", "link_radii")
+        return np.concatenate([data[name] for name in names])
+
+    config = np.concatenate(
+        [scalars, slopes, simulation.reward_parameters, model_block(simulation.robot), model_block(nominal)]
+    )
+    robot = simulation.robot
+    links = np.concatenate([robot.link_start, robot.link_end]).astype(np.int64)
+    return compiled_step.as_float(config), compiled_step.as_index(links)
+
+
+#: What a :class:`SimulationBatch` holds beyond the views of its buffers.
+_BATCH_BUFFERS = (
+    "simulation", "num_envs", "latency", "config", "links", "lay", "offsets", "state", "observation", "scene",
+    "scratch", "no_noise", "all_envs",
+)  # fmt: skip
+
+
+class SimulationBatch:
+    """The state, scenarios and outputs of ``num_envs`` envs of one :class:`Simulation` in
+    preallocated buffers: each reset and each control step is one compiled call
+    (:func:`pa10_gym.compiled_step.step_envs`) that writes every output into them.
+
+    The buffers are the envs' state: :attr:`q`, :attr:`joint_velocity`, :attr:`steps` (control
+    steps taken) and the queue of delayed actions live in :attr:`state`, each env's scenario in
+    :attr:`scene`. :meth:`info` gives the env's flat info as views of :attr:`state`; the next call
+    overwrites them, so a caller that keeps results copies them.
+
+    Args:
+        simulation: the dynamics, reward and observation.
+        num_envs: number of envs ``N`` >= 1.
+        latency: control periods between an action and its effect, >= 0 (the queue starts empty:
+            zeros).
+    """
+
+    def __init__(self, simulation: Simulation, num_envs: int, latency: int = 0) -> None:
+        cs = compiled_step
+        layout = simulation.layout
+        n, n_links, n_obs = layout.n_joints, layout.n_links, layout.max_obstacles
+        m = simulation.action_map.size
+        self.simulation = simulation
+        self.num_envs = int(num_envs)
+        self.latency = int(latency)
+        self.config, self.links = simulation.kernel_config
+        lay = np.zeros(cs.N_LAYOUT, dtype=np.int64)
+        lay[cs.LAY_N], lay[cs.LAY_LINKS], lay[cs.LAY_OBS], lay[cs.LAY_LATENCY], lay[cs.LAY_ACTION] = (
+            n, n_links, n_obs, self.latency, m,
+        )  # fmt: skip
+        lay[cs.LAY_SLOPES] = cs.N_CONFIG_SCALARS
+        lay[cs.LAY_REWARD] = cs.N_CONFIG_SCALARS + n
+        lay[cs.LAY_TRUE] = lay[cs.LAY_REWARD] + cs.N_REWARD_PARAMETERS
+        lay[cs.LAY_NOMINAL] = lay[cs.LAY_TRUE] + 6 * n + n_links
+        columns = {"q": n, "joint_velocity": n, "ee_position": 3, "target_position": 3, "scalars": cs.N_STATE_SCALARS,
+                   "clearance": n_links * n_obs, "pending": self.latency * m}  # fmt: skip
+        offsets, width = {}, 0
+        for name, size in columns.items():
+            offsets[name], width = width, width + size
+        for key, name in ((cs.LAY_Q, "q"), (cs.LAY_JV, "joint_velocity"), (cs.LAY_EE, "ee_position"),
+                          (cs.LAY_TARGET, "target_position"), (cs.LAY_SCALARS, "scalars"),
+                          (cs.LAY_CLEARANCE, "clearance"), (cs.LAY_PENDING, "pending")):  # fmt: skip
+            lay[key] = offsets[name]
+        self.lay = lay
+        self.offsets = offsets
+        self.state = np.zeros((self.num_envs, width))
+        self.observation = np.zeros((self.num_envs, layout.size), dtype=np.float32)
+        self.scene = np.zeros((self.num_envs, 0))
+        self.scratch = np.zeros((1, int(cs.scratch_size(n, n_links, n_obs, m))))
+        self.no_noise = np.zeros((self.num_envs, 0))
+        self.all_envs = np.arange(self.num_envs, dtype=np.int64)
+        self._set_harmonics(0)
+        self._make_views()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The buffers without their views (a copy or an unpickled batch makes its own views of its own buffers)."""
+        return {key: self.__dict__[key] for key in _BATCH_BUFFERS}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._make_views()
+
+    def _make_views(self) -> None:
+        """Named views of :attr:`state` and :attr:`observation`."""
+        cs = compiled_step
+        layout = self.simulation.layout
+        n, n_links, n_obs = layout.n_joints, layout.n_links, layout.max_obstacles
+        m = self.simulation.action_map.size
+        offsets = self.offsets
+        s = offsets["scalars"]
+        view = self.state
+        self.first_state = view[0]
+        self.first_observation = self.observation[0]
+        self.q = view[:, offsets["q"] : offsets["q"] + n]
+        self.joint_velocity = view[:, offsets["joint_velocity"] : offsets["joint_velocity"] + n]
+        self.steps = view[:, s + cs.SV_STEPS]
+        self.reward = view[:, s + cs.SV_REWARD]
+        self.terminated_flag = view[:, s + cs.SV_TERMINATED]
+        self.time = view[:, s + cs.SV_TIME]
+        self.ee_position = view[:, offsets["ee_position"] : offsets["ee_position"] + 3]
+        self.pending = view[:, offsets["pending"] : offsets["pending"] + self.latency * m].reshape(
+            self.num_envs, self.latency, m
         )
-        return observation.reshape(batch + (self.layout.size,))
+        c = offsets["clearance"]
+        self._info_views = {
+            "q": self.q,
+            "ee_position": self.ee_position,
+            "target_position": view[:, offsets["target_position"] : offsets["target_position"] + 3],
+            "tracking_error": view[:, s + cs.SV_ERROR],
+            "clearance": view[:, c : c + n_links * n_obs].reshape(self.num_envs, n_links, n_obs),
+            "min_clearance": view[:, s + cs.SV_MIN_CLEARANCE],
+            "collision": view[:, s + cs.SV_COLLISION],
+            "cost": view[:, s + cs.SV_COST],
+            "joint_limit_hit": view[:, s + cs.SV_LIMIT_HIT],
+            "action_clipped": view[:, s + cs.SV_CLIPPED],
+            "time": self.time,
+            **{f"reward_{name}": view[:, s + cs.SV_TERMS + i] for i, name in enumerate(REWARD_TERMS)},
+        }
 
+    @property
+    def n_harmonics(self) -> int:
+        """Harmonics each scene row holds (zero-padded where a trajectory has fewer)."""
+        return int(self.lay[compiled_step.LAY_HARMONICS])
 
-def _keep(ended: np.ndarray, kept: tuple, fresh: tuple) -> tuple:
-    """``fresh`` with the batch entries where ``ended`` replaced by those of ``kept`` (nested arrays)."""
-    if not np.any(ended):
-        return fresh
+    def _set_harmonics(self, count: int) -> None:
+        """Resize the scene rows to ``count`` harmonics, keeping the loaded scenarios."""
+        cs = compiled_step
+        old = self.n_harmonics if self.scene.shape[1] else 0
+        n_obs = self.simulation.layout.max_obstacles
+        scene = np.zeros((self.num_envs, cs.SC_HARMONICS + 6 * count + cs.OB_SIZE * n_obs))
+        if self.scene.shape[1]:
+            base = cs.SC_HARMONICS
+            scene[:, :base] = self.scene[:, :base]
+            scene[:, base : base + 3 * old] = self.scene[:, base : base + 3 * old]
+            scene[:, base + 3 * count : base + 3 * count + 3 * old] = self.scene[:, base + 3 * old : base + 6 * old]
+            scene[:, base + 6 * count :] = self.scene[:, base + 6 * old :]
+        self.scene = scene
+        self.lay[cs.LAY_HARMONICS] = count
 
-    def pick(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        a, b = np.asarray(a), np.asarray(b)
-        mask = ended.reshape(ended.shape + (1,) * (a.ndim - ended.ndim))
-        return np.where(mask, a, b)
+    def load(self, index: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> None:
+        """Write the scenarios of envs ``index`` ``(k,)``: trajectories and padded obstacles of batch ``(k,)``."""
+        cs = compiled_step
+        count = trajectory.n_harmonics
+        if count > self.n_harmonics:
+            self._set_harmonics(count)
+        h = self.n_harmonics
+        rows = np.zeros((len(index), self.scene.shape[1]))
+        rows[:, cs.SC_START : cs.SC_START + 3] = trajectory.start
+        rows[:, cs.SC_LINEAR : cs.SC_LINEAR + 3] = trajectory.linear
+        rows[:, cs.SC_DURATION] = trajectory.duration
+        rows[:, cs.SC_SMOOTH] = trajectory.smooth
+        rows[:, cs.SC_HORIZON] = np.rint(trajectory.duration / self.simulation.dt)
+        base = cs.SC_HARMONICS
+        rows[:, base : base + 3 * count] = trajectory.cos_coeffs.reshape(len(index), 3 * count)
+        rows[:, base + 3 * h : base + 3 * h + 3 * count] = trajectory.sin_coeffs.reshape(len(index), 3 * count)
+        block = rows[:, base + 6 * h :].reshape(len(index), -1, cs.OB_SIZE)
+        block[..., cs.OB_CENTER : cs.OB_CENTER + 3] = obstacles.centers
+        block[..., cs.OB_VELOCITY : cs.OB_VELOCITY + 3] = obstacles.velocities
+        block[..., cs.OB_AMPLITUDE : cs.OB_AMPLITUDE + 3] = obstacles.amplitudes
+        block[..., cs.OB_RADIUS] = obstacles.radii
+        block[..., cs.OB_FREQUENCY] = obstacles.angular_frequencies
+        block[..., cs.OB_PHASE] = obstacles.phases
+        block[..., cs.OB_SIN_PHASE] = np.sin(obstacles.phases)
+        block[..., cs.OB_MASK] = obstacles.mask
+        block[..., cs.OB_MOVING] = np.any(obstacles.amplitudes != 0.0, axis=-1)
+        self.scene[index] = rows
 
-    return tuple(map_arrays(pick, a, b) for a, b in zip(kept, fresh, strict=True))
+    def start(self, index: np.ndarray, q0: np.ndarray, noise: np.ndarray | None = None) -> None:
+        """Reset envs ``index`` (their scenarios loaded) at joint positions ``q0`` ``(k, n)``: zero
+        velocity, an empty action queue, the measurement and observation at ``t = 0``.
+
+        ``noise``: ``(k, noise_size)`` standard normals of the observation's sensor noise (with sensor noise).
+        """
+        index = np.asarray(index, dtype=np.int64)
+        self.q[index] = q0
+        self.pending[index] = 0.0
+        full = self._noise_rows(index, noise)
+        compiled_step.step_envs(False, index, self.lay, self.config, self.links, self.scene, self.state,
+                                self.no_action, full, self.observation, self.scratch)  # fmt: skip
+
+    def step(self, action: np.ndarray, noise: np.ndarray | None = None) -> None:
+        """One control step of every env: ``action`` ``(N, m)`` float64 (finite), ``noise`` ``(N, noise_size)``."""
+        compiled_step.step_envs(True, self.all_envs, self.lay, self.config, self.links, self.scene, self.state,
+                                action.reshape(-1), self.no_noise if noise is None else noise, self.observation,
+                                self.scratch)  # fmt: skip
+
+    @property
+    def no_action(self) -> np.ndarray:
+        """An empty action vector (a reset reads none)."""
+        return self.no_noise[0]
+
+    def _noise_rows(self, index: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
+        if noise is None:
+            return self.no_noise
+        full = np.zeros((self.num_envs, noise.shape[-1]))
+        full[index] = noise
+        return full
+
+    def info(self) -> dict[str, np.ndarray]:
+        """The flat info of every env (:data:`INFO_KEYS`), ``(N, ...)`` each: views of :attr:`state`
+        but for the flags (bool) and the clipped-action count (int64), which are converted."""
+        views = self._info_views
+        out = dict(views)
+        out["collision"] = views["collision"] != 0.0
+        out["joint_limit_hit"] = views["joint_limit_hit"] != 0.0
+        out["action_clipped"] = views["action_clipped"].astype(np.int64)
+        return out
+
+    @property
+    def terminated(self) -> np.ndarray:
+        """Whether each env's last step ended its episode in a collision, ``(N,)`` bool."""
+        return self.terminated_flag != 0.0
+
+    def transition(self, batch: tuple[int, ...], trajectory: Trajectory, obstacles: PaddedObstacles) -> Transition:
+        """The :class:`Transition` of the last call, batch shape ``B`` (copies of the buffers), with the
+        measurement at each env's state."""
+
+        def shaped(a: np.ndarray) -> np.ndarray:
+            return np.array(a, copy=True).reshape(batch + a.shape[1:])
+
+        q, time = shaped(self.q), shaped(self.time)
+        info = {key: shaped(value) for key, value in self.info().items()}
+        return Transition(
+            q=q,
+            joint_velocity=shaped(self.joint_velocity),
+            measurement=measure(self.simulation.robot, q, time, trajectory, obstacles),
+            observation=shaped(self.observation),
+            reward=shaped(self.reward),
+            terminated=shaped(self.terminated),
+            info=info,
+        )
 
 
 def delay_actions(pending: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

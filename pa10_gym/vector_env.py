@@ -22,7 +22,7 @@ from pa10_gym.env import apply_options, check_options, check_render_size, make_c
 from pa10_gym.errors import ConfigurationError, check_integer
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.rendering import ArmRenderer
-from pa10_gym.simulation import Transition, delay_actions, noise_generator
+from pa10_gym.simulation import measure, noise_generator
 from pa10_gym.tasks import Scenario, sample_scenarios
 from pa10_gym.trajectories import Trajectory
 
@@ -127,12 +127,11 @@ class PA10AvoidVectorEnv(VectorEnv):
         self._scenarios: list[Scenario | None] = [None] * n
         self._trajectory: Trajectory | None = None
         self._obstacles: PaddedObstacles | None = None
-        self._q = np.zeros((n, self.robot.n_joints))
+        self._buffers = self.simulation.batch(n, self.core.action_latency)
+        self._started = False
         self._steps = np.zeros(n, dtype=np.int64)
         self._horizon = np.zeros(n, dtype=np.int64)
-        self._pending = np.zeros((n, self.core.action_latency, self.single_action_space.shape[0]))
         self._autoreset = np.zeros(n, dtype=bool)
-        self._transition: Transition | None = None
         self._trails: list[list[np.ndarray]] = [[] for _ in range(n)]
         self._paths: dict[int, np.ndarray] = {}
         self._renderers: dict[int, ArmRenderer] = {}
@@ -146,7 +145,7 @@ class PA10AvoidVectorEnv(VectorEnv):
     @property
     def scenarios(self) -> list[Scenario]:
         """The current scenario of every env."""
-        if self._transition is None:
+        if not self._started:
             raise gym.error.ResetNeeded("scenarios are set by reset(); call reset() first")
         return list(self._scenarios)
 
@@ -161,7 +160,7 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise ConfigurationError(f"options['reset_mask'] must be a bool array of shape ({n},), got {mask!r}")
         if not mask.any():
             raise ConfigurationError(f"options['reset_mask'] must select at least one env, got {mask!r}")
-        if self._transition is None and not mask.all():
+        if not self._started and not mask.all():
             raise gym.error.ResetNeeded("the first reset must reset every env; drop options['reset_mask']")
         seeds = self._seeds(seed)
         drawn: dict[int, Scenario] = {}
@@ -172,8 +171,8 @@ class PA10AvoidVectorEnv(VectorEnv):
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
             if self.simulation.noise_size and (seeds[i] is not None or self._noise_rngs[i] is None):
                 self._noise_rngs[i] = noise_generator(self._rngs[i])
-        tr = self._reset_envs(np.flatnonzero(mask), options, drawn)
-        return tr.observation.copy(), _vector_info(tr.info)
+        self._reset_envs(np.flatnonzero(mask), options, drawn)
+        return self._buffers.observation.copy(), _vector_info(self._buffers.info())
 
     def sample_ahead(self, seeds: list[int]) -> None:
         """Draw the scenarios of ``seeds`` now, in one batch, for the seeded resets that will ask for them.
@@ -200,7 +199,7 @@ class PA10AvoidVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every env; finished episodes are reset as ``autoreset_mode`` says (see the class docstring)."""
-        if self._transition is None:
+        if not self._started:
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
         actions = validate_action(actions, self.action_space.shape)
         mode = self.autoreset_mode
@@ -210,21 +209,12 @@ class PA10AvoidVectorEnv(VectorEnv):
                 "DISABLED; reset them with reset(options={'reset_mask': terminated | truncated}) first"
             )
         self._steps += 1
-        applied, self._pending = delay_actions(self._pending, actions)
-        tr = self.simulation.step(
-            self._q,
-            self._transition.joint_velocity,
-            applied,
-            self._steps.astype(float),
-            self._trajectory,
-            self._obstacles,
-            self._noise(np.arange(self.num_envs)),
-        )
-        self._accept(tr)
+        buffers = self._buffers
+        buffers.step(actions, self._noise(self._all_envs))
         if self.render_mode is not None:
-            for i, point in enumerate(tr.measurement.ee_position):
+            for i, point in enumerate(buffers.ee_position):
                 self._trails[i].append(point.copy())
-        terminated = tr.terminated.copy()
+        terminated = buffers.terminated
         truncated = (
             self._steps >= self.max_episode_steps
             if self.max_episode_steps is not None
@@ -232,12 +222,12 @@ class PA10AvoidVectorEnv(VectorEnv):
         )
         if self.core.truncate_at_horizon:
             truncated |= self._steps >= self._horizon
-        rewards = np.asarray(tr.reward, dtype=np.float64).copy()
+        rewards = buffers.reward.copy()
         done = terminated | truncated
         if mode == AutoresetMode.NEXT_STEP:
             restart = np.flatnonzero(self._autoreset)
             if restart.size:
-                tr = self._reset_envs(restart, {})
+                self._reset_envs(restart, {})
                 rewards[restart] = 0.0
                 terminated[restart] = False
                 truncated[restart] = False
@@ -245,15 +235,15 @@ class PA10AvoidVectorEnv(VectorEnv):
         elif mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(done):
-                final_obs[i] = tr.observation[i].copy()
-            final_info = _vector_info(tr.info, mask=done)
-            tr = self._reset_envs(np.flatnonzero(done), {})
-            info = _vector_info(tr.info)
+                final_obs[i] = buffers.observation[i].copy()
+            final_info = _vector_info(buffers.info(), mask=done)
+            self._reset_envs(np.flatnonzero(done), {})
+            info = _vector_info(buffers.info())
             info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
-            return tr.observation.copy(), rewards, terminated, truncated, info
+            return buffers.observation.copy(), rewards, terminated, truncated, info
         elif mode == AutoresetMode.DISABLED:
             self._autoreset = done
-        return tr.observation.copy(), rewards, terminated, truncated, _vector_info(tr.info)
+        return buffers.observation.copy(), rewards, terminated, truncated, _vector_info(buffers.info())
 
     def render(self) -> np.ndarray | None:
         """An ``(H, W, 3)`` uint8 frame of env ``render_env_index`` in ``rgb_array`` mode."""
@@ -268,7 +258,7 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise ConfigurationError("render_env() needs render_mode='rgb_array'; pass it to gym.make_vec")
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:
             raise ConfigurationError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
-        if self._transition is None:
+        if not self._started:
             raise gym.error.ResetNeeded("render() called before reset(); call reset() first")
         i = int(index)
         if i not in self._renderers:
@@ -276,19 +266,22 @@ class PA10AvoidVectorEnv(VectorEnv):
         if i not in self._paths:
             trajectory = self._scenarios[i].trajectory
             self._paths[i] = trajectory.position(np.linspace(0.0, float(trajectory.duration), 200))
-        m = self._transition.measurement
-        mask = self._obstacles.mask[i]
+        obstacles = map_arrays(lambda a: a[i], self._obstacles)
+        m = measure(
+            self.simulation.robot, self._buffers.q[i].copy(), self._buffers.time[i], self._trajectory[i], obstacles
+        )
+        mask = obstacles.mask
         self._renderers[i].draw(
-            origins=m.kinematics.origins[i],
+            origins=m.kinematics.origins,
             link_start=self.robot.link_start,
             link_end=self.robot.link_end,
-            obstacle_positions=m.obstacle_positions[i][mask],
-            obstacle_radii=self._obstacles.radii[i][mask],
+            obstacle_positions=m.obstacle_positions[mask],
+            obstacle_radii=obstacles.radii[mask],
             path=self._paths[i],
             trail=np.array(self._trails[i]),
-            target=m.target_position[i],
-            title=f"env {i}   t = {self._steps[i] * self.dt:.2f} s   error = {1e3 * m.tracking_error[i]:.2f} mm   "
-            f"min clearance = {float(m.min_clearance[i]):.3f} m",
+            target=m.target_position,
+            title=f"env {i}   t = {self._steps[i] * self.dt:.2f} s   error = {1e3 * m.tracking_error:.2f} mm   "
+            f"min clearance = {float(m.min_clearance):.3f} m",
         )
         return self._renderers[i].rgb_array()
 
@@ -312,11 +305,8 @@ class PA10AvoidVectorEnv(VectorEnv):
             raise ConfigurationError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")
         return seeds
 
-    def _reset_envs(
-        self, index: np.ndarray, options: dict[str, Any], drawn: dict[int, Scenario] | None = None
-    ) -> Transition:
-        """Draw new scenarios for envs ``index`` (those in ``drawn`` have theirs) and return the merged
-        transition of all envs."""
+    def _reset_envs(self, index: np.ndarray, options: dict[str, Any], drawn: dict[int, Scenario] | None = None) -> None:
+        """Draw new scenarios for envs ``index`` (those in ``drawn`` have theirs) and reset them in the buffers."""
         k = self.layout.max_obstacles
         check_options(options)
         drawn = dict(drawn or {})
@@ -335,20 +325,16 @@ class PA10AvoidVectorEnv(VectorEnv):
             self._obstacles = self._obstacles.with_rows(index, rows_obs)
         self._steps[index] = 0
         self._horizon[index] = [self.core.horizon(sc.trajectory.duration) for sc in fresh]
-        self._pending[index] = 0.0
         self._autoreset[index] = False
         q0 = np.array([sc.initial_configuration for sc in fresh], dtype=float)
-        start = self.simulation.start(q0, rows_traj, rows_obs, self._noise(index))
-        if self._transition is None or len(index) == self.num_envs:
-            merged = _take_transition(start, np.argsort(index))
-        else:
-            merged = _merge_transition(self._transition, index, start)
-        self._accept(merged)
+        index = np.asarray(index, dtype=np.int64)
+        self._buffers.load(index, rows_traj, rows_obs)
+        self._buffers.start(index, q0, self._noise(index))
+        self._started = True
         if self.render_mode is not None:
             for i in index:
-                self._trails[i] = [merged.measurement.ee_position[i].copy()]
+                self._trails[i] = [self._buffers.ee_position[i].copy()]
                 self._paths.pop(int(i), None)
-        return merged
 
     def _noise(self, index: np.ndarray) -> np.ndarray | None:
         """Standard normals of the sensor noise of envs ``index``, each from its env's noise generator."""
@@ -357,37 +343,23 @@ class PA10AvoidVectorEnv(VectorEnv):
             return None
         return np.stack([self._noise_rngs[i].standard_normal(size) for i in index])
 
-    def _accept(self, tr: Transition) -> None:
-        self._q = tr.q
-        self._transition = tr
+    @property
+    def _q(self) -> np.ndarray:
+        """Joint positions of every env [rad], ``(N, n)`` (a view of the buffers)."""
+        return self._buffers.q
+
+    @property
+    def _joint_velocity(self) -> np.ndarray:
+        """Joint velocity of every env applied over its last step [rad/s], ``(N, n)`` (a view of the buffers)."""
+        return self._buffers.joint_velocity
+
+    @property
+    def _all_envs(self) -> np.ndarray:
+        return self._buffers.all_envs
 
 
 def _take(obstacles: PaddedObstacles, order: np.ndarray) -> PaddedObstacles:
     return map_arrays(lambda a: a[order], obstacles)
-
-
-def _take_transition(tr: Transition, order: np.ndarray) -> Transition:
-    """``tr`` with its batch reordered (the identity when ``order`` is sorted)."""
-    if np.array_equal(order, np.arange(len(order))):
-        return tr
-    return map_arrays(lambda a: np.asarray(a)[order], tr)
-
-
-def _merge_transition(base: Transition, index: np.ndarray, rows: Transition) -> Transition:
-    """``base`` with batch entries ``index`` replaced by ``rows``, written in place.
-
-    The env owns its transition's arrays (``step`` and ``reset`` hand out copies), so the rows of
-    the envs that reset are written into them instead of copying every env's arrays.
-    """
-
-    def put(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        a = np.asarray(a)
-        if not a.flags.writeable or a.ndim == 0:
-            a = np.array(a, copy=True)
-        a[index] = b
-        return a
-
-    return map_arrays(put, base, rows)
 
 
 def _autoreset_mode(value: Any) -> AutoresetMode:

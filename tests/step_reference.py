@@ -105,6 +105,20 @@ def vector_cases() -> dict[str, dict[str, Any]]:
     return cases
 
 
+def rollout_actions(case: dict[str, Any], size: int, num_envs: int | None = None) -> np.ndarray:
+    """The actions of a rollout, ``(STEPS, size)`` or ``(STEPS, num_envs, size)``: uniform in
+    [-1.4, 1.4], or toward :func:`collision_obstacle` for the collision cases."""
+    if num_envs is None:
+        rng = np.random.default_rng(7)
+        return collision_actions(size, rng) if case.get("collide") else rng.uniform(-1.4, 1.4, (STEPS, size))
+    rng = np.random.default_rng(8)
+    if case.get("collide"):
+        actions = np.stack([collision_actions(size, rng) for _ in range(num_envs)], axis=1)
+        actions[:, 1, 0] = 0.2  # one env slower: the episodes end at different steps
+        return actions
+    return rng.uniform(-1.4, 1.4, (STEPS, num_envs, size))
+
+
 def _flat(prefix: str, info: dict[str, Any], out: dict[str, np.ndarray]) -> None:
     for key, value in info.items():
         if key == "final_info":
@@ -131,10 +145,8 @@ def _stack(records: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
 def run_single(case: dict[str, Any]) -> dict[str, np.ndarray]:
     """A single env's rollout: ``{"step/<field>": (steps, ...), "reset/<field>": (resets, ...)}``."""
     env = gym.make(case["env_id"], max_episode_steps=25, **case["kwargs"])
-    rng = np.random.default_rng(7)
-    size = env.action_space.shape[0]
     options = {"obstacles": collision_obstacle()} if case.get("collide") else None
-    actions = collision_actions(size, rng) if case.get("collide") else rng.uniform(-1.4, 1.4, (STEPS, size))
+    actions = rollout_actions(case, env.action_space.shape[0])
     resets, steps = [], []
 
     def reset(seed: int | None) -> None:
@@ -170,14 +182,8 @@ def run_vector(case: dict[str, Any]) -> dict[str, np.ndarray]:
         autoreset_mode=mode,
         **case["kwargs"],
     )
-    rng = np.random.default_rng(8)
-    size = vec.single_action_space.shape[0]
     options = {"obstacles": collision_obstacle()} if case.get("collide") else None
-    if case.get("collide"):
-        actions = np.stack([collision_actions(size, rng) for _ in range(NUM_ENVS)], axis=1)
-        actions[:, 1, 0] = 0.2  # one env slower: the episodes end at different steps
-    else:
-        actions = rng.uniform(-1.4, 1.4, (STEPS, NUM_ENVS, size))
+    actions = rollout_actions(case, vec.single_action_space.shape[0], NUM_ENVS)
     resets, steps = [], []
 
     def reset(**kwargs: Any) -> None:

@@ -218,7 +218,7 @@ def test_fused_vector_env_step_equals_the_numpy_composition(env_id):
     vec.reset(seed=5)
     rng = np.random.default_rng(6)
     for _ in range(5):
-        q, jv, steps = vec._q.copy(), vec._transition.joint_velocity.copy(), (vec._steps + 1).astype(float)
+        q, jv, steps = vec._q.copy(), vec._joint_velocity.copy(), (vec._steps + 1).astype(float)
         action = rng.uniform(-1.3, 1.3, size=(6, 7))
         tr = vec.simulation.step(q, jv, action, steps, vec._trajectory, vec._obstacles)
         _check_step(vec.simulation, q, jv, action, steps, vec._trajectory, vec._obstacles, tr)

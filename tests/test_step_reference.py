@@ -35,12 +35,35 @@ def _compare(name: str, field: str, got: np.ndarray, want: np.ndarray) -> None:
         np.testing.assert_array_equal(got, want, err_msg=label)
 
 
+def _rounding_decides_the_last_joints_count(name: str, case: dict, got: np.ndarray, want: np.ndarray) -> np.ndarray:
+    """Where an end-effector-mode count of clipped entries may differ: the flange lies on the last
+    joint's axis, so that joint's resolved velocity is its null-space command plus a correction
+    that is zero in exact arithmetic; with that command saturated (``|a| >= 1``) the velocity sits at
+    its limit and rounding decides whether it counts as beyond it. Returns the steps (and envs)
+    where the action of the last joint, given at this step or within the latency before, is
+    saturated."""
+    steps = got.shape[0]
+    vector = name.startswith("vector/")
+    size = 3 + 7
+    actions = reference.rollout_actions(case, size, reference.NUM_ENVS if vector else None)[:steps]
+    saturated = np.abs(actions[..., size - 1]) >= 1.0
+    window = saturated.copy()
+    for lag in range(1, case["kwargs"].get("action_latency", 0) + 1):
+        window[lag:] |= saturated[:-lag]
+    return window
+
+
 @pytest.mark.parametrize("name", sorted(ROLLOUTS))
 def test_rollout_equals_the_reference(name):
     runner, case = ROLLOUTS[name]
     got, want = runner(case), CASES[name]
     assert set(got) == set(want)
     for field in sorted(want):
+        if field == "step/info.action_clipped" and case["kwargs"].get("action_mode") == "ee_velocity":
+            differ = got[field] != want[field]
+            allowed = _rounding_decides_the_last_joints_count(name, case, got[field], want[field])
+            assert np.all(np.abs(got[field] - want[field]) <= 1) and not np.any(differ & ~allowed), name
+            continue
         _compare(name, field, got[field], want[field])
 
 
