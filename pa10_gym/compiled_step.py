@@ -24,13 +24,13 @@ __all__ = [
     "encode_observations",
     "forward_kinematics",
     "integrate_joints",
-    "observe_states",
     "point_hessians",
     "point_jacobians",
     "reward_barrier",
     "reward_terms",
     "segment_proximity",
-    "simulation_step",
+    "step_envs",
+    "step_envs_full",
 ]
 
 #: Below this centre distance [m] the direction O->C is taken perpendicular to the link.
@@ -428,170 +428,6 @@ def encode_observations(q, velocity, ee, target, target_velocity, positions, vel
     return out
 
 
-@njit(cache=True)
-def simulation_step(
-    advance, q, action, previous_velocity, target, target_velocity, positions, velocities, radii, mask, phase,
-    forfeited, cos_alpha, sin_alpha, dh_d, joint_offsets, velocity_limits, position_limits, link_start, link_end,
-    link_radii, dt, contact_tolerance, reward_params,
-):  # fmt: skip
-    """One control period of ``N`` envs (``advance``) or the measurement at reset (not ``advance``).
-
-    With ``advance``: the joints integrate the action (:func:`integrate_joints`), then the arm,
-    the link-obstacle proximity, the observation and the reward terms are evaluated at the new
-    state. Without: the state ``q`` is measured as it is, with zero velocity and zero reward.
-
-    Args:
-        q, action, previous_velocity: ``(N, n)``; target, target_velocity: ``(N, 3)``;
-            positions, velocities: obstacle centres and velocities ``(N, K, 3)``; radii, mask:
-            ``(N, K)``; phase, forfeited: ``(N,)``.
-        cos_alpha .. link_radii: the robot's :attr:`~pa10_gym.robot.RobotModel.kernel_data` (the
-            kinematics use the angles ``q + joint_offsets``).
-        dt: control period [s]; contact_tolerance: clearance [m] counted as contact.
-        reward_params: :data:`REWARD_PARAMETERS`.
-
-    Returns:
-        ``(q, joint_velocity, action, n_clipped, limit_hit, origins, axes, rotations, closest, s,
-        distance, pair_clearance, direction, clearance, min_clearance, tracking_error, collision,
-        observation, terms, reward)``; ``clearance`` is ``+inf`` in padding slots.
-    """
-    count, n = q.shape
-    n_links, n_obs = link_start.shape[0], positions.shape[1]
-    if advance:
-        q_next, velocity, clipped, n_clipped, hit = integrate_joints(q, action, velocity_limits, position_limits, dt)
-    else:
-        q_next, velocity, clipped = q.copy(), np.zeros((count, n)), np.zeros((count, n))
-        n_clipped, hit = np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.bool_)
-    origins = np.empty((count, n + 1, 3))
-    axes = np.empty((count, n + 1, 3))
-    rotations = np.empty((count, n + 1, 3, 3))
-    closest = np.empty((count, n_links, n_obs, 3))
-    s = np.empty((count, n_links, n_obs))
-    distance = np.empty((count, n_links, n_obs))
-    pair_clearance = np.empty((count, n_links, n_obs))
-    direction = np.empty((count, n_links, n_obs, 3))
-    clearance = np.empty((count, n_links, n_obs))
-    min_clearance = np.empty(count)
-    tracking_error = np.empty(count)
-    collision = np.zeros(count, dtype=np.bool_)
-    observation = np.empty((count, 2 * n + 13 + n_obs * (8 + 3 * n_links)), dtype=np.float32)
-    terms = np.zeros((count, N_REWARD_TERMS))
-    reward = np.zeros(count)
-    buf = np.empty(6)
-    vectors = np.empty((n_links, n_obs, 3))
-    shown_positions = np.empty((n_obs, 3))
-    shown_velocities = np.empty((n_obs, 3))
-    previous = np.empty(n)
-    angles = np.empty(n)
-    for b in range(count):
-        for j in range(n):
-            angles[j] = q_next[b, j] + joint_offsets[j]
-        fk_into(angles, cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
-        smallest = np.inf
-        for link in range(n_links):
-            start, end = origins[b, link_start[link]], origins[b, link_end[link]]
-            for k in range(n_obs):
-                pair_proximity_into(
-                    start, end, link_radii[link], positions[b, k], radii[b, k], closest[b, link, k], buf
-                )
-                s[b, link, k] = buf[0]
-                distance[b, link, k] = buf[1]
-                pair_clearance[b, link, k] = buf[2]
-                for i in range(3):
-                    direction[b, link, k, i] = buf[3 + i]
-                if mask[b, k]:
-                    clearance[b, link, k] = buf[2]
-                    smallest = min(smallest, buf[2])
-                    for i in range(3):
-                        vectors[link, k, i] = buf[2] * buf[3 + i]
-                else:
-                    clearance[b, link, k] = np.inf
-                    for i in range(3):
-                        vectors[link, k, i] = 0.0
-        min_clearance[b] = smallest
-        collision[b] = smallest <= contact_tolerance
-        ee = origins[b, n]
-        ex, ey, ez = target[b, 0] - ee[0], target[b, 1] - ee[1], target[b, 2] - ee[2]
-        tracking_error[b] = np.sqrt(ex * ex + ey * ey + ez * ez)
-        for k in range(n_obs):
-            for i in range(3):
-                shown_positions[k, i] = positions[b, k, i] if mask[b, k] else 0.0
-                shown_velocities[k, i] = velocities[b, k, i] if mask[b, k] else 0.0
-        encode_into(
-            q_next[b], velocity[b], ee, target[b], target_velocity[b], shown_positions, shown_velocities,
-            radii[b], mask[b], vectors, phase[b], observation[b],
-        )  # fmt: skip
-        if advance:
-            for j in range(n):
-                previous[j] = previous_velocity[b, j] / velocity_limits[j]
-            reward_terms_into(
-                reward_params, tracking_error[b], smallest, clipped[b], previous, hit[b], collision[b],
-                forfeited[b], terms[b],
-            )  # fmt: skip
-            total = 0.0
-            for i in range(N_REWARD_TERMS):
-                total += terms[b, i]
-            reward[b] = total
-    return (
-        q_next, velocity, clipped, n_clipped, hit, origins, axes, rotations, closest, s, distance, pair_clearance,
-        direction, clearance, min_clearance, tracking_error, collision, observation, terms, reward,
-    )  # fmt: skip
-
-
-@njit(cache=True)
-def observe_states(
-    q, velocity, target, target_velocity, positions, velocities, radii, mask, phase, cos_alpha, sin_alpha, dh_d,
-    joint_offsets, link_start, link_end, link_radii,
-):  # fmt: skip
-    """Observations of ``N`` states as a controller with the given model sees them (float32 ``(N, D)``).
-
-    The end-effector position, tracking error and clearance vectors are computed from the joint
-    readings ``q`` ``(N, n)`` and the obstacle centres ``positions`` ``(N, K, 3)`` with the given
-    model (the nominal one when the simulated arm differs); padding slots show zeros.
-
-    Args:
-        q, velocity: joint readings [rad] and previous joint velocity [rad/s], ``(N, n)``.
-        target, target_velocity: ``(N, 3)``.
-        positions, velocities: obstacle centres and velocities as observed, ``(N, K, 3)``.
-        radii, mask: ``(N, K)``; phase: ``(N,)``.
-        cos_alpha .. link_radii: the model's :attr:`~pa10_gym.robot.RobotModel.kernel_data`.
-    """
-    count, n = q.shape
-    n_links, n_obs = link_start.shape[0], positions.shape[1]
-    observation = np.empty((count, 2 * n + 13 + n_obs * (8 + 3 * n_links)), dtype=np.float32)
-    origins = np.empty((n + 1, 3))
-    axes = np.empty((n + 1, 3))
-    rotations = np.empty((n + 1, 3, 3))
-    closest = np.empty(3)
-    buf = np.empty(6)
-    vectors = np.empty((n_links, n_obs, 3))
-    shown_positions = np.empty((n_obs, 3))
-    shown_velocities = np.empty((n_obs, 3))
-    angles = np.empty(n)
-    for b in range(count):
-        for j in range(n):
-            angles[j] = q[b, j] + joint_offsets[j]
-        fk_into(angles, cos_alpha, sin_alpha, dh_d, origins, axes, rotations)
-        for link in range(n_links):
-            start, end = origins[link_start[link]], origins[link_end[link]]
-            for k in range(n_obs):
-                if mask[b, k]:
-                    pair_proximity_into(start, end, link_radii[link], positions[b, k], radii[b, k], closest, buf)
-                    for i in range(3):
-                        vectors[link, k, i] = buf[2] * buf[3 + i]
-                else:
-                    for i in range(3):
-                        vectors[link, k, i] = 0.0
-        for k in range(n_obs):
-            for i in range(3):
-                shown_positions[k, i] = positions[b, k, i] if mask[b, k] else 0.0
-                shown_velocities[k, i] = velocities[b, k, i] if mask[b, k] else 0.0
-        encode_into(
-            q[b], velocity[b], origins[n], target[b], target_velocity[b], shown_positions, shown_velocities,
-            radii[b], mask[b], vectors, phase[b], observation[b],
-        )  # fmt: skip
-    return observation
-
-
 # ----------------------------------------------------------------------------------------------
 # The env's step in preallocated buffers: one call per reset and per control step of N envs
 # ----------------------------------------------------------------------------------------------
@@ -599,7 +435,9 @@ def observe_states(
 # and every value the step reports; the env's info is built from views of it), and of the float32
 # ``observation``; ``config`` (the scalars, the joint action curve, the reward parameters, the
 # simulated and the nominal model) and the int64 layout ``lay`` (sizes and offsets, built by
-# :class:`pa10_gym.simulation.SimulationBatch`) are shared.
+# :class:`pa10_gym.simulation.SimulationBatch`) are shared. The per-env code indexes these flat
+# rows and passes scalars between its pieces (no array views per env: in compiled code each view
+# costs a reference count).
 LAY_N, LAY_LINKS, LAY_OBS, LAY_HARMONICS, LAY_LATENCY, LAY_ACTION = 0, 1, 2, 3, 4, 5
 LAY_SLOPES, LAY_REWARD, LAY_TRUE, LAY_NOMINAL = 6, 7, 8, 9
 LAY_Q, LAY_JV, LAY_EE, LAY_TARGET, LAY_SCALARS, LAY_CLEARANCE, LAY_PENDING = 10, 11, 12, 13, 14, 15, 16
@@ -623,72 +461,95 @@ OB_CENTER, OB_VELOCITY, OB_AMPLITUDE, OB_RADIUS, OB_FREQUENCY, OB_PHASE, OB_SIN_
 OB_SIZE = 15
 #: Action modes of the compiled action map.
 MODE_JOINT, MODE_END_EFFECTOR = 0, 1
+# Scratch of one env's step (offsets below ``scratch_offsets``), in this order: the frame origins
+# and axes ((n + 1) x 3 each), the flange Jacobian and the transpose of its damped inverse (3 x n
+# each), obstacle centres and velocities (K x 3 each), the observed centres (K x 3), the clearance
+# vectors (L x K x 3), joint vectors (angles, readings, command, clipped, previous, null-space
+# velocity: n each), the applied and clipped action (m each), and 32 scalars (target velocity,
+# flange command, reward terms, the 3 x 3 system).
+WS_ORIGINS, WS_AXES, WS_JAC, WS_PINV, WS_POSITIONS, WS_VELOCITIES, WS_READ_POSITIONS = 0, 1, 2, 3, 4, 5, 6
+WS_VECTORS, WS_ANGLES, WS_READ_Q, WS_COMMAND, WS_CLIPPED, WS_PREVIOUS, WS_NULL = 7, 8, 9, 10, 11, 12, 13
+WS_APPLIED, WS_ACTION, WS_SMALL, N_WS = 14, 15, 16, 17
+SM_TARGET_VELOCITY, SM_FLANGE, SM_TERMS, SM_GRAM = 0, 3, 6, 12  # within the 32 scalars
 
 
 @njit(cache=True)
-def scratch_size(n, n_links, n_obs, m):
-    """Length of one scratch row of :func:`step_envs` (see :func:`scratch_views`)."""
-    return 15 * (n + 1) + 12 * n + 3 * n_links * n_obs + 17 * n_obs + 2 * m + 39
+def scratch_offsets(n, n_links, n_obs, m):
+    """Offsets of the blocks of one env's scratch (``WS_*``), and the total length at ``N_WS``."""
+    sizes = np.array([3 * (n + 1), 3 * (n + 1), 3 * n, 3 * n, 3 * n_obs, 3 * n_obs, 3 * n_obs,
+                      3 * n_links * n_obs, n, n, n, n, n, n, m, m, 32])  # fmt: skip
+    out = np.zeros(N_WS + 1, dtype=np.int64)
+    for i in range(N_WS):
+        out[i + 1] = out[i] + sizes[i]
+    return out
 
 
-@njit(cache=True)
-def scratch_views(w, n, n_links, n_obs, m):
-    """The working arrays of one env's step, as views of a scratch row ``w`` (:func:`scratch_size`)."""
-    o = 0
-    origins = w[o : o + 3 * (n + 1)].reshape((n + 1, 3))
-    o += 3 * (n + 1)
-    axes = w[o : o + 3 * (n + 1)].reshape((n + 1, 3))
-    o += 3 * (n + 1)
-    rotations = w[o : o + 9 * (n + 1)].reshape((n + 1, 3, 3))
-    o += 9 * (n + 1)
-    jac = w[o : o + 3 * n].reshape((3, n))
-    o += 3 * n
-    pinv_t = w[o : o + 3 * n].reshape((3, n))
-    o += 3 * n
-    vectors = w[o : o + 3 * n_links * n_obs].reshape((n_links, n_obs, 3))
-    o += 3 * n_links * n_obs
-    positions = w[o : o + 3 * n_obs].reshape((n_obs, 3))
-    o += 3 * n_obs
-    velocities = w[o : o + 3 * n_obs].reshape((n_obs, 3))
-    o += 3 * n_obs
-    shown_positions = w[o : o + 3 * n_obs].reshape((n_obs, 3))
-    o += 3 * n_obs
-    shown_velocities = w[o : o + 3 * n_obs].reshape((n_obs, 3))
-    o += 3 * n_obs
-    read_positions = w[o : o + 3 * n_obs].reshape((n_obs, 3))
-    o += 3 * n_obs
-    radii = w[o : o + n_obs]
-    o += n_obs
-    mask = w[o : o + n_obs]
-    o += n_obs
-    gram = w[o : o + 9].reshape((3, 3))
-    o += 9
-    # vectors of n: angles, null, read_q, command, clipped, previous
-    angles = w[o : o + n]
-    null = w[o + n : o + 2 * n]
-    read_q = w[o + 2 * n : o + 3 * n]
-    command = w[o + 3 * n : o + 4 * n]
-    clipped = w[o + 4 * n : o + 5 * n]
-    previous = w[o + 5 * n : o + 6 * n]
-    o += 6 * n
-    small = w[o : o + 30]  # closest (3), pair buffer (6), flange (3), target velocity (3), terms (6), spare
-    applied = w[o + 30 : o + 30 + m]
-    clipped_action = w[o + 30 + m : o + 30 + 2 * m]
-    return (
-        origins, axes, rotations, jac, pinv_t, vectors, positions, velocities, shown_positions, shown_velocities,
-        read_positions, radii, mask, gram, angles, null, read_q, command, clipped, previous, small[0:3], small[3:9],
-        small[9:12], small[12:15], small[15:21], applied, clipped_action,
-    )  # fmt: skip
+@njit(cache=True, inline="always")
+def fk_flat(config, base, n, w, angles_at, origins_at, axes_at):
+    """Frame origins and z-axes of the model at ``config[base:]`` at the kinematic angles
+    ``w[angles_at : angles_at + n]``, into ``w`` (``(n + 1) x 3`` each, row-major); the arithmetic
+    of :func:`fk_into`."""
+    cos_alpha, sin_alpha, dh_d = base + MD_COS_ALPHA * n, base + MD_SIN_ALPHA * n, base + MD_DH_D * n
+    r00, r01, r02 = 1.0, 0.0, 0.0
+    r10, r11, r12 = 0.0, 1.0, 0.0
+    r20, r21, r22 = 0.0, 0.0, 1.0
+    px, py, pz = 0.0, 0.0, 0.0
+    w[origins_at], w[origins_at + 1], w[origins_at + 2] = 0.0, 0.0, 0.0
+    w[axes_at], w[axes_at + 1], w[axes_at + 2] = 0.0, 0.0, 1.0
+    for i in range(n):
+        q = w[angles_at + i]
+        c, s = np.cos(q), np.sin(q)
+        ca, sa = config[cos_alpha + i], config[sin_alpha + i]
+        d = config[dh_d + i]
+        # p_{i+1} = p_i + d_i z_i (the axis of frame i, before joint i turns it)
+        px, py, pz = px + d * r02, py + d * r12, pz + d * r22
+        a, b, e = -s * ca, c * ca, s * sa
+        f = -c * sa
+        r00, r01, r02 = r00 * c + r01 * s, r00 * a + r01 * b + r02 * sa, r00 * e + r01 * f + r02 * ca
+        r10, r11, r12 = r10 * c + r11 * s, r10 * a + r11 * b + r12 * sa, r10 * e + r11 * f + r12 * ca
+        r20, r21, r22 = r20 * c + r21 * s, r20 * a + r21 * b + r22 * sa, r20 * e + r21 * f + r22 * ca
+        o = 3 * (i + 1)
+        w[origins_at + o], w[origins_at + o + 1], w[origins_at + o + 2] = px, py, pz
+        w[axes_at + o], w[axes_at + o + 1], w[axes_at + o + 2] = r02, r12, r22
 
 
-@njit(cache=True)
-def trajectory_into(scene, n_harmonics, t, target, velocity):
-    """Desired position and velocity at ``t`` [s] of a scene row's trajectory (as
-    :meth:`pa10_gym.trajectories.Trajectory.evaluate`), into ``target`` and ``velocity`` ``(3,)``."""
-    duration = scene[SC_DURATION]
+@njit(cache=True, inline="always")
+def pair_scalars(sx, sy, sz, ex, ey, ez, cx, cy, cz, link_radius, radius):
+    """:func:`pair_proximity_into` on scalars: ``(distance, clearance, nx, ny, nz)`` of the segment
+    ``s``-``e`` against the sphere at ``c``."""
+    ax, ay, az = ex - sx, ey - sy, ez - sz
+    length_sq = ax * ax + ay * ay + az * az
+    rx, ry, rz = cx - sx, cy - sy, cz - sz
+    proj = rx * ax + ry * ay + rz * az
+    t = proj / (length_sq if length_sq > 0.0 else 1.0)
+    t = min(max(t, 0.0), 1.0)
+    ox = (sx + t * ax) - cx
+    oy = (sy + t * ay) - cy
+    oz = (sz + t * az) - cz
+    distance = np.sqrt(ox * ox + oy * oy + oz * oz)
+    if distance <= DEGENERATE_DISTANCE:
+        if abs(ax) > abs(ay):
+            px, py, pz = -az, 0.0, ax
+        else:
+            px, py, pz = 0.0, az, -ay
+        norm = np.sqrt(px * px + py * py + pz * pz)
+        if norm > 0.0:
+            nx, ny, nz = px / norm, py / norm, pz / norm
+        else:
+            nx, ny, nz = 0.0, 0.0, 1.0
+    else:
+        nx, ny, nz = ox / distance, oy / distance, oz / distance
+    return distance, distance - link_radius - radius, nx, ny, nz
+
+
+@njit(cache=True, inline="always")
+def trajectory_scalars(scene, b, n_harmonics, t):
+    """Desired position and velocity ``(x, y, z, vx, vy, vz)`` at ``t`` [s] of scene row ``b``'s
+    trajectory (:meth:`pa10_gym.trajectories.Trajectory.evaluate`)."""
+    duration = scene[b, SC_DURATION]
     raw = t / duration
     tau = min(max(raw, 0.0), 1.0)
-    if scene[SC_SMOOTH] != 0.0:
+    if scene[b, SC_SMOOTH] != 0.0:
         root = np.sin(0.5 * np.pi * tau)
         s = root * root
         rate = (0.5 * np.pi / duration) * np.sin(np.pi * tau)
@@ -697,340 +558,326 @@ def trajectory_into(scene, n_harmonics, t, target, velocity):
         rate = 1.0 / duration
     if raw != tau:
         rate = 0.0
-    for i in range(3):
-        target[i] = scene[SC_LINEAR + i] * s
-        velocity[i] = scene[SC_LINEAR + i]
+    x, y, z = scene[b, SC_LINEAR] * s, scene[b, SC_LINEAR + 1] * s, scene[b, SC_LINEAR + 2] * s
+    vx, vy, vz = scene[b, SC_LINEAR], scene[b, SC_LINEAR + 1], scene[b, SC_LINEAR + 2]
     sines = SC_HARMONICS + 3 * n_harmonics
     for h in range(n_harmonics):
-        a, b = SC_HARMONICS + 3 * h, sines + 3 * h
-        if scene[a] == 0.0 and scene[a + 1] == 0.0 and scene[a + 2] == 0.0:
-            if scene[b] == 0.0 and scene[b + 1] == 0.0 and scene[b + 2] == 0.0:
-                continue  # a padding harmonic adds nothing
+        a, e = SC_HARMONICS + 3 * h, sines + 3 * h
+        a0, a1, a2 = scene[b, a], scene[b, a + 1], scene[b, a + 2]
+        b0, b1, b2 = scene[b, e], scene[b, e + 1], scene[b, e + 2]
+        if a0 == 0.0 and a1 == 0.0 and a2 == 0.0 and b0 == 0.0 and b1 == 0.0 and b2 == 0.0:
+            continue  # a padding harmonic adds nothing
         rate_k = (2.0 * np.pi) * (h + 1.0)
         angle = s * rate_k
         c, sn = np.cos(angle), np.sin(angle)
-        for i in range(3):
-            target[i] += (c - 1.0) * scene[a + i] + sn * scene[b + i]
-            velocity[i] += (-sn * rate_k) * scene[a + i] + (c * rate_k) * scene[b + i]
-    for i in range(3):
-        target[i] = scene[SC_START + i] + target[i]
-        velocity[i] = velocity[i] * rate
+        cm, dc, ds = c - 1.0, -sn * rate_k, c * rate_k
+        x, y, z = x + (cm * a0 + sn * b0), y + (cm * a1 + sn * b1), z + (cm * a2 + sn * b2)
+        vx, vy, vz = vx + (dc * a0 + ds * b0), vy + (dc * a1 + ds * b1), vz + (dc * a2 + ds * b2)
+    return (
+        scene[b, SC_START] + x, scene[b, SC_START + 1] + y, scene[b, SC_START + 2] + z, vx * rate, vy * rate,
+        vz * rate,
+    )  # fmt: skip
 
 
-@njit(cache=True)
-def obstacles_into(scene, first, n_obs, t, positions, velocities):
-    """Centres and velocities ``(K, 3)`` of a scene row's obstacles (from ``first``) at ``t`` [s];
-    after the task's duration they rest where they are at its end (as
-    :meth:`pa10_gym.obstacles.PaddedObstacles.state` at ``min(t, T)``, velocities zero after ``T``)."""
-    duration = scene[SC_DURATION]
+@njit(cache=True, inline="always")
+def obstacles_flat(scene, b, first, n_obs, t, w, positions_at, velocities_at):
+    """Centres and velocities of scene row ``b``'s obstacles (from column ``first``) at ``t`` [s]
+    into ``w`` (``K x 3`` each); after the task's duration they rest where they are at its end
+    (:meth:`pa10_gym.obstacles.PaddedObstacles.state` at ``min(t, T)``, velocities zero after ``T``)."""
+    duration = scene[b, SC_DURATION]
     held = min(t, duration)
     after = t > duration
     for k in range(n_obs):
         o = first + OB_SIZE * k
-        if scene[o + OB_MOVING] != 0.0:
-            arg = scene[o + OB_FREQUENCY] * held + scene[o + OB_PHASE]
-            swing = np.sin(arg) - scene[o + OB_SIN_PHASE]
-            turn = scene[o + OB_FREQUENCY] * np.cos(arg)
+        p, v = positions_at + 3 * k, velocities_at + 3 * k
+        if scene[b, o + OB_MOVING] != 0.0:
+            arg = scene[b, o + OB_FREQUENCY] * held + scene[b, o + OB_PHASE]
+            swing = np.sin(arg) - scene[b, o + OB_SIN_PHASE]
+            turn = scene[b, o + OB_FREQUENCY] * np.cos(arg)
             for i in range(3):
-                drift = scene[o + OB_CENTER + i] + scene[o + OB_VELOCITY + i] * held
-                positions[k, i] = drift + scene[o + OB_AMPLITUDE + i] * swing
-                velocities[k, i] = scene[o + OB_VELOCITY + i] + scene[o + OB_AMPLITUDE + i] * turn
+                drift = scene[b, o + OB_CENTER + i] + scene[b, o + OB_VELOCITY + i] * held
+                w[p + i] = drift + scene[b, o + OB_AMPLITUDE + i] * swing
+                w[v + i] = scene[b, o + OB_VELOCITY + i] + scene[b, o + OB_AMPLITUDE + i] * turn
         else:  # no periodic part: the amplitude's terms are exactly zero
             for i in range(3):
-                positions[k, i] = scene[o + OB_CENTER + i] + scene[o + OB_VELOCITY + i] * held
-                velocities[k, i] = scene[o + OB_VELOCITY + i]
+                w[p + i] = scene[b, o + OB_CENTER + i] + scene[b, o + OB_VELOCITY + i] * held
+                w[v + i] = scene[b, o + OB_VELOCITY + i]
         if after:
-            for i in range(3):
-                velocities[k, i] = 0.0
+            w[v], w[v + 1], w[v + 2] = 0.0, 0.0, 0.0
 
 
 @njit(cache=True)
-def solve3_into(matrix, rhs, out):
-    """``matrix^-1 rhs`` of a ``(3, 3)`` matrix and ``rhs`` ``(3, c)`` into ``out`` ``(3, c)``, by LU
-    with partial pivoting (as LAPACK's ``gesv``); ``matrix`` is overwritten by its factors."""
-    cols = rhs.shape[1]
-    for r in range(3):
-        for c in range(cols):
-            out[r, c] = rhs[r, c]
-    for col in range(3):
-        pivot = col
-        best = abs(matrix[col, col])
-        for r in range(col + 1, 3):
-            if abs(matrix[r, col]) > best:
-                best, pivot = abs(matrix[r, col]), r
-        if pivot != col:
-            for c in range(3):
-                matrix[col, c], matrix[pivot, c] = matrix[pivot, c], matrix[col, c]
-            for c in range(cols):
-                out[col, c], out[pivot, c] = out[pivot, c], out[col, c]
-        for r in range(col + 1, 3):
-            f = matrix[r, col] / matrix[col, col]
-            for c in range(col + 1, 3):
-                matrix[r, c] -= f * matrix[col, c]
-            for c in range(cols):
-                out[r, c] -= f * out[col, c]
-    for r in range(2, -1, -1):
-        for c in range(cols):
-            acc = out[r, c]
-            for k in range(r + 1, 3):
-                acc -= matrix[r, k] * out[k, c]
-            out[r, c] = acc / matrix[r, r]
-
-
-@njit(cache=True)
-def model_fk_into(config, base, n, q, angles, origins, axes, rotations):
-    """Forward kinematics of the model stored at ``config[base:]`` at joint readings ``q`` (the
-    kinematic angles are ``q + joint_offsets``)."""
-    for j in range(n):
-        angles[j] = q[j] + config[base + MD_OFFSETS * n + j]
-    fk_into(
-        angles,
-        config[base + MD_COS_ALPHA * n : base + (MD_COS_ALPHA + 1) * n],
-        config[base + MD_SIN_ALPHA * n : base + (MD_SIN_ALPHA + 1) * n],
-        config[base + MD_DH_D * n : base + (MD_DH_D + 1) * n],
-        origins,
-        axes,
-        rotations,
-    )
-
-
-@njit(cache=True)
-def map_action_into(lay, config, action, q, velocity, ws):
-    """The action map (:mod:`pa10_gym.actions`): the normalised joint velocity ``(n,)`` that
-    ``action`` ``(m,)`` commands at joint readings ``q``, into ``velocity``; returns the number of
-    action entries outside [-1, 1]. ``ws``: :func:`scratch_views`."""
-    n, m = lay[LAY_N], lay[LAY_ACTION]
-    slopes = lay[LAY_SLOPES]
-    count = 0
-    if config[CF_MODE] == MODE_JOINT:
-        for j in range(n):
-            a = action[j]
-            c = min(max(a, -1.0), 1.0)
-            if c != a:
-                count += 1
-            s = config[slopes + j]
-            velocity[j] = c * (s + (1.0 - s) * c * c)
-        return count
-    origins, axes, rotations, jac, pinv_t = ws[0], ws[1], ws[2], ws[3], ws[4]
-    gram, angles, null, flange, clipped = ws[13], ws[14], ws[15], ws[22], ws[26]
-    for i in range(m):
-        a = action[i]
-        c = min(max(a, -1.0), 1.0)
-        if c != a:
-            count += 1
-        clipped[i] = c
-    nominal = lay[LAY_NOMINAL]
-    limits = config[nominal + MD_VELOCITY * n : nominal + (MD_VELOCITY + 1) * n]
-    model_fk_into(config, nominal, n, q, angles, origins, axes, rotations)
-    point_jacobian_into(origins, axes, origins[n], n, jac)
+def resolve_flange_flat(config, lay, w, ws):
+    """The end-effector action map's joint velocity (:class:`pa10_gym.actions.EndEffectorVelocityActions`)
+    from the clipped action at ``ws[WS_ACTION]`` and the nominal frames at ``ws[WS_ORIGINS]``,
+    ``ws[WS_AXES]``, into ``ws[WS_COMMAND]`` (normalised)."""
+    n = lay[LAY_N]
+    slopes, nominal = lay[LAY_SLOPES], lay[LAY_NOMINAL]
+    limits = nominal + MD_VELOCITY * n
+    act, jac, pinv, null = ws[WS_ACTION], ws[WS_JAC], ws[WS_PINV], ws[WS_NULL]
+    small = ws[WS_SMALL]
+    flange, gram = small + SM_FLANGE, small + SM_GRAM
+    origins, axes = ws[WS_ORIGINS], ws[WS_AXES]
+    fx, fy, fz = w[origins + 3 * n], w[origins + 3 * n + 1], w[origins + 3 * n + 2]
+    for j in range(n):  # the flange's Jacobian: z_j x (p - p_j)
+        lx, ly, lz = fx - w[origins + 3 * j], fy - w[origins + 3 * j + 1], fz - w[origins + 3 * j + 2]
+        zx, zy, zz = w[axes + 3 * j], w[axes + 3 * j + 1], w[axes + 3 * j + 2]
+        w[jac + j], w[jac + n + j], w[jac + 2 * n + j] = zy * lz - zz * ly, zz * lx - zx * lz, zx * ly - zy * lx
     slope, top = config[CF_EE_SLOPE], config[CF_EE_SPEED]
     for i in range(3):
-        c = clipped[i]
-        flange[i] = top * (c * (slope + (1.0 - slope) * c * c))
+        c = w[act + i]
+        w[flange + i] = top * (c * (slope + (1.0 - slope) * c * c))
     for j in range(n):
-        c = clipped[3 + j]
+        c = w[act + 3 + j]
         s = config[slopes + j]
-        null[j] = c * (s + (1.0 - s) * c * c) * limits[j]
+        w[null + j] = c * (s + (1.0 - s) * c * c) * config[limits + j]
     damping_sq = config[CF_DAMPING] * config[CF_DAMPING]
     for r in range(3):
         for c in range(3):
             acc = 0.0
             for j in range(n):
-                acc += jac[r, j] * jac[c, j]
-            gram[r, c] = acc + (damping_sq if r == c else 0.0)
-    solve3_into(gram, jac, pinv_t)  # (J J^T + lambda^2 I)^-1 J, the transpose of J^+
+                acc += w[jac + r * n + j] * w[jac + c * n + j]
+            w[gram + 3 * r + c] = acc + (damping_sq if r == c else 0.0)
+    # (J J^T + lambda^2 I)^-1 J by LU with partial pivoting (as LAPACK's gesv): the transpose of J^+.
+    for j in range(3 * n):
+        w[pinv + j] = w[jac + j]
+    for col in range(3):
+        pivot = col
+        best = abs(w[gram + 3 * col + col])
+        for r in range(col + 1, 3):
+            if abs(w[gram + 3 * r + col]) > best:
+                best, pivot = abs(w[gram + 3 * r + col]), r
+        if pivot != col:
+            for c in range(3):
+                w[gram + 3 * col + c], w[gram + 3 * pivot + c] = w[gram + 3 * pivot + c], w[gram + 3 * col + c]
+            for c in range(n):
+                w[pinv + col * n + c], w[pinv + pivot * n + c] = w[pinv + pivot * n + c], w[pinv + col * n + c]
+        for r in range(col + 1, 3):
+            f = w[gram + 3 * r + col] / w[gram + 3 * col + col]
+            for c in range(col + 1, 3):
+                w[gram + 3 * r + c] -= f * w[gram + 3 * col + c]
+            for c in range(n):
+                w[pinv + r * n + c] -= f * w[pinv + col * n + c]
+    for r in range(2, -1, -1):
+        for c in range(n):
+            acc = w[pinv + r * n + c]
+            for k in range(r + 1, 3):
+                acc -= w[gram + 3 * r + k] * w[pinv + k * n + c]
+            w[pinv + r * n + c] = acc / w[gram + 3 * r + r]
     for r in range(3):
         acc = 0.0
         for j in range(n):
-            acc += jac[r, j] * null[j]
-        flange[r] = flange[r] - acc
+            acc += w[jac + r * n + j] * w[null + j]
+        w[flange + r] = w[flange + r] - acc
     for j in range(n):
         acc = 0.0
         for r in range(3):
-            acc += pinv_t[r, j] * flange[r]
-        velocity[j] = (null[j] + acc) / limits[j]
+            acc += w[pinv + r * n + j] * w[flange + r]
+        w[ws[WS_COMMAND] + j] = (w[null + j] + acc) / config[limits + j]
+
+
+@njit(cache=True)
+def map_action_flat(config, lay, w, ws, full=None):
+    """The action map (:mod:`pa10_gym.actions`): the normalised joint velocity commanded by the
+    action at ``ws[WS_APPLIED]`` at the joint readings ``ws[WS_READ_Q]``, into ``ws[WS_COMMAND]``;
+    returns the number of action entries outside [-1, 1]. The end-effector mode is compiled in only
+    with ``full`` given (:func:`step_envs_full`)."""
+    n, m = lay[LAY_N], lay[LAY_ACTION]
+    slopes = lay[LAY_SLOPES]
+    applied, command, act = ws[WS_APPLIED], ws[WS_COMMAND], ws[WS_ACTION]
+    count = 0
+    if full is None or config[CF_MODE] == MODE_JOINT:
+        for j in range(n):
+            a = w[applied + j]
+            c = min(max(a, -1.0), 1.0)
+            if c != a:
+                count += 1
+            s = config[slopes + j]
+            w[command + j] = c * (s + (1.0 - s) * c * c)
+        return count
+    for i in range(m):
+        a = w[applied + i]
+        c = min(max(a, -1.0), 1.0)
+        if c != a:
+            count += 1
+        w[act + i] = c
+    nominal = lay[LAY_NOMINAL]
+    for j in range(n):
+        w[ws[WS_ANGLES] + j] = w[ws[WS_READ_Q] + j] + config[nominal + MD_OFFSETS * n + j]
+    fk_flat(config, nominal, n, w, ws[WS_ANGLES], ws[WS_ORIGINS], ws[WS_AXES])
+    resolve_flange_flat(config, lay, w, ws)
     return count
 
 
 @njit(cache=True)
-def measure_env_into(lay, config, links, scene_row, q, t, ws, clearance, target, target_velocity, ee):
-    """The simulated arm at ``q`` and the scene at ``t`` [s]: writes the target, the obstacle centres
-    and velocities (``ws``), the flange position, the clearances (``+inf`` in padding) and the
-    clearance vectors (zero in padding); returns ``(min clearance, tracking error)``."""
+def measure_flat(lay, config, links, scene, b, state, t, w, ws):
+    """The simulated arm at state row ``b``'s ``q`` and the scene at ``t`` [s]: writes the target,
+    the flange position and the clearances (``+inf`` in padding) into the state row, the obstacle
+    centres and velocities, the target velocity and the clearance vectors (zero in padding) into
+    the scratch; returns ``(min clearance, tracking error)``."""
     n, n_links, n_obs, n_harm = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_HARMONICS]
-    origins, axes, rotations, vectors, positions, velocities = ws[0], ws[1], ws[2], ws[5], ws[6], ws[7]
-    angles, closest, buf = ws[14], ws[20], ws[21]
     true = lay[LAY_TRUE]
     first = SC_HARMONICS + 6 * n_harm
-    trajectory_into(scene_row, n_harm, t, target, target_velocity)
-    obstacles_into(scene_row, first, n_obs, t, positions, velocities)
-    model_fk_into(config, true, n, q, angles, origins, axes, rotations)
-    radii = config[true + MD_RADII * n : true + MD_RADII * n + n_links]
+    x, y, z, vx, vy, vz = trajectory_scalars(scene, b, n_harm, t)
+    target, small = lay[LAY_TARGET], ws[WS_SMALL] + SM_TARGET_VELOCITY
+    state[b, target], state[b, target + 1], state[b, target + 2] = x, y, z
+    w[small], w[small + 1], w[small + 2] = vx, vy, vz
+    positions, vectors = ws[WS_POSITIONS], ws[WS_VECTORS]
+    obstacles_flat(scene, b, first, n_obs, t, w, positions, ws[WS_VELOCITIES])
+    q, angles = lay[LAY_Q], ws[WS_ANGLES]
+    for j in range(n):
+        w[angles + j] = state[b, q + j] + config[true + MD_OFFSETS * n + j]
+    origins = ws[WS_ORIGINS]
+    fk_flat(config, true, n, w, angles, origins, ws[WS_AXES])
+    radii = true + MD_RADII * n
+    clearance = lay[LAY_CLEARANCE]
     smallest = np.inf
     for link in range(n_links):
-        start, end = origins[links[link]], origins[links[n_links + link]]
+        s0, e0 = origins + 3 * links[link], origins + 3 * links[n_links + link]
+        sx, sy, sz = w[s0], w[s0 + 1], w[s0 + 2]
+        ex, ey, ez = w[e0], w[e0 + 1], w[e0 + 2]
+        link_radius = config[radii + link]
         for k in range(n_obs):
             ob = first + OB_SIZE * k
-            pair_proximity_into(start, end, radii[link], positions[k], scene_row[ob + OB_RADIUS], closest, buf)
-            if scene_row[ob + OB_MASK] != 0.0:
-                clearance[link * n_obs + k] = buf[2]
-                smallest = min(smallest, buf[2])
-                for i in range(3):
-                    vectors[link, k, i] = buf[2] * buf[3 + i]
-            else:
-                clearance[link * n_obs + k] = np.inf
-                for i in range(3):
-                    vectors[link, k, i] = 0.0
-    for i in range(3):
-        ee[i] = origins[n, i]
-    ex, ey, ez = target[0] - ee[0], target[1] - ee[1], target[2] - ee[2]
+            v = vectors + 3 * (link * n_obs + k)
+            if scene[b, ob + OB_MASK] == 0.0:  # an empty slot: no clearance, zero vector
+                state[b, clearance + link * n_obs + k] = np.inf
+                w[v], w[v + 1], w[v + 2] = 0.0, 0.0, 0.0
+                continue
+            p = positions + 3 * k
+            _, clear, nx, ny, nz = pair_scalars(
+                sx, sy, sz, ex, ey, ez, w[p], w[p + 1], w[p + 2], link_radius, scene[b, ob + OB_RADIUS]
+            )
+            state[b, clearance + link * n_obs + k] = clear
+            smallest = min(smallest, clear)
+            w[v], w[v + 1], w[v + 2] = clear * nx, clear * ny, clear * nz
+    ee = lay[LAY_EE]
+    fx, fy, fz = w[origins + 3 * n], w[origins + 3 * n + 1], w[origins + 3 * n + 2]
+    state[b, ee], state[b, ee + 1], state[b, ee + 2] = fx, fy, fz
+    ex, ey, ez = x - fx, y - fy, z - fz
     return smallest, np.sqrt(ex * ex + ey * ey + ez * ez)
 
 
 @njit(cache=True)
-def observe_env_into(lay, config, links, scene_row, q, jv, ee, target, target_velocity, phase, noise, ws, out):
-    """One env's observation into ``out`` (float32), after :func:`measure_env_into`: the simulated
-    arm's own, or, where the nominal model, sensor noise or hidden obstacle velocities make the
-    controller's view differ, the nominal model's view of the (noisy) encoder and obstacle readings."""
+def observe_flat(lay, config, links, scene, b, state, phase, noise, w, ws, observation, full=None):
+    """Env ``b``'s observation (float32 row of ``observation``), after :func:`measure_flat`: the
+    simulated arm's own, or, where the nominal model, sensor noise or hidden obstacle velocities
+    make the controller's view differ, the nominal model's view of the (noisy) encoder and obstacle
+    readings (compiled in only with ``full`` given). Layout of :mod:`pa10_gym.observation`."""
     n, n_links, n_obs, n_harm = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_HARMONICS]
-    origins, axes, rotations, vectors, positions, velocities = ws[0], ws[1], ws[2], ws[5], ws[6], ws[7]
-    shown_positions, shown_velocities, read_positions, radii, mask = ws[8], ws[9], ws[10], ws[11], ws[12]
-    angles, read_q, closest, buf = ws[14], ws[16], ws[20], ws[21]
     first = SC_HARMONICS + 6 * n_harm
-    for k in range(n_obs):
-        radii[k] = scene_row[first + OB_SIZE * k + OB_RADIUS]
-        mask[k] = scene_row[first + OB_SIZE * k + OB_MASK]
-    if config[CF_TRUTH] != 0.0:
-        for k in range(n_obs):
-            present = mask[k] != 0.0
-            for i in range(3):
-                shown_positions[k, i] = positions[k, i] if present else 0.0
-                shown_velocities[k, i] = velocities[k, i] if present else 0.0
-        encode_masked_into(q, jv, ee, target, target_velocity, shown_positions, shown_velocities, radii, mask,
-                           vectors, phase, out)  # fmt: skip
-        return
-    nominal = lay[LAY_NOMINAL]
+    q, jv, target = lay[LAY_Q], lay[LAY_JV], lay[LAY_TARGET]
+    read_q, read_positions, velocities = ws[WS_READ_Q], ws[WS_READ_POSITIONS], ws[WS_VELOCITIES]
+    vectors, small = ws[WS_VECTORS], ws[WS_SMALL] + SM_TARGET_VELOCITY
+    truth = full is None or config[CF_TRUTH] != 0.0
     sigma = config[CF_NOISE]
     for j in range(n):
-        read_q[j] = q[j] + sigma * noise[j] if sigma > 0.0 else q[j]
-    for k in range(n_obs):
-        for i in range(3):
-            read_positions[k, i] = positions[k, i] + sigma * noise[n + 3 * k + i] if sigma > 0.0 else positions[k, i]
-    model_fk_into(config, nominal, n, read_q, angles, origins, axes, rotations)
-    link_radii = config[nominal + MD_RADII * n : nominal + MD_RADII * n + n_links]
-    for link in range(n_links):
-        start, end = origins[links[link]], origins[links[n_links + link]]
-        for k in range(n_obs):
-            if mask[k] != 0.0:
-                pair_proximity_into(start, end, link_radii[link], read_positions[k], radii[k], closest, buf)
-                for i in range(3):
-                    vectors[link, k, i] = buf[2] * buf[3 + i]
-            else:
-                for i in range(3):
-                    vectors[link, k, i] = 0.0
-    show_velocity = config[CF_SHOW_VELOCITY] != 0.0
-    for k in range(n_obs):
-        present = mask[k] != 0.0
-        for i in range(3):
-            shown_positions[k, i] = read_positions[k, i] if present else 0.0
-            shown_velocities[k, i] = velocities[k, i] if (present and show_velocity) else 0.0
-    encode_masked_into(read_q, jv, origins[n], target, target_velocity, shown_positions, shown_velocities, radii,
-                       mask, vectors, phase, out)  # fmt: skip
-
-
-@njit(cache=True)
-def encode_masked_into(
-    q, velocity, ee, target, target_velocity, positions, velocities, radii, mask, vectors, phase, out
-):
-    """:func:`encode_into` with the mask as floats (1 present, 0 padding)."""
-    n = q.shape[0]
-    n_links, n_obs = vectors.shape[0], vectors.shape[1]
+        w[read_q + j] = state[b, q + j] + sigma * noise[b, j] if sigma > 0.0 else state[b, q + j]
+    positions = ws[WS_POSITIONS]
+    for i in range(3 * n_obs):
+        w[read_positions + i] = w[positions + i] + sigma * noise[b, n + i] if sigma > 0.0 else w[positions + i]
+    ee = lay[LAY_EE]
+    fx, fy, fz = state[b, ee], state[b, ee + 1], state[b, ee + 2]
+    if full is not None and not truth:  # the nominal model at the readings
+        nominal, angles, origins = lay[LAY_NOMINAL], ws[WS_ANGLES], ws[WS_ORIGINS]
+        for j in range(n):
+            w[angles + j] = w[read_q + j] + config[nominal + MD_OFFSETS * n + j]
+        fk_flat(config, nominal, n, w, angles, origins, ws[WS_AXES])
+        fx, fy, fz = w[origins + 3 * n], w[origins + 3 * n + 1], w[origins + 3 * n + 2]
+        radii = nominal + MD_RADII * n
+        for link in range(n_links):
+            s0, e0 = origins + 3 * links[link], origins + 3 * links[n_links + link]
+            for k in range(n_obs):
+                v = vectors + 3 * (link * n_obs + k)
+                ob = first + OB_SIZE * k
+                if scene[b, ob + OB_MASK] == 0.0:
+                    w[v], w[v + 1], w[v + 2] = 0.0, 0.0, 0.0
+                    continue
+                p = read_positions + 3 * k
+                _, clear, nx, ny, nz = pair_scalars(
+                    w[s0], w[s0 + 1], w[s0 + 2], w[e0], w[e0 + 1], w[e0 + 2], w[p], w[p + 1], w[p + 2],
+                    config[radii + link], scene[b, ob + OB_RADIUS],
+                )  # fmt: skip
+                w[v], w[v + 1], w[v + 2] = clear * nx, clear * ny, clear * nz
+    show_velocity = truth or config[CF_SHOW_VELOCITY] != 0.0
+    row = observation[b]
     for j in range(n):
-        out[j] = q[j]
-        out[n + j] = velocity[j]
+        row[j] = w[read_q + j]
+        row[n + j] = state[b, jv + j]
     h = 2 * n
-    for i in range(3):
-        out[h + i] = ee[i]
-        out[h + 3 + i] = target[i]
-        out[h + 6 + i] = target_velocity[i]
-        out[h + 9 + i] = target[i] - ee[i]
+    tx, ty, tz = state[b, target], state[b, target + 1], state[b, target + 2]
+    row[h], row[h + 1], row[h + 2] = fx, fy, fz
+    row[h + 3], row[h + 4], row[h + 5] = tx, ty, tz
+    row[h + 6], row[h + 7], row[h + 8] = w[small], w[small + 1], w[small + 2]
+    row[h + 9], row[h + 10], row[h + 11] = tx - fx, ty - fy, tz - fz
     h += 12
     size = 8 + 3 * n_links
     for k in range(n_obs):
         o = h + k * size
+        ob = first + OB_SIZE * k
+        present = scene[b, ob + OB_MASK] != 0.0
         for i in range(3):
-            out[o + i] = positions[k, i]
-            out[o + 3 + i] = velocities[k, i]
-        out[o + 6] = radii[k]
-        out[o + 7] = 1.0 if mask[k] != 0.0 else 0.0
+            row[o + i] = w[read_positions + 3 * k + i] if present else 0.0
+            row[o + 3 + i] = w[velocities + 3 * k + i] if (present and show_velocity) else 0.0
+        row[o + 6] = scene[b, ob + OB_RADIUS]
+        row[o + 7] = 1.0 if present else 0.0
         for link in range(n_links):
-            for i in range(3):
-                out[o + 8 + 3 * link + i] = vectors[link, k, i]
-    out[out.shape[0] - 1] = phase
+            v = vectors + 3 * (link * n_obs + k)
+            row[o + 8 + 3 * link], row[o + 9 + 3 * link], row[o + 10 + 3 * link] = w[v], w[v + 1], w[v + 2]
+    row[row.shape[0] - 1] = phase
 
 
 @njit(cache=True)
-def step_env(advance, b, lay, config, links, scene, state, action, noise, observation, ws):
+def step_env(advance, b, lay, config, links, scene, state, action, noise, observation, w, ws, full=None):
     """Env ``b``'s reset (not ``advance``: its state's ``q`` measured at ``t = 0``) or control step
     (``advance``: ``frame_skip`` simulation periods of the action that takes effect now, the
-    rewards of the periods added up), into its rows of ``state`` and ``observation``; the MDP of
-    :class:`pa10_gym.simulation.Simulation`. ``ws``: :func:`scratch_views` of a scratch row."""
-    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
+    rewards of the periods added up), into its rows of ``state`` and ``observation``: the MDP of
+    :meth:`pa10_gym.simulation.Simulation.step`. ``w``: a scratch row, ``ws``: its offsets; ``full``
+    given compiles the end-effector action map and the nominal model's observation in."""
+    n, m = lay[LAY_N], lay[LAY_ACTION]
     latency = lay[LAY_LATENCY]
-    row = state[b]
-    scene_row = scene[b]
-    q = row[lay[LAY_Q] : lay[LAY_Q] + n]
-    jv = row[lay[LAY_JV] : lay[LAY_JV] + n]
-    ee = row[lay[LAY_EE] : lay[LAY_EE] + 3]
-    target = row[lay[LAY_TARGET] : lay[LAY_TARGET] + 3]
-    sv = row[lay[LAY_SCALARS] : lay[LAY_SCALARS] + N_STATE_SCALARS]
-    clearance = row[lay[LAY_CLEARANCE] : lay[LAY_CLEARANCE] + n_links * n_obs]
-    command, clipped, previous = ws[17], ws[18], ws[19]
-    target_velocity, terms, applied = ws[23], ws[24], ws[25]
+    q, jv, sv = lay[LAY_Q], lay[LAY_JV], lay[LAY_SCALARS]
     danger_distance, contact = config[CF_DANGER], config[CF_CONTACT]
     terminate = config[CF_TERMINATE] != 0.0
     if not advance:
         for j in range(n):
-            jv[j] = 0.0
-        smallest, error = measure_env_into(lay, config, links, scene_row, q, 0.0, ws, clearance, target,
-                                           target_velocity, ee)  # fmt: skip
-        sv[SV_ERROR], sv[SV_MIN_CLEARANCE] = error, smallest
-        sv[SV_COST] = 1.0 if smallest < danger_distance else 0.0
-        sv[SV_TIME] = 0.0
-        for i in range(6):
-            sv[SV_TERMS + i] = 0.0
-        sv[SV_REWARD] = 0.0
-        sv[SV_COLLISION] = 1.0 if smallest <= contact else 0.0
-        sv[SV_LIMIT_HIT], sv[SV_CLIPPED], sv[SV_TERMINATED], sv[SV_STEPS] = 0.0, 0.0, 0.0, 0.0
-        observe_env_into(lay, config, links, scene_row, q, jv, ee, target, target_velocity, 0.0, noise[b], ws,
-                         observation[b])  # fmt: skip
+            state[b, jv + j] = 0.0
+        smallest, error = measure_flat(lay, config, links, scene, b, state, 0.0, w, ws)
+        state[b, sv + SV_ERROR], state[b, sv + SV_MIN_CLEARANCE] = error, smallest
+        state[b, sv + SV_COST] = 1.0 if smallest < danger_distance else 0.0
+        for i in range(SV_TIME, N_STATE_SCALARS):
+            state[b, sv + i] = 0.0  # time, terms, reward, the flags, the count and the steps
+        state[b, sv + SV_COLLISION] = 1.0 if smallest <= contact else 0.0
+        observe_flat(lay, config, links, scene, b, state, 0.0, noise, w, ws, observation, full)
         return
     # The action that takes effect now: the oldest in the queue (the given one without latency).
+    applied = ws[WS_APPLIED]
     if latency == 0:
         for i in range(m):
-            applied[i] = action[b * m + i]
+            w[applied + i] = action[b * m + i]
     else:
-        pending = row[lay[LAY_PENDING] : lay[LAY_PENDING] + latency * m]
+        pending = lay[LAY_PENDING]
         for i in range(m):
-            applied[i] = pending[i]
+            w[applied + i] = state[b, pending + i]
         for i in range((latency - 1) * m):
-            pending[i] = pending[m + i]
+            state[b, pending + i] = state[b, pending + m + i]
         for i in range(m):
-            pending[(latency - 1) * m + i] = action[b * m + i]
+            state[b, pending + (latency - 1) * m + i] = action[b * m + i]
     true = lay[LAY_TRUE]
-    limits = config[true + MD_VELOCITY * n : true + (MD_VELOCITY + 1) * n]
-    position_limits = config[true + MD_POSITION * n : true + (MD_POSITION + 1) * n]
+    limits, position_limits = true + MD_VELOCITY * n, true + MD_POSITION * n
     reward_params = config[lay[LAY_REWARD] : lay[LAY_REWARD] + N_REWARD_PARAMETERS]
-    steps = sv[SV_STEPS] + 1.0
-    sv[SV_STEPS] = steps
+    command, clipped, previous, read_q = ws[WS_COMMAND], ws[WS_CLIPPED], ws[WS_PREVIOUS], ws[WS_READ_Q]
+    terms = ws[WS_SMALL] + SM_TERMS
+    steps = state[b, sv + SV_STEPS] + 1.0
+    state[b, sv + SV_STEPS] = steps
     periods = int(config[CF_FRAME_SKIP])
     dt = config[CF_DT]
-    duration, horizon = scene_row[SC_DURATION], scene_row[SC_HORIZON]
+    duration, horizon = scene[b, SC_DURATION], scene[b, SC_HORIZON]
     first = (steps - 1.0) * periods  # simulation periods before this control step
     danger = 0.0
     total = 0.0
     for i in range(N_REWARD_TERMS):
-        sv[SV_TERMS + i] = 0.0
+        state[b, sv + SV_TERMS + i] = 0.0
     mapped = 0
     t = phase = error = 0.0
     smallest = np.inf
@@ -1040,62 +887,93 @@ def step_env(advance, b, lay, config, links, scene, state, action, noise, observ
         t = (first + i + 1.0) * dt
         forfeited = max(horizon - (first + i + 1.0) + 1.0, 1.0) if terminate else 0.0
         phase = min(t, duration) / duration
-        count = map_action_into(lay, config, applied, q, command, ws)
+        for j in range(n):
+            w[read_q + j] = state[b, q + j]
+        count = map_action_flat(config, lay, w, ws, full)
         if i == 0:
             mapped = count
         # Zero-order hold of the normalised velocity, stopped at the position limits.
         n_clipped = 0
         hit = False
         for j in range(n):
-            a = command[j]
+            a = w[command + j]
             c = min(max(a, -1.0), 1.0)
             if c != a:
                 n_clipped += 1
-            clipped[j] = c
-            commanded = c * limits[j]
-            free = q[j] + dt * commanded
-            limit = position_limits[j]
+            w[clipped + j] = c
+            limit_j = config[limits + j]
+            commanded = c * limit_j
+            here = state[b, q + j]
+            free = here + dt * commanded
+            limit = config[position_limits + j]
             nxt = min(max(free, -limit), limit)
-            previous[j] = jv[j] / limits[j]
+            w[previous + j] = state[b, jv + j] / limit_j
             if nxt != free:
                 hit = True
-                jv[j] = (nxt - q[j]) / dt
+                state[b, jv + j] = (nxt - here) / dt
             else:
-                jv[j] = commanded
-            q[j] = nxt
-        smallest, error = measure_env_into(lay, config, links, scene_row, q, t, ws, clearance, target,
-                                           target_velocity, ee)  # fmt: skip
+                state[b, jv + j] = commanded
+            state[b, q + j] = nxt
+        smallest, error = measure_flat(lay, config, links, scene, b, state, t, w, ws)
         collision = smallest <= contact
-        reward_terms_into(reward_params, error, smallest, clipped, previous, hit, collision, forfeited, terms)
+        reward_terms_into(
+            reward_params, error, smallest, w[clipped : clipped + n], w[previous : previous + n], hit, collision,
+            forfeited, w[terms : terms + N_REWARD_TERMS],
+        )  # fmt: skip
         reward = 0.0
         for k in range(N_REWARD_TERMS):
-            reward += terms[k]
+            reward += w[terms + k]
         danger += 1.0 if smallest < danger_distance else 0.0
         if collision and terminate:  # a period that ends in a collision is worth its own terms alone
             for k in range(N_REWARD_TERMS):
-                sv[SV_TERMS + k] = terms[k]
+                state[b, sv + SV_TERMS + k] = w[terms + k]
             total = reward
             danger += periods - 1 - i  # the periods it forfeits count as danger time
             break
         for k in range(N_REWARD_TERMS):
-            sv[SV_TERMS + k] = sv[SV_TERMS + k] + terms[k]
+            state[b, sv + SV_TERMS + k] = state[b, sv + SV_TERMS + k] + w[terms + k]
         total = total + reward
-    sv[SV_ERROR], sv[SV_MIN_CLEARANCE] = error, smallest
-    sv[SV_COST] = danger / periods
-    sv[SV_TIME] = t
-    sv[SV_REWARD] = total
-    sv[SV_COLLISION] = 1.0 if collision else 0.0
-    sv[SV_LIMIT_HIT] = 1.0 if hit else 0.0
-    sv[SV_CLIPPED] = n_clipped + mapped
-    sv[SV_TERMINATED] = 1.0 if (collision and terminate) else 0.0
-    observe_env_into(lay, config, links, scene_row, q, jv, ee, target, target_velocity, phase, noise[b], ws,
-                     observation[b])  # fmt: skip
+    state[b, sv + SV_ERROR], state[b, sv + SV_MIN_CLEARANCE] = error, smallest
+    state[b, sv + SV_COST] = danger / periods
+    state[b, sv + SV_TIME] = t
+    state[b, sv + SV_REWARD] = total
+    state[b, sv + SV_COLLISION] = 1.0 if collision else 0.0
+    state[b, sv + SV_LIMIT_HIT] = 1.0 if hit else 0.0
+    state[b, sv + SV_CLIPPED] = n_clipped + mapped
+    state[b, sv + SV_TERMINATED] = 1.0 if (collision and terminate) else 0.0
+    observe_flat(lay, config, links, scene, b, state, phase, noise, w, ws, observation, full)
 
 
 @njit(cache=True)
 def step_envs(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
-    """:func:`step_env` of the envs ``index`` in turn, with one scratch row (``scratch`` ``(1, W)``)."""
+    """:func:`step_env` of the envs ``index`` in turn, with one scratch row (``scratch`` ``(1, W)``):
+    the joint-velocity action map and the simulated arm's own observation (no model error, sensor
+    noise or hidden obstacle velocity; :func:`step_envs_full` for those).
+
+    Returns ``False`` (and changes nothing) when an action entry is not finite, else ``True``."""
+    if advance:
+        for i in range(action.shape[0]):
+            if not np.isfinite(action[i]):
+                return False
     n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
-    ws = scratch_views(scratch[0], n, n_links, n_obs, m)
+    ws = scratch_offsets(n, n_links, n_obs, m)
+    w = scratch[0]
     for i in range(index.shape[0]):
-        step_env(advance, index[i], lay, config, links, scene, state, action, noise, observation, ws)
+        step_env(advance, index[i], lay, config, links, scene, state, action, noise, observation, w, ws)
+    return True
+
+
+@njit(cache=True)
+def step_envs_full(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
+    """:func:`step_envs` with every action mode and observation: the end-effector action map and the
+    nominal model's view of noisy readings as ``config`` says."""
+    if advance:
+        for i in range(action.shape[0]):
+            if not np.isfinite(action[i]):
+                return False
+    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
+    ws = scratch_offsets(n, n_links, n_obs, m)
+    w = scratch[0]
+    for i in range(index.shape[0]):
+        step_env(advance, index[i], lay, config, links, scene, state, action, noise, observation, w, ws, True)
+    return True

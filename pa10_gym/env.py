@@ -49,23 +49,25 @@ DEFAULT_REWARD = Reward()
 REWARDS = {"v1": DEFAULT_REWARD, "v2": RewardV2()}
 
 
-def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+def validate_action(action: Any, shape: tuple[int, ...], finite: bool = True) -> np.ndarray:
     """The action as a float64 array, or an error saying what is wrong with it.
 
     Args:
         action: the action given to ``step``.
         shape: the expected shape, ``(n,)`` or ``(N, n)``.
+        finite: whether to check here that every entry is finite (the compiled step checks it
+            itself, before it changes anything, and raises the same error).
 
     Raises:
         ShapeError: for a dtype that is not floating point or a wrong shape.
         NonFiniteError: for NaN or inf entries.
     """
-    arr = np.asarray(action)
+    arr = action if type(action) is np.ndarray else np.asarray(action)
     if arr.dtype.kind != "f":
         raise ShapeError(f"action must be a floating-point array of shape {shape}, got dtype {arr.dtype}")
     if arr.shape != shape:
         raise ShapeError(f"action must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.isfinite(arr).all():
         raise NonFiniteError(f"action must be finite, got {arr}")
     return arr.astype(np.float64, copy=False)
 
@@ -469,6 +471,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._trajectory: Trajectory | None = None
         self._obstacles: PaddedObstacles | None = None
         self._buffers = self.simulation.batch(1, self.core.action_latency)
+        self._noise_size = self.simulation.noise_size
         self._action_shape = self.action_space.shape
         self._info_layout = _InfoLayout.of(self._buffers)
         self._noise_rng: np.random.Generator | None = None
@@ -511,7 +514,7 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._time = 0.0
         self._horizon = self.core.horizon(self._trajectory.duration)
         buffers = self._buffers
-        buffers.load(buffers.all_envs, Trajectory.stack([self._trajectory]), PaddedObstacles.stack([self._obstacles]))
+        buffers.load(buffers.all_envs, self._trajectory, self._obstacles)
         q0 = np.array(scenario.initial_configuration, dtype=float)
         buffers.start(buffers.all_envs, q0[None], self._noise())
         self._started = True
@@ -526,10 +529,12 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         """Apply ``action`` for one control period; see the class docstring for the MDP."""
         if not self._started:
             raise gym.error.ResetNeeded("step() called before reset(); call reset() first")
-        action = validate_action(action, self._action_shape)
+        # The compiled step checks that the action is finite before it changes anything; with sensor
+        # noise the check comes first, so that a refused action draws no noise.
+        action = validate_action(action, self._action_shape, finite=self._noise_size > 0)
+        self._buffers.step(action, self._noise() if self._noise_size else None)
         self._steps += 1
         self._time = self._steps * self.dt
-        self._buffers.step(action, self._noise())
         observation, reward, terminated, info = self._outputs()
         if self.render_mode is not None:  # the trail is drawn, not observed: keep it only when rendering
             self._trail.append(info["ee_position"].copy())

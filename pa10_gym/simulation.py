@@ -21,8 +21,8 @@ import numpy as np
 from pa10_gym import compiled_step
 from pa10_gym.actions import ActionMap, EndEffectorVelocityActions, JointVelocityActions
 from pa10_gym.arrays import map_arrays
-from pa10_gym.errors import ConfigurationError, ShapeError
-from pa10_gym.geometry import Proximity
+from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
+from pa10_gym.geometry import Proximity, proximity
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.reward import REWARD_TERMS, StepReward
@@ -162,7 +162,8 @@ def measure(
 
     The task ends at its duration ``T``: after ``T`` the target rests at the path's end and the
     obstacles rest where they are at ``T`` (zero velocity), so the scene stays inside the
-    bounds checked at reset however long an episode runs.
+    bounds checked at reset however long an episode runs. The values are those of the env's
+    step (:func:`pa10_gym.compiled_step.step_envs`) at the same state.
 
     Args:
         model: robot model.
@@ -172,8 +173,27 @@ def measure(
         obstacles: padded obstacles with batch shape ``B``.
     """
     q = np.asarray(q, dtype=float)
-    zeros = np.zeros(q.shape[:-1])
-    return _simulate(model, _NO_REWARD, 1.0, False, q, q, q, t, zeros, zeros, trajectory, obstacles)[1]
+    kin = model.forward(q)
+    target, target_velocity, positions, velocities = _scene(t, trajectory, obstacles)
+    starts, ends = model.link_segments(kin)
+    prox = proximity(starts, ends, model.link_radii, positions, obstacles.radii)
+    clearance = np.where(obstacles.mask[..., None, :], prox.clearance, np.inf)
+    min_clearance = np.min(clearance, axis=(-2, -1), initial=np.inf)
+    ee = kin.origins[..., -1, :]
+    error = target - ee
+    return Measurement(
+        kinematics=kin,
+        ee_position=ee,
+        target_position=target,
+        target_velocity=target_velocity,
+        obstacle_positions=positions,
+        obstacle_velocities=velocities,
+        proximity=prox,
+        clearance=clearance,
+        min_clearance=min_clearance,
+        tracking_error=np.sqrt(error[..., 0] ** 2 + error[..., 1] ** 2 + error[..., 2] ** 2),
+        collision=min_clearance <= CONTACT_TOLERANCE,
+    )
 
 
 def _scene(t: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> tuple[np.ndarray, ...]:
@@ -183,95 +203,6 @@ def _scene(t: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) ->
     positions, velocities = obstacles.state(np.minimum(t, duration))
     velocities = np.where((np.asarray(t) > duration)[..., None, None], 0.0, velocities)
     return target, target_velocity, positions, velocities
-
-
-#: Reward parameters of a measurement without reward (unused by the kernel there).
-_NO_REWARD = np.zeros(len(compiled_step.REWARD_PARAMETERS))
-
-
-def _simulate(
-    model: RobotModel,
-    reward_parameters: np.ndarray,
-    dt: float,
-    advance: bool,
-    q: np.ndarray,
-    joint_velocity: np.ndarray,
-    action: np.ndarray,
-    t: np.ndarray,
-    phase: np.ndarray,
-    forfeited: np.ndarray,
-    trajectory: Trajectory,
-    obstacles: PaddedObstacles,
-) -> tuple[JointStep, Measurement, np.ndarray, np.ndarray, np.ndarray]:
-    """One call of :func:`pa10_gym.compiled_step.simulation_step`: ``(joint step, measurement, observation,
-    reward terms (N, 6), reward)``; without ``advance`` the state ``q`` is measured as it is."""
-    batch, n = q.shape[:-1], model.n_joints
-    target, target_velocity, positions, velocities = _scene(t, trajectory, obstacles)
-    n_obs = positions.shape[-2]
-    flat, data = compiled_step.as_batch, model.kernel_data
-    out = compiled_step.simulation_step(
-        advance,
-        flat(q, batch, (n,)),
-        flat(action, batch, (n,)),
-        flat(joint_velocity, batch, (n,)),
-        flat(target, batch, (3,)),
-        flat(target_velocity, batch, (3,)),
-        flat(positions, batch, (n_obs, 3)),
-        flat(velocities, batch, (n_obs, 3)),
-        flat(obstacles.radii, batch, (n_obs,)),
-        flat(obstacles.mask, batch, (n_obs,), np.bool_),
-        flat(phase, batch, ()),
-        flat(forfeited, batch, ()),
-        data["cos_alpha"],
-        data["sin_alpha"],
-        data["dh_d"],
-        data["joint_offsets"],
-        data["velocity_limits"],
-        data["position_limits"],
-        data["link_start"],
-        data["link_end"],
-        data["link_radii"],
-        float(dt),
-        CONTACT_TOLERANCE,
-        reward_parameters,
-    )
-    (q_next, velocity, clipped, n_clipped, hit, origins, axes, rotations, closest, s, distance, pair_clearance,
-     direction, clearance, min_clearance, tracking_error, collision, observation, terms, total) = out  # fmt: skip
-    pairs = batch + (model.n_links, n_obs)
-    q_next = q_next.reshape(batch + (n,))
-    kin = FrameKinematics(
-        q=q_next,
-        origins=origins.reshape(batch + (n + 1, 3)),
-        axes=axes.reshape(batch + (n + 1, 3)),
-        rotations=rotations.reshape(batch + (n + 1, 3, 3)),
-    )
-    js = JointStep(
-        q=q_next,
-        joint_velocity=velocity.reshape(batch + (n,)),
-        action=clipped.reshape(batch + (n,)),
-        action_clipped=n_clipped.reshape(batch),
-        joint_limit_hit=hit.reshape(batch),
-    )
-    m = Measurement(
-        kinematics=kin,
-        ee_position=kin.origins[..., -1, :],
-        target_position=target,
-        target_velocity=target_velocity,
-        obstacle_positions=positions,
-        obstacle_velocities=velocities,
-        proximity=Proximity(
-            critical_points=closest.reshape(pairs + (3,)),
-            segment_parameter=s.reshape(pairs),
-            distance=distance.reshape(pairs),
-            clearance=pair_clearance.reshape(pairs),
-            direction=direction.reshape(pairs + (3,)),
-        ),
-        clearance=clearance.reshape(pairs),
-        min_clearance=min_clearance.reshape(batch),
-        tracking_error=tracking_error.reshape(batch),
-        collision=collision.reshape(batch),
-    )
-    return js, m, observation.reshape(batch + (observation.shape[-1],)), terms, total.reshape(batch)
 
 
 @dataclass(frozen=True, eq=False)
@@ -499,7 +430,7 @@ def _kernel_config(simulation: Simulation) -> tuple[np.ndarray, np.ndarray]:
 #: What a :class:`SimulationBatch` holds beyond the views of its buffers.
 _BATCH_BUFFERS = (
     "simulation", "num_envs", "latency", "config", "links", "lay", "offsets", "state", "observation", "scene",
-    "scratch", "no_noise", "all_envs",
+    "scratch", "no_noise", "all_envs", "plain",
 )  # fmt: skip
 
 
@@ -551,9 +482,12 @@ class SimulationBatch:
         self.state = np.zeros((self.num_envs, width))
         self.observation = np.zeros((self.num_envs, layout.size), dtype=np.float32)
         self.scene = np.zeros((self.num_envs, 0))
-        self.scratch = np.zeros((1, int(cs.scratch_size(n, n_links, n_obs, m))))
+        self.scratch = np.zeros((1, int(cs.scratch_offsets(n, n_links, n_obs, m)[cs.N_WS])))
         self.no_noise = np.zeros((self.num_envs, 0))
         self.all_envs = np.arange(self.num_envs, dtype=np.int64)
+        #: Whether the lean compiled step serves (the joint action map and the simulated arm's own
+        #: observation); else the one with the end-effector map and the nominal model's view.
+        self.plain = simulation.observes_truth and isinstance(simulation.action_map, JointVelocityActions)
         self._set_harmonics(0)
         self._make_views()
 
@@ -574,6 +508,7 @@ class SimulationBatch:
         offsets = self.offsets
         s = offsets["scalars"]
         view = self.state
+        self.kernel = compiled_step.step_envs if self.plain else compiled_step.step_envs_full
         self.first_state = view[0]
         self.first_observation = self.observation[0]
         self.q = view[:, offsets["q"] : offsets["q"] + n]
@@ -623,7 +558,8 @@ class SimulationBatch:
         self.lay[cs.LAY_HARMONICS] = count
 
     def load(self, index: np.ndarray, trajectory: Trajectory, obstacles: PaddedObstacles) -> None:
-        """Write the scenarios of envs ``index`` ``(k,)``: trajectories and padded obstacles of batch ``(k,)``."""
+        """Write the scenarios of envs ``index`` ``(k,)``: trajectories and padded obstacles of batch
+        ``(k,)`` (or unbatched, for ``k = 1``)."""
         cs = compiled_step
         count = trajectory.n_harmonics
         if count > self.n_harmonics:
@@ -660,14 +596,20 @@ class SimulationBatch:
         self.q[index] = q0
         self.pending[index] = 0.0
         full = self._noise_rows(index, noise)
-        compiled_step.step_envs(False, index, self.lay, self.config, self.links, self.scene, self.state,
-                                self.no_action, full, self.observation, self.scratch)  # fmt: skip
+        self.kernel(False, index, self.lay, self.config, self.links, self.scene, self.state, self.no_action, full,
+                    self.observation, self.scratch)  # fmt: skip
 
     def step(self, action: np.ndarray, noise: np.ndarray | None = None) -> None:
-        """One control step of every env: ``action`` ``(N, m)`` float64 (finite), ``noise`` ``(N, noise_size)``."""
-        compiled_step.step_envs(True, self.all_envs, self.lay, self.config, self.links, self.scene, self.state,
-                                action.reshape(-1), self.no_noise if noise is None else noise, self.observation,
-                                self.scratch)  # fmt: skip
+        """One control step of every env: ``action`` ``(N, m)`` (or ``(m,)`` for one env) float64,
+        ``noise`` ``(N, noise_size)`` standard normals (with sensor noise).
+
+        Raises:
+            NonFiniteError: for a NaN or infinite action entry (nothing changes then).
+        """
+        if not self.kernel(True, self.all_envs, self.lay, self.config, self.links, self.scene, self.state,
+                           action.reshape(-1), self.no_noise if noise is None else noise, self.observation,
+                           self.scratch):  # fmt: skip
+            raise NonFiniteError(f"action must be finite, got {action}")
 
     @property
     def no_action(self) -> np.ndarray:
