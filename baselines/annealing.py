@@ -37,16 +37,27 @@ from typing import Literal
 import numpy as np
 
 from baselines import compiled_qp
-from baselines.formulations import Formulation, FormulationOptions, ProblemDerivatives, VelocityQP
+from baselines.formulations import (
+    MIN_DISTANCE,
+    MIN_ESCAPE_GAIN,
+    Formulation,
+    FormulationOptions,
+    ProblemDerivatives,
+    VelocityQP,
+)
 from baselines.recurrent import NeuronState, StepMethod, SubstepSettings
 from baselines.results import ControlResult, SolveStatus, finish
+from pa10_gym.actions import ActionMap, EndEffectorVelocityActions, JointVelocityActions
 from pa10_gym.compiled_step import as_bool, as_float
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
+from pa10_gym.observation import ObservationLayout
+from pa10_gym.robot import RobotModel
 from pa10_gym.state import KinematicState
 
 __all__ = [
     "AnnealingController",
     "AnnealingNetwork",
+    "AnnealingPolicy",
     "NetworkField",
     "PenaltyRows",
     "network_field",
@@ -426,3 +437,146 @@ class AnnealingController:
             float(self.stepping.newton_tolerance),
             self.stepping.max_newton_iterations,
         )
+
+
+class AnnealingPolicy:
+    """An :class:`AnnealingController` from the env's observations to its actions in one compiled call.
+
+    :func:`baselines.compiled_qp.annealing_policy` decodes each observation, builds the network's
+    eq. (9) rows, advances the controller's own neurons (:attr:`AnnealingController.neurons`) over one
+    period and turns them into the env's action: the same steps as decoding the observation into a
+    :class:`~pa10_gym.state.KinematicState`, calling the controller and mapping its joint velocity
+    (:class:`baselines.policy.ControllerPolicy`), without the Python objects between them. The
+    network's equations are the controller's; only the first substep's Newton iteration starts
+    elsewhere: from the previous period's first-substep solution, moved by the change of the
+    period's start (``warm_start``; the memory is dropped where an episode starts or the neurons
+    are restarted). The solution is the same to the Newton tolerance.
+
+    Args:
+        controller: the controller (scheme ``halfspace``, see :meth:`supports`).
+        layout: the env's observation layout.
+        velocity_limits: the policy's joint velocity limits [rad/s] (excursion, and the action without a map).
+        action_map: the env's action map, or ``None`` (the joint velocity over ``velocity_limits``).
+        warm_start: whether the first substep's Newton iteration starts from the previous period's solution.
+
+    Attributes:
+        stats: per-state results of the last call, ``(N, 5)``: Newton iterations, convergence (1/0),
+            ``max |F(u)|``, the excursion past the velocity limits, the number of penalty rows.
+    """
+
+    def __init__(
+        self,
+        controller: AnnealingController,
+        layout: ObservationLayout,
+        velocity_limits: np.ndarray,
+        action_map: ActionMap | None = None,
+        warm_start: bool = True,
+    ) -> None:
+        if not self.supports(controller, layout, action_map):
+            raise ConfigurationError(
+                "AnnealingPolicy needs an AnnealingController on the halfspace scheme whose model matches the "
+                f"layout, and a joint or end-effector action map, got {type(controller).__name__} and "
+                f"{type(action_map).__name__}"
+            )
+        cq = compiled_qp
+        self.controller = controller
+        self.layout = layout
+        self.warm_start = bool(warm_start)
+        model = controller.formulation.model
+        n, n_links = model.n_joints, model.n_links
+        opts, network, stepping = controller.options, controller.network, controller.stepping
+        scalars = np.zeros(cq.N_POLICY_SCALARS)
+        scalars[cq.PC_DANGER] = opts.danger_distance
+        scalars[cq.PC_GAIN] = opts.feedback_gain
+        scalars[cq.PC_OBSTACLE_VELOCITY] = float(opts.obstacle_velocity)
+        scalars[cq.PC_BOUNDS] = controller.formulation.bounds_mode
+        scalars[cq.PC_LIMIT_GAIN] = float(opts.joint_limit_gain or 0.0)
+        scalars[cq.PC_MIN_DISTANCE], scalars[cq.PC_MIN_ESCAPE] = MIN_DISTANCE, MIN_ESCAPE_GAIN
+        scalars[cq.PC_EQ11] = float(network.weighting == "eq11")
+        scalars[cq.PC_GAMMA], scalars[cq.PC_MIN_CLEARANCE] = network.gamma, network.min_clearance
+        scalars[cq.PC_ALPHA], scalars[cq.PC_FLOOR] = network.alpha, network.floor
+        scalars[cq.PC_TOL], scalars[cq.PC_MAX_ITERATIONS] = stepping.newton_tolerance, stepping.max_newton_iterations
+        scalars[cq.PC_WARM_START] = float(self.warm_start)
+        map_model, slopes, map_limits = model, np.ones(n), model.velocity_limits
+        if action_map is None:
+            scalars[cq.PC_MAP] = cq.MAP_NONE
+        elif isinstance(action_map, JointVelocityActions):
+            scalars[cq.PC_MAP] = cq.MAP_JOINT
+            slopes, map_limits = action_map.slope, action_map.velocity_limits
+        else:
+            scalars[cq.PC_MAP] = cq.MAP_END_EFFECTOR
+            scalars[cq.PC_EE_SLOPE] = action_map.fine_speed / action_map.max_speed
+            scalars[cq.PC_EE_SPEED] = action_map.max_speed
+            map_model = action_map.model
+            slopes, map_limits = action_map.joint.slope, action_map.joint.velocity_limits
+        blocks = [scalars, _model_block(model), _model_block(map_model), slopes, map_limits, velocity_limits]
+        offsets = np.cumsum([0] + [len(block) for block in blocks])
+        lay = np.zeros(cq.PL_LINK_START + 3 * n_links, dtype=np.int64)
+        lay[cq.PL_N], lay[cq.PL_LINKS], lay[cq.PL_OBS] = n, n_links, layout.max_obstacles
+        lay[cq.PL_ACTION] = n if action_map is None else action_map.size
+        lay[cq.PL_MODEL], lay[cq.PL_MAP_MODEL], lay[cq.PL_SLOPES], lay[cq.PL_MAP_LIMITS], lay[cq.PL_LIMITS] = offsets[
+            1:6
+        ]
+        lay[cq.PL_LINK_START :] = np.concatenate([model.link_start, model.link_end, model.link_frames])
+        self.lay = lay
+        self.parameters = as_float(np.concatenate(blocks))
+        self.action_size = int(lay[cq.PL_ACTION])
+        self.stats = np.zeros((0, 5))
+        self._memory = np.zeros((0, 2, n))
+        self._warm = np.zeros(0, dtype=bool)
+        self._neurons: np.ndarray | None = None
+
+    @staticmethod
+    def supports(controller: object, layout: ObservationLayout, action_map: ActionMap | None) -> bool:
+        """Whether the compiled policy runs ``controller`` exactly: an :class:`AnnealingController` itself
+        (not a subclass) on the ``halfspace`` scheme whose model has the layout's joints and links and
+        no joint offsets, with no action map, a :class:`~pa10_gym.actions.JointVelocityActions` or an
+        :class:`~pa10_gym.actions.EndEffectorVelocityActions` of as many joints."""
+        if type(controller) is not AnnealingController or controller.formulation.scheme != "halfspace":
+            return False
+        model = controller.formulation.model
+        if (model.n_joints, model.n_links) != (layout.n_joints, layout.n_links):
+            return False
+        if isinstance(action_map, EndEffectorVelocityActions):
+            return action_map.model.n_joints == model.n_joints
+        if isinstance(action_map, JointVelocityActions):
+            return action_map.size == model.n_joints
+        return action_map is None
+
+    def restart(self, mask: np.ndarray | None = None) -> None:
+        """Drop the warm-start memory everywhere (``None``) or where ``mask`` ``(N,)`` is true."""
+        if mask is None:
+            self._warm[:] = False
+        else:
+            self._warm[mask] = False
+
+    def __call__(self, observation: np.ndarray, batch: tuple[int, ...]) -> np.ndarray | None:
+        """Actions ``(N, m)`` (float32) for observations ``(N, D)`` of batch shape ``batch`` (``()`` or
+        ``(N,)``), advancing the controller's neurons (kept with that batch shape).
+
+        Returns ``None`` (and changes nothing) when an observation holds a value that is not finite:
+        the controller's own path then reports the failure.
+        """
+        obs = np.ascontiguousarray(observation, dtype=np.float32)
+        count, n = obs.shape[0], self.layout.n_joints
+        neurons = self.controller.neurons
+        u = neurons.for_shape(batch + (n,))
+        if neurons.value is not self._neurons or self._memory.shape[0] != count:  # new neurons: no memory
+            self._memory = np.zeros((count, 2, n))
+            self._warm = np.zeros(count, dtype=bool)
+            self.stats = np.zeros((count, 5))
+        self._neurons = neurons.value
+        actions = np.empty((count, self.action_size), dtype=np.float32)
+        done = compiled_qp.annealing_policy(
+            obs, self.lay, self.parameters, self.controller._coefficients, u.reshape(count, n), self._memory,
+            self._warm, actions, self.stats,
+        )  # fmt: skip
+        return actions if done else None
+
+
+def _model_block(model: RobotModel) -> np.ndarray:
+    """A model's kinematic data in the block layout of :mod:`pa10_gym.compiled_step` (``dh_d``,
+    ``cos_alpha``, ``sin_alpha``, ``joint_offsets``, velocity and position limits, link radii)."""
+    data = model.kernel_data
+    names = ("dh_d", "cos_alpha", "sin_alpha", "joint_offsets", "velocity_limits", "position_limits", "link_radii")
+    return np.concatenate([data[name] for name in names])

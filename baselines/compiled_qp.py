@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from pa10_gym.compiled_step import fk_into, pair_proximity_into, point_jacobian_into
+from pa10_gym.compiled_step import fk_flat, fk_into, pair_proximity_into, pair_scalars, point_jacobian_into
 
 __all__ = [
     "BOUNDS_FOLDED",
@@ -339,6 +339,45 @@ def min_norm_solve(matrix, rhs):
 
 
 @njit(cache=True)
+def solve_linear_into(matrix, rhs, x, work):
+    """:func:`solve_linear` into ``x`` ``(m,)``, with ``work`` ``(m, m)`` for the factors (no allocation
+    unless a pivot is exactly zero)."""
+    m = rhs.shape[0]
+    for r in range(m):
+        x[r] = rhs[r]
+        for c in range(m):
+            work[r, c] = matrix[r, c]
+    for col in range(m):
+        pivot = col
+        best = abs(work[col, col])
+        for r in range(col + 1, m):
+            v = abs(work[r, col])
+            if v > best:
+                best, pivot = v, r
+        if best == 0.0:
+            fallback = min_norm_solve(matrix, rhs)
+            for r in range(m):
+                x[r] = fallback[r]
+            return
+        if pivot != col:
+            for c in range(m):
+                work[col, c], work[pivot, c] = work[pivot, c], work[col, c]
+            x[col], x[pivot] = x[pivot], x[col]
+        inv = 1.0 / work[col, col]
+        for r in range(col + 1, m):
+            f = work[r, col] * inv
+            if f != 0.0:
+                for c in range(col + 1, m):
+                    work[r, c] -= f * work[col, c]
+                x[r] -= f * x[col]
+    for r in range(m - 1, -1, -1):
+        acc = x[r]
+        for c in range(r + 1, m):
+            acc -= work[r, c] * x[c]
+        x[r] = acc / work[r, r]
+
+
+@njit(cache=True)
 def solve_linear(matrix, rhs):
     """``matrix^-1 rhs`` by Gaussian elimination with partial pivoting (``matrix`` ``(m, m)`` is
     left untouched); a system with an exactly zero pivot gets the minimum-norm least-squares
@@ -423,14 +462,19 @@ def stack_penalty_rows(
 
 
 @njit(cache=True)
-def field_into(matrix, target, weight, always, lower, upper, u, alpha, floor, violation, active, weighted, offset, out):
-    """The network's field at ``u`` ``(n,)`` for one state's rows ``(P, n)``.
+def field_into(
+    matrix, target, weight, always, lower, upper, u, alpha, floor, violation, active, weighted, offset, out, rows=-1
+):
+    """The network's field at ``u`` ``(n,)`` for one state's rows ``(P, n)`` (the first ``rows`` of them
+    where ``rows >= 0``).
 
     Writes ``violation``, ``active``, ``weighted`` (``w h(violation)``, ``(P,)``), ``offset``
     (``h(u - eta+) - h(eta- - u)``, ``(n,)``) and ``out[:n] = grad p``, ``out[n:] = F(u)``;
     returns ``p(u)``.
     """
     n_rows, n = matrix.shape
+    if rows >= 0:
+        n_rows = rows
     energy_rows = 0.0
     for j in range(n):
         out[j] = 0.0
@@ -462,9 +506,12 @@ def field_into(matrix, target, weight, always, lower, upper, u, alpha, floor, vi
 
 
 @njit(cache=True)
-def stiffness_into(matrix, weight, active, offset, u, gradient, energy, alpha, floor, out):
-    """``-dF/du = alpha ((p + floor) I + u grad p^T) + sum_active w_r a_r a_r^T + D_bounds`` into ``out`` ``(n, n)``."""
+def stiffness_into(matrix, weight, active, offset, u, gradient, energy, alpha, floor, out, rows=-1):
+    """``-dF/du = alpha ((p + floor) I + u grad p^T) + sum_active w_r a_r a_r^T + D_bounds`` into ``out`` ``(n, n)``
+    (the first ``rows`` rows where ``rows >= 0``)."""
     n_rows, n = matrix.shape
+    if rows >= 0:
+        n_rows = rows
     for i in range(n):
         for j in range(n):
             out[i, j] = alpha * u[i] * gradient[j]
@@ -549,13 +596,94 @@ def substep_residual(y, known, implicit, field, residual):
 
 
 @njit(cache=True)
+def advance_scratch_size(n_rows, n):
+    """Length of the float scratch of :func:`advance_state`."""
+    return 2 * n_rows + 2 * n * n + 8 * n
+
+
+@njit(cache=True)
+def advance_state(
+    matrix, target, weight, always, lower, upper, u, coefficients, alpha, floor, tol, max_iterations, rows, guess,
+    use_guess, first, work, work_bool,
+):  # fmt: skip
+    """Integrate one state's ``du/dtau = F(u)`` over implicit substeps, ``u`` ``(n,)`` in place, on the
+    first ``rows`` rows of ``matrix`` ``(P, n)`` (all of them where ``rows < 0``).
+
+    Substep ``k`` solves ``u - c F(u) = a u_k - b u_{k-1}`` (``coefficients[k] = (c, a, b)``) by
+    semismooth Newton with the generalized Jacobian, stopping when ``max |residual| <= tol``. With
+    ``use_guess`` the first substep's Newton iteration starts from ``guess`` ``(n,)`` instead of the
+    period's start ``u`` (the substep's solution is the same, to the tolerance); ``first`` ``(n,)``
+    receives the first substep's solution.
+
+    ``work``: :func:`advance_scratch_size` floats; ``work_bool``: ``P`` bools.
+
+    Returns:
+        ``(iterations, converged, max |F(u)|)``.
+    """
+    n_rows, n = matrix.shape
+    p = n_rows if rows < 0 else rows
+    violation, weighted = work[:n_rows], work[n_rows : 2 * n_rows]
+    o = 2 * n_rows
+    offset, out = work[o : o + n], work[o + n : o + 3 * n]
+    known, residual = work[o + 3 * n : o + 4 * n], work[o + 4 * n : o + 5 * n]
+    u_previous, step = work[o + 5 * n : o + 6 * n], work[o + 6 * n : o + 7 * n]
+    o += 8 * n
+    newton = work[o : o + n * n].reshape((n, n))
+    factors = work[o + n * n : o + 2 * n * n].reshape((n, n))
+    active = work_bool[:n_rows]
+    gradient, field = out[:n], out[n:]
+    iterations = 0
+    converged = True
+    for j in range(n):
+        u_previous[j] = u[j]
+    energy = field_into(
+        matrix, target, weight, always, lower, upper, u, alpha, floor, violation, active, weighted, offset, out, p
+    )
+    for k in range(coefficients.shape[0]):
+        implicit, a_now, a_previous = coefficients[k, 0], coefficients[k, 1], coefficients[k, 2]
+        substep_start(u, u_previous, a_now, a_previous, known)
+        if k == 0 and use_guess:
+            for j in range(n):
+                u[j] = guess[j]
+            energy = field_into(
+                matrix, target, weight, always, lower, upper, u, alpha, floor, violation, active, weighted, offset,
+                out, p,
+            )  # fmt: skip
+        pending = not substep_residual(u, known, implicit, field, residual) <= tol
+        for _ in range(max_iterations):
+            if not pending:
+                break
+            stiffness_into(matrix, weight, active, offset, u, gradient, energy, alpha, floor, newton, p)
+            for i in range(n):
+                for j in range(n):
+                    newton[i, j] *= implicit
+                newton[i, i] += 1.0
+            solve_linear_into(newton, residual, step, factors)
+            for j in range(n):
+                u[j] -= step[j]
+            iterations += 1
+            energy = field_into(
+                matrix, target, weight, always, lower, upper, u, alpha, floor, violation, active, weighted, offset,
+                out, p,
+            )  # fmt: skip
+            pending = not substep_residual(u, known, implicit, field, residual) <= tol
+        if pending:
+            converged = False
+        if k == 0:
+            for j in range(n):
+                first[j] = u[j]
+    worst = 0.0
+    for j in range(n):
+        worst = nan_max(worst, field[j])
+    return iterations, converged, worst
+
+
+@njit(cache=True)
 def advance_annealing(
     matrix, target, weight, always, lower, upper, u0, coefficients, alpha, floor, tol, max_iterations
 ):
-    """Integrate ``du/dtau = F(u)`` over implicit substeps for ``N`` fixed problems.
-
-    Substep ``k`` solves ``u - c F(u) = a u_k - b u_{k-1}`` (``coefficients[k] = (c, a, b)``) by
-    semismooth Newton with the generalized Jacobian, stopping when ``max |residual| <= tol``.
+    """Integrate ``du/dtau = F(u)`` over implicit substeps for ``N`` fixed problems (:func:`advance_state`
+    from ``u0`` ``(N, n)``).
 
     Returns:
         ``(u (N, n), iterations (N,) int64, converged (N,) bool, max |F(u)| (N,))``.
@@ -565,49 +693,16 @@ def advance_annealing(
     iterations = np.zeros(count, dtype=np.int64)
     converged = np.ones(count, dtype=np.bool_)
     final = np.empty(count)
-    violation = np.empty(n_rows)
-    active = np.empty(n_rows, dtype=np.bool_)
-    weighted = np.empty(n_rows)
-    offset = np.empty(n)
-    out = np.empty(2 * n)
-    newton = np.empty((n, n))
-    known = np.empty(n)
-    residual = np.empty(n)
+    work = np.empty(advance_scratch_size(n_rows, n))
+    work_bool = np.empty(n_rows, dtype=np.bool_)
+    first = np.empty(n)
     for b in range(count):
-        a_mat, a_tgt, a_w, lo, hi = matrix[b], target[b], weight[b], lower[b], upper[b]
-        u = u0[b].copy()
-        u_previous = u.copy()
-        energy = field_into(
-            a_mat, a_tgt, a_w, always, lo, hi, u, alpha, floor, violation, active, weighted, offset, out
-        )
-        for k in range(coefficients.shape[0]):
-            implicit, a_now, a_previous = coefficients[k, 0], coefficients[k, 1], coefficients[k, 2]
-            substep_start(u, u_previous, a_now, a_previous, known)
-            pending = not substep_residual(u, known, implicit, out[n:], residual) <= tol
-            for _ in range(max_iterations):
-                if not pending:
-                    break
-                stiffness_into(a_mat, a_w, active, offset, u, out[:n], energy, alpha, floor, newton)
-                for i in range(n):
-                    for j in range(n):
-                        newton[i, j] *= implicit
-                    newton[i, i] += 1.0
-                step = solve_linear(newton, residual)
-                for j in range(n):
-                    u[j] -= step[j]
-                iterations[b] += 1
-                energy = field_into(
-                    a_mat, a_tgt, a_w, always, lo, hi, u, alpha, floor, violation, active, weighted, offset, out
-                )
-                pending = not substep_residual(u, known, implicit, out[n:], residual) <= tol
-            if pending:
-                converged[b] = False
         for j in range(n):
-            u_out[b, j] = u[j]
-        worst = 0.0
-        for j in range(n):
-            worst = nan_max(worst, out[n + j])
-        final[b] = worst
+            u_out[b, j] = u0[b, j]
+        iterations[b], converged[b], final[b] = advance_state(
+            matrix[b], target[b], weight[b], always, lower[b], upper[b], u_out[b], coefficients, alpha, floor, tol,
+            max_iterations, -1, first, False, first, work, work_bool,
+        )  # fmt: skip
     return u_out, iterations, converged, final
 
 
@@ -729,3 +824,245 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
             worst = nan_max(worst, phi[i])
         final[b] = worst
     return y_out, iterations, converged, final
+
+
+# ----------------------------------------------------------------------------------------------
+# The annealing network as a policy: from the env's observation to its action in one call
+# ----------------------------------------------------------------------------------------------
+# Layout ``pl`` (int64) and parameters ``pc`` (float64) of :func:`annealing_policy`, built by
+# :class:`baselines.annealing.AnnealingPolicy`. ``pc`` holds the scalars below, then the
+# controller's model, the action map's model (the block layout of :mod:`pa10_gym.compiled_step`),
+# the action map's joint slopes and velocity limits, and the policy's velocity limits.
+PL_N, PL_LINKS, PL_OBS, PL_ACTION, PL_MODEL, PL_MAP_MODEL, PL_SLOPES, PL_MAP_LIMITS, PL_LIMITS = range(9)
+PL_LINK_START = 9  # then link_start (L), link_end (L), link_frames (L)
+PC_DANGER, PC_GAIN, PC_OBSTACLE_VELOCITY, PC_BOUNDS, PC_LIMIT_GAIN, PC_MIN_DISTANCE, PC_MIN_ESCAPE = range(7)
+PC_EQ11, PC_GAMMA, PC_MIN_CLEARANCE, PC_ALPHA, PC_FLOOR, PC_TOL, PC_MAX_ITERATIONS = range(7, 14)
+PC_MAP, PC_EE_SLOPE, PC_EE_SPEED, PC_WARM_START = range(14, 18)
+N_POLICY_SCALARS = 18
+#: Action maps of :func:`annealing_policy`: the joint velocity over the policy's limits (no map), the
+#: joint map (its curve), the end-effector map.
+MAP_NONE, MAP_JOINT, MAP_END_EFFECTOR = 0, 1, 2
+#: Per-state outputs of :func:`annealing_policy` (``stats`` columns).
+ST_ITERATIONS, ST_CONVERGED, ST_RESIDUAL, ST_EXCURSION, ST_ROWS = range(5)
+
+
+@njit(cache=True)
+def inverse_curve(y, slope):
+    """The ``a`` with ``a (s + (1 - s) a^2) = y`` (:func:`pa10_gym.actions.inverse_velocity_curve`)."""
+    cubic = 1.0 - slope
+    if cubic <= 0.0:
+        return y
+    p = slope / cubic
+    q = -y / cubic
+    root = np.sqrt(0.25 * q * q + p * p * p / 27.0)
+    a = np.cbrt(-0.5 * q + root) + np.cbrt(-0.5 * q - root)
+    return a - (cubic * a**3.0 + slope * a - y) / (3.0 * cubic * a * a + slope)
+
+
+@njit(cache=True)
+def policy_rows(obs, b, pl, pc, w, origins_at, axes_at, angles_at, matrix, target, weight, always, lower, upper):
+    """The eq. (9) rows of observation ``b`` (:func:`velocity_qp_data`, scheme ``halfspace``) that the
+    network penalises: the tracking rows, then the obstacle rows of the pairs in the danger zone,
+    compacted in pair order (the other rows have zero weight); and the velocity bounds.
+
+    Returns the number of rows."""
+    n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
+    base = pl[PL_MODEL]
+    h = 2 * n
+    size = 8 + 3 * n_links
+    for j in range(n):
+        w[angles_at + j] = np.float64(obs[b, j])  # the formulation's model is calibrated: readings are angles
+    fk_flat(pc, base, n, w, angles_at, origins_at, axes_at)
+    fx, fy, fz = w[origins_at + 3 * n], w[origins_at + 3 * n + 1], w[origins_at + 3 * n + 2]
+    gain = pc[PC_GAIN]
+    for j in range(n):
+        lx, ly, lz = fx - w[origins_at + 3 * j], fy - w[origins_at + 3 * j + 1], fz - w[origins_at + 3 * j + 2]
+        zx, zy, zz = w[axes_at + 3 * j], w[axes_at + 3 * j + 1], w[axes_at + 3 * j + 2]
+        matrix[0, j], matrix[1, j], matrix[2, j] = zy * lz - zz * ly, zz * lx - zx * lz, zx * ly - zy * lx
+    ee = (fx, fy, fz)
+    for i in range(3):
+        target[i] = np.float64(obs[b, h + 6 + i]) + gain * (np.float64(obs[b, h + 3 + i]) - ee[i])
+        weight[i] = 1.0
+        always[i] = True
+    rows = 3
+    danger, min_distance, min_escape = pc[PC_DANGER], pc[PC_MIN_DISTANCE], pc[PC_MIN_ESCAPE]
+    eq11, gamma, c_min = pc[PC_EQ11] != 0.0, pc[PC_GAMMA], pc[PC_MIN_CLEARANCE]
+    use_velocity = pc[PC_OBSTACLE_VELOCITY] != 0.0
+    radii = base + 6 * n
+    starts, ends, frames = PL_LINK_START, PL_LINK_START + n_links, PL_LINK_START + 2 * n_links
+    for link in range(n_links):
+        s0, e0 = origins_at + 3 * pl[starts + link], origins_at + 3 * pl[ends + link]
+        sx, sy, sz = w[s0], w[s0 + 1], w[s0 + 2]
+        ax, ay, az = w[e0] - sx, w[e0 + 1] - sy, w[e0 + 2] - sz
+        frame = pl[frames + link]
+        for k in range(n_obs):
+            o = h + 12 + k * size
+            if not np.float64(obs[b, o + 7]) > 0.5:
+                continue
+            cx, cy, cz = np.float64(obs[b, o]), np.float64(obs[b, o + 1]), np.float64(obs[b, o + 2])
+            t, distance, clearance, nx, ny, nz = pair_scalars(
+                sx, sy, sz, w[e0], w[e0 + 1], w[e0 + 2], cx, cy, cz, pc[radii + link], np.float64(obs[b, o + 6])
+            )
+            if not clearance < danger:
+                continue
+            px, py, pz = sx + t * ax, sy + t * ay, sz + t * az  # the critical point
+            scale = max(distance, min_distance)
+            ox, oy, oz = -scale * nx, -scale * ny, -scale * nz  # O - C
+            gain_sq = 0.0
+            for j in range(n):
+                if j < frame:
+                    lx, ly, lz = (
+                        px - w[origins_at + 3 * j],
+                        py - w[origins_at + 3 * j + 1],
+                        pz - w[origins_at + 3 * j + 2],
+                    )
+                    zx, zy, zz = w[axes_at + 3 * j], w[axes_at + 3 * j + 1], w[axes_at + 3 * j + 2]
+                    j0, j1, j2 = zy * lz - zz * ly, zz * lx - zx * lz, zx * ly - zy * lx
+                else:
+                    j0, j1, j2 = 0.0, 0.0, 0.0
+                g = nx * j0 + ny * j1 + nz * j2
+                gain_sq += g * g
+                matrix[rows, j] = ox * j0 + oy * j1 + oz * j2
+            if np.sqrt(gain_sq) < min_escape:
+                continue  # no joint moves this critical point: its row is left out (and flagged)
+            if use_velocity:
+                vx, vy, vz = np.float64(obs[b, o + 3]), np.float64(obs[b, o + 4]), np.float64(obs[b, o + 5])
+                target[rows] = ox * vx + oy * vy + oz * vz
+            else:
+                target[rows] = ox * 0.0 + oy * 0.0 + oz * 0.0
+            weight[rows] = row_weight(True, clearance, eq11, gamma, danger, c_min)
+            always[rows] = False
+            rows += 1
+    mode, limit_gain = int(pc[PC_BOUNDS]), pc[PC_LIMIT_GAIN]
+    for j in range(n):
+        lower[j], upper[j] = joint_bounds(
+            w[angles_at + j], pc[base + 4 * n + j], pc[base + 5 * n + j], mode, limit_gain
+        )
+    return rows
+
+
+@njit(cache=True)
+def observation_finite(obs, b, pl):
+    """Whether every value of observation ``b`` that the controller reads (joints, target, obstacle
+    slots) is finite."""
+    n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
+    h = 2 * n
+    for j in range(n):
+        if not np.isfinite(obs[b, j]):
+            return False
+    for i in range(3, 9):
+        if not np.isfinite(obs[b, h + i]):
+            return False
+    size = 8 + 3 * n_links
+    for k in range(n_obs):
+        for i in range(8):
+            if not np.isfinite(obs[b, h + 12 + k * size + i]):
+                return False
+    return True
+
+
+@njit(cache=True)
+def policy_action(obs, b, pl, pc, u, w, origins_at, axes_at, angles_at, actions):
+    """The env's action that commands the joint velocity ``u`` ``(n,)`` at observation ``b``'s joint
+    readings (:meth:`pa10_gym.actions.ActionMap.action`), into ``actions[b]`` (float32); returns the
+    excursion ``max(max_j |u_j| / limit_j - 1, 0)`` past the policy's velocity limits."""
+    n = pl[PL_N]
+    limits, map_limits, slopes = pl[PL_LIMITS], pl[PL_MAP_LIMITS], pl[PL_SLOPES]
+    worst = 0.0
+    for j in range(n):
+        worst = max(worst, abs(u[j] / pc[limits + j]))
+    mode = int(pc[PC_MAP])
+    if mode == MAP_NONE:
+        for j in range(n):
+            actions[b, j] = u[j] / pc[limits + j]
+        return max(worst - 1.0, 0.0)
+    joints = 3 if mode == MAP_END_EFFECTOR else 0
+    for j in range(n):
+        actions[b, joints + j] = inverse_curve(u[j] / pc[map_limits + j], pc[slopes + j])
+    if mode == MAP_END_EFFECTOR:
+        base = pl[PL_MAP_MODEL]
+        for j in range(n):
+            w[angles_at + j] = np.float64(obs[b, j]) + pc[base + 3 * n + j]
+        fk_flat(pc, base, n, w, angles_at, origins_at, axes_at)
+        fx, fy, fz = w[origins_at + 3 * n], w[origins_at + 3 * n + 1], w[origins_at + 3 * n + 2]
+        vx = vy = vz = 0.0
+        for j in range(n):
+            lx, ly, lz = fx - w[origins_at + 3 * j], fy - w[origins_at + 3 * j + 1], fz - w[origins_at + 3 * j + 2]
+            zx, zy, zz = w[axes_at + 3 * j], w[axes_at + 3 * j + 1], w[axes_at + 3 * j + 2]
+            vx += (zy * lz - zz * ly) * u[j]
+            vy += (zz * lx - zx * lz) * u[j]
+            vz += (zx * ly - zy * lx) * u[j]
+        top, slope = pc[PC_EE_SPEED], pc[PC_EE_SLOPE]
+        actions[b, 0] = inverse_curve(vx / top, slope)
+        actions[b, 1] = inverse_curve(vy / top, slope)
+        actions[b, 2] = inverse_curve(vz / top, slope)
+    return max(worst - 1.0, 0.0)
+
+
+@njit(cache=True)
+def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats):
+    """The annealing network as a policy for ``N`` observations ``(N, D)`` (float32), in one call.
+
+    Per observation: the eq. (9) rows (:func:`policy_rows`), one control period of the network from
+    its neurons ``u`` ``(N, n)`` (updated in place; :func:`advance_state`), non-finite neurons set to
+    zero, and the env's action ``(N, m)`` (float32) that commands them (:func:`policy_action`). The
+    first substep's Newton iteration starts from the previous period's first-substep solution moved
+    by the change of the period's start (``memory`` ``(N, 2, n)``: that solution and that start,
+    valid where ``warm``; both rewritten here), unless ``pc[PC_WARM_START]`` is zero.
+
+    ``stats`` ``(N, 5)`` receives the Newton iterations, convergence, ``max |F(u)|``, the excursion
+    past the velocity limits and the number of rows.
+
+    Returns ``False`` (nothing changed) when an observation holds a value that is not finite.
+    """
+    count = obs.shape[0]
+    n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
+    p_max = 3 + n_links * n_obs
+    matrix = np.empty((p_max, n))
+    target = np.empty(p_max)
+    weight = np.empty(p_max)
+    always = np.empty(p_max, dtype=np.bool_)
+    lower = np.empty(n)
+    upper = np.empty(n)
+    work = np.empty(advance_scratch_size(p_max, n))
+    work_bool = np.empty(p_max, dtype=np.bool_)
+    frames = np.empty(9 * (n + 1))
+    guess = np.empty(n)
+    first = np.empty(n)
+    origins_at, axes_at, angles_at = 0, 3 * (n + 1), 6 * (n + 1)
+    for b in range(count):
+        if not observation_finite(obs, b, pl):
+            return False  # the caller falls back to the path that reports the failure
+    alpha, floor, tol = pc[PC_ALPHA], pc[PC_FLOOR], pc[PC_TOL]
+    max_iterations = int(pc[PC_MAX_ITERATIONS])
+    use_memory = pc[PC_WARM_START] != 0.0
+    for b in range(count):
+        rows = policy_rows(obs, b, pl, pc, frames, origins_at, axes_at, angles_at, matrix, target, weight, always,
+                           lower, upper)  # fmt: skip
+        start = u[b]
+        use_guess = use_memory and warm[b]
+        if use_guess:
+            for j in range(n):
+                guess[j] = memory[b, 0, j] + (start[j] - memory[b, 1, j])
+        for j in range(n):
+            memory[b, 1, j] = start[j]
+        iterations, converged, residual = advance_state(
+            matrix, target, weight, always, lower, upper, start, coefficients, alpha, floor, tol, max_iterations,
+            rows, guess, use_guess, first, work, work_bool,
+        )  # fmt: skip
+        for j in range(n):
+            memory[b, 0, j] = first[j]
+        warm[b] = True
+        finite = True
+        for j in range(n):
+            finite = finite and np.isfinite(start[j])
+        if not finite:
+            for j in range(n):
+                start[j] = 0.0
+            warm[b] = False
+        stats[b, ST_ITERATIONS] = iterations
+        stats[b, ST_CONVERGED] = 1.0 if converged else 0.0
+        stats[b, ST_RESIDUAL] = residual
+        stats[b, ST_ROWS] = rows
+        stats[b, ST_EXCURSION] = policy_action(obs, b, pl, pc, start, frames, origins_at, axes_at, angles_at, actions)
+    return True

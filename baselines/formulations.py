@@ -290,7 +290,9 @@ class Formulation:
             raise ConfigurationError(f"options must be FormulationOptions, got {type(self.options).__name__}")
 
     @property
-    def _bounds_mode(self) -> int:
+    def bounds_mode(self) -> int:
+        """The velocity-bound mode of the kernels (:data:`baselines.compiled_qp.BOUNDS_NONE`, ``_VELOCITY``
+        or ``_FOLDED``) the options select."""
         opts = self.options
         if not opts.velocity_bounds:
             return compiled_qp.BOUNDS_NONE
@@ -379,7 +381,7 @@ class Formulation:
             float(opts.feedback_gain),
             float(opts.escape_speed),
             bool(opts.obstacle_velocity),
-            self._bounds_mode,
+            self.bounds_mode,
             float(opts.joint_limit_gain or 0.0),
             MIN_DISTANCE,
             MIN_ESCAPE_GAIN,
@@ -398,7 +400,7 @@ class Formulation:
             compiled_step.as_float(q, (-1, model.n_joints)),
             data["velocity_limits"],
             data["position_limits"],
-            self._bounds_mode,
+            self.bounds_mode,
             float(opts.joint_limit_gain or 0.0),
         )
         return lower.reshape(q.shape), upper.reshape(q.shape)

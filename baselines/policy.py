@@ -47,12 +47,13 @@ from typing import Any
 
 import numpy as np
 
-from baselines.annealing import AnnealingController, AnnealingNetwork
+from baselines import compiled_qp
+from baselines.annealing import AnnealingController, AnnealingNetwork, AnnealingPolicy
 from baselines.classical import PseudoinverseController, ZeroController
 from baselines.dual_network import DualNetworkController
 from baselines.exact import EqualityController, QPController
 from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions, Scheme
-from baselines.results import Controller, ControlResult
+from baselines.results import Controller, ControlResult, SolveStatus, finish
 from pa10_gym.actions import ActionMap
 from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
@@ -151,9 +152,35 @@ class ControllerPolicy:
         self.layout = layout
         self.velocity_limits = limits
         self.action_map = action_map
-        self.last_result: ControlResult | None = None
         self.last_excursion: np.ndarray | None = None
+        self._last_result: ControlResult | None = None
+        self._compiled_result: tuple | None = None
         self._batch_shape: tuple[int, ...] | None = None
+        #: The compiled path from observation to action, where the controller has one
+        #: (:class:`~baselines.annealing.AnnealingPolicy`); ``None`` otherwise.
+        self.compiled = (
+            AnnealingPolicy(controller, layout, limits, action_map)
+            if AnnealingPolicy.supports(controller, layout, action_map)
+            else None
+        )
+
+    @property
+    def last_result(self) -> ControlResult | None:
+        """The controller's :class:`~baselines.results.ControlResult` of the last call (built on first
+        access after a compiled call, from the same state, neurons and counts)."""
+        if self._last_result is None and self._compiled_result is not None:
+            observation, u, stats = self._compiled_result
+            kinematic = self.layout.decode(observation).kinematic_state()
+            batch = kinematic.batch_shape
+            converged = stats[:, compiled_qp.ST_CONVERGED].reshape(batch) != 0.0
+            self._last_result = finish(
+                self.controller.formulation(kinematic),
+                u,
+                np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED),
+                iterations=stats[:, compiled_qp.ST_ITERATIONS].reshape(batch).astype(int),
+                network_residual=stats[:, compiled_qp.ST_RESIDUAL].reshape(batch),
+            )
+        return self._last_result
 
     @classmethod
     def from_env(cls, controller: Controller, env: Any) -> ControllerPolicy:
@@ -165,6 +192,27 @@ class ControllerPolicy:
         """Restart the controller's state for every env."""
         self.controller.reset()
         self._batch_shape = None
+
+    def _restart(self, batch: tuple[int, ...], episode_start: np.ndarray | None) -> None:
+        """Reset the controller for a new batch shape, or where ``episode_start`` is true."""
+        if batch != self._batch_shape:
+            self.controller.reset()
+            self._batch_shape = batch
+            return
+        if episode_start is None:
+            return
+        mask = np.asarray(episode_start, dtype=bool)
+        count = int(np.prod(batch, dtype=int))
+        if mask.size != count:
+            raise ShapeError(f"episode_start must have {count} entries, got {mask.shape}")
+        mask = mask.reshape(batch)
+        if batch == ():
+            if mask:
+                self.controller.reset()
+        elif mask.any():
+            self.controller.reset(mask)
+            if self.compiled is not None:
+                self.compiled.restart(mask)
 
     def predict(
         self,
@@ -193,24 +241,22 @@ class ControllerPolicy:
             raise ShapeError(
                 f"observation must have shape ({self.layout.size},) or (N, {self.layout.size}), got {obs.shape}"
             )
+        if obs.shape[-1] != self.layout.size or obs.dtype.kind != "f":
+            self.layout.decode(obs)  # the error naming the expected shape
+        batch = obs.shape[:-1]
+        self._restart(batch, episode_start)
+        if self.compiled is not None and obs.dtype == np.float32:  # the env's observations (others: float64 path)
+            actions = self.compiled(obs.reshape(-1, self.layout.size), batch)
+            if actions is not None:
+                stats = self.compiled.stats
+                self._compiled_result = (obs.copy(), self.controller.neurons.snapshot(), stats.copy())
+                self._last_result = None
+                self.last_excursion = stats[:, compiled_qp.ST_EXCURSION].reshape(batch).copy()
+                return actions.reshape(batch + (actions.shape[-1],)), state
         kinematic = self.layout.decode(obs).kinematic_state()
-        batch = kinematic.batch_shape
-        if batch != self._batch_shape:
-            self.controller.reset()
-            self._batch_shape = batch
-        elif episode_start is not None:
-            mask = np.asarray(episode_start, dtype=bool)
-            if mask.size != int(np.prod(batch, dtype=int)):
-                raise ShapeError(f"episode_start must have {int(np.prod(batch, dtype=int))} entries, got {mask.shape}")
-            mask = mask.reshape(batch)
-            if batch == ():
-                if mask:
-                    self.controller.reset()
-            elif mask.any():
-                self.controller.reset(mask)
         result = self.controller(kinematic)
         scaled = result.joint_velocity / self.velocity_limits
-        self.last_result = result
+        self._last_result, self._compiled_result = result, None
         self.last_excursion = np.maximum(np.max(np.abs(scaled), axis=-1) - 1.0, 0.0)
         if self.action_map is not None:
             scaled = self.action_map.action(result.joint_velocity, kinematic.q)

@@ -515,8 +515,8 @@ def fk_flat(config, base, n, w, angles_at, origins_at, axes_at):
 
 @njit(cache=True, inline="always")
 def pair_scalars(sx, sy, sz, ex, ey, ez, cx, cy, cz, link_radius, radius):
-    """:func:`pair_proximity_into` on scalars: ``(distance, clearance, nx, ny, nz)`` of the segment
-    ``s``-``e`` against the sphere at ``c``."""
+    """:func:`pair_proximity_into` on scalars: ``(t, distance, clearance, nx, ny, nz)`` of the segment
+    ``s``-``e`` against the sphere at ``c`` (``t`` the closest point's parameter along the segment)."""
     ax, ay, az = ex - sx, ey - sy, ez - sz
     length_sq = ax * ax + ay * ay + az * az
     rx, ry, rz = cx - sx, cy - sy, cz - sz
@@ -539,7 +539,7 @@ def pair_scalars(sx, sy, sz, ex, ey, ez, cx, cy, cz, link_radius, radius):
             nx, ny, nz = 0.0, 0.0, 1.0
     else:
         nx, ny, nz = ox / distance, oy / distance, oz / distance
-    return distance, distance - link_radius - radius, nx, ny, nz
+    return t, distance, distance - link_radius - radius, nx, ny, nz
 
 
 @njit(cache=True, inline="always")
@@ -745,7 +745,7 @@ def measure_flat(lay, config, links, scene, b, state, t, w, ws):
                 w[v], w[v + 1], w[v + 2] = 0.0, 0.0, 0.0
                 continue
             p = positions + 3 * k
-            _, clear, nx, ny, nz = pair_scalars(
+            _, _, clear, nx, ny, nz = pair_scalars(
                 sx, sy, sz, ex, ey, ez, w[p], w[p + 1], w[p + 2], link_radius, scene[b, ob + OB_RADIUS]
             )
             state[b, clearance + link * n_obs + k] = clear
@@ -794,7 +794,7 @@ def observe_flat(lay, config, links, scene, b, state, phase, noise, w, ws, obser
                     w[v], w[v + 1], w[v + 2] = 0.0, 0.0, 0.0
                     continue
                 p = read_positions + 3 * k
-                _, clear, nx, ny, nz = pair_scalars(
+                _, _, clear, nx, ny, nz = pair_scalars(
                     w[s0], w[s0 + 1], w[s0 + 2], w[e0], w[e0 + 1], w[e0 + 2], w[p], w[p + 1], w[p + 2],
                     config[radii + link], scene[b, ob + OB_RADIUS],
                 )  # fmt: skip

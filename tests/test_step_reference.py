@@ -86,7 +86,8 @@ def test_the_annealing_networks_actions_equal_the_reference_within_its_tolerance
     want = CASES[name]
     got = runner(case, want["observations"], want["starts"])
     assert got["actions"].shape == want["actions"].shape and got["actions"].dtype == np.float32
-    # Each substep's Newton solve stops at a residual of 1e-7 rad/s; the neurons carry the
-    # difference from period to period. 2e-5 of an action is 2e-5 rad/s on the slowest joints.
-    np.testing.assert_allclose(got["actions"], want["actions"], rtol=0, atol=2e-5)
-    np.testing.assert_allclose(got["excursion"], want["excursion"], rtol=0, atol=2e-5)
+    # Each substep's Newton solve stops at a residual of 1e-7 rad/s and the neurons carry the
+    # difference from period to period: over these 40 periods the actions (joint velocities over
+    # limits of 1 to 2 pi rad/s) may differ by 1e-6 (measured: 2e-9 at most).
+    np.testing.assert_allclose(got["actions"], want["actions"], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got["excursion"], want["excursion"], rtol=0, atol=1e-6)
