@@ -525,6 +525,11 @@ class AnnealingPolicy:
         self._memory = np.zeros((0, 2, n))
         self._warm = np.zeros(0, dtype=bool)
         self._neurons: np.ndarray | None = None
+        self._n = n
+        self._coefficients = controller._coefficients
+        rows = 3 + n_links * layout.max_obstacles
+        self._scratch = np.zeros(int(cq.policy_scratch_size(lay)))
+        self._scratch_bool = np.zeros(2 * rows, dtype=bool)
 
     @staticmethod
     def supports(controller: object, layout: ObservationLayout, action_map: ActionMap | None) -> bool:
@@ -557,19 +562,21 @@ class AnnealingPolicy:
         Returns ``None`` (and changes nothing) when an observation holds a value that is not finite:
         the controller's own path then reports the failure.
         """
-        obs = np.ascontiguousarray(observation, dtype=np.float32)
-        count, n = obs.shape[0], self.layout.n_joints
+        obs = observation if observation.flags.c_contiguous else np.ascontiguousarray(observation)
+        count, n = obs.shape[0], self._n
         neurons = self.controller.neurons
-        u = neurons.for_shape(batch + (n,))
-        if neurons.value is not self._neurons or self._memory.shape[0] != count:  # new neurons: no memory
+        u = neurons.value
+        if u is None or u.shape[:-1] != batch:
+            u = neurons.for_shape(batch + (n,))
+        if u is not self._neurons or self._memory.shape[0] != count:  # new neurons: no memory
             self._memory = np.zeros((count, 2, n))
             self._warm = np.zeros(count, dtype=bool)
             self.stats = np.zeros((count, 5))
-        self._neurons = neurons.value
+            self._neurons = u
         actions = np.empty((count, self.action_size), dtype=np.float32)
         done = compiled_qp.annealing_policy(
-            obs, self.lay, self.parameters, self.controller._coefficients, u.reshape(count, n), self._memory,
-            self._warm, actions, self.stats,
+            obs, self.lay, self.parameters, self._coefficients, u if batch else u.reshape(1, n), self._memory,
+            self._warm, actions, self.stats, self._scratch, self._scratch_bool,
         )  # fmt: skip
         return actions if done else None
 

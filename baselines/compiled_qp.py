@@ -597,14 +597,30 @@ def substep_residual(y, known, implicit, field, residual):
 
 @njit(cache=True)
 def advance_scratch_size(n_rows, n):
-    """Length of the float scratch of :func:`advance_state`."""
+    """Length of the float scratch of :func:`advance_views`."""
     return 2 * n_rows + 2 * n * n + 8 * n
+
+
+@njit(cache=True)
+def advance_views(work, work_bool, n_rows, n):
+    """The working arrays of :func:`advance_state` as views of ``work`` (:func:`advance_scratch_size`
+    floats) and ``work_bool`` (``P`` bools): ``(violation, weighted, offset, gradient, field, known,
+    residual, u_previous, step, newton, factors, active)``."""
+    o = 2 * n_rows
+    out = work[o + n : o + 3 * n]
+    m = o + 8 * n
+    newton, factors = work[m : m + n * n].reshape((n, n)), work[m + n * n : m + 2 * n * n].reshape((n, n))
+    return (
+        work[:n_rows], work[n_rows : 2 * n_rows], work[o : o + n], out[:n], out[n:], work[o + 3 * n : o + 4 * n],
+        work[o + 4 * n : o + 5 * n], work[o + 5 * n : o + 6 * n], work[o + 6 * n : o + 7 * n], newton, factors,
+        work_bool[:n_rows], out,
+    )  # fmt: skip
 
 
 @njit(cache=True)
 def advance_state(
     matrix, target, weight, always, lower, upper, u, coefficients, alpha, floor, tol, max_iterations, rows, guess,
-    use_guess, first, work, work_bool,
+    use_guess, first, views,
 ):  # fmt: skip
     """Integrate one state's ``du/dtau = F(u)`` over implicit substeps, ``u`` ``(n,)`` in place, on the
     first ``rows`` rows of ``matrix`` ``(P, n)`` (all of them where ``rows < 0``).
@@ -613,25 +629,16 @@ def advance_state(
     semismooth Newton with the generalized Jacobian, stopping when ``max |residual| <= tol``. With
     ``use_guess`` the first substep's Newton iteration starts from ``guess`` ``(n,)`` instead of the
     period's start ``u`` (the substep's solution is the same, to the tolerance); ``first`` ``(n,)``
-    receives the first substep's solution.
-
-    ``work``: :func:`advance_scratch_size` floats; ``work_bool``: ``P`` bools.
+    receives the first substep's solution. ``views``: :func:`advance_views` (made once for many states).
 
     Returns:
         ``(iterations, converged, max |F(u)|)``.
     """
     n_rows, n = matrix.shape
     p = n_rows if rows < 0 else rows
-    violation, weighted = work[:n_rows], work[n_rows : 2 * n_rows]
-    o = 2 * n_rows
-    offset, out = work[o : o + n], work[o + n : o + 3 * n]
-    known, residual = work[o + 3 * n : o + 4 * n], work[o + 4 * n : o + 5 * n]
-    u_previous, step = work[o + 5 * n : o + 6 * n], work[o + 6 * n : o + 7 * n]
-    o += 8 * n
-    newton = work[o : o + n * n].reshape((n, n))
-    factors = work[o + n * n : o + 2 * n * n].reshape((n, n))
-    active = work_bool[:n_rows]
-    gradient, field = out[:n], out[n:]
+    violation, weighted, offset, gradient, field, known, residual, u_previous, step, newton, factors, active, out = (
+        views
+    )
     iterations = 0
     converged = True
     for j in range(n):
@@ -693,15 +700,14 @@ def advance_annealing(
     iterations = np.zeros(count, dtype=np.int64)
     converged = np.ones(count, dtype=np.bool_)
     final = np.empty(count)
-    work = np.empty(advance_scratch_size(n_rows, n))
-    work_bool = np.empty(n_rows, dtype=np.bool_)
+    views = advance_views(np.empty(advance_scratch_size(n_rows, n)), np.empty(n_rows, dtype=np.bool_), n_rows, n)
     first = np.empty(n)
     for b in range(count):
         for j in range(n):
             u_out[b, j] = u0[b, j]
         iterations[b], converged[b], final[b] = advance_state(
             matrix[b], target[b], weight[b], always, lower[b], upper[b], u_out[b], coefficients, alpha, floor, tol,
-            max_iterations, -1, first, False, first, work, work_bool,
+            max_iterations, -1, first, False, first, views,
         )  # fmt: skip
     return u_out, iterations, converged, final
 
@@ -1000,7 +1006,14 @@ def policy_action(obs, b, pl, pc, u, w, origins_at, axes_at, angles_at, actions)
 
 
 @njit(cache=True)
-def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats):
+def policy_scratch_size(pl):
+    """Float scratch of :func:`annealing_policy` (its bool scratch: ``2 P``, ``P`` the most rows)."""
+    n, p = pl[PL_N], 3 + pl[PL_LINKS] * pl[PL_OBS]
+    return p * n + 3 * p + 2 * n + 9 * (n + 1) + 2 * n + advance_scratch_size(p, n)
+
+
+@njit(cache=True)
+def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats, scratch, scratch_bool):
     """The annealing network as a policy for ``N`` observations ``(N, D)`` (float32), in one call.
 
     Per observation: the eq. (9) rows (:func:`policy_rows`), one control period of the network from
@@ -1011,24 +1024,25 @@ def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats)
     valid where ``warm``; both rewritten here), unless ``pc[PC_WARM_START]`` is zero.
 
     ``stats`` ``(N, 5)`` receives the Newton iterations, convergence, ``max |F(u)|``, the excursion
-    past the velocity limits and the number of rows.
+    past the velocity limits and the number of rows. ``scratch``: :func:`policy_scratch_size` floats,
+    ``scratch_bool``: ``2 P`` bools.
 
     Returns ``False`` (nothing changed) when an observation holds a value that is not finite.
     """
     count = obs.shape[0]
     n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
     p_max = 3 + n_links * n_obs
-    matrix = np.empty((p_max, n))
-    target = np.empty(p_max)
-    weight = np.empty(p_max)
-    always = np.empty(p_max, dtype=np.bool_)
-    lower = np.empty(n)
-    upper = np.empty(n)
-    work = np.empty(advance_scratch_size(p_max, n))
-    work_bool = np.empty(p_max, dtype=np.bool_)
-    frames = np.empty(9 * (n + 1))
-    guess = np.empty(n)
-    first = np.empty(n)
+    o = p_max * n
+    matrix = scratch[:o].reshape((p_max, n))
+    target, weight = scratch[o : o + p_max], scratch[o + p_max : o + 2 * p_max]
+    o += 3 * p_max
+    lower, upper = scratch[o : o + n], scratch[o + n : o + 2 * n]
+    o += 2 * n
+    frames = scratch[o : o + 9 * (n + 1)]
+    o += 9 * (n + 1)
+    guess, first = scratch[o : o + n], scratch[o + n : o + 2 * n]
+    always = scratch_bool[:p_max]
+    views = advance_views(scratch[o + 2 * n :], scratch_bool[p_max:], p_max, n)
     origins_at, axes_at, angles_at = 0, 3 * (n + 1), 6 * (n + 1)
     for b in range(count):
         if not observation_finite(obs, b, pl):
@@ -1048,7 +1062,7 @@ def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats)
             memory[b, 1, j] = start[j]
         iterations, converged, residual = advance_state(
             matrix, target, weight, always, lower, upper, start, coefficients, alpha, floor, tol, max_iterations,
-            rows, guess, use_guess, first, work, work_bool,
+            rows, guess, use_guess, first, views,
         )  # fmt: skip
         for j in range(n):
             memory[b, 0, j] = first[j]

@@ -41,6 +41,7 @@ under the env's explicit joint integration).
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -156,6 +157,7 @@ class ControllerPolicy:
         self._last_result: ControlResult | None = None
         self._compiled_result: tuple | None = None
         self._batch_shape: tuple[int, ...] | None = None
+        self._size = layout.size
         #: The compiled path from observation to action, where the controller has one
         #: (:class:`~baselines.annealing.AnnealingPolicy`); ``None`` otherwise.
         self.compiled = (
@@ -201,8 +203,13 @@ class ControllerPolicy:
             return
         if episode_start is None:
             return
-        mask = np.asarray(episode_start, dtype=bool)
-        count = int(np.prod(batch, dtype=int))
+        mask = episode_start if type(episode_start) is np.ndarray and episode_start.dtype == bool else None
+        mask = np.asarray(episode_start, dtype=bool) if mask is None else mask
+        count = math.prod(batch)
+        if not batch and mask.size == 1:
+            if mask.reshape(())[()]:
+                self.controller.reset()
+            return
         if mask.size != count:
             raise ShapeError(f"episode_start must have {count} entries, got {mask.shape}")
         mask = mask.reshape(batch)
@@ -236,23 +243,22 @@ class ControllerPolicy:
             clipped: entries beyond [-1, 1] are the controller's own excursion past the velocity
             limits (the env clips and counts them).
         """
-        obs = np.asarray(observation)
+        obs = observation if type(observation) is np.ndarray else np.asarray(observation)
+        size = self._size
         if obs.ndim not in (1, 2):
-            raise ShapeError(
-                f"observation must have shape ({self.layout.size},) or (N, {self.layout.size}), got {obs.shape}"
-            )
-        if obs.shape[-1] != self.layout.size or obs.dtype.kind != "f":
+            raise ShapeError(f"observation must have shape ({size},) or (N, {size}), got {obs.shape}")
+        if obs.shape[-1] != size or obs.dtype.kind != "f":
             self.layout.decode(obs)  # the error naming the expected shape
         batch = obs.shape[:-1]
         self._restart(batch, episode_start)
         if self.compiled is not None and obs.dtype == np.float32:  # the env's observations (others: float64 path)
-            actions = self.compiled(obs.reshape(-1, self.layout.size), batch)
+            actions = self.compiled(obs if obs.ndim == 2 else obs.reshape(1, size), batch)
             if actions is not None:
                 stats = self.compiled.stats
                 self._compiled_result = (obs.copy(), self.controller.neurons.snapshot(), stats.copy())
                 self._last_result = None
-                self.last_excursion = stats[:, compiled_qp.ST_EXCURSION].reshape(batch).copy()
-                return actions.reshape(batch + (actions.shape[-1],)), state
+                self.last_excursion = stats[:, compiled_qp.ST_EXCURSION].reshape(batch)
+                return (actions if batch else actions[0]), state
         kinematic = self.layout.decode(obs).kinematic_state()
         result = self.controller(kinematic)
         scaled = result.joint_velocity / self.velocity_limits
