@@ -762,14 +762,15 @@ def dual_field_into(gram, lower, upper, y, gy, inside, out):
 
 
 @njit(cache=True)
-def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
-    """Integrate the dual network ``dy/dtau = P(G y - y) - G y``, ``G = E E^T``, over implicit
-    substeps solved by semismooth Newton with the Jacobian ``-((I - D) G + D)``, each substep
-    converged when ``max |residual| <= tol * max(1, max |y_known|)`` (relative, per state).
+def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations, regularization):
+    """Integrate the dual network ``dy/dtau = P(G y - y) - G y``, ``G = E E^T + diag(regularization)``,
+    over implicit substeps solved by semismooth Newton with the Jacobian ``-((I - D) G + D)``, each
+    substep converged when ``max |residual| <= tol * max(1, max |y_known|)`` (relative, per state).
 
     Args:
         matrix: ``E``, ``(N, M, n)``; lower, upper: the box ``Omega``, ``(N, M)``; y0: ``(N, M)``.
         coefficients: ``(S, 3)`` substep coefficients ``(c, a, b)``.
+        regularization: ``1 / rho`` of the rows whose slack is penalised by ``rho`` (0 for none), ``(N, M)``.
 
     Returns:
         ``(y (N, M), iterations (N,) int64, converged (N,) bool, max |dy/dtau| (N,))``.
@@ -795,6 +796,7 @@ def advance_dual(matrix, lower, upper, y0, coefficients, tol, max_iterations):
                     acc += e[i, c] * e[j, c]
                 gram[i, j] = acc
                 gram[j, i] = acc
+            gram[i, i] += regularization[b, i]
         y = y0[b].copy()
         y_previous = y.copy()
         dual_field_into(gram, lower[b], upper[b], y, gy, inside, phi)

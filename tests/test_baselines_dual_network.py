@@ -47,7 +47,7 @@ def test_network_reaches_the_qp_optimum_of_eq_8(states):
     formulation = Formulation("octant")
     problem = formulation(states)
     x_qp, status, _, _ = QPController(formulation).solve(problem)
-    controller = DualNetworkController(formulation)
+    controller = DualNetworkController(formulation, slack_weight=None)
     for _ in range(30):  # 0.3 s = 3e5 time constants, the state held
         result = controller(states)
     feasible = status == SolveStatus.SOLVED
@@ -74,7 +74,7 @@ def test_infeasible_problem_gives_bounded_output(states):
     _, status, _, _ = QPController(formulation).solve(problem)
     infeasible = np.flatnonzero(status == SolveStatus.RELAXED)
     assert infeasible.size > 0
-    controller = DualNetworkController(formulation)
+    controller = DualNetworkController(formulation, slack_weight=None)
     for _ in range(10):
         result = controller(states[infeasible])
     assert np.all(np.isfinite(result.joint_velocity))

@@ -422,11 +422,22 @@ def _controllers(metrics: dict[str, Any]) -> list[str]:
     ]
     if "dual-net" in runs and "jn" in runs:
         d, j = runs["dual-net"], runs["jn"]
+        exact = runs.get("dual-net-exact")
+        failure = (
+            f"at 10 ms its max error is {_mm(exact['max_tracking_error'], 1)} and its commands reach the joints' "
+            f"velocity limits (largest |u_j| / limit {exact['max_velocity_ratio']:.2f}), "
+            if exact
+            else ""
+        )
         lines += [
-            f"The dual network solves the same eq. (8) as `jn`, yet at 10 ms its max error is "
-            f"{_mm(d['max_tracking_error'], 1)} against quadprog's {_mm(j['max_tracking_error'], 1)}, and its "
-            f"commands reach the joints' velocity limits (largest |u_j| / limit {d['max_velocity_ratio']:.2f}); "
-            "this study does not analyse why.",
+            "Eq. (8)'s octant rows leave no feasible velocity over part of the paper's task (quadprog takes its "
+            "slack relaxation there). Ref. [4]'s dual network has no equilibrium where its QP is infeasible: "
+            "its neurons grow while the problem stays so. Moving the arm at that growing command every 1 ms "
+            "leaves the infeasible set within a few periods; held over the env's 10 ms it overshoots: "
+            f"{failure}against quadprog's {_mm(j['max_tracking_error'], 1)}. With the slacks of its tracking "
+            "and obstacle rows penalised (the relaxation of quadprog's fallback, rho = 1e4; "
+            "`baselines.dual_network`) the network settles on the relaxed optimum, feasible or not: max error "
+            f"{_mm(d['max_tracking_error'], 1)}, largest |u_j| / limit {d['max_velocity_ratio']:.2f}.",
             "",
         ]
     lines += ["![controllers](figures/reproduction/controllers.png)", ""]

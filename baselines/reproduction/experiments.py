@@ -78,6 +78,7 @@ STEPPED = {
     "qp": "exact QP eq. (9), quadprog",
     "jn": "eq. (8) octant rows, quadprog",
     "dual-net": "eq. (8) by the dual network",
+    "dual-net-exact": "eq. (8) by the dual network, no slacks (ref. [4])",
     "eq4": "eq. (4) escape velocity",
     "eq4-weighted": "eq. (4) weighted, bounded",
     "pinv": "pseudo-inverse + null space",
@@ -290,6 +291,8 @@ def _ode(scenario, network: AnnealingNetwork, scheme: str = "halfspace") -> Scen
 def _stepped_controller(key: str, settings: EnvSettings, feedback_gain: float):
     if key == "eq4-weighted":
         return WeightedEscapeController(_formulation("escape", feedback_gain))
+    if key == "dual-net-exact":
+        return make_controller("dual-net", settings, formulation={"feedback_gain": feedback_gain}, slack_weight=None)
     name = {"dann-step": "dann", "dann-floor-step": "dann-floor", "dann-step-k0": "dann"}.get(key, key)
     return make_controller(name, settings, formulation={"feedback_gain": feedback_gain})
 
