@@ -38,20 +38,19 @@ import numpy as np
 
 from baselines import compiled_qp
 from baselines.formulations import (
-    MIN_DISTANCE,
-    MIN_ESCAPE_GAIN,
     Formulation,
     FormulationOptions,
     ProblemDerivatives,
     VelocityQP,
+    compiled_policy_supported,
+    policy_parameters,
 )
 from baselines.recurrent import NeuronState, StepMethod, SubstepSettings
 from baselines.results import ControlResult, SolveStatus, finish
-from pa10_gym.actions import ActionMap, EndEffectorVelocityActions, JointVelocityActions
+from pa10_gym.actions import ActionMap
 from pa10_gym.compiled_step import as_bool, as_float
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
 from pa10_gym.observation import ObservationLayout
-from pa10_gym.robot import RobotModel
 from pa10_gym.state import KinematicState
 
 __all__ = [
@@ -482,44 +481,17 @@ class AnnealingPolicy:
         self.controller = controller
         self.layout = layout
         self.warm_start = bool(warm_start)
-        model = controller.formulation.model
-        n, n_links = model.n_joints, model.n_links
-        opts, network, stepping = controller.options, controller.network, controller.stepping
-        scalars = np.zeros(cq.N_POLICY_SCALARS)
-        scalars[cq.PC_DANGER] = opts.danger_distance
-        scalars[cq.PC_GAIN] = opts.feedback_gain
-        scalars[cq.PC_OBSTACLE_VELOCITY] = float(opts.obstacle_velocity)
-        scalars[cq.PC_BOUNDS] = controller.formulation.bounds_mode
-        scalars[cq.PC_LIMIT_GAIN] = float(opts.joint_limit_gain or 0.0)
-        scalars[cq.PC_MIN_DISTANCE], scalars[cq.PC_MIN_ESCAPE] = MIN_DISTANCE, MIN_ESCAPE_GAIN
-        scalars[cq.PC_EQ11] = float(network.weighting == "eq11")
-        scalars[cq.PC_GAMMA], scalars[cq.PC_MIN_CLEARANCE] = network.gamma, network.min_clearance
-        scalars[cq.PC_ALPHA], scalars[cq.PC_FLOOR] = network.alpha, network.floor
-        scalars[cq.PC_TOL], scalars[cq.PC_MAX_ITERATIONS] = stepping.newton_tolerance, stepping.max_newton_iterations
-        scalars[cq.PC_WARM_START] = float(self.warm_start)
-        map_model, slopes, map_limits = model, np.ones(n), model.velocity_limits
-        if action_map is None:
-            scalars[cq.PC_MAP] = cq.MAP_NONE
-        elif isinstance(action_map, JointVelocityActions):
-            scalars[cq.PC_MAP] = cq.MAP_JOINT
-            slopes, map_limits = action_map.slope, action_map.velocity_limits
-        else:
-            scalars[cq.PC_MAP] = cq.MAP_END_EFFECTOR
-            scalars[cq.PC_EE_SLOPE] = action_map.fine_speed / action_map.max_speed
-            scalars[cq.PC_EE_SPEED] = action_map.max_speed
-            map_model = action_map.model
-            slopes, map_limits = action_map.joint.slope, action_map.joint.velocity_limits
-        blocks = [scalars, _model_block(model), _model_block(map_model), slopes, map_limits, velocity_limits]
-        offsets = np.cumsum([0] + [len(block) for block in blocks])
-        lay = np.zeros(cq.PL_LINK_START + 3 * n_links, dtype=np.int64)
-        lay[cq.PL_N], lay[cq.PL_LINKS], lay[cq.PL_OBS] = n, n_links, layout.max_obstacles
-        lay[cq.PL_ACTION] = n if action_map is None else action_map.size
-        lay[cq.PL_MODEL], lay[cq.PL_MAP_MODEL], lay[cq.PL_SLOPES], lay[cq.PL_MAP_LIMITS], lay[cq.PL_LIMITS] = offsets[
-            1:6
-        ]
-        lay[cq.PL_LINK_START :] = np.concatenate([model.link_start, model.link_end, model.link_frames])
+        network, stepping = controller.network, controller.stepping
+        lay, parameters = policy_parameters(controller.formulation, layout, velocity_limits, action_map)
+        parameters[cq.PC_EQ11] = float(network.weighting == "eq11")
+        parameters[cq.PC_GAMMA], parameters[cq.PC_MIN_CLEARANCE] = network.gamma, network.min_clearance
+        parameters[cq.PC_ALPHA], parameters[cq.PC_FLOOR] = network.alpha, network.floor
+        parameters[cq.PC_TOL] = stepping.newton_tolerance
+        parameters[cq.PC_MAX_ITERATIONS] = stepping.max_newton_iterations
+        parameters[cq.PC_WARM_START] = float(self.warm_start)
+        n, n_links = layout.n_joints, layout.n_links
         self.lay = lay
-        self.parameters = as_float(np.concatenate(blocks))
+        self.parameters = parameters
         self.action_size = int(lay[cq.PL_ACTION])
         self.stats = np.zeros((0, 5))
         self._memory = np.zeros((0, 2, n))
@@ -534,19 +506,34 @@ class AnnealingPolicy:
     @staticmethod
     def supports(controller: object, layout: ObservationLayout, action_map: ActionMap | None) -> bool:
         """Whether the compiled policy runs ``controller`` exactly: an :class:`AnnealingController` itself
-        (not a subclass) on the ``halfspace`` scheme whose model has the layout's joints and links and
-        no joint offsets, with no action map, a :class:`~pa10_gym.actions.JointVelocityActions` or an
-        :class:`~pa10_gym.actions.EndEffectorVelocityActions` of as many joints."""
-        if type(controller) is not AnnealingController or controller.formulation.scheme != "halfspace":
-            return False
-        model = controller.formulation.model
-        if (model.n_joints, model.n_links) != (layout.n_joints, layout.n_links):
-            return False
-        if isinstance(action_map, EndEffectorVelocityActions):
-            return action_map.model.n_joints == model.n_joints
-        if isinstance(action_map, JointVelocityActions):
-            return action_map.size == model.n_joints
-        return action_map is None
+        (not a subclass) whose formulation the compiled policies take
+        (:func:`~baselines.formulations.compiled_policy_supported`)."""
+        return type(controller) is AnnealingController and compiled_policy_supported(
+            controller.formulation, layout, action_map
+        )
+
+    @property
+    def excursion(self) -> np.ndarray:
+        """The excursion past the velocity limits of the last call's actions, ``(N,)``."""
+        return self.stats[:, compiled_qp.ST_EXCURSION]
+
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray]:
+        """What :meth:`control_result` needs of the last call: the neurons and the per-state results (copies)."""
+        return self.controller.neurons.snapshot(), self.stats.copy()
+
+    @staticmethod
+    def control_result(problem: VelocityQP, snapshot: tuple[np.ndarray, np.ndarray]) -> ControlResult:
+        """The controller's :class:`~baselines.results.ControlResult` of a call from its problem and snapshot."""
+        u, stats = snapshot
+        batch = problem.batch_shape
+        converged = stats[:, compiled_qp.ST_CONVERGED].reshape(batch) != 0.0
+        return finish(
+            problem,
+            u,
+            np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED),
+            iterations=stats[:, compiled_qp.ST_ITERATIONS].reshape(batch).astype(int),
+            network_residual=stats[:, compiled_qp.ST_RESIDUAL].reshape(batch),
+        )
 
     def restart(self, mask: np.ndarray | None = None) -> None:
         """Drop the warm-start memory everywhere (``None``) or where ``mask`` ``(N,)`` is true."""
@@ -579,11 +566,3 @@ class AnnealingPolicy:
             self._warm, actions, self.stats, self._scratch, self._scratch_bool,
         )  # fmt: skip
         return actions if done else None
-
-
-def _model_block(model: RobotModel) -> np.ndarray:
-    """A model's kinematic data in the block layout of :mod:`pa10_gym.compiled_step` (``dh_d``,
-    ``cos_alpha``, ``sin_alpha``, ``joint_offsets``, velocity and position limits, link radii)."""
-    data = model.kernel_data
-    names = ("dh_d", "cos_alpha", "sin_alpha", "joint_offsets", "velocity_limits", "position_limits", "link_radii")
-    return np.concatenate([data[name] for name in names])

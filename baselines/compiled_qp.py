@@ -1082,3 +1082,58 @@ def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats,
         stats[b, ST_ROWS] = rows
         stats[b, ST_EXCURSION] = policy_action(obs, b, pl, pc, start, frames, origins_at, axes_at, angles_at, actions)
     return True
+
+
+@njit(cache=True)
+def qp_policy_data(obs, pl, pc, constraints, bounds, sizes, scratch, scratch_bool):
+    """The eq. (9) QP of ``N`` observations ``(N, D)`` (float32) in quadprog's form, in one call: for
+    each, ``constraints[b, :, :m]`` ``(n, m)`` and ``bounds[b, :m]`` with ``C^T x >= c`` (the first
+    ``sizes[b, 1]`` as equalities; ``m = sizes[b, 0]``): the tracking rows, the danger-zone obstacle
+    rows ``-G``, then the finite velocity bounds (the rows of :func:`baselines.exact.solve_velocity_qp`,
+    from :func:`policy_rows`).
+
+    Returns ``False`` (nothing written) when an observation holds a value that is not finite."""
+    count = obs.shape[0]
+    n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
+    p_max = 3 + n_links * n_obs
+    o = p_max * n
+    matrix = scratch[:o].reshape((p_max, n))
+    target, weight = scratch[o : o + p_max], scratch[o + p_max : o + 2 * p_max]
+    o += 3 * p_max
+    lower, upper = scratch[o : o + n], scratch[o + n : o + 2 * n]
+    o += 2 * n
+    frames = scratch[o : o + 9 * (n + 1)]
+    always = scratch_bool[:p_max]
+    for b in range(count):
+        if not observation_finite(obs, b, pl):
+            return False
+    for b in range(count):
+        rows = policy_rows(obs, b, pl, pc, frames, 0, 3 * (n + 1), 6 * (n + 1), matrix, target, weight, always,
+                           lower, upper)  # fmt: skip
+        m = 0
+        for r in range(rows):
+            sign = 1.0 if always[r] else -1.0
+            for j in range(n):
+                constraints[b, j, m] = sign * matrix[r, j]
+            bounds[b, m] = sign * target[r]
+            m += 1
+        for side in range(2):
+            for j in range(n):
+                value = lower[j] if side == 0 else upper[j]
+                if np.isfinite(value):
+                    for i in range(n):
+                        constraints[b, i, m] = 0.0
+                    constraints[b, j, m] = 1.0 if side == 0 else -1.0
+                    bounds[b, m] = value if side == 0 else -value
+                    m += 1
+        sizes[b, 0], sizes[b, 1] = m, 3
+    return True
+
+
+@njit(cache=True)
+def policy_actions(obs, pl, pc, u, actions, excursion, scratch):
+    """:func:`policy_action` of ``N`` joint velocities ``u`` ``(N, n)`` at their observations' readings:
+    the actions into ``actions`` ``(N, m)`` (float32), the excursions into ``excursion`` ``(N,)``."""
+    n = pl[PL_N]
+    for b in range(obs.shape[0]):
+        excursion[b] = policy_action(obs, b, pl, pc, u[b], scratch, 0, 3 * (n + 1), 6 * (n + 1), actions)

@@ -22,12 +22,15 @@ from dataclasses import dataclass
 import numpy as np
 import quadprog
 
-from baselines.formulations import Formulation, VelocityQP
+from baselines import compiled_qp
+from baselines.formulations import Formulation, VelocityQP, compiled_policy_supported, policy_parameters
 from baselines.results import ControlResult, SolveStatus, finish
+from pa10_gym.actions import ActionMap
 from pa10_gym.errors import ConfigurationError, check_positive
+from pa10_gym.observation import ObservationLayout
 from pa10_gym.state import KinematicState
 
-__all__ = ["EqualityController", "QPController", "QPSolution", "solve_velocity_qp"]
+__all__ = ["EqualityController", "QPController", "QPPolicy", "QPSolution", "solve_velocity_qp"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,3 +209,111 @@ class EqualityController:
         status = np.where(relaxed, SolveStatus.RELAXED, SolveStatus.SOLVED)
         deficient = rank < np.minimum(rows, problem.n_variables)
         return finish(problem, x, status, slack=np.where(relaxed, residual, 0.0), degenerate=deficient)
+
+
+class QPPolicy:
+    """A :class:`QPController` (scheme ``halfspace``) from the env's observations to its actions: the
+    QP data of every observation in one compiled call (:func:`baselines.compiled_qp.qp_policy_data`,
+    the rows of the annealing network's compiled path), quadprog per state as
+    :func:`solve_velocity_qp` calls it (the same arrays; a state whose QP is infeasible goes through
+    :func:`solve_velocity_qp` and its relaxation), and the env's actions in one compiled call.
+
+    Args:
+        controller: the controller (see :meth:`supports`).
+        layout: the env's observation layout.
+        velocity_limits: the policy's joint velocity limits [rad/s].
+        action_map: the env's action map, or ``None`` (the joint velocity over ``velocity_limits``).
+
+    Attributes:
+        joint_velocity, status, iterations, slack, excursion: per-state results of the last call.
+    """
+
+    def __init__(
+        self,
+        controller: QPController,
+        layout: ObservationLayout,
+        velocity_limits: np.ndarray,
+        action_map: ActionMap | None = None,
+    ) -> None:
+        if not self.supports(controller, layout, action_map):
+            raise ConfigurationError(
+                "QPPolicy needs a QPController on the halfspace scheme whose model matches the layout, got "
+                f"{type(controller).__name__} on {getattr(controller.formulation, 'scheme', None)!r}"
+            )
+        self.controller = controller
+        self.layout = layout
+        self.lay, self.parameters = policy_parameters(controller.formulation, layout, velocity_limits, action_map)
+        n = layout.n_joints
+        rows = 3 + layout.n_links * layout.max_obstacles
+        self._width = rows + 2 * n
+        self._scratch = np.zeros(int(compiled_qp.policy_scratch_size(self.lay)))
+        self._scratch_bool = np.zeros(2 * rows, dtype=bool)
+        self._eye = np.eye(n)
+        self._zeros = np.zeros(n)
+        self.action_size = int(self.lay[compiled_qp.PL_ACTION])
+        self.joint_velocity = np.zeros((0, n))
+        self.status = np.zeros(0, dtype=int)
+        self.iterations = np.zeros(0, dtype=int)
+        self.slack = np.zeros(0)
+        self.excursion = np.zeros(0)
+
+    @staticmethod
+    def supports(controller: object, layout: ObservationLayout, action_map: ActionMap | None) -> bool:
+        """Whether ``controller`` is a :class:`QPController` itself (not a subclass) whose formulation the
+        compiled policies take (:func:`~baselines.formulations.compiled_policy_supported`)."""
+        return type(controller) is QPController and compiled_policy_supported(
+            controller.formulation, layout, action_map
+        )
+
+    def restart(self, mask: np.ndarray | None = None) -> None:
+        """Nothing to restart: the controller keeps no state between calls."""
+
+    def snapshot(self) -> tuple[np.ndarray, ...]:
+        """What :meth:`control_result` needs of the last call (its arrays are the call's own)."""
+        return self.joint_velocity, self.status, self.iterations, self.slack
+
+    @staticmethod
+    def control_result(problem: VelocityQP, snapshot: tuple[np.ndarray, ...]) -> ControlResult:
+        """The controller's :class:`~baselines.results.ControlResult` of a call from its problem and snapshot."""
+        batch = problem.batch_shape
+        x, status, iterations, slack = (a.reshape(batch + a.shape[1:]) for a in snapshot)
+        return finish(problem, x, status, iterations=iterations, slack=slack)
+
+    def __call__(self, observation: np.ndarray, batch: tuple[int, ...]) -> np.ndarray | None:
+        """Actions ``(N, m)`` (float32) for observations ``(N, D)`` (float32) of batch shape ``batch``.
+
+        Returns ``None`` when an observation holds a value that is not finite (the controller's own
+        path then reports the failure)."""
+        cq = compiled_qp
+        obs = observation if observation.flags.c_contiguous else np.ascontiguousarray(observation)
+        count, n = obs.shape[0], self.layout.n_joints
+        constraints = np.empty((count, n, self._width))
+        bounds = np.empty((count, self._width))
+        sizes = np.empty((count, 2), dtype=np.int64)
+        if not cq.qp_policy_data(
+            obs, self.lay, self.parameters, constraints, bounds, sizes, self._scratch, self._scratch_bool
+        ):
+            return None
+        x = np.empty((count, n))
+        status = np.full(count, SolveStatus.SOLVED, dtype=int)
+        iterations = np.zeros(count, dtype=int)
+        slack = np.zeros(count)
+        weight = self.controller.slack_weight
+        for b in range(count):
+            m, m_eq = int(sizes[b, 0]), int(sizes[b, 1])
+            try:
+                out = quadprog.solve_qp(
+                    self._eye, self._zeros, np.ascontiguousarray(constraints[b, :, :m]), bounds[b, :m], m_eq
+                )
+                x[b], iterations[b] = out[0], out[3][0]
+            except ValueError:  # infeasible: the relaxation, on the state's own problem
+                state = self.layout.decode(obs[b]).kinematic_state()
+                sol = solve_velocity_qp(self.controller.formulation(state), weight)
+                x[b], status[b], slack[b], iterations[b] = sol.x, sol.status, sol.slack, sol.iterations
+        actions = np.empty((count, self.action_size), dtype=np.float32)
+        excursion = np.empty(count)
+        cq.policy_actions(obs, self.lay, self.parameters, x, actions, excursion, self._scratch)
+        self.joint_velocity, self.status, self.iterations, self.slack, self.excursion = (
+            x, status, iterations, slack, excursion
+        )  # fmt: skip
+        return actions

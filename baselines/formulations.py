@@ -37,7 +37,9 @@ import numpy as np
 
 from baselines import compiled_qp
 from pa10_gym import compiled_step
+from pa10_gym.actions import ActionMap, EndEffectorVelocityActions, JointVelocityActions
 from pa10_gym.errors import ConfigurationError, ShapeError, check_non_negative, check_positive
+from pa10_gym.observation import ObservationLayout
 from pa10_gym.robot import PA10_7C, FrameKinematics, RobotModel, cross
 from pa10_gym.state import DANGER_DISTANCE, KinematicState
 
@@ -52,6 +54,7 @@ __all__ = [
     "QPResiduals",
     "Scheme",
     "VelocityQP",
+    "policy_parameters",
     "problem_derivatives",
 ]
 
@@ -527,3 +530,76 @@ def problem_derivatives(problem: VelocityQP, formulation: Formulation) -> Proble
         lower=d_lower,
         upper=d_upper,
     )
+
+
+def policy_parameters(
+    formulation: Formulation,
+    layout: ObservationLayout,
+    velocity_limits: np.ndarray,
+    action_map: ActionMap | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The layout ``pl`` (int64) and parameters ``pc`` (float64) of the compiled policies of
+    :mod:`baselines.compiled_qp` (:func:`~baselines.compiled_qp.annealing_policy`,
+    :func:`~baselines.compiled_qp.qp_policy_data`) for ``formulation`` (scheme ``halfspace``), the
+    env's observation ``layout``, the policy's ``velocity_limits`` [rad/s] and the env's
+    ``action_map`` (``None``: the joint velocity over ``velocity_limits``). The network's scalars
+    are zero here; :class:`baselines.annealing.AnnealingPolicy` sets them."""
+    cq = compiled_qp
+    model, opts = formulation.model, formulation.options
+    n, n_links = model.n_joints, model.n_links
+    scalars = np.zeros(cq.N_POLICY_SCALARS)
+    scalars[cq.PC_DANGER] = opts.danger_distance
+    scalars[cq.PC_GAIN] = opts.feedback_gain
+    scalars[cq.PC_OBSTACLE_VELOCITY] = float(opts.obstacle_velocity)
+    scalars[cq.PC_BOUNDS] = formulation.bounds_mode
+    scalars[cq.PC_LIMIT_GAIN] = float(opts.joint_limit_gain or 0.0)
+    scalars[cq.PC_MIN_DISTANCE], scalars[cq.PC_MIN_ESCAPE] = MIN_DISTANCE, MIN_ESCAPE_GAIN
+    map_model, slopes, map_limits = model, np.ones(n), model.velocity_limits
+    if action_map is None:
+        scalars[cq.PC_MAP] = cq.MAP_NONE
+    elif isinstance(action_map, JointVelocityActions):
+        scalars[cq.PC_MAP] = cq.MAP_JOINT
+        slopes, map_limits = action_map.slope, action_map.velocity_limits
+    elif isinstance(action_map, EndEffectorVelocityActions):
+        scalars[cq.PC_MAP] = cq.MAP_END_EFFECTOR
+        scalars[cq.PC_EE_SLOPE] = action_map.fine_speed / action_map.max_speed
+        scalars[cq.PC_EE_SPEED] = action_map.max_speed
+        map_model = action_map.model
+        slopes, map_limits = action_map.joint.slope, action_map.joint.velocity_limits
+    else:
+        raise ConfigurationError(
+            f"action_map must be None, a JointVelocityActions or an EndEffectorVelocityActions, got "
+            f"{type(action_map).__name__}"
+        )
+    blocks = [scalars, _model_block(model), _model_block(map_model), slopes, map_limits, velocity_limits]
+    offsets = np.cumsum([0] + [len(block) for block in blocks])
+    lay = np.zeros(cq.PL_LINK_START + 3 * n_links, dtype=np.int64)
+    lay[cq.PL_N], lay[cq.PL_LINKS], lay[cq.PL_OBS] = n, n_links, layout.max_obstacles
+    lay[cq.PL_ACTION] = n if action_map is None else action_map.size
+    lay[cq.PL_MODEL], lay[cq.PL_MAP_MODEL], lay[cq.PL_SLOPES], lay[cq.PL_MAP_LIMITS], lay[cq.PL_LIMITS] = offsets[1:6]
+    lay[cq.PL_LINK_START :] = np.concatenate([model.link_start, model.link_end, model.link_frames])
+    return lay, compiled_step.as_float(np.concatenate(blocks))
+
+
+def compiled_policy_supported(
+    formulation: Formulation, layout: ObservationLayout, action_map: ActionMap | None
+) -> bool:
+    """Whether the compiled policies can run ``formulation`` for the env: scheme ``halfspace``, a
+    model with the layout's joints and links, and no action map, a joint or an end-effector map of
+    as many joints."""
+    model = formulation.model
+    if formulation.scheme != "halfspace" or (model.n_joints, model.n_links) != (layout.n_joints, layout.n_links):
+        return False
+    if isinstance(action_map, EndEffectorVelocityActions):
+        return action_map.model.n_joints == model.n_joints
+    if isinstance(action_map, JointVelocityActions):
+        return action_map.size == model.n_joints
+    return action_map is None
+
+
+def _model_block(model: RobotModel) -> np.ndarray:
+    """A model's kinematic data in the block layout of :mod:`pa10_gym.compiled_step` (``dh_d``,
+    ``cos_alpha``, ``sin_alpha``, ``joint_offsets``, velocity and position limits, link radii)."""
+    data = model.kernel_data
+    names = ("dh_d", "cos_alpha", "sin_alpha", "joint_offsets", "velocity_limits", "position_limits", "link_radii")
+    return np.concatenate([data[name] for name in names])

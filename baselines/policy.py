@@ -48,13 +48,12 @@ from typing import Any
 
 import numpy as np
 
-from baselines import compiled_qp
 from baselines.annealing import AnnealingController, AnnealingNetwork, AnnealingPolicy
 from baselines.classical import PseudoinverseController, ZeroController
 from baselines.dual_network import DualNetworkController
-from baselines.exact import EqualityController, QPController
+from baselines.exact import EqualityController, QPController, QPPolicy
 from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions, Scheme
-from baselines.results import Controller, ControlResult, SolveStatus, finish
+from baselines.results import Controller, ControlResult
 from pa10_gym.actions import ActionMap
 from pa10_gym.errors import ConfigurationError, ShapeError, check_positive
 from pa10_gym.observation import ObservationLayout
@@ -159,29 +158,20 @@ class ControllerPolicy:
         self._batch_shape: tuple[int, ...] | None = None
         self._size = layout.size
         #: The compiled path from observation to action, where the controller has one
-        #: (:class:`~baselines.annealing.AnnealingPolicy`); ``None`` otherwise.
-        self.compiled = (
-            AnnealingPolicy(controller, layout, limits, action_map)
-            if AnnealingPolicy.supports(controller, layout, action_map)
-            else None
-        )
+        #: (:class:`~baselines.annealing.AnnealingPolicy`, :class:`~baselines.exact.QPPolicy`); else ``None``.
+        self.compiled: AnnealingPolicy | QPPolicy | None = None
+        for compiled in (AnnealingPolicy, QPPolicy):
+            if compiled.supports(controller, layout, action_map):
+                self.compiled = compiled(controller, layout, limits, action_map)
 
     @property
     def last_result(self) -> ControlResult | None:
         """The controller's :class:`~baselines.results.ControlResult` of the last call (built on first
         access after a compiled call, from the same state, neurons and counts)."""
         if self._last_result is None and self._compiled_result is not None:
-            observation, u, stats = self._compiled_result
+            observation, snapshot = self._compiled_result
             kinematic = self.layout.decode(observation).kinematic_state()
-            batch = kinematic.batch_shape
-            converged = stats[:, compiled_qp.ST_CONVERGED].reshape(batch) != 0.0
-            self._last_result = finish(
-                self.controller.formulation(kinematic),
-                u,
-                np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED),
-                iterations=stats[:, compiled_qp.ST_ITERATIONS].reshape(batch).astype(int),
-                network_residual=stats[:, compiled_qp.ST_RESIDUAL].reshape(batch),
-            )
+            self._last_result = self.compiled.control_result(self.controller.formulation(kinematic), snapshot)
         return self._last_result
 
     @classmethod
@@ -219,7 +209,7 @@ class ControllerPolicy:
         elif mask.any():
             self.controller.reset(mask)
             if self.compiled is not None:
-                self.compiled.restart(mask)
+                self.compiled.restart(mask.reshape(-1))
 
     def predict(
         self,
@@ -254,10 +244,9 @@ class ControllerPolicy:
         if self.compiled is not None and obs.dtype == np.float32:  # the env's observations (others: float64 path)
             actions = self.compiled(obs if obs.ndim == 2 else obs.reshape(1, size), batch)
             if actions is not None:
-                stats = self.compiled.stats
-                self._compiled_result = (obs.copy(), self.controller.neurons.snapshot(), stats.copy())
+                self._compiled_result = (obs.copy(), self.compiled.snapshot())
                 self._last_result = None
-                self.last_excursion = stats[:, compiled_qp.ST_EXCURSION].reshape(batch)
+                self.last_excursion = self.compiled.excursion.reshape(batch)
                 return (actions if batch else actions[0]), state
         kinematic = self.layout.decode(obs).kinematic_state()
         result = self.controller(kinematic)

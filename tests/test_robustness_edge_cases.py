@@ -93,9 +93,10 @@ def test_target_outside_the_reachable_workspace(name):
     if name in ("qp", "jn"):
         assert np.all(statuses == SolveStatus.RELAXED)
         assert all(r.slack > 1.0 for r in run.results)
-    elif name == "dual-net":  # eq. (8) infeasible: no equilibrium, the network's residual is large and grows
+    elif name == "dual-net":  # eq. (8) infeasible: the network heads for its relaxation, inside the box
         residuals = [float(r.network_residual) for r in run.results]
-        assert min(residuals) > 1.0 and residuals[-1] > residuals[0]
+        assert all(r.residuals.equality > 1.0 and r.residuals.bounds <= 1e-12 for r in run.results)
+        assert max(residuals[1:]) < residuals[0]  # without slacks it would grow: no equilibrium
     elif name in ("eq4", "pinv"):  # solved without bounds: the action leaves the box and the env clips it
         assert all(r.residuals.bounds > 1.0 for r in run.results)
         assert all(
