@@ -52,6 +52,7 @@ from pa10_gym.compiled_step import as_bool, as_float
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.state import KinematicState
+from pa10_gym.threads import MIN_THREADED_BATCH, KernelChoice
 
 __all__ = [
     "AnnealingController",
@@ -502,6 +503,9 @@ class AnnealingPolicy:
         rows = 3 + n_links * layout.max_obstacles
         self._scratch = np.zeros(int(cq.policy_scratch_size(lay)))
         self._scratch_bool = np.zeros(2 * rows, dtype=bool)
+        self._scratch_rows = np.zeros((0, self._scratch.shape[0]))
+        self._scratch_bool_rows = np.zeros((0, 2 * rows), dtype=bool)
+        self._choice: KernelChoice | None = None
 
     @staticmethod
     def supports(controller: object, layout: ObservationLayout, action_map: ActionMap | None) -> bool:
@@ -561,8 +565,17 @@ class AnnealingPolicy:
             self.stats = np.zeros((count, 5))
             self._neurons = u
         actions = np.empty((count, self.action_size), dtype=np.float32)
-        done = compiled_qp.annealing_policy(
-            obs, self.lay, self.parameters, self._coefficients, u if batch else u.reshape(1, n), self._memory,
-            self._warm, actions, self.stats, self._scratch, self._scratch_bool,
-        )  # fmt: skip
+        args = (obs, self.lay, self.parameters, self._coefficients, u if batch else u.reshape(1, n), self._memory,
+                self._warm, actions, self.stats)  # fmt: skip
+        if count < MIN_THREADED_BATCH:
+            done = compiled_qp.annealing_policy(*args, self._scratch, self._scratch_bool)
+        else:
+            if self._choice is None or self._choice.batch != count:
+                self._choice = KernelChoice(compiled_qp.annealing_policy, compiled_qp.annealing_policy_threaded, count)
+            threads = self._choice.threads()
+            if threads and self._scratch_rows.shape[0] != count:
+                self._scratch_rows = np.zeros((count, self._scratch.shape[0]))
+                self._scratch_bool_rows = np.zeros((count, self._scratch_bool.shape[0]), dtype=bool)
+            scratch = (self._scratch_rows, self._scratch_bool_rows) if threads else (self._scratch, self._scratch_bool)
+            done = self._choice(threads, *args, *scratch)
         return actions if done else None

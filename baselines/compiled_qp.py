@@ -10,7 +10,7 @@ reshape their data to this form and call these kernels.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from pa10_gym.compiled_step import fk_flat, fk_into, pair_proximity_into, pair_scalars, point_jacobian_into
 
@@ -1031,7 +1031,32 @@ def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats,
 
     Returns ``False`` (nothing changed) when an observation holds a value that is not finite.
     """
-    count = obs.shape[0]
+    for b in range(obs.shape[0]):
+        if not observation_finite(obs, b, pl):
+            return False  # the caller falls back to the path that reports the failure
+    work = policy_views(pl, scratch, scratch_bool)
+    for b in range(obs.shape[0]):
+        policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, work)
+    return True
+
+
+@njit(cache=True, parallel=True)
+def annealing_policy_threaded(obs, pl, pc, coefficients, u, memory, warm, actions, stats, scratch, scratch_bool):
+    """:func:`annealing_policy` over threads (``prange`` over the observations), one scratch row per
+    observation (``scratch`` ``(N, W)``, ``scratch_bool`` ``(N, 2 P)``): the same results."""
+    for b in range(obs.shape[0]):
+        if not observation_finite(obs, b, pl):
+            return False
+    for b in prange(obs.shape[0]):
+        work = policy_views(pl, scratch[b], scratch_bool[b])
+        policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, work)
+    return True
+
+
+@njit(cache=True)
+def policy_views(pl, scratch, scratch_bool):
+    """The working arrays of :func:`policy_step` as views of one scratch row: ``(matrix, target, weight,
+    always, lower, upper, frames, guess, first, advance views)``."""
     n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
     p_max = 3 + n_links * n_obs
     o = p_max * n
@@ -1043,45 +1068,44 @@ def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats,
     frames = scratch[o : o + 9 * (n + 1)]
     o += 9 * (n + 1)
     guess, first = scratch[o : o + n], scratch[o + n : o + 2 * n]
-    always = scratch_bool[:p_max]
     views = advance_views(scratch[o + 2 * n :], scratch_bool[p_max:], p_max, n)
+    return matrix, target, weight, scratch_bool[:p_max], lower, upper, frames, guess, first, views
+
+
+@njit(cache=True)
+def policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, work):
+    """Observation ``b`` of :func:`annealing_policy` (``work``: :func:`policy_views`)."""
+    matrix, target, weight, always, lower, upper, frames, guess, first, views = work
+    n = pl[PL_N]
     origins_at, axes_at, angles_at = 0, 3 * (n + 1), 6 * (n + 1)
-    for b in range(count):
-        if not observation_finite(obs, b, pl):
-            return False  # the caller falls back to the path that reports the failure
-    alpha, floor, tol = pc[PC_ALPHA], pc[PC_FLOOR], pc[PC_TOL]
-    max_iterations = int(pc[PC_MAX_ITERATIONS])
-    use_memory = pc[PC_WARM_START] != 0.0
-    for b in range(count):
-        rows = policy_rows(obs, b, pl, pc, frames, origins_at, axes_at, angles_at, matrix, target, weight, always,
-                           lower, upper)  # fmt: skip
-        start = u[b]
-        use_guess = use_memory and warm[b]
-        if use_guess:
-            for j in range(n):
-                guess[j] = memory[b, 0, j] + (start[j] - memory[b, 1, j])
+    rows = policy_rows(obs, b, pl, pc, frames, origins_at, axes_at, angles_at, matrix, target, weight, always,
+                       lower, upper)  # fmt: skip
+    start = u[b]
+    use_guess = pc[PC_WARM_START] != 0.0 and warm[b]
+    if use_guess:
         for j in range(n):
-            memory[b, 1, j] = start[j]
-        iterations, converged, residual = advance_state(
-            matrix, target, weight, always, lower, upper, start, coefficients, alpha, floor, tol, max_iterations,
-            rows, guess, use_guess, first, views,
-        )  # fmt: skip
+            guess[j] = memory[b, 0, j] + (start[j] - memory[b, 1, j])
+    for j in range(n):
+        memory[b, 1, j] = start[j]
+    iterations, converged, residual = advance_state(
+        matrix, target, weight, always, lower, upper, start, coefficients, pc[PC_ALPHA], pc[PC_FLOOR], pc[PC_TOL],
+        int(pc[PC_MAX_ITERATIONS]), rows, guess, use_guess, first, views,
+    )  # fmt: skip
+    for j in range(n):
+        memory[b, 0, j] = first[j]
+    warm[b] = True
+    finite = True
+    for j in range(n):
+        finite = finite and np.isfinite(start[j])
+    if not finite:
         for j in range(n):
-            memory[b, 0, j] = first[j]
-        warm[b] = True
-        finite = True
-        for j in range(n):
-            finite = finite and np.isfinite(start[j])
-        if not finite:
-            for j in range(n):
-                start[j] = 0.0
-            warm[b] = False
-        stats[b, ST_ITERATIONS] = iterations
-        stats[b, ST_CONVERGED] = 1.0 if converged else 0.0
-        stats[b, ST_RESIDUAL] = residual
-        stats[b, ST_ROWS] = rows
-        stats[b, ST_EXCURSION] = policy_action(obs, b, pl, pc, start, frames, origins_at, axes_at, angles_at, actions)
-    return True
+            start[j] = 0.0
+        warm[b] = False
+    stats[b, ST_ITERATIONS] = iterations
+    stats[b, ST_CONVERGED] = 1.0 if converged else 0.0
+    stats[b, ST_RESIDUAL] = residual
+    stats[b, ST_ROWS] = rows
+    stats[b, ST_EXCURSION] = policy_action(obs, b, pl, pc, start, frames, origins_at, axes_at, angles_at, actions)
 
 
 @njit(cache=True)

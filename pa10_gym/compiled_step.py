@@ -11,7 +11,7 @@ env, the vector env and the controllers share them.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 __all__ = [
     "DEGENERATE_DISTANCE",
@@ -976,4 +976,35 @@ def step_envs_full(advance, index, lay, config, links, scene, state, action, noi
     w = scratch[0]
     for i in range(index.shape[0]):
         step_env(advance, index[i], lay, config, links, scene, state, action, noise, observation, w, ws, True)
+    return True
+
+
+@njit(cache=True, parallel=True)
+def step_envs_threaded(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
+    """:func:`step_envs` over threads (``prange`` over the envs), one scratch row per env (``scratch``
+    ``(N, W)``); the same per-env arithmetic, so the same results."""
+    if advance:
+        for i in range(action.shape[0]):
+            if not np.isfinite(action[i]):
+                return False
+    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
+    ws = scratch_offsets(n, n_links, n_obs, m)
+    for i in prange(index.shape[0]):
+        b = index[i]
+        step_env(advance, b, lay, config, links, scene, state, action, noise, observation, scratch[b], ws)
+    return True
+
+
+@njit(cache=True, parallel=True)
+def step_envs_full_threaded(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
+    """:func:`step_envs_full` over threads, as :func:`step_envs_threaded`."""
+    if advance:
+        for i in range(action.shape[0]):
+            if not np.isfinite(action[i]):
+                return False
+    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
+    ws = scratch_offsets(n, n_links, n_obs, m)
+    for i in prange(index.shape[0]):
+        b = index[i]
+        step_env(advance, b, lay, config, links, scene, state, action, noise, observation, scratch[b], ws, True)
     return True

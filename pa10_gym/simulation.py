@@ -27,6 +27,7 @@ from pa10_gym.observation import ObservationLayout
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.reward import REWARD_TERMS, StepReward
 from pa10_gym.robot import FrameKinematics, RobotModel
+from pa10_gym.threads import MIN_THREADED_BATCH, KernelChoice
 from pa10_gym.trajectories import Trajectory
 
 __all__ = [
@@ -508,7 +509,16 @@ class SimulationBatch:
         offsets = self.offsets
         s = offsets["scalars"]
         view = self.state
-        self.kernel = compiled_step.step_envs if self.plain else compiled_step.step_envs_full
+        self.kernel = cs.step_envs if self.plain else cs.step_envs_full
+        #: The thread choice of the step (:mod:`pa10_gym.threads`), ``None`` for a batch too small for threads.
+        self.kernel_choice = (
+            KernelChoice(
+                self.kernel, cs.step_envs_threaded if self.plain else cs.step_envs_full_threaded, self.num_envs
+            )
+            if self.num_envs >= MIN_THREADED_BATCH
+            else None
+        )
+        self.scratch_rows = np.zeros((0, self.scratch.shape[1]))
         self.first_state = view[0]
         self.first_observation = self.observation[0]
         self.q = view[:, offsets["q"] : offsets["q"] + n]
@@ -606,9 +616,19 @@ class SimulationBatch:
         Raises:
             NonFiniteError: for a NaN or infinite action entry (nothing changes then).
         """
-        if not self.kernel(True, self.all_envs, self.lay, self.config, self.links, self.scene, self.state,
-                           action.reshape(-1), self.no_noise if noise is None else noise, self.observation,
-                           self.scratch):  # fmt: skip
+        noise = self.no_noise if noise is None else noise
+        choice = self.kernel_choice
+        if choice is None:
+            done = self.kernel(True, self.all_envs, self.lay, self.config, self.links, self.scene, self.state,
+                               action.reshape(-1), noise, self.observation, self.scratch)  # fmt: skip
+        else:
+            threads = choice.threads()
+            if threads and self.scratch_rows.shape[0] != self.num_envs:
+                self.scratch_rows = np.zeros((self.num_envs, self.scratch.shape[1]))
+            done = choice(threads, True, self.all_envs, self.lay, self.config, self.links, self.scene, self.state,
+                          action.reshape(-1), noise, self.observation,
+                          self.scratch_rows if threads else self.scratch)  # fmt: skip
+        if not done:
             raise NonFiniteError(f"action must be finite, got {action}")
 
     @property
