@@ -47,7 +47,7 @@ from baselines.formulations import (
 )
 from baselines.recurrent import NeuronState, StepMethod, SubstepSettings
 from baselines.results import ControlResult, SolveStatus, finish
-from pa10_gym.actions import ActionMap
+from pa10_gym.actions import ActionMap, EndEffectorVelocityActions
 from pa10_gym.compiled_step import as_bool, as_float
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
 from pa10_gym.observation import ObservationLayout
@@ -500,11 +500,15 @@ class AnnealingPolicy:
         self._neurons: np.ndarray | None = None
         self._n = n
         self._coefficients = controller._coefficients
-        rows = 3 + n_links * layout.max_obstacles
-        self._scratch = np.zeros(int(cq.policy_scratch_size(lay)))
-        self._scratch_bool = np.zeros(2 * rows, dtype=bool)
-        self._scratch_rows = np.zeros((0, self._scratch.shape[0]))
-        self._scratch_bool_rows = np.zeros((0, 2 * rows), dtype=bool)
+        floats, bools = cq.policy_scratch_size(n, n_links, layout.max_obstacles)
+        self._scratch = np.zeros(floats)
+        self._scratch_bool = np.zeros(bools, dtype=bool)
+        self._scratch_rows = np.zeros((0, floats))
+        self._scratch_bool_rows = np.zeros((0, bools), dtype=bool)
+        #: The one-thread kernel: the end-effector map compiled in only where the env has it.
+        self._kernel = (
+            cq.annealing_policy_full if isinstance(action_map, EndEffectorVelocityActions) else cq.annealing_policy
+        )
         self._choice: KernelChoice | None = None
 
     @staticmethod
@@ -568,10 +572,10 @@ class AnnealingPolicy:
         args = (obs, self.lay, self.parameters, self._coefficients, u if batch else u.reshape(1, n), self._memory,
                 self._warm, actions, self.stats)  # fmt: skip
         if count < MIN_THREADED_BATCH:
-            done = compiled_qp.annealing_policy(*args, self._scratch, self._scratch_bool)
+            done = self._kernel(*args, self._scratch, self._scratch_bool)
         else:
             if self._choice is None or self._choice.batch != count:
-                self._choice = KernelChoice(compiled_qp.annealing_policy, compiled_qp.annealing_policy_threaded, count)
+                self._choice = KernelChoice(self._kernel, compiled_qp.annealing_policy_threaded, count)
             threads = self._choice.threads()
             if threads and self._scratch_rows.shape[0] != count:
                 self._scratch_rows = np.zeros((count, self._scratch.shape[0]))

@@ -548,13 +548,13 @@ def network_fields(matrix, target, weight, always, lower, upper, u, alpha, floor
     for b in range(count):
         energy[b] = field_into(
             matrix[b], target[b], weight[b], always, lower[b], upper[b], u[b], alpha, floor,
-            violation[b], active[b], weighted, offset[b], out,
+            violation[b], active[b], weighted, offset[b], out, -1,
         )  # fmt: skip
         for j in range(n):
             gradient[b, j] = out[j]
             field[b, j] = out[n + j]
         stiffness_into(
-            matrix[b], weight[b], active[b], offset[b], u[b], gradient[b], energy[b], alpha, floor, stiffness[b]
+            matrix[b], weight[b], active[b], offset[b], u[b], gradient[b], energy[b], alpha, floor, stiffness[b], -1
         )
     return energy, gradient, field, violation, active, offset, stiffness
 
@@ -596,31 +596,9 @@ def substep_residual(y, known, implicit, field, residual):
 
 
 @njit(cache=True)
-def advance_scratch_size(n_rows, n):
-    """Length of the float scratch of :func:`advance_views`."""
-    return 2 * n_rows + 2 * n * n + 8 * n
-
-
-@njit(cache=True)
-def advance_views(work, work_bool, n_rows, n):
-    """The working arrays of :func:`advance_state` as views of ``work`` (:func:`advance_scratch_size`
-    floats) and ``work_bool`` (``P`` bools): ``(violation, weighted, offset, gradient, field, known,
-    residual, u_previous, step, newton, factors, active)``."""
-    o = 2 * n_rows
-    out = work[o + n : o + 3 * n]
-    m = o + 8 * n
-    newton, factors = work[m : m + n * n].reshape((n, n)), work[m + n * n : m + 2 * n * n].reshape((n, n))
-    return (
-        work[:n_rows], work[n_rows : 2 * n_rows], work[o : o + n], out[:n], out[n:], work[o + 3 * n : o + 4 * n],
-        work[o + 4 * n : o + 5 * n], work[o + 5 * n : o + 6 * n], work[o + 6 * n : o + 7 * n], newton, factors,
-        work_bool[:n_rows], out,
-    )  # fmt: skip
-
-
-@njit(cache=True)
 def advance_state(
     matrix, target, weight, always, lower, upper, u, coefficients, alpha, floor, tol, max_iterations, rows, guess,
-    use_guess, first, views,
+    use_guess, first, vectors, out, squares, per_row, active,
 ):  # fmt: skip
     """Integrate one state's ``du/dtau = F(u)`` over implicit substeps, ``u`` ``(n,)`` in place, on the
     first ``rows`` rows of ``matrix`` ``(P, n)`` (all of them where ``rows < 0``).
@@ -629,16 +607,20 @@ def advance_state(
     semismooth Newton with the generalized Jacobian, stopping when ``max |residual| <= tol``. With
     ``use_guess`` the first substep's Newton iteration starts from ``guess`` ``(n,)`` instead of the
     period's start ``u`` (the substep's solution is the same, to the tolerance); ``first`` ``(n,)``
-    receives the first substep's solution. ``views``: :func:`advance_views` (made once for many states).
+    receives the first substep's solution.
+
+    Working arrays: ``vectors`` ``(5, n)``, ``out`` ``(2 n,)``, ``squares`` ``(2, n, n)``, ``per_row``
+    ``(2, P)``, ``active`` ``(P,)`` bool.
 
     Returns:
         ``(iterations, converged, max |F(u)|)``.
     """
     n_rows, n = matrix.shape
     p = n_rows if rows < 0 else rows
-    violation, weighted, offset, gradient, field, known, residual, u_previous, step, newton, factors, active, out = (
-        views
-    )
+    offset, known, residual, u_previous, step = vectors[0], vectors[1], vectors[2], vectors[3], vectors[4]
+    gradient, field = out[:n], out[n:]
+    newton, factors = squares[0], squares[1]
+    violation, weighted = per_row[0], per_row[1]
     iterations = 0
     converged = True
     for j in range(n):
@@ -700,14 +682,15 @@ def advance_annealing(
     iterations = np.zeros(count, dtype=np.int64)
     converged = np.ones(count, dtype=np.bool_)
     final = np.empty(count)
-    views = advance_views(np.empty(advance_scratch_size(n_rows, n)), np.empty(n_rows, dtype=np.bool_), n_rows, n)
+    vectors, out, squares = np.empty((5, n)), np.empty(2 * n), np.empty((2, n, n))
+    per_row, active = np.empty((2, n_rows)), np.empty(n_rows, dtype=np.bool_)
     first = np.empty(n)
     for b in range(count):
         for j in range(n):
             u_out[b, j] = u0[b, j]
         iterations[b], converged[b], final[b] = advance_state(
             matrix[b], target[b], weight[b], always, lower[b], upper[b], u_out[b], coefficients, alpha, floor, tol,
-            max_iterations, -1, first, False, first, views,
+            max_iterations, -1, first, False, first, vectors, out, squares, per_row, active,
         )  # fmt: skip
     return u_out, iterations, converged, final
 
@@ -738,7 +721,7 @@ def annealing_field_of_state(qp_arguments, u, eq11, gamma, min_clearance, alpha,
     out = np.empty(2 * n)
     field_into(
         matrix[0], target[0], weight[0], always, lower[0], upper[0], u, alpha, floor,
-        np.empty(n_rows), np.empty(n_rows, dtype=np.bool_), np.empty(n_rows), np.empty(n), out,
+        np.empty(n_rows), np.empty(n_rows, dtype=np.bool_), np.empty(n_rows), np.empty(n), out, -1,
     )  # fmt: skip
     return out[n:]
 
@@ -970,10 +953,11 @@ def observation_finite(obs, b, pl):
 
 
 @njit(cache=True)
-def policy_action(obs, b, pl, pc, u, w, origins_at, axes_at, angles_at, actions):
+def policy_action(obs, b, pl, pc, u, w, origins_at, axes_at, angles_at, actions, full=None):
     """The env's action that commands the joint velocity ``u`` ``(n,)`` at observation ``b``'s joint
     readings (:meth:`pa10_gym.actions.ActionMap.action`), into ``actions[b]`` (float32); returns the
-    excursion ``max(max_j |u_j| / limit_j - 1, 0)`` past the policy's velocity limits."""
+    excursion ``max(max_j |u_j| / limit_j - 1, 0)`` past the policy's velocity limits. The
+    end-effector map is compiled in only with ``full`` given."""
     n = pl[PL_N]
     limits, map_limits, slopes = pl[PL_LIMITS], pl[PL_MAP_LIMITS], pl[PL_SLOPES]
     worst = 0.0
@@ -987,7 +971,7 @@ def policy_action(obs, b, pl, pc, u, w, origins_at, axes_at, angles_at, actions)
     joints = 3 if mode == MAP_END_EFFECTOR else 0
     for j in range(n):
         actions[b, joints + j] = inverse_curve(u[j] / pc[map_limits + j], pc[slopes + j])
-    if mode == MAP_END_EFFECTOR:
+    if full is not None and mode == MAP_END_EFFECTOR:
         base = pl[PL_MAP_MODEL]
         for j in range(n):
             w[angles_at + j] = np.float64(obs[b, j]) + pc[base + 3 * n + j]
@@ -1007,11 +991,35 @@ def policy_action(obs, b, pl, pc, u, w, origins_at, axes_at, angles_at, actions)
     return max(worst - 1.0, 0.0)
 
 
+def policy_scratch_size(n: int, n_links: int, n_obs: int) -> tuple[int, int]:
+    """Lengths of the float and the bool scratch of :func:`annealing_policy` and :func:`qp_policy_data`
+    (:func:`policy_arrays`)."""
+    p = 3 + n_links * n_obs
+    return p * n + 4 * p + 11 * n + 2 * n * n + 9 * (n + 1), 2 * p
+
+
 @njit(cache=True)
-def policy_scratch_size(pl):
-    """Float scratch of :func:`annealing_policy` (its bool scratch: ``2 P``, ``P`` the most rows)."""
-    n, p = pl[PL_N], 3 + pl[PL_LINKS] * pl[PL_OBS]
-    return p * n + 3 * p + 2 * n + 9 * (n + 1) + 2 * n + advance_scratch_size(p, n)
+def policy_arrays(pl, scratch, scratch_bool):
+    """The working arrays of one observation's policy step, views of a scratch row: ``(matrix (P, n),
+    rows (2, P): target and weight, bounds (2, n): lower and upper, frames (9 (n + 1),), guesses
+    (2, n): warm-start guess and first-substep solution, vectors (5, n), out (2 n,), squares
+    (2, n, n), per_row (2, P), always (P,), active (P,))``."""
+    n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
+    p = 3 + n_links * n_obs
+    matrix = scratch[: p * n].reshape((p, n))
+    o = p * n
+    rows = scratch[o : o + 2 * p].reshape((2, p))
+    per_row = scratch[o + 2 * p : o + 4 * p].reshape((2, p))
+    o += 4 * p
+    bounds = scratch[o : o + 2 * n].reshape((2, n))
+    guesses = scratch[o + 2 * n : o + 4 * n].reshape((2, n))
+    vectors = scratch[o + 4 * n : o + 9 * n].reshape((5, n))
+    o += 9 * n
+    squares = scratch[o : o + 2 * n * n].reshape((2, n, n))
+    o += 2 * n * n
+    frames = scratch[o : o + 9 * (n + 1)]
+    out = scratch[o + 9 * (n + 1) : o + 9 * (n + 1) + 2 * n]
+    return matrix, rows, bounds, frames, guesses, vectors, out, squares, per_row, scratch_bool[:p], scratch_bool[p:]
 
 
 @njit(cache=True)
@@ -1020,63 +1028,67 @@ def annealing_policy(obs, pl, pc, coefficients, u, memory, warm, actions, stats,
 
     Per observation: the eq. (9) rows (:func:`policy_rows`), one control period of the network from
     its neurons ``u`` ``(N, n)`` (updated in place; :func:`advance_state`), non-finite neurons set to
-    zero, and the env's action ``(N, m)`` (float32) that commands them (:func:`policy_action`). The
-    first substep's Newton iteration starts from the previous period's first-substep solution moved
-    by the change of the period's start (``memory`` ``(N, 2, n)``: that solution and that start,
-    valid where ``warm``; both rewritten here), unless ``pc[PC_WARM_START]`` is zero.
+    zero, and the env's action ``(N, m)`` (float32) that commands them (:func:`policy_action`; no
+    map or the joint map: :func:`annealing_policy_full` for the end-effector map). The first
+    substep's Newton iteration starts from the previous period's first-substep solution moved by the
+    change of the period's start (``memory`` ``(N, 2, n)``: that solution and that start, valid where
+    ``warm``; both rewritten here), unless ``pc[PC_WARM_START]`` is zero.
 
     ``stats`` ``(N, 5)`` receives the Newton iterations, convergence, ``max |F(u)|``, the excursion
-    past the velocity limits and the number of rows. ``scratch``: :func:`policy_scratch_size` floats,
-    ``scratch_bool``: ``2 P`` bools.
+    past the velocity limits and the number of rows. ``scratch``, ``scratch_bool``: one row of
+    :func:`policy_scratch_size`.
 
     Returns ``False`` (nothing changed) when an observation holds a value that is not finite.
     """
     for b in range(obs.shape[0]):
         if not observation_finite(obs, b, pl):
             return False  # the caller falls back to the path that reports the failure
-    work = policy_views(pl, scratch, scratch_bool)
+    matrix, rows, bounds, frames, guesses, vectors, out, squares, per_row, always, active = policy_arrays(
+        pl, scratch, scratch_bool
+    )
     for b in range(obs.shape[0]):
-        policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, work)
+        policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, matrix, rows, bounds, frames,
+                    guesses, vectors, out, squares, per_row, always, active)  # fmt: skip
+    return True
+
+
+@njit(cache=True)
+def annealing_policy_full(obs, pl, pc, coefficients, u, memory, warm, actions, stats, scratch, scratch_bool):
+    """:func:`annealing_policy` with every action map (the end-effector map compiled in)."""
+    for b in range(obs.shape[0]):
+        if not observation_finite(obs, b, pl):
+            return False
+    matrix, rows, bounds, frames, guesses, vectors, out, squares, per_row, always, active = policy_arrays(
+        pl, scratch, scratch_bool
+    )
+    for b in range(obs.shape[0]):
+        policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, matrix, rows, bounds, frames,
+                    guesses, vectors, out, squares, per_row, always, active, True)  # fmt: skip
     return True
 
 
 @njit(cache=True, parallel=True)
 def annealing_policy_threaded(obs, pl, pc, coefficients, u, memory, warm, actions, stats, scratch, scratch_bool):
-    """:func:`annealing_policy` over threads (``prange`` over the observations), one scratch row per
-    observation (``scratch`` ``(N, W)``, ``scratch_bool`` ``(N, 2 P)``): the same results."""
+    """:func:`annealing_policy_full` over threads (``prange`` over the observations), one scratch row
+    per observation (``scratch`` ``(N, W)``, ``scratch_bool`` ``(N, 2 P)``): the same results."""
     for b in range(obs.shape[0]):
         if not observation_finite(obs, b, pl):
             return False
     for b in prange(obs.shape[0]):
-        work = policy_views(pl, scratch[b], scratch_bool[b])
-        policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, work)
+        matrix, rows, bounds, frames, guesses, vectors, out, squares, per_row, always, active = policy_arrays(
+            pl, scratch[b], scratch_bool[b]
+        )
+        policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, matrix, rows, bounds, frames,
+                    guesses, vectors, out, squares, per_row, always, active, True)  # fmt: skip
     return True
 
 
 @njit(cache=True)
-def policy_views(pl, scratch, scratch_bool):
-    """The working arrays of :func:`policy_step` as views of one scratch row: ``(matrix, target, weight,
-    always, lower, upper, frames, guess, first, advance views)``."""
-    n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
-    p_max = 3 + n_links * n_obs
-    o = p_max * n
-    matrix = scratch[:o].reshape((p_max, n))
-    target, weight = scratch[o : o + p_max], scratch[o + p_max : o + 2 * p_max]
-    o += 3 * p_max
-    lower, upper = scratch[o : o + n], scratch[o + n : o + 2 * n]
-    o += 2 * n
-    frames = scratch[o : o + 9 * (n + 1)]
-    o += 9 * (n + 1)
-    guess, first = scratch[o : o + n], scratch[o + n : o + 2 * n]
-    views = advance_views(scratch[o + 2 * n :], scratch_bool[p_max:], p_max, n)
-    return matrix, target, weight, scratch_bool[:p_max], lower, upper, frames, guess, first, views
-
-
-@njit(cache=True)
-def policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, work):
-    """Observation ``b`` of :func:`annealing_policy` (``work``: :func:`policy_views`)."""
-    matrix, target, weight, always, lower, upper, frames, guess, first, views = work
+def policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, matrix, rows_f, bounds, frames,
+                guesses, vectors, out, squares, per_row, always, active, full=None):  # fmt: skip
+    """Observation ``b`` of :func:`annealing_policy` (the arrays: :func:`policy_arrays`)."""
     n = pl[PL_N]
+    target, weight, lower, upper, guess, first = rows_f[0], rows_f[1], bounds[0], bounds[1], guesses[0], guesses[1]
     origins_at, axes_at, angles_at = 0, 3 * (n + 1), 6 * (n + 1)
     rows = policy_rows(obs, b, pl, pc, frames, origins_at, axes_at, angles_at, matrix, target, weight, always,
                        lower, upper)  # fmt: skip
@@ -1089,7 +1101,7 @@ def policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, w
         memory[b, 1, j] = start[j]
     iterations, converged, residual = advance_state(
         matrix, target, weight, always, lower, upper, start, coefficients, pc[PC_ALPHA], pc[PC_FLOOR], pc[PC_TOL],
-        int(pc[PC_MAX_ITERATIONS]), rows, guess, use_guess, first, views,
+        int(pc[PC_MAX_ITERATIONS]), rows, guess, use_guess, first, vectors, out, squares, per_row, active,
     )  # fmt: skip
     for j in range(n):
         memory[b, 0, j] = first[j]
@@ -1105,7 +1117,12 @@ def policy_step(obs, b, pl, pc, coefficients, u, memory, warm, actions, stats, w
     stats[b, ST_CONVERGED] = 1.0 if converged else 0.0
     stats[b, ST_RESIDUAL] = residual
     stats[b, ST_ROWS] = rows
-    stats[b, ST_EXCURSION] = policy_action(obs, b, pl, pc, start, frames, origins_at, axes_at, angles_at, actions)
+    if full is None:
+        stats[b, ST_EXCURSION] = policy_action(obs, b, pl, pc, start, frames, origins_at, axes_at, angles_at, actions)
+    else:
+        stats[b, ST_EXCURSION] = policy_action(
+            obs, b, pl, pc, start, frames, origins_at, axes_at, angles_at, actions, True
+        )
 
 
 @njit(cache=True)
@@ -1118,16 +1135,9 @@ def qp_policy_data(obs, pl, pc, constraints, bounds, sizes, scratch, scratch_boo
 
     Returns ``False`` (nothing written) when an observation holds a value that is not finite."""
     count = obs.shape[0]
-    n, n_links, n_obs = pl[PL_N], pl[PL_LINKS], pl[PL_OBS]
-    p_max = 3 + n_links * n_obs
-    o = p_max * n
-    matrix = scratch[:o].reshape((p_max, n))
-    target, weight = scratch[o : o + p_max], scratch[o + p_max : o + 2 * p_max]
-    o += 3 * p_max
-    lower, upper = scratch[o : o + n], scratch[o + n : o + 2 * n]
-    o += 2 * n
-    frames = scratch[o : o + 9 * (n + 1)]
-    always = scratch_bool[:p_max]
+    n = pl[PL_N]
+    matrix, rows_f, bounds_nm, frames, _, _, _, _, _, always, _ = policy_arrays(pl, scratch, scratch_bool)
+    target, weight, lower, upper = rows_f[0], rows_f[1], bounds_nm[0], bounds_nm[1]
     for b in range(count):
         if not observation_finite(obs, b, pl):
             return False
@@ -1157,7 +1167,16 @@ def qp_policy_data(obs, pl, pc, constraints, bounds, sizes, scratch, scratch_boo
 @njit(cache=True)
 def policy_actions(obs, pl, pc, u, actions, excursion, scratch):
     """:func:`policy_action` of ``N`` joint velocities ``u`` ``(N, n)`` at their observations' readings:
-    the actions into ``actions`` ``(N, m)`` (float32), the excursions into ``excursion`` ``(N,)``."""
+    the actions into ``actions`` ``(N, m)`` (float32), the excursions into ``excursion`` ``(N,)`` (no map
+    or the joint map; :func:`policy_actions_full` for the end-effector map)."""
     n = pl[PL_N]
     for b in range(obs.shape[0]):
         excursion[b] = policy_action(obs, b, pl, pc, u[b], scratch, 0, 3 * (n + 1), 6 * (n + 1), actions)
+
+
+@njit(cache=True)
+def policy_actions_full(obs, pl, pc, u, actions, excursion, scratch):
+    """:func:`policy_actions` with every action map."""
+    n = pl[PL_N]
+    for b in range(obs.shape[0]):
+        excursion[b] = policy_action(obs, b, pl, pc, u[b], scratch, 0, 3 * (n + 1), 6 * (n + 1), actions, True)

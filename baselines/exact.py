@@ -25,7 +25,7 @@ import quadprog
 from baselines import compiled_qp
 from baselines.formulations import Formulation, VelocityQP, compiled_policy_supported, policy_parameters
 from baselines.results import ControlResult, SolveStatus, finish
-from pa10_gym.actions import ActionMap
+from pa10_gym.actions import ActionMap, EndEffectorVelocityActions
 from pa10_gym.errors import ConfigurationError, check_positive
 from pa10_gym.observation import ObservationLayout
 from pa10_gym.state import KinematicState
@@ -246,8 +246,14 @@ class QPPolicy:
         n = layout.n_joints
         rows = 3 + layout.n_links * layout.max_obstacles
         self._width = rows + 2 * n
-        self._scratch = np.zeros(int(compiled_qp.policy_scratch_size(self.lay)))
-        self._scratch_bool = np.zeros(2 * rows, dtype=bool)
+        floats, bools = compiled_qp.policy_scratch_size(n, layout.n_links, layout.max_obstacles)
+        self._scratch = np.zeros(floats)
+        self._scratch_bool = np.zeros(bools, dtype=bool)
+        self._actions = (
+            compiled_qp.policy_actions_full
+            if isinstance(action_map, EndEffectorVelocityActions)
+            else compiled_qp.policy_actions
+        )
         self._eye = np.eye(n)
         self._zeros = np.zeros(n)
         self.action_size = int(self.lay[compiled_qp.PL_ACTION])
@@ -312,7 +318,7 @@ class QPPolicy:
                 x[b], status[b], slack[b], iterations[b] = sol.x, sol.status, sol.slack, sol.iterations
         actions = np.empty((count, self.action_size), dtype=np.float32)
         excursion = np.empty(count)
-        cq.policy_actions(obs, self.lay, self.parameters, x, actions, excursion, self._scratch)
+        self._actions(obs, self.lay, self.parameters, x, actions, excursion, self._scratch)
         self.joint_velocity, self.status, self.iterations, self.slack, self.excursion = (
             x, status, iterations, slack, excursion
         )  # fmt: skip

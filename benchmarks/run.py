@@ -1,10 +1,13 @@
 """Speed of pa10-gym beside its peers, measured in one run on one machine; writes BENCHMARKS.md.
 
-    python benchmarks/run.py [--out BENCHMARKS.md] [--quick]
+    python benchmarks/run.py [--out BENCHMARKS.md] [--quick] [--cpu-time]
 
 Every figure is the median of ``--repeats`` timed runs. Peers (Gymnasium's MuJoCo ``Pusher-v5``
 needs the ``bench`` extra) are measured in the same process, and targets are stated as ratios
-against them so that the table means the same on any machine.
+against them so that the table means the same on any machine. On a shared machine the speed of
+every run drifts with the other jobs, so each ratio target is measured in rounds: Pusher-v5, the
+measured rate, Pusher-v5 again, and the round's ratio is the rate over the mean of its two Pusher
+readings; the table gives the median over the rounds.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -51,6 +55,20 @@ def median_time(fn: Callable[[], None], repeats: int) -> float:
         fn()
         times.append(CLOCK[0]() - t0)
     return statistics.median(times)
+
+
+def paired_ratio(rate: Callable[[], float], peer: Callable[[], float], rounds: int) -> tuple[float, float, float]:
+    """``(rate, peer rate, ratio)``: medians over ``rounds`` rounds of peer, rate, peer, each round's
+    ratio the rate over the mean of its two peer readings."""
+    rates, peers, ratios = [], [], []
+    for _ in range(rounds):
+        before = peer()
+        value = rate()
+        after = peer()
+        rates.append(value)
+        peers.extend((before, after))
+        ratios.append(value / (0.5 * (before + after)))
+    return statistics.median(rates), statistics.median(peers), statistics.median(ratios)
 
 
 def single_env_rate(env_id: str, steps: int, repeats: int) -> float:
@@ -188,8 +206,65 @@ def benchmark_envs(quick: bool, repeats: int) -> tuple[list[Row], dict[str, floa
     return rows, rates
 
 
+def env_with_policy(env: Any, policy: Any, steps: int) -> Callable[[], None]:
+    """A run of ``steps`` steps of a single env driven by ``policy`` (resets at episode ends)."""
+
+    def run() -> None:
+        obs, _ = env.reset(seed=0)  # the paper task's reset is cheap: no scenario sampling
+        start = np.ones(1, bool)
+        for _ in range(steps):
+            action, _ = policy.predict(obs, episode_start=start)
+            start = np.zeros(1, bool)
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                obs, _ = env.reset()
+
+    return run
+
+
+def vector_with_policy(vec: Any, policy: Any, steps: int) -> Callable[[], None]:
+    """A run of ``steps`` steps of a vector env driven by ``policy``, carrying on from the last run."""
+    first, _ = vec.reset(seed=0)  # drawing N random scenarios is not part of the step rate
+    carry = {"obs": first, "start": np.ones(vec.num_envs, bool)}
+
+    def run() -> None:
+        obs, start = carry["obs"], carry["start"]
+        for _ in range(steps):
+            action, _ = policy.predict(obs, episode_start=start)
+            obs, _, terminated, truncated, _ = vec.step(action)
+            start = terminated | truncated
+        carry["obs"], carry["start"] = obs, start
+
+    return run
+
+
+def newton_iterations(steps: int) -> dict[str, float]:
+    """Mean Newton iterations per period of the DANN in closed loop (the vector env, 64 envs of
+    ``PA10AvoidRandom-v1``): the controller's own path (neurons kept between periods, each substep's
+    Newton iteration from the previous substep's solution) and the compiled policy (the first
+    substep's iteration warm-started from the previous period's solution); and from ``u = 0``."""
+    from baselines.policy import make_policy
+
+    out = {}
+    for label in ("python", "compiled"):
+        vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=64, vectorization_mode="vector_entry_point")
+        policy = make_policy("dann", vec)
+        if label == "python":
+            policy.compiled = None
+        obs, _ = vec.reset(seed=0)
+        start = np.ones(64, bool)
+        counts = []
+        for _ in range(steps):
+            action, _ = policy.predict(obs, episode_start=start)
+            counts.append(policy.last_result.iterations)
+            obs, _, terminated, truncated, _ = vec.step(action)
+            start = terminated | truncated
+        out[label] = float(np.mean(counts))
+    return out
+
+
 def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[str, float]]:
-    """DANN step against quadprog, the paper run against tight LSODA, env + DANN rates."""
+    """DANN step against quadprog, the paper run against tight LSODA, predict and env + policy rates."""
     from baselines.annealing import AnnealingController
     from baselines.exact import solve_velocity_qp
     from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions
@@ -219,8 +294,10 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
 
     t_dann = median_time(dann_solves, repeats) / count
     t_qp = median_time(qp_solves, repeats) / count
-    rates["dann_solve"], rates["qp_solve"] = t_dann, t_qp
-    rows.append(Row("DANN step solve, one state (from u = 0, 10 ms period)", 1e6 * t_dann, "us", f"{count} states"))
+    from_zero = float(np.mean([dann.advance(p, zeros, schedule)[1][0] for p in problems]))
+    rates["dann_solve"], rates["qp_solve"], rates["iterations_from_zero"] = t_dann, t_qp, from_zero
+    rows.append(Row("DANN step solve, one state (from u = 0, 10 ms period)", 1e6 * t_dann, "us",
+                    f"{count} states, {from_zero:.1f} Newton iterations"))  # fmt: skip
     rows.append(Row("quadprog exact QP solve, same states", 1e6 * t_qp, "us", "solve_velocity_qp"))
     t_build = median_time(lambda: [formulation(states[i]) for i in range(count)], repeats) / count
     rows.append(Row("building one state's QP (shared by both)", 1e6 * t_build, "us", "Formulation.__call__"))
@@ -230,7 +307,13 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     batch_zeros = np.zeros((n_batch, 7))
     t_batch = median_time(lambda: dann.advance(batch_problem, batch_zeros, schedule), repeats) / n_batch
     rates["dann_batch"] = t_batch
-    rows.append(Row("DANN step solve, batched, per env (N = 1024)", 1e6 * t_batch, "us", "one advance call"))
+    rows.append(Row("DANN step solve, batched, per env (N = 1024)", 1e6 * t_batch, "us", "one advance call, u = 0"))
+    iterations = newton_iterations(60 if quick else 200)
+    rates["iterations_python"], rates["iterations_compiled"] = iterations["python"], iterations["compiled"]
+    rows.append(Row("DANN Newton iterations per period, closed loop, controller's path", iterations["python"], "",
+                    "64 envs of PA10AvoidRandom-v1; neurons kept between periods"))  # fmt: skip
+    rows.append(Row("DANN Newton iterations per period, closed loop, compiled policy", iterations["compiled"], "",
+                    "first substep warm-started from the previous period's solution"))  # fmt: skip
 
     scenario = PaperTask().sample(np.random.default_rng(0))
     runs: list = []
@@ -268,35 +351,28 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
             break
     predict = {}
     for name in ("dann", "qp"):
-        pol = make_policy(name, env)
+        for path in ("compiled", "python"):
+            pol = make_policy(name, env)
+            if path == "python":
+                pol.compiled = None
 
-        def run(pol=pol) -> None:
-            first = np.ones(1, bool)
-            later = np.zeros(1, bool)
-            for i, o in enumerate(observations):
-                pol.predict(o, episode_start=first if i == 0 else later)
+            def run(pol=pol) -> None:
+                first = np.ones(1, bool)
+                later = np.zeros(1, bool)
+                for i, o in enumerate(observations):
+                    pol.predict(o, episode_start=first if i == 0 else later)
 
-        predict[name] = median_time(run, repeats) / len(observations)
-        label = "DANN" if name == "dann" else "exact QP (quadprog)"
-        rows.append(Row(f"{label} `predict`, per observation of the paper run", 1e6 * predict[name], "us",
-                        f"{len(observations)} observations"))  # fmt: skip
-    rates["predict_ratio"] = predict["dann"] / predict["qp"]
-    rates["predict_dann"], rates["predict_qp"] = predict["dann"], predict["qp"]
+            predict[name, path] = median_time(run, repeats) / len(observations)
+            label = "DANN" if name == "dann" else "exact QP (quadprog)"
+            how = "one compiled call" if path == "compiled" else "the controller's Python path"
+            rows.append(Row(f"{label} `predict`, per observation of the paper run, {how}",
+                            1e6 * predict[name, path], "us", f"{len(observations)} observations"))  # fmt: skip
+    rates["predict_ratio"] = predict["dann", "compiled"] / predict["qp", "compiled"]
+    rates["predict_dann"], rates["predict_qp"] = predict["dann", "compiled"], predict["qp", "compiled"]
+    rates["predict_dann_python"], rates["predict_qp_python"] = predict["dann", "python"], predict["qp", "python"]
 
     steps = 300 if quick else 1000
-    policy = make_policy("dann", env)
-
-    def env_with_dann() -> None:
-        obs, _ = env.reset(seed=0)  # the paper task's reset is cheap: no scenario sampling
-        start = np.ones(1, bool)
-        for _ in range(steps):
-            action, _ = policy.predict(obs, episode_start=start)
-            start = np.zeros(1, bool)
-            obs, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                obs, _ = env.reset()
-
-    rate = steps / median_time(env_with_dann, repeats)
+    rate = steps / median_time(env_with_policy(env, make_policy("dann", env), steps), repeats)
     rates["env_dann_single"] = rate
     rows.append(Row("env + DANN policy, single env", rate, "steps/s", "PA10Avoid-v1"))
     n_reset = 1024
@@ -307,26 +383,79 @@ def benchmark_controllers(quick: bool, repeats: int) -> tuple[list[Row], dict[st
     rows.append(Row("`PA10AvoidRandom-v1` reset, per env, N = 1024 batched", 1e3 * t_reset, "ms", "vector env reset"))
     for n in (64, 1024):
         vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=n, vectorization_mode="vector_entry_point")
-        vpolicy = make_policy("dann", vec)
         vsteps = max(5, (2000 if quick else 20000) // n)
-
-        first, _ = vec.reset(seed=0)  # drawing N random scenarios is not part of the step rate
-        carry = {"obs": first, "start": np.ones(n, bool)}
-
-        def vec_with_dann(vec=vec, vpolicy=vpolicy, vsteps=vsteps, carry=carry) -> None:
-            obs, start = carry["obs"], carry["start"]
-            for _ in range(vsteps):
-                action, _ = vpolicy.predict(obs, episode_start=start)
-                obs, _, terminated, truncated, _ = vec.step(action)
-                start = terminated | truncated
-            carry["obs"], carry["start"] = obs, start
-
-        rate = n * vsteps / median_time(vec_with_dann, repeats)
+        rate = n * vsteps / median_time(vector_with_policy(vec, make_policy("dann", vec), vsteps), repeats)
         rates[f"env_dann_{n}"] = rate
         rows.append(
             Row(f"vector env `PA10AvoidRandom-v1` + DANN policy, N = {n}", rate, "env-steps/s", f"{vsteps} steps")
         )
     return rows, rates
+
+
+def ratio_targets(quick: bool, rounds: int) -> dict[str, tuple[float, float, float]]:
+    """The four rate targets, each measured in rounds beside Pusher-v5 (:func:`paired_ratio`)."""
+    from baselines.policy import make_policy
+
+    steps = 1000 if quick else 4000
+    pusher = gym.make("Pusher-v5")
+    pusher.reset(seed=0)
+    pusher.action_space.seed(0)
+    push_actions = [pusher.action_space.sample() for _ in range(steps)]
+
+    def pusher_rate() -> float:
+        start = time.process_time() if CLOCK[0] is time.process_time else time.perf_counter()
+        pusher.reset(seed=0)
+        for a in push_actions:
+            _, _, terminated, truncated, _ = pusher.step(a)
+            if terminated or truncated:
+                pusher.reset()
+        return steps / ((time.process_time() if CLOCK[0] is time.process_time else time.perf_counter()) - start)
+
+    def timed(run: Callable[[], None], work: int) -> Callable[[], float]:
+        run()  # warm-up
+
+        def rate() -> float:
+            start = CLOCK[0]()
+            run()
+            return work / (CLOCK[0]() - start)
+
+        return rate
+
+    env = gym.make("PA10Avoid-v1")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
+
+    def single() -> None:
+        env.reset(seed=0)
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+
+    vec = gym.make_vec("PA10Avoid-v1", num_envs=1024, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    vec_steps = 20 if quick else 60
+    vec_actions = np.random.default_rng(0).uniform(-1, 1, size=(vec_steps, 1024, 7)).astype(np.float32)
+
+    def vector() -> None:
+        for a in vec_actions:
+            vec.step(a)
+
+    dann_env = gym.make("PA10Avoid-v1")
+    dann_steps = 300 if quick else 1000
+    dann_vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=1024, vectorization_mode="vector_entry_point")
+    dann_vec_steps = 5 if quick else 20
+    measures = {
+        "PA10Avoid-v1": timed(single, steps),
+        "vector1024": timed(vector, 1024 * vec_steps),
+        "env_dann_single": timed(env_with_policy(dann_env, make_policy("dann", dann_env), dann_steps), dann_steps),
+        "env_dann_1024": timed(
+            vector_with_policy(dann_vec, make_policy("dann", dann_vec), dann_vec_steps), 1024 * dann_vec_steps
+        ),
+    }
+    pusher_rate()
+    return {key: paired_ratio(rate, pusher_rate, rounds) for key, rate in measures.items()}
 
 
 def per_call(fn: Callable[[], object], calls: int, repeats: int) -> float:
@@ -340,8 +469,11 @@ def per_call(fn: Callable[[], object], calls: int, repeats: int) -> float:
 
 
 def step_layers(repeats: int) -> list[Row]:
-    """One single-env step peeled layer by layer, beside CartPole-v1 with and without its wrappers."""
-    from pa10_gym import compiled_step, simulation
+    """Where the time of a step goes: the single env peeled layer by layer beside CartPole-v1, the
+    vector env's step and the DANN policy at N = 1024 split into the compiled call and the rest."""
+    from baselines.policy import make_policy
+    from pa10_gym.env import validate_action
+    from pa10_gym.vector_env import _vector_info
 
     rows = []
     calls = 2000
@@ -372,53 +504,65 @@ def step_layers(repeats: int) -> list[Row]:
 
     rows.append(Row("PA10Avoid-v1 step, gym.make wrappers", 1e6 * per_call(wrapped_step, calls, repeats), "us"))
     rows.append(Row("PA10Avoid-v1 step, unwrapped", 1e6 * per_call(lambda: raw.step(action), calls, repeats), "us"))
-    sim, q, jv = raw.simulation, raw._q.copy(), raw._joint_velocity.copy()
-    traj, obs = raw._trajectory, raw._obstacles
+    t_validate = per_call(lambda: validate_action(action, (7,), finite=False), calls, repeats)
+    rows.append(Row("of which validating the action (dtype, shape; float64)", 1e6 * t_validate, "us"))
+    buffers = raw._buffers
     a64 = action.astype(float)
-    t_sim = per_call(lambda: sim.step(q, jv, a64, np.float64(5.0), traj, obs), calls, repeats)
-    rows.append(Row("`Simulation.step` (fused kernel + scene + info)", 1e6 * t_sim, "us"))
-    t_scene = per_call(lambda: simulation._scene(np.float64(0.05), traj, obs), calls, repeats)
-    rows.append(Row("of which target and obstacle motion (`Trajectory.evaluate`, `state`)", 1e6 * t_scene, "us"))
-    data = sim.robot.kernel_data
-    args = (
-        True, q[None], a64[None], jv[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 4, 3)),
-        np.zeros((1, 4, 3)), np.zeros((1, 4)), np.ones((1, 4), bool), np.zeros(1), np.ones(1),
-        data["cos_alpha"], data["sin_alpha"], data["dh_d"], data["joint_offsets"], data["velocity_limits"],
-        data["position_limits"],
-        data["link_start"], data["link_end"], data["link_radii"], 0.01, 1e-9, sim.reward.kernel_parameters(),
-    )  # fmt: skip
-    t_kernel = per_call(lambda: compiled_step.simulation_step(*args), calls, repeats)
-    rows.append(Row("of which the `simulation_step` kernel call (dispatch, compute, 20 outputs)", 1e6 * t_kernel, "us"))
+    t_kernel = per_call(lambda: buffers.step(a64), calls, repeats)
+    rows.append(Row("of which the compiled step (`step_envs`: dispatch and the whole step)", 1e6 * t_kernel, "us"))
+    t_out = per_call(raw._outputs, calls, repeats)
+    rows.append(Row("of which the observation copy and the info from views", 1e6 * t_out, "us"))
+    n = 1024
+    vec = gym.make_vec("PA10Avoid-v1", num_envs=n, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    vec_action = np.random.default_rng(0).uniform(-1, 1, size=(n, 7)).astype(np.float32)
+    vec_calls = 30
+    t_vec = per_call(lambda: vec.step(vec_action), vec_calls, repeats)
+    rows.append(Row("vector env step, N = 1024, per env", 1e9 * t_vec / n, "ns"))
+    vbuf = vec.unwrapped._buffers
+    v64 = vec_action.astype(float)
+    t_vkernel = per_call(lambda: vbuf.step(v64), vec_calls, repeats)
+    rows.append(Row("of which the compiled step, per env", 1e9 * t_vkernel / n, "ns"))
+    t_vinfo = per_call(lambda: _vector_info(vbuf.info()), vec_calls, repeats)
+    rows.append(Row("of which the vector info (17 keys and their masks, copied), per env", 1e9 * t_vinfo / n, "ns"))
+    dvec = gym.make_vec("PA10AvoidRandom-v1", num_envs=n, vectorization_mode="vector_entry_point")
+    policy = make_policy("dann", dvec)
+    obs, _ = dvec.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = dvec.step(policy.predict(obs)[0])
+    t_predict = per_call(lambda: policy.predict(obs), vec_calls, repeats)
+    rows.append(Row("DANN `predict`, N = 1024, per env", 1e9 * t_predict / n, "ns"))
+    compiled = policy.compiled
+    t_call = per_call(lambda: compiled(obs, (n,)), vec_calls, repeats)
+    rows.append(Row("of which the compiled policy (rows, Newton, action), per env", 1e9 * t_call / n, "ns",
+                    f"{float(np.mean(compiled.stats[:, 0])):.2f} Newton iterations, "
+                    f"{float(np.mean(compiled.stats[:, 4])):.2f} rows per state"))  # fmt: skip
     return rows
 
 
-def parallel_probe(repeats: int) -> list[Row]:
-    """The forward-kinematics kernel compiled serial and with ``parallel=True`` (``prange`` over the batch)."""
-    from numba import njit, prange
+def thread_probe(repeats: int) -> list[Row]:
+    """The env step and the DANN policy, serial and threaded (:mod:`pa10_gym.threads`), wall time."""
+    from baselines.policy import make_policy
+    from pa10_gym import threads
 
-    from pa10_gym.compiled_step import fk_into
-
-    def body(q, cos_alpha, sin_alpha, dh_d):
-        count, n = q.shape
-        origins = np.empty((count, n + 1, 3))
-        axes = np.empty((count, n + 1, 3))
-        rotations = np.empty((count, n + 1, 3, 3))
-        for b in prange(count):
-            fk_into(q[b], cos_alpha, sin_alpha, dh_d, origins[b], axes[b], rotations[b])
-        return origins, axes, rotations
-
-    from pa10_gym.robot import PA10_7C
-
-    data = PA10_7C.kernel_data
     rows = []
-    variants = (("serial", njit(body)), ("parallel=True", njit(parallel=True)(body)))
-    clock, CLOCK[0] = CLOCK[0], time.perf_counter  # threads: wall time, whatever the clock of the run
-    for count in (1, 1024, 4096):
-        q = np.random.default_rng(0).uniform(-1.0, 1.0, size=(count, 7))
-        for label, fn in variants:
-            t = per_call(lambda fn=fn, q=q: fn(q, data["cos_alpha"], data["sin_alpha"], data["dh_d"]), 50, repeats)
-            rows.append(Row(f"forward kinematics kernel, N = {count}, {label}", 1e6 * t, "us", "per call, wall time"))
-    CLOCK[0] = clock
+    before, clock = threads.thread_mode(), CLOCK[0]
+    CLOCK[0] = time.perf_counter  # threads: wall time, whatever the clock of the run
+    try:
+        for n in (64, 1024, 4096):
+            vec = gym.make_vec("PA10AvoidRandom-v1", num_envs=n, vectorization_mode="vector_entry_point")
+            policy = make_policy("dann", vec)
+            obs, _ = vec.reset(seed=0)
+            action = np.random.default_rng(0).uniform(-0.2, 0.2, size=(n, 7)).astype(np.float32)
+            for mode in ("serial", "threads"):
+                threads.set_thread_mode(mode)
+                t_step = per_call(lambda vec=vec, action=action: vec.step(action), 10, repeats)
+                t_dann = per_call(lambda policy=policy, obs=obs: policy.predict(obs), 10, repeats)
+                rows.append(Row(f"vector env step, N = {n}, {mode}", 1e9 * t_step / n, "ns per env", "wall time"))
+                rows.append(Row(f"DANN `predict`, N = {n}, {mode}", 1e9 * t_dann / n, "ns per env", "wall time"))
+    finally:
+        threads.set_thread_mode(before)
+        CLOCK[0] = clock
     return rows
 
 
@@ -452,65 +596,53 @@ def profile_single_env(steps: int) -> list[tuple[str, float, int]]:
 def bottleneck_notes(rates: dict[str, float], layers: list[Row], probe: list[Row]) -> list[str]:
     """One paragraph per missed target: where the time goes, from this run's numbers."""
     layer = {r.name: r.value for r in layers}
-    cart_wrapped, cart_bare, wrapped, bare, sim, scene, kernel = (layer[r.name] for r in layers)  # order of step_layers
-    fk = {r.name: r.value for r in probe}
+    names = [r.name for r in layers]
+    cart_wrapped, cart_bare, wrapped, bare, validate, kernel, outputs = (layer[k] for k in names[:7])
+    vec_env, vec_kernel, vec_info, dann_env, dann_kernel = (layer[k] for k in names[7:12])
+    threaded = {r.name: r.value for r in probe}
     notes = []
     pusher = rates.get("Pusher-v5")
     if not pusher:
         return ["- Pusher-v5 was not measured (install the `bench` extra): no ratios."]
-    us_pusher = 1e6 / pusher
-    if rates["PA10Avoid-v1"] < 3 * pusher:
+    us_pusher = 1e6 / rates["pusher_paired"]
+    if rates["ratio_PA10Avoid-v1"] < 3:
         notes.append(
             f"- **Single env.** 3x Pusher-v5 means {us_pusher / 3:.1f} us per step; a step costs {wrapped:.1f} us "
-            f"through `gym.make` and {bare:.1f} us unwrapped. CartPole-v1 costs {cart_wrapped:.1f} us wrapped and "
-            f"{cart_bare:.1f} us bare, so Gymnasium's wrappers alone take about {cart_wrapped - cart_bare:.1f} us. "
-            f"Of the unwrapped step, `Simulation.step` is {sim:.1f} us: the compiled kernel call {kernel:.1f} us "
-            f"(dispatch of 23 arguments and boxing of 20 result arrays dominate; the arithmetic is about 1 us), the "
-            f"target and obstacle motion in numpy {scene:.1f} us, the rest building the measurement, the transition "
-            "and the info dict in Python; `env.step` adds action validation and the scalar info. Reaching 3x needs "
-            "the whole step (motion, info) in one compiled call returning one packed buffer, and a leaner info."
+            f"through `gym.make` and {bare:.1f} us unwrapped (CartPole-v1: {cart_wrapped:.1f} and {cart_bare:.1f} "
+            f"us): the action check {validate:.1f} us, the compiled step {kernel:.1f} us, the observation and the "
+            f"info {outputs:.1f} us."
         )
-    if rates["vector1024"] < 100 * pusher:
-        per_env = 1e6 / rates["vector1024"]
-        fk_row = fk["forward kinematics kernel, N = 1024, serial"] / 1024
-        gain = (
-            fk["forward kinematics kernel, N = 1024, serial"] / fk["forward kinematics kernel, N = 1024, parallel=True"]
+    if rates["ratio_vector1024"] < 100:
+        serial, fast = (
+            threaded.get("vector env step, N = 1024, serial"),
+            threaded.get("vector env step, N = 1024, threads"),
         )
         notes.append(
-            f"- **Vector env, N = 1024.** 100x Pusher-v5 means {us_pusher / 100:.2f} us per env-step; it takes "
-            f"{per_env:.2f} us. The fused kernel does the arithmetic of the step (forward kinematics alone is "
-            f"{fk_row:.2f} us per env: 14 sin/cos; then 16 link-obstacle pairs, observation, reward) on one thread. "
-            f"`parallel=True` {'pays' if gain > 1 else 'does not pay'} here (forward kinematics at N = 1024: "
-            f"{gain:.2f}x the serial speed, table below): on a shared 2-core machine the threads compete with the "
-            "other jobs; with idle cores the batch kernels are the part that would scale."
+            f"- **Vector env, N = 1024.** 100x Pusher-v5 means {1e3 * us_pusher / 100:.0f} ns per env-step; it "
+            f"takes {vec_env:.0f} ns: the compiled step {vec_kernel:.0f} ns (14 sines and cosines of the forward "
+            f"kinematics, the target's and obstacles' motion, up to 16 link-obstacle pairs, the reward's tanh, "
+            f"the observation) and the vector info {vec_info:.0f} ns. Threads "
+            + (f"take {fast:.0f} ns against {serial:.0f} ns serial (table below)" if serial and fast else "")
+            + ": on a shared 2-core machine they compete with the other jobs."
         )
-    if rates["env_dann_single"] < pusher:
+    if rates["ratio_env_dann_single"] < 1:
         notes.append(
-            f"- **Env + DANN, single.** 1x Pusher-v5 means {us_pusher:.0f} us per step for env and policy together; "
-            f"the DANN `predict` alone costs {1e6 * rates['predict_dann']:.0f} us (observation decoding, the QP "
-            "data, the compiled Newton advance, the result with its residuals), with the env step on top. The "
-            "Python objects around each call (KinematicState, VelocityQP with its critical points, ControlResult) "
-            "cost more than the compiled work; a policy path that goes from observation to action in one kernel "
-            "would reach it."
+            f"- **Env + DANN, single.** 1x Pusher-v5 means {us_pusher:.0f} us per step for env and policy; the "
+            f"DANN `predict` costs {1e6 * rates['predict_dann']:.1f} us, the env step {wrapped:.1f} us."
         )
-    if rates["env_dann_1024"] < 30 * pusher:
+    if rates["ratio_env_dann_1024"] < 30:
         notes.append(
-            f"- **Vector env + DANN, N = 1024.** 30x Pusher-v5 means {us_pusher / 30:.2f} us per env-step; it takes "
-            f"{1e6 / rates['env_dann_1024']:.2f} us, of which the batched DANN advance {1e6 * rates['dann_batch']:.2f} "
-            "us per env (semismooth Newton, about 8 iterations of a 7x7 solve per period from u = 0) and the QP "
-            "data of 16 pairs per env; single-threaded, the network's arithmetic alone exceeds the target."
+            f"- **Vector env + DANN, N = 1024.** 30x Pusher-v5 means {1e3 * us_pusher / 30:.0f} ns per env-step "
+            f"for env and policy; the env step takes {vec_env:.0f} ns and the DANN `predict` {dann_env:.0f} ns, of "
+            f"which the compiled policy {dann_kernel:.0f} ns: the rows (forward kinematics, 16 pairs) and "
+            f"{rates['iterations_compiled']:.1f} semismooth Newton iterations per period (each a 7 x 7 system "
+            "built and solved; one per implicit substep is the least the four substeps of the network's "
+            "period allow), on one thread."
         )
-    if rates["predict_ratio"] > 1:
+    if rates["predict_ratio"] > 0.5:
         notes.append(
-            f"- **DANN vs exact QP.** The two `predict`s share decoding, the QP data and the result "
-            f"({1e6 * rates['predict_qp']:.0f} us for the QP in all); the difference is the network's advance "
-            "against quadprog's solve."
-        )
-    if rates["reset_random"] > 1e-3:
-        notes.append(
-            f"- **`RandomTask` reset.** {1e3 * rates['reset_random']:.2f} ms per env: batched scenario sampling "
-            "(`pa10_gym.tasks`) draws and checks the scenarios in numpy (safe-start and scene-box checks over the "
-            "nominal motion); the kernels' share of it is the forward kinematics and proximity of those checks."
+            f"- **DANN vs exact QP.** The compiled DANN `predict` takes {1e6 * rates['predict_dann']:.1f} us, the "
+            f"compiled QP path {1e6 * rates['predict_qp']:.1f} us (quadprog's solve is most of it)."
         )
     if not (rates["paper_wall"] <= 0.3 and rates["paper_diff"] <= 1e-4):
         notes.append(
@@ -521,8 +653,8 @@ def bottleneck_notes(rates: dict[str, float], layers: list[Row], probe: list[Row
     if not (rates["jit_cold"] <= 20 and rates["import_warm"] <= 1):
         notes.append(
             f"- **JIT.** {rates['jit_cold']:.1f} s CPU to compile every kernel on first use, "
-            f"{rates['import_warm']:.2f} s to import with a warm cache; the largest kernels are the QP data and "
-            "the annealing advance."
+            f"{rates['import_warm']:.2f} s to import with a warm cache; the largest kernels are the env step, "
+            "the QP data, the annealing policy and the annealing advance."
         )
     return notes or ["- Every target is met."]
 
@@ -553,7 +685,9 @@ def write_report(
         "",
         f"Produced by `{command}`; every number below comes from that one run. Times are "
         + ("the process's CPU time" if CLOCK[0] is time.process_time else "wall time")
-        + " (medians of the repeats); the JIT rows give both.",
+        + " (medians of the repeats) but for the JIT rows, which give both, and the threads table (wall "
+        "time). The ratio targets are measured in rounds beside Pusher-v5 (module docstring of "
+        "`benchmarks/run.py`).",
         "",
         *machine_description(),
         "",
@@ -573,13 +707,13 @@ def write_report(
         "",
         *notes,
         "",
-        "## A single-env step, layer by layer (median time per call)",
+        "## Where a step's time goes (median time per call)",
         "",
-        "| layer | time | unit |",
-        "| --- | ---: | --- |",
-        *(f"| {r.name} | {format_value(r)} | {r.unit} |" for r in layers),
+        "| layer | time | unit | note |",
+        "| --- | ---: | --- | --- |",
+        *(f"| {r.name} | {format_value(r)} | {r.unit} | {r.note} |" for r in layers),
         "",
-        "## `parallel=True` over the batch",
+        "## Threads (`pa10_gym.threads`; serial is the default)",
         "",
         "| kernel | time | unit | note |",
         "| --- | ---: | --- | --- |",
@@ -604,6 +738,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="report file")
     parser.add_argument("--quick", action="store_true", help="fewer steps (for a smoke run)")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per measurement")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of each ratio target beside Pusher-v5")
     parser.add_argument("--cpu-time", action="store_true", help="time by the process's CPU time, not wall time")
     args = parser.parse_args(argv)
     if args.cpu_time:
@@ -620,18 +755,22 @@ def main(argv: list[str] | None = None) -> int:
     rows += more_rows
     rates.update(more)
     targets: list[tuple[str, str, bool | None]] = []
-    pusher = rates.get("Pusher-v5")
-    if pusher:
+    if rates.get("Pusher-v5"):
+        paired = ratio_targets(args.quick, args.rounds)
+        peers = []
         for label, key, bound in (
             ("single env steps/s / Pusher-v5 >= 3", "PA10Avoid-v1", 3),
             ("vector env at N = 1024 / Pusher-v5 single >= 100", "vector1024", 100),
             ("env + DANN policy, single / Pusher-v5 >= 1", "env_dann_single", 1),
             ("vector env + batched DANN at N = 1024 / Pusher-v5 >= 30", "env_dann_1024", 30),
         ):
-            ratio = rates[key] / pusher
-            targets.append((label, f"{ratio:.2f}x", ratio >= bound))
+            rate, peer, ratio = paired[key]
+            rates[f"ratio_{key}"] = ratio
+            peers.append(peer)
+            targets.append((label, f"{ratio:.2f}x ({rate:,.0f} against {peer:,.0f} per s)", ratio >= bound))
+        rates["pusher_paired"] = statistics.median(peers)
     ratio = rates["predict_ratio"]
-    targets.append(("DANN `predict` / exact-QP `predict`, paper-run observations <= 1", f"{ratio:.2f}", ratio <= 1))
+    targets.append(("DANN `predict` / exact-QP `predict`, paper-run observations <= 0.5", f"{ratio:.2f}", ratio <= 0.5))
     t_reset = rates["reset_random"]
     targets.append(
         ("`RandomTask` reset per env, batched over 1024 <= 1 ms", f"{1e3 * t_reset:.2f} ms", t_reset <= 1e-3)
@@ -651,12 +790,21 @@ def main(argv: list[str] | None = None) -> int:
          f"import {rates['import_warm']:.2f} s; with first use of every kernel {warm:.2f} s "
          f"(wall {rates['jit_warm_wall']:.2f} s)", rates["import_warm"] <= 1)
     )  # fmt: skip
+    targets.append(
+        ("fewer DANN Newton iterations per period (closed loop)",
+         f"{rates['iterations_python']:.2f} -> {rates['iterations_compiled']:.2f} "
+         f"({rates['iterations_from_zero']:.1f} from u = 0)",
+         rates["iterations_compiled"] < rates["iterations_python"])
+    )  # fmt: skip
     for r in rows:
         print(f"{r.name:55s} {format_value(r):>14s} {r.unit:12s} {r.note}")
     layers = step_layers(args.repeats)
-    probe = parallel_probe(args.repeats)
+    probe = thread_probe(args.repeats)
     profile = profile_single_env(500 if args.quick else 3000)
-    notes = bottleneck_notes(rates, layers, probe)
+    if not rates.get("Pusher-v5"):
+        notes = ["- Pusher-v5 was not measured (install the `bench` extra): no ratios."]
+    else:
+        notes = bottleneck_notes(rates, layers, probe)
     load_end = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     write_report(Path(args.out), command, rows, targets, profile, layers, probe, notes, load_end)
     print(f"wrote {args.out}")

@@ -473,18 +473,15 @@ WS_APPLIED, WS_ACTION, WS_SMALL, N_WS = 14, 15, 16, 17
 SM_TARGET_VELOCITY, SM_FLANGE, SM_TERMS, SM_GRAM = 0, 3, 6, 12  # within the 32 scalars
 
 
+def scratch_offsets(n: int, n_links: int, n_obs: int, m: int) -> np.ndarray:
+    """Offsets of the blocks of one env's scratch (``WS_*``), and the total length at ``N_WS`` (int64;
+    the step reads them from the end of its layout vector, ``lay[N_LAYOUT:]``)."""
+    sizes = [3 * (n + 1), 3 * (n + 1), 3 * n, 3 * n, 3 * n_obs, 3 * n_obs, 3 * n_obs, 3 * n_links * n_obs,
+             n, n, n, n, n, n, m, m, 32]  # fmt: skip
+    return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+
 @njit(cache=True)
-def scratch_offsets(n, n_links, n_obs, m):
-    """Offsets of the blocks of one env's scratch (``WS_*``), and the total length at ``N_WS``."""
-    sizes = np.array([3 * (n + 1), 3 * (n + 1), 3 * n, 3 * n, 3 * n_obs, 3 * n_obs, 3 * n_obs,
-                      3 * n_links * n_obs, n, n, n, n, n, n, m, m, 32])  # fmt: skip
-    out = np.zeros(N_WS + 1, dtype=np.int64)
-    for i in range(N_WS):
-        out[i + 1] = out[i] + sizes[i]
-    return out
-
-
-@njit(cache=True, inline="always")
 def fk_flat(config, base, n, w, angles_at, origins_at, axes_at):
     """Frame origins and z-axes of the model at ``config[base:]`` at the kinematic angles
     ``w[angles_at : angles_at + n]``, into ``w`` (``(n + 1) x 3`` each, row-major); the arithmetic
@@ -513,7 +510,7 @@ def fk_flat(config, base, n, w, angles_at, origins_at, axes_at):
         w[axes_at + o], w[axes_at + o + 1], w[axes_at + o + 2] = r02, r12, r22
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def pair_scalars(sx, sy, sz, ex, ey, ez, cx, cy, cz, link_radius, radius):
     """:func:`pair_proximity_into` on scalars: ``(t, distance, clearance, nx, ny, nz)`` of the segment
     ``s``-``e`` against the sphere at ``c`` (``t`` the closest point's parameter along the segment)."""
@@ -542,7 +539,7 @@ def pair_scalars(sx, sy, sz, ex, ey, ez, cx, cy, cz, link_radius, radius):
     return t, distance, distance - link_radius - radius, nx, ny, nz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trajectory_scalars(scene, b, n_harmonics, t):
     """Desired position and velocity ``(x, y, z, vx, vy, vz)`` at ``t`` [s] of scene row ``b``'s
     trajectory (:meth:`pa10_gym.trajectories.Trajectory.evaluate`)."""
@@ -579,7 +576,7 @@ def trajectory_scalars(scene, b, n_harmonics, t):
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def obstacles_flat(scene, b, first, n_obs, t, w, positions_at, velocities_at):
     """Centres and velocities of scene row ``b``'s obstacles (from column ``first``) at ``t`` [s]
     into ``w`` (``K x 3`` each); after the task's duration they rest where they are at its end
@@ -955,8 +952,7 @@ def step_envs(advance, index, lay, config, links, scene, state, action, noise, o
         for i in range(action.shape[0]):
             if not np.isfinite(action[i]):
                 return False
-    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
-    ws = scratch_offsets(n, n_links, n_obs, m)
+    ws = lay[N_LAYOUT:]
     w = scratch[0]
     for i in range(index.shape[0]):
         step_env(advance, index[i], lay, config, links, scene, state, action, noise, observation, w, ws)
@@ -971,8 +967,7 @@ def step_envs_full(advance, index, lay, config, links, scene, state, action, noi
         for i in range(action.shape[0]):
             if not np.isfinite(action[i]):
                 return False
-    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
-    ws = scratch_offsets(n, n_links, n_obs, m)
+    ws = lay[N_LAYOUT:]
     w = scratch[0]
     for i in range(index.shape[0]):
         step_env(advance, index[i], lay, config, links, scene, state, action, noise, observation, w, ws, True)
@@ -987,8 +982,7 @@ def step_envs_threaded(advance, index, lay, config, links, scene, state, action,
         for i in range(action.shape[0]):
             if not np.isfinite(action[i]):
                 return False
-    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
-    ws = scratch_offsets(n, n_links, n_obs, m)
+    ws = lay[N_LAYOUT:]
     for i in prange(index.shape[0]):
         b = index[i]
         step_env(advance, b, lay, config, links, scene, state, action, noise, observation, scratch[b], ws)
@@ -1002,8 +996,7 @@ def step_envs_full_threaded(advance, index, lay, config, links, scene, state, ac
         for i in range(action.shape[0]):
             if not np.isfinite(action[i]):
                 return False
-    n, n_links, n_obs, m = lay[LAY_N], lay[LAY_LINKS], lay[LAY_OBS], lay[LAY_ACTION]
-    ws = scratch_offsets(n, n_links, n_obs, m)
+    ws = lay[N_LAYOUT:]
     for i in prange(index.shape[0]):
         b = index[i]
         step_env(advance, b, lay, config, links, scene, state, action, noise, observation, scratch[b], ws, True)

@@ -478,12 +478,12 @@ class SimulationBatch:
                           (cs.LAY_TARGET, "target_position"), (cs.LAY_SCALARS, "scalars"),
                           (cs.LAY_CLEARANCE, "clearance"), (cs.LAY_PENDING, "pending")):  # fmt: skip
             lay[key] = offsets[name]
-        self.lay = lay
+        self.lay = np.concatenate([lay, cs.scratch_offsets(n, n_links, n_obs, m)])
         self.offsets = offsets
         self.state = np.zeros((self.num_envs, width))
         self.observation = np.zeros((self.num_envs, layout.size), dtype=np.float32)
         self.scene = np.zeros((self.num_envs, 0))
-        self.scratch = np.zeros((1, int(cs.scratch_offsets(n, n_links, n_obs, m)[cs.N_WS])))
+        self.scratch = np.zeros((1, int(self.lay[cs.N_LAYOUT + cs.N_WS])))
         self.no_noise = np.zeros((self.num_envs, 0))
         self.all_envs = np.arange(self.num_envs, dtype=np.int64)
         #: Whether the lean compiled step serves (the joint action map and the simulated arm's own

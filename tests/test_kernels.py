@@ -261,3 +261,87 @@ def test_dual_network_advance_equals_the_numpy_oracle_to_the_newton_tolerance(co
     done = converged & (iterations == it_ref)  # a rounding-level difference may cost one iteration elsewhere
     assert done.sum() >= 35 and np.abs(iterations - it_ref).max() <= 1
     np.testing.assert_allclose(y[done], y_ref[done], rtol=0, atol=10 * controller.stepping.newton_tolerance)
+
+
+# ----------------------------------------------------------------------------------------------
+# The pieces of the env's compiled step (pa10_gym.compiled_step.step_envs)
+# ----------------------------------------------------------------------------------------------
+def test_flat_forward_kinematics_equals_the_oracle(rng):
+    from pa10_gym import compiled_step as cs
+    from pa10_gym.simulation import _kernel_config
+
+    q = random_configurations(rng, 20)
+    env = gym.make("PA10Avoid-v1").unwrapped
+    config, _ = _kernel_config(env.simulation)
+    lay = env._buffers.lay
+    w = np.zeros(100)
+    origins, axes, _ = oracle.forward(PA10_7C, q)
+    for i in range(len(q)):
+        w[:7] = q[i]
+        cs.fk_flat(config, int(lay[cs.LAY_TRUE]), 7, w, 0, 7, 31)
+        np.testing.assert_allclose(w[7:31].reshape(8, 3), origins[i], rtol=0, atol=TOL)
+        np.testing.assert_allclose(w[31:55].reshape(8, 3), axes[i], rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("env_id", ["PA10AvoidRandom-v1", "PA10AvoidMoving-v1"])
+def test_the_compiled_scene_motion_equals_the_trajectory_and_the_obstacles(env_id):
+    """Target and obstacle motion as in the step, against :meth:`Trajectory.evaluate` and
+    :meth:`PaddedObstacles.state` (at rest after the task's duration), with padded harmonics."""
+    from pa10_gym import compiled_step as cs
+    from pa10_gym.tasks import sample_scenarios
+
+    vec = gym.make_vec(env_id, num_envs=4, vectorization_mode="vector_entry_point").unwrapped
+    vec.reset(seed=2)
+    buffers = vec._buffers
+    buffers._set_harmonics(buffers.n_harmonics + 2)  # zero-padded harmonics add nothing
+    scenarios = sample_scenarios(vec.task, [np.random.default_rng(s) for s in range(4)])
+    from pa10_gym.obstacles import PaddedObstacles
+    from pa10_gym.trajectories import Trajectory
+
+    trajectory = Trajectory.stack([sc.trajectory for sc in scenarios])
+    obstacles = PaddedObstacles.stack([sc.obstacles.padded(4) for sc in scenarios])
+    buffers.load(buffers.all_envs, trajectory, obstacles)
+    h = buffers.n_harmonics
+    first = cs.SC_HARMONICS + 6 * h
+    w = np.zeros(24)
+    for t in (0.0, 0.37, 5.0, 9.99, 10.0, 12.5):
+        target, velocity = trajectory.evaluate(np.full(4, t))
+        duration = trajectory.duration
+        positions, velocities = obstacles.state(np.minimum(t, duration))
+        velocities = np.where((t > duration)[:, None, None], 0.0, velocities)
+        for b in range(4):
+            got = cs.trajectory_scalars(buffers.scene, b, h, t)
+            np.testing.assert_allclose(got[:3], target[b], rtol=0, atol=TOL)
+            np.testing.assert_allclose(got[3:], velocity[b], rtol=0, atol=TOL)
+            cs.obstacles_flat(buffers.scene, b, first, 4, t, w, 0, 12)
+            np.testing.assert_allclose(w[:12].reshape(4, 3), positions[b], rtol=0, atol=TOL)
+            np.testing.assert_allclose(w[12:].reshape(4, 3), velocities[b], rtol=0, atol=TOL)
+
+
+def test_the_compiled_step_refuses_a_non_finite_action_before_it_changes_anything():
+    from pa10_gym.errors import NonFiniteError
+
+    vec = gym.make_vec("PA10AvoidRandom-v2", num_envs=3, vectorization_mode="vector_entry_point").unwrapped
+    vec.reset(seed=0)
+    before = vec._buffers.state.copy(), vec._buffers.observation.copy()
+    action = np.zeros((3, 7))
+    action[2, 4] = np.inf
+    with pytest.raises(NonFiniteError, match="action must be finite"):
+        vec._buffers.step(action)
+    np.testing.assert_array_equal(vec._buffers.state, before[0])
+    np.testing.assert_array_equal(vec._buffers.observation, before[1])
+
+
+def test_the_env_buffers_survive_a_deep_copy_and_a_pickle():
+    import copy
+    import pickle
+
+    env = gym.make("PA10AvoidRandom-v2").unwrapped
+    env.reset(seed=0)
+    for clone in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        a = np.full(7, 0.3, np.float32)
+        out_env, out_clone = env.step(a), clone.step(a)
+        np.testing.assert_array_equal(out_env[0], out_clone[0])
+        assert out_env[1] == out_clone[1]
+        np.testing.assert_array_equal(clone._q, out_clone[4]["q"])  # views of the clone's own buffers
+        env.reset(seed=0)
