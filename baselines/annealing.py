@@ -37,16 +37,27 @@ from typing import Literal
 import numpy as np
 
 from baselines import compiled_qp
-from baselines.formulations import Formulation, FormulationOptions, ProblemDerivatives, VelocityQP
+from baselines.formulations import (
+    Formulation,
+    FormulationOptions,
+    ProblemDerivatives,
+    VelocityQP,
+    compiled_policy_supported,
+    policy_parameters,
+)
 from baselines.recurrent import NeuronState, StepMethod, SubstepSettings
 from baselines.results import ControlResult, SolveStatus, finish
+from pa10_gym.actions import ActionMap, EndEffectorVelocityActions
 from pa10_gym.compiled_step import as_bool, as_float
 from pa10_gym.errors import ConfigurationError, check_non_negative, check_positive
+from pa10_gym.observation import ObservationLayout
 from pa10_gym.state import KinematicState
+from pa10_gym.threads import MIN_THREADED_BATCH, KernelChoice
 
 __all__ = [
     "AnnealingController",
     "AnnealingNetwork",
+    "AnnealingPolicy",
     "NetworkField",
     "PenaltyRows",
     "network_field",
@@ -416,3 +427,149 @@ class AnnealingController:
             float(self.stepping.newton_tolerance),
             self.stepping.max_newton_iterations,
         )
+
+
+class AnnealingPolicy:
+    """An :class:`AnnealingController` from the env's observations to its actions in one compiled call.
+
+    :func:`baselines.compiled_qp.annealing_policy` decodes each observation, builds the network's
+    eq. (9) rows, advances the controller's own neurons (:attr:`AnnealingController.neurons`) over one
+    period and turns them into the env's action: the same steps as decoding the observation into a
+    :class:`~pa10_gym.state.KinematicState`, calling the controller and mapping its joint velocity
+    (:class:`baselines.policy.ControllerPolicy`), without the Python objects between them. The
+    network's equations are the controller's; only the first substep's Newton iteration starts
+    elsewhere: from the previous period's first-substep solution, moved by the change of the
+    period's start (``warm_start``; the memory is dropped where an episode starts or the neurons
+    are restarted). The solution is the same to the Newton tolerance.
+
+    Args:
+        controller: the controller (scheme ``halfspace``, see :meth:`supports`).
+        layout: the env's observation layout.
+        velocity_limits: the policy's joint velocity limits [rad/s] (excursion, and the action without a map).
+        action_map: the env's action map, or ``None`` (the joint velocity over ``velocity_limits``).
+        warm_start: whether the first substep's Newton iteration starts from the previous period's solution.
+
+    Attributes:
+        stats: per-state results of the last call, ``(N, 5)``: Newton iterations, convergence (1/0),
+            ``max |F(u)|``, the excursion past the velocity limits, the number of penalty rows.
+    """
+
+    def __init__(
+        self,
+        controller: AnnealingController,
+        layout: ObservationLayout,
+        velocity_limits: np.ndarray,
+        action_map: ActionMap | None = None,
+        warm_start: bool = True,
+    ) -> None:
+        if not self.supports(controller, layout, action_map):
+            raise ConfigurationError(
+                "AnnealingPolicy needs an AnnealingController on the halfspace scheme whose model matches the "
+                f"layout, and a joint or end-effector action map, got {type(controller).__name__} and "
+                f"{type(action_map).__name__}"
+            )
+        cq = compiled_qp
+        self.controller = controller
+        self.layout = layout
+        self.warm_start = bool(warm_start)
+        network, stepping = controller.network, controller.stepping
+        lay, parameters = policy_parameters(controller.formulation, layout, velocity_limits, action_map)
+        parameters[cq.PC_EQ11] = float(network.weighting == "eq11")
+        parameters[cq.PC_GAMMA], parameters[cq.PC_MIN_CLEARANCE] = network.gamma, network.min_clearance
+        parameters[cq.PC_ALPHA], parameters[cq.PC_FLOOR] = network.alpha, network.floor
+        parameters[cq.PC_TOL] = stepping.newton_tolerance
+        parameters[cq.PC_MAX_ITERATIONS] = stepping.max_newton_iterations
+        parameters[cq.PC_WARM_START] = float(self.warm_start)
+        n, n_links = layout.n_joints, layout.n_links
+        self.lay = lay
+        self.parameters = parameters
+        self.action_size = int(lay[cq.PL_ACTION])
+        self.stats = np.zeros((0, 5))
+        self._memory = np.zeros((0, 2, n))
+        self._warm = np.zeros(0, dtype=bool)
+        self._neurons: np.ndarray | None = None
+        self._n = n
+        self._coefficients = controller._coefficients
+        floats, bools = cq.policy_scratch_size(n, n_links, layout.max_obstacles)
+        self._scratch = np.zeros(floats)
+        self._scratch_bool = np.zeros(bools, dtype=bool)
+        self._scratch_rows = np.zeros((0, floats))
+        self._scratch_bool_rows = np.zeros((0, bools), dtype=bool)
+        #: The one-thread kernel: the end-effector map compiled in only where the env has it.
+        self._kernel = (
+            cq.annealing_policy_full if isinstance(action_map, EndEffectorVelocityActions) else cq.annealing_policy
+        )
+        self._choice: KernelChoice | None = None
+
+    @staticmethod
+    def supports(controller: object, layout: ObservationLayout, action_map: ActionMap | None) -> bool:
+        """Whether the compiled policy runs ``controller`` exactly: an :class:`AnnealingController` itself
+        (not a subclass) whose formulation the compiled policies take
+        (:func:`~baselines.formulations.compiled_policy_supported`)."""
+        return type(controller) is AnnealingController and compiled_policy_supported(
+            controller.formulation, layout, action_map
+        )
+
+    @property
+    def excursion(self) -> np.ndarray:
+        """The excursion past the velocity limits of the last call's actions, ``(N,)``."""
+        return self.stats[:, compiled_qp.ST_EXCURSION]
+
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray]:
+        """What :meth:`control_result` needs of the last call: the neurons and the per-state results (copies)."""
+        return self.controller.neurons.snapshot(), self.stats.copy()
+
+    @staticmethod
+    def control_result(problem: VelocityQP, snapshot: tuple[np.ndarray, np.ndarray]) -> ControlResult:
+        """The controller's :class:`~baselines.results.ControlResult` of a call from its problem and snapshot."""
+        u, stats = snapshot
+        batch = problem.batch_shape
+        converged = stats[:, compiled_qp.ST_CONVERGED].reshape(batch) != 0.0
+        return finish(
+            problem,
+            u,
+            np.where(converged, SolveStatus.SOLVED, SolveStatus.NOT_CONVERGED),
+            iterations=stats[:, compiled_qp.ST_ITERATIONS].reshape(batch).astype(int),
+            network_residual=stats[:, compiled_qp.ST_RESIDUAL].reshape(batch),
+        )
+
+    def restart(self, mask: np.ndarray | None = None) -> None:
+        """Drop the warm-start memory everywhere (``None``) or where ``mask`` ``(N,)`` is true."""
+        if mask is None:
+            self._warm[:] = False
+        else:
+            self._warm[mask] = False
+
+    def __call__(self, observation: np.ndarray, batch: tuple[int, ...]) -> np.ndarray | None:
+        """Actions ``(N, m)`` (float32) for observations ``(N, D)`` of batch shape ``batch`` (``()`` or
+        ``(N,)``), advancing the controller's neurons (kept with that batch shape).
+
+        Returns ``None`` (and changes nothing) when an observation holds a value that is not finite:
+        the controller's own path then reports the failure.
+        """
+        obs = observation if observation.flags.c_contiguous else np.ascontiguousarray(observation)
+        count, n = obs.shape[0], self._n
+        neurons = self.controller.neurons
+        u = neurons.value
+        if u is None or u.shape[:-1] != batch:
+            u = neurons.for_shape(batch + (n,))
+        if u is not self._neurons or self._memory.shape[0] != count:  # new neurons: no memory
+            self._memory = np.zeros((count, 2, n))
+            self._warm = np.zeros(count, dtype=bool)
+            self.stats = np.zeros((count, 5))
+            self._neurons = u
+        actions = np.empty((count, self.action_size), dtype=np.float32)
+        args = (obs, self.lay, self.parameters, self._coefficients, u if batch else u.reshape(1, n), self._memory,
+                self._warm, actions, self.stats)  # fmt: skip
+        if count < MIN_THREADED_BATCH:
+            done = self._kernel(*args, self._scratch, self._scratch_bool)
+        else:
+            if self._choice is None or self._choice.batch != count:
+                self._choice = KernelChoice(self._kernel, compiled_qp.annealing_policy_threaded, count)
+            threads = self._choice.threads()
+            if threads and self._scratch_rows.shape[0] != count:
+                self._scratch_rows = np.zeros((count, self._scratch.shape[0]))
+                self._scratch_bool_rows = np.zeros((count, self._scratch_bool.shape[0]), dtype=bool)
+            scratch = (self._scratch_rows, self._scratch_bool_rows) if threads else (self._scratch, self._scratch_bool)
+            done = self._choice(threads, *args, *scratch)
+        return actions if done else None

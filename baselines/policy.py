@@ -41,16 +41,17 @@ under the env's explicit joint integration).
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
-from baselines.annealing import AnnealingController, AnnealingNetwork
+from baselines.annealing import AnnealingController, AnnealingNetwork, AnnealingPolicy
 from baselines.classical import PseudoinverseController, ZeroController
 from baselines.dual_network import DualNetworkController
-from baselines.exact import EqualityController, QPController
+from baselines.exact import EqualityController, QPController, QPPolicy
 from baselines.formulations import DISCRETE_FEEDBACK_GAIN, Formulation, FormulationOptions, Scheme
 from baselines.results import Controller, ControlResult
 from pa10_gym.actions import ActionMap
@@ -152,9 +153,27 @@ class ControllerPolicy:
         self.layout = layout
         self.velocity_limits = limits
         self.action_map = action_map
-        self.last_result: ControlResult | None = None
         self.last_excursion: np.ndarray | None = None
+        self._last_result: ControlResult | None = None
+        self._compiled_result: tuple | None = None
         self._batch_shape: tuple[int, ...] | None = None
+        self._size = layout.size
+        #: The compiled path from observation to action, where the controller has one
+        #: (:class:`~baselines.annealing.AnnealingPolicy`, :class:`~baselines.exact.QPPolicy`); else ``None``.
+        self.compiled: AnnealingPolicy | QPPolicy | None = None
+        for compiled in (AnnealingPolicy, QPPolicy):
+            if compiled.supports(controller, layout, action_map):
+                self.compiled = compiled(controller, layout, limits, action_map)
+
+    @property
+    def last_result(self) -> ControlResult | None:
+        """The controller's :class:`~baselines.results.ControlResult` of the last call (built on first
+        access after a compiled call, from the same state, neurons and counts)."""
+        if self._last_result is None and self._compiled_result is not None:
+            observation, snapshot = self._compiled_result
+            kinematic = self.layout.decode(observation).kinematic_state()
+            self._last_result = self.compiled.control_result(self.controller.formulation(kinematic), snapshot)
+        return self._last_result
 
     @classmethod
     def from_env(cls, controller: Controller, env: Any) -> ControllerPolicy:
@@ -167,8 +186,39 @@ class ControllerPolicy:
         self.controller.reset()
         self._batch_shape = None
 
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
+    def _restart(self, batch: tuple[int, ...], episode_start: np.ndarray | None) -> None:
+        """Reset the controller for a new batch shape, or where ``episode_start`` is true."""
+        if batch != self._batch_shape:
+            self.controller.reset()
+            self._batch_shape = batch
+            return
+        if episode_start is None:
+            return
+        mask = episode_start if type(episode_start) is np.ndarray and episode_start.dtype == bool else None
+        mask = np.asarray(episode_start, dtype=bool) if mask is None else mask
+        count = math.prod(batch)
+        if not batch and mask.size == 1:
+            if mask.reshape(())[()]:
+                self.controller.reset()
+            return
+        if mask.size != count:
+            raise ShapeError(f"episode_start must have {count} entries, got {mask.shape}")
+        mask = mask.reshape(batch)
+        if batch == ():
+            if mask:
+                self.controller.reset()
+        elif mask.any():
+            self.controller.reset(mask)
+            if self.compiled is not None:
+                self.compiled.restart(mask.reshape(-1))
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
         """Normalised actions for observations.
 
         Args:
@@ -184,29 +234,25 @@ class ControllerPolicy:
             clipped: entries beyond [-1, 1] are the controller's own excursion past the velocity
             limits (the env clips and counts them).
         """
-        obs = np.asarray(observation)
+        obs = observation if type(observation) is np.ndarray else np.asarray(observation)
+        size = self._size
         if obs.ndim not in (1, 2):
-            raise ShapeError(
-                f"observation must have shape ({self.layout.size},) or (N, {self.layout.size}), got {obs.shape}"
-            )
+            raise ShapeError(f"observation must have shape ({size},) or (N, {size}), got {obs.shape}")
+        if obs.shape[-1] != size or obs.dtype.kind != "f":
+            self.layout.decode(obs)  # the error naming the expected shape
+        batch = obs.shape[:-1]
+        self._restart(batch, episode_start)
+        if self.compiled is not None and obs.dtype == np.float32:  # the env's observations (others: float64 path)
+            actions = self.compiled(obs if obs.ndim == 2 else obs.reshape(1, size), batch)
+            if actions is not None:
+                self._compiled_result = (obs.copy(), self.compiled.snapshot())
+                self._last_result = None
+                self.last_excursion = self.compiled.excursion.reshape(batch)
+                return (actions if batch else actions[0]), state
         kinematic = self.layout.decode(obs).kinematic_state()
-        batch = kinematic.batch_shape
-        if batch != self._batch_shape:
-            self.controller.reset()
-            self._batch_shape = batch
-        elif episode_start is not None:
-            mask = np.asarray(episode_start, dtype=bool)
-            if mask.size != int(np.prod(batch, dtype=int)):
-                raise ShapeError(f"episode_start must have {int(np.prod(batch, dtype=int))} entries, got {mask.shape}")
-            mask = mask.reshape(batch)
-            if batch == ():
-                if mask:
-                    self.controller.reset()
-            elif mask.any():
-                self.controller.reset(mask)
         result = self.controller(kinematic)
         scaled = result.joint_velocity / self.velocity_limits
-        self.last_result = result
+        self._last_result, self._compiled_result = result, None
         self.last_excursion = np.maximum(np.max(np.abs(scaled), axis=-1) - 1.0, 0.0)
         if self.action_map is not None:
             scaled = self.action_map.action(result.joint_velocity, kinematic.q)
