@@ -1,7 +1,10 @@
 """Scoring suites: every controller and agent on the same scenarios, with the metrics of :mod:`pa10_gym.scoring`.
 
-A suite is an env id; episode ``k`` of a suite evaluated with seed ``S`` resets with scenario
-seed ``S + k``, so the same seeds give the same scenarios for every policy. The default ``S`` is
+A suite is an env id with its settings (:class:`pa10_gym.suites.Suite`): :data:`SUITES` holds the v2
+suites of :data:`pa10_gym.suites.V2_SUITES` under their names (``paper``, ``random``, ``moving`` and one
+per handicap, e.g. ``model-error``) and the v1 ones as ``paper-v1``, ``random-v1``, ``moving-v1``.
+Episode ``k`` of a suite evaluated with seed ``S`` resets with scenario seed ``S + k``, so the same
+seeds give the same scenarios for every policy. The default ``S`` is
 :data:`~agents.config.TEST_SEED`, disjoint from training and validation seeds.
 """
 
@@ -14,7 +17,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from agents.config import TEST_SEED
@@ -23,6 +25,7 @@ from agents.registry import make_named_policy
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_text
 from pa10_gym.scoring import METRICS, EpisodeMetrics, PredictPolicy, episode_metrics, run_episode, summarize
+from pa10_gym.suites import V1_SUITES, V2_SUITES, Suite
 
 __all__ = [
     "SUITES",
@@ -32,8 +35,8 @@ __all__ = [
     "write_suite_result",
 ]
 
-#: Suite name -> env id.
-SUITES: dict[str, str] = {"paper": "PA10Avoid-v1", "random": "PA10AvoidRandom-v1", "moving": "PA10AvoidMoving-v1"}
+#: Suite name -> suite: the v2 suites by name (the default), the v1 ones as ``<name>-v1``.
+SUITES: dict[str, Suite] = {**V2_SUITES, **{f"{name}-v1": suite for name, suite in V1_SUITES.items()}}
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,7 @@ def evaluate_policy(
         raise ConfigurationError(f"suite must be one of {tuple(SUITES)}, got {suite!r}")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ConfigurationError(f"episodes must be an integer >= 1, got {episodes!r}")
-    env = gym.make(SUITES[suite])
+    env = SUITES[suite].make()
     policy = policy if policy is not None else make_named_policy(name, env, seed=0)
     seeds = tuple(seed + k for k in range(episodes))
     shown = progress(seeds, description=f"{policy_label(name)} on {suite}")
@@ -91,7 +94,7 @@ def evaluate_policy(
     env.close()
     summary = summarize(list(metrics))
     summary["collision_rate"] = dict(summary["collision"])
-    return SuiteResult(name, suite, SUITES[suite], seeds, metrics, summary)
+    return SuiteResult(name, suite, SUITES[suite].env_id, seeds, metrics, summary)
 
 
 def _finite(value: Any) -> Any:

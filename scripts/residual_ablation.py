@@ -32,6 +32,7 @@ from agents.training.loop import train
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json, write_text
 from pa10_gym.scoring import METRICS
+from pa10_gym.suites import V1_SUITES
 
 #: First scenario seed of the ablation's scoring (validation range, after every run's own block).
 ABLATION_SEED = VALIDATION_SEED + 900_000
@@ -71,7 +72,7 @@ def run_setting(scale: float, observe: bool, seed: int, args, log=print) -> dict
     train(TrainConfig.from_dict({**config, "out": str(out)}), overwrite=True)
     training_s = time.time() - start
     scores = {
-        suite: score_policy(str(out / "model.zip"), suite, args.episodes, ABLATION_SEED, 50)["metrics"]
+        suite: score_policy(str(out / "model.zip"), V1_SUITES[suite], args.episodes, ABLATION_SEED, 50)["metrics"]
         for suite in SUITES
     }
     result = {"key": key, "identity": identity, "scale": scale, "observe_base_action": observe, "seed": seed}
@@ -87,7 +88,9 @@ def base_scores(args, log=print) -> dict:
     cache = Path(args.docs) / "scores" / f"dann-{_key(identity)}.json"
     if cache.is_file():
         return json.loads(cache.read_text())
-    scores = {suite: score_policy("dann", suite, args.episodes, ABLATION_SEED, 50)["metrics"] for suite in SUITES}
+    scores = {
+        suite: score_policy("dann", V1_SUITES[suite], args.episodes, ABLATION_SEED, 50)["metrics"] for suite in SUITES
+    }
     result = {"identity": identity, "suites": scores}
     write_json(cache, result)
     log(f"dann: scored, wrote {cache}")

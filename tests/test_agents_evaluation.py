@@ -109,14 +109,14 @@ def test_evaluate_is_deterministic_for_a_fixed_seed(tmp_path):
         rows = list(csv.DictReader(handle))
     assert [int(r["seed"]) for r in rows] == [41, 42] and set(METRICS) <= set(rows[0])
     summary = json.loads(summary_path.read_text())
-    assert summary["env_id"] == SUITES["random"] and summary["episodes"] == 2
+    assert summary["env_id"] == SUITES["random"].env_id and summary["episodes"] == 2
     assert summary["summary"]["collision_rate"]["mean"] in (0.0, 0.5, 1.0)
 
 
 def test_same_seed_same_scenario_for_every_policy():
     from pa10_gym.scoring import RandomPolicy
 
-    env = gym.make(SUITES["moving"])
+    env = SUITES["moving"].make()
     still, _ = run_episode(env, make_policy("zero", env), seed=5, max_steps=50)
     moving, _ = run_episode(env, RandomPolicy(seed=3), seed=5, max_steps=50)
     other, _ = run_episode(env, make_policy("zero", env), seed=6, max_steps=50)
