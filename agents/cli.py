@@ -278,9 +278,12 @@ def _add_retired(sub) -> None:
 def cmd_study(args: argparse.Namespace) -> int:
     """Run a study (see :mod:`agents.study`): its missing trials, then its statistics, figures and document."""
     from agents.study.config import load_study_config
-    from agents.study.runner import run_study
+    from agents.study.runner import plan, run_study
 
     config = load_study_config(args.config)
+    if args.plan:
+        print("\n".join(plan(config, Path(args.docs))))
+        return 0
     run_study(config, Path(args.out), Path(args.docs), args.address, _command(args), log=lambda t: print(t, flush=True))
     return 0
 
@@ -294,6 +297,9 @@ def _add_study(sub) -> None:
         "--address",
         default=None,
         help="address of a running Ray cluster whose nodes have pa10-gym installed (default: a local Ray)",
+    )
+    p.add_argument(
+        "--plan", action="store_true", help="list the trials, how many are cached and what the rest cost; run nothing"
     )
     p.set_defaults(func=cmd_study)
 

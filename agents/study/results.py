@@ -45,6 +45,7 @@ __all__ = [
     "content_digest",
     "episode_bounds",
     "read_result",
+    "seeds_of",
     "stored_metrics",
     "write_result",
 ]
@@ -125,7 +126,7 @@ class ScoreSet:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ScoreSet:
         """The score set of :meth:`to_dict`'s output."""
-        return cls(data["name"], data["env_id"], data["settings"], data["task"], _seeds(data["seeds"]))
+        return cls(data["name"], data["env_id"], data["settings"], data["task"], seeds_of(data["seeds"]))
 
     @property
     def key(self) -> str:
@@ -135,7 +136,8 @@ class ScoreSet:
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _seeds(value: Any) -> tuple[int, ...]:
+def seeds_of(value: Any) -> tuple[int, ...]:
+    """The seeds of :meth:`ScoreSet.seeds_dict`'s output."""
     if isinstance(value, dict):
         return tuple(range(int(value["first"]), int(value["first"]) + int(value["count"])))
     return tuple(int(s) for s in value)

@@ -1,37 +1,41 @@
 """``pa10-gym study``: run a study's trials as Ray Tune trials, then write its statistics, figures and document.
 
-1. The trials (:func:`~agents.study.trials.study_trials`: agent x training seed, a
-   controller with one "seed") whose result file is not yet under ``<docs>/study/trials``
-   run as the trials of one Ray Tune experiment, on a local Ray (``num_cpus=2``, no dashboard)
-   or on the cluster at ``address``. ``out`` is Tune's storage path: the state of each
-   invocation's experiment (``<out>/study-<UTC time>-<hash>``) and the training runs
-   (``<out>/runs``) live there. Finished trials are skipped by their cached result files, so a
-   study killed at any point and started again loses no finished trial and retrains nothing
-   that finished; a trial killed during its training resumes it from the run's last checkpoint
-   where the training method can resume.
+1. The trials (:func:`~agents.study.trials.study_trials`) whose result file is not yet under
+   ``<docs>/study/trials`` run as the trials of one Ray Tune experiment, on a local Ray
+   (``num_cpus=2``, no dashboard) or on the cluster at ``address``. ``out`` is Tune's storage path
+   and the trials' work folder: the state of each invocation's experiment
+   (``<out>/study-<UTC time>-<hash>``), the training runs (``<out>/runs``), the wall-time ledgers
+   of the trainings (``<out>/attempts``) and every score set already scored (``<out>/scores``).
+   Finished trials are skipped by their result files, so a study killed at any point and started
+   again with the same ``out`` loses no finished trial, retrains nothing that finished, resumes an
+   interrupted training from its last checkpoint, keeps the wall time that training had spent, and
+   rescores no score set that was done.
 2. The results give ``<docs>/study.json`` (:func:`~agents.study.analysis.study_json`), the
    figures (``<docs>/study/*.png``) and ``<docs>/comparison.md``.
 
-Each step only reads the files of the step before, so the document regenerates on a fresh
-clone from the committed result files alone. A ``docs`` folder holding another study's document
-is refused before anything runs (:func:`check_docs_folder`): a smoke or quick study cannot
-replace the published one.
+Each step only reads the files of the step before, so the document regenerates on a fresh clone
+from the committed result files alone. A ``docs`` folder holding another study's document is
+refused before anything runs (:func:`check_docs_folder`), and so is a study whose budgets are
+provisional (``[study] budgets = "provisional"``) while it has trials to run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import time
 from pathlib import Path
 from typing import Any
 
-from agents.study.config import StudyConfig, Trial
-from agents.study.trials import load_result, run_trial, study_trials
+import pa10_gym.files
+from agents.study.config import StudyConfig
+from agents.study.trainers import TRAINERS
+from agents.study.trials import Trial, load_result, run_trial, study_trials
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import OutputError, check_output_folder, write_json
 
-__all__ = ["EXPERIMENT_PREFIX", "check_docs_folder", "run_study", "run_trials", "write_outputs"]
+__all__ = ["EXPERIMENT_PREFIX", "check_docs_folder", "plan", "run_study", "run_trials", "write_outputs"]
 
 #: Name prefix of the Tune experiments under ``out``.
 EXPERIMENT_PREFIX = "study-"
@@ -39,12 +43,22 @@ EXPERIMENT_PREFIX = "study-"
 LOCAL_CPUS = 2
 
 
-def _tune_trial(config: dict[str, Any], results: str, runs: str) -> None:
+def _ray_context() -> dict[str, Any]:
+    """The Ray cluster a trial runs on: its session, temp folder and node."""
+    import ray
+
+    context = ray.get_runtime_context()
+    return {"ray": {"session": context.get_session_name(), "temp_dir": context.get_temp_dir(),
+                    "node_id": context.get_node_id()}}  # fmt: skip
+
+
+def _tune_trial(config: dict[str, Any], results: str, work: str) -> None:
     """The Tune trainable: run one trial (cached, trained or resumed) and report its wall times."""
     from ray import tune
 
     trial = Trial.from_dict(config["trial"])
-    result = run_trial(trial, Path(results), Path(runs), log=lambda text: print(text, flush=True))
+    log = lambda text: print(text, flush=True)  # noqa: E731
+    result = run_trial(trial, Path(results), Path(work), log=log, context=_ray_context())
     training = result["training"] or {}
     tune.report(
         {"score_wall_time_s": result["score_wall_time_s"], "train_wall_time_s": training.get("wall_time_s", 0.0)}
@@ -82,8 +96,8 @@ def run_trials(pending: list[Trial], out: Path, results: Path, address: str | No
                     os.environ["PYTHONPATH"] = previous
     try:
         trainable = tune.with_resources(
-            tune.with_parameters(_tune_trial, results=str(results.resolve()), runs=str((out / "runs").resolve())),
-            {"cpu": 1},
+            tune.with_parameters(_tune_trial, results=str(results.resolve()), work=str(out.resolve())),
+            lambda config: {"cpu": int(config["trial"]["cpus"])},
         )
         name = f"{EXPERIMENT_PREFIX}{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-{_digest(pending)}"
         tuner = tune.Tuner(
@@ -133,25 +147,70 @@ def check_docs_folder(config: StudyConfig, docs: Path) -> None:
         raise OutputError(f"--docs {docs} holds {what}; study {config.name!r} must not replace it: give another --docs")
 
 
+def _output_lock(folder: Path):
+    """The lock of an output folder: :func:`pa10_gym.files.output_lock` where the package has it."""
+    lock = getattr(pa10_gym.files, "output_lock", None)
+    return lock(folder) if lock is not None else contextlib.nullcontext()
+
+
+def plan(config: StudyConfig, docs: Path) -> list[str]:
+    """Lines on what running the study would do: its trials, how many are cached, what the rest cost.
+
+    Per learned policy the env steps to train (seeds x budget); per kind of trial the episodes to
+    score; nothing is run.
+    """
+    trials = study_trials(config)
+    results_dir = Path(docs) / "study" / "trials"
+    cached = {t.key for t in trials if load_result(t, results_dir) is not None}
+    pending = [t for t in trials if t.key not in cached]
+    lines = [
+        f"study {config.name}: {len(trials)} trials ({sum(t.kind == 'learned' for t in trials)} learned, "
+        f"{sum(t.kind == 'controller' for t in trials)} controllers, {sum(t.kind == 'sweep' for t in trials)} "
+        f"sweeps), {len(cached)} cached, {len(pending)} to run; budgets {config.budgets}"
+    ]
+    steps: dict[str, list[int]] = {}
+    for t in pending:
+        if t.kind == "learned":
+            steps.setdefault(t.policy, []).append(TRAINERS[t.trainer].total_steps(t.train_config))
+    for name, values in steps.items():
+        lines.append(f"  train {name}: {len(values)} seeds x {values[0]:,} env steps = {sum(values):,}")
+    for kind in ("learned", "controller", "sweep"):
+        episodes = sum(len(s.seeds) for t in pending if t.kind == kind for s in (*t.scores, *t.validation))
+        if episodes:
+            lines.append(f"  score {kind} trials: {episodes:,} episodes")
+    return lines
+
+
 def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = None, command: str = "",
               log=print) -> Path:  # fmt: skip
-    """Run the study's missing trials, then write its outputs; the document's path (see the module docstring)."""
+    """Run the study's missing trials, then write its outputs; the document's path (see the module docstring).
+
+    Raises:
+        OutputError: for an unusable folder, or a ``docs`` folder holding another study's document.
+        ConfigurationError: for provisional budgets with trials to run, a refused cached result, or failed trials.
+    """
     start = time.time()
     out = check_output_folder(out, "--out")
     docs = check_output_folder(docs, "--docs")
-    check_docs_folder(config, docs)
-    results_dir = docs / "study" / "trials"
-    trials = study_trials(config)
-    pending = [t for t in trials if load_result(t, results_dir) is None]
-    log(f"study {config.name}: {len(trials)} trials, {len(trials) - len(pending)} cached, {len(pending)} to run")
-    if pending:
-        run_trials(pending, Path(out), results_dir, address, log)
-    results: dict[str, list[dict[str, Any]]] = {}
-    for trial in trials:
-        result = load_result(trial, results_dir)
-        if result is None:
-            raise OutputError(f"trial {trial.label} finished without its result file in {results_dir}")
-        results.setdefault(trial.agent, []).append(result)
-    path = write_outputs(config, results, docs, command, time.time() - start)
+    with _output_lock(docs):
+        check_docs_folder(config, docs)
+        results_dir = docs / "study" / "trials"
+        trials = study_trials(config)
+        pending = [t for t in trials if load_result(t, results_dir) is None]
+        log(f"study {config.name}: {len(trials)} trials, {len(trials) - len(pending)} cached, {len(pending)} to run")
+        if pending and config.budgets != "final":
+            raise ConfigurationError(
+                f"study {config.name!r} has budgets = {config.budgets!r} in {config.source}: fill in every budget "
+                "marked as a placeholder, then set [study] budgets = 'final' (nothing was run)"
+            )
+        if pending:
+            run_trials(pending, Path(out), results_dir, address, log)
+        results: dict[str, list[dict[str, Any]]] = {}
+        for trial in trials:
+            result = load_result(trial, results_dir)
+            if result is None:
+                raise OutputError(f"trial {trial.label} finished without its result file in {results_dir}")
+            results.setdefault(trial.policy, []).append(result)
+        path = write_outputs(config, results, docs, command, time.time() - start)
     log(f"wrote {docs / 'study.json'}, {path} and the figures in {docs / 'study'}")
     return path

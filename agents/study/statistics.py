@@ -336,9 +336,10 @@ def _resampled_statistic(matrix: np.ndarray, statistic, reps: int, rng: np.rando
 
 
 def _iqm_rows(stack: np.ndarray) -> np.ndarray:
-    from rliable import metrics
+    """rliable's ``aggregate_iqm`` (scipy's ``trim_mean`` at 25 %) of each row of a ``(B, N)`` stack."""
+    from scipy.stats import trim_mean
 
-    return np.array([metrics.aggregate_iqm(row) for row in stack])
+    return np.asarray(trim_mean(stack, 0.25, axis=1), dtype=float)
 
 
 def iqm_interval(scores: Any, reps: int, seed: int) -> Interval:

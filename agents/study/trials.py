@@ -76,6 +76,9 @@ __all__ = [
     "score_policy",
     "score_set",
     "study_trials",
+    "sweep_name",
+    "sweep_sets",
+    "validation_name",
 ]
 
 #: Kinds of trial.
@@ -232,7 +235,8 @@ def _suite_set(suite: Suite, first: int, episodes: int, name: str | None = None)
     return ScoreSet(name or suite.name, suite.env_id, dict(suite.settings), "env", range(first, first + episodes))
 
 
-def _sweep_name(argument: str, size: Any) -> str:
+def sweep_name(argument: str, size: Any) -> str:
+    """The name of a sweep's score set: ``<argument>=<size as JSON>``."""
     return f"{argument}={json.dumps(size)}"
 
 
@@ -242,7 +246,7 @@ def sweep_sets(study: StudyConfig, handicap: str) -> tuple[ScoreSet, ...]:
     base = study.suite(sweep.base)
     return tuple(
         ScoreSet(
-            _sweep_name(sweep.argument, size),
+            sweep_name(sweep.argument, size),
             base.env_id,
             {**base.settings, sweep.argument: size},
             "env",
