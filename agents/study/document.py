@@ -178,9 +178,11 @@ def suite_paragraph(analysis: StudyAnalysis, suite: str) -> str:
         residual = [n for n in learned if AGENTS[analysis.config.policy(n).agent].mode == "residual"]
         if residual:
             won = [n for n in residual if n in better]
+            lost = [n for n in residual if n not in won]
             parts.append(
-                f"Of the residual policies (a correction of the DANN) scored here, {_names(won)} beat "
-                f"{code(ref_name)}; {_names([n for n in residual if n not in won])} do not."
+                f"Of the residual policies (a correction of the DANN) scored here, {_names(won)} "
+                f"beat{'s' if len(won) == 1 else ''} {code(ref_name)}"
+                + (f"; {_names(lost)} {'does' if len(lost) == 1 else 'do'} not." if lost else ".")
             )
     controllers = [p.name for p in config.policies if not p.learned and p.name != ref_name]
     better_c = [n for n in controllers if rows[n].verdicts["return"] == "better"]

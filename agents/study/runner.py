@@ -95,14 +95,22 @@ def run_trials(pending: list[Trial], out: Path, results: Path, address: str | No
                 else:
                     os.environ["PYTHONPATH"] = previous
     try:
+        cpus = {t.cpus for t in pending}
+        if len(cpus) == 1:
+            resources: Any = {"cpu": cpus.pop()}
+        else:
+
+            def resources(config: dict[str, Any]):
+                return tune.PlacementGroupFactory([{"CPU": int(config["trial"]["cpus"])}])
+
         trainable = tune.with_resources(
-            tune.with_parameters(_tune_trial, results=str(results.resolve()), work=str(out.resolve())),
-            lambda config: {"cpu": int(config["trial"]["cpus"])},
+            tune.with_parameters(_tune_trial, results=str(results.resolve()), work=str(out.resolve())), resources
         )
         name = f"{EXPERIMENT_PREFIX}{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-{_digest(pending)}"
         tuner = tune.Tuner(
             trainable,
             param_space={"trial": tune.grid_search([t.to_dict() for t in pending])},
+            tune_config=tune.TuneConfig(reuse_actors=True),  # one process per CPU: imports and compiled code once
             run_config=tune.RunConfig(storage_path=str(out.resolve()), name=name, verbose=1),
         )
         grid = tuner.fit()
