@@ -205,3 +205,95 @@ def test_cvar_interval_brackets_a_known_tail():
 
     coverage = _coverage(draw, lambda d, k: cvar_interval(d, 300, k), -(1.0 + np.log(10.0)), 200)
     assert coverage >= 0.85, coverage
+
+
+# ---------------------------------------------------------------------------------------------- rliable's forms kept
+def test_wilson_interval_matches_known_values():
+    low, high = wilson_interval(1, 20)
+    assert low == pytest.approx(0.00889, abs=5e-5) and high == pytest.approx(0.23611, abs=5e-5)
+    assert wilson_interval(0, 20) == (0.0, pytest.approx(0.16113, abs=5e-5))
+    low, high = wilson_interval(20, 20)
+    assert high == 1.0 and low == pytest.approx(1 - 0.16113, abs=5e-5)
+
+
+def test_wilson_interval_is_the_score_test_inversion():
+    """The interval's ends are the p at which the score statistic |p_hat - p| / sqrt(p (1 - p) / n) is z."""
+    n, k, z = 37, 9, 1.959963984540054
+    for p in wilson_interval(k, n):
+        assert abs(k / n - p) / np.sqrt(p * (1 - p) / n) == pytest.approx(z, rel=1e-9)
+
+
+@pytest.mark.parametrize(("successes", "n"), [(-1, 5), (6, 5), (0, 0), (1.5, 5), (True, 5)])
+def test_wilson_interval_rejects_bad_counts(successes, n):
+    with pytest.raises(ConfigurationError, match=r"successes|n must"):
+        wilson_interval(successes, n)
+
+
+def test_a_controllers_rate_interval_is_wilsons():
+    events = np.zeros((1, 40), bool)
+    events[0, :7] = True
+    _, interval, deff = clustered_rate(events, 500, 0)
+    assert deff == pytest.approx(1.0, abs=0.25)  # one run: the bootstrap's variance is the binomial one
+    low, high = wilson_interval(7, 40)
+    assert interval.low == pytest.approx(low, abs=0.02) and interval.high == pytest.approx(high, abs=0.02)
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    values = np.random.default_rng(0).normal(size=(4, 25))
+    ordered = np.sort(values.ravel())
+    assert iqm(values) == pytest.approx(ordered[25:75].mean(), rel=1e-12)
+
+
+def test_stratified_resamples_keep_runs_within_scenarios():
+    from agents.study.statistics import stratified_resamples
+
+    rng = np.random.default_rng(1)
+    matrix = np.arange(12.0).reshape(3, 4)  # entry = 4 * run + scenario
+    runs, tasks = stratified_resamples(rng, 3, 4, 50)
+    sample = matrix[runs, tasks]
+    assert sample.shape == (50, 3, 4)
+    assert np.all(np.ptp(sample % 4, axis=1) == 0)
+
+
+def test_bootstrap_interval_is_seeded_and_a_point_for_constant_scores():
+    data = np.random.default_rng(3).normal(size=(3, 30))
+    assert bootstrap_interval(data, "iqm", 300, 7) == bootstrap_interval(data, "iqm", 300, 7)
+    constant = bootstrap_interval(np.full((2, 5), 4.0), "iqm", 100, 0)
+    assert (constant.low, constant.value, constant.high) == (4.0, 4.0, 4.0)
+    with pytest.raises(ConfigurationError, match="statistic"):
+        bootstrap_interval(data, "median", 100, 0)
+    with pytest.raises(ConfigurationError, match="finite"):
+        bootstrap_interval(np.array([[1.0, np.nan]]), "mean", 100, 0)
+    assert mean_interval(data, 300, 7) == mean_interval(data, 300, 7)
+
+
+def test_stratified_poi_interval_matches_rliable():
+    from rliable import metrics
+
+    from agents.study.statistics import probability_of_improvement_interval
+
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(0.3, 1.0, size=(5, 20)), rng.normal(0.0, 1.0, size=(3, 20))
+    y[:, :3] = np.round(y[:, :3])
+    x[:2, :3] = y[:2, :3]  # some ties
+    assert probability_of_improvement(x, y) == pytest.approx(metrics.probability_of_improvement(x, y), rel=1e-12)
+    interval = probability_of_improvement_interval(x, y, 200, 1)
+    assert interval.low <= interval.value <= interval.high
+
+
+def test_performance_profile_is_the_fraction_above_each_threshold():
+    from agents.study.statistics import performance_profile
+
+    scores = np.array([[0.0, 1.0, 2.0, 3.0]])
+    profile, band = performance_profile(scores, [-1.0, 0.5, 2.5, 4.0], 200, seed=0)
+    np.testing.assert_allclose(profile, [1.0, 0.75, 0.25, 0.0])
+    assert band.shape == (2, 4) and np.all(band[0] <= profile + 1e-12) and np.all(profile <= band[1] + 1e-12)
+
+
+def test_separation_speaks_only_where_intervals_separate():
+    from agents.study.statistics import separation
+
+    a, b = Interval(2.0, 1.5, 2.5), Interval(1.0, 0.5, 1.4)
+    assert separation(a, b) == "better" and separation(b, a) == "worse"
+    assert separation(a, b, higher_is_better=False) == "worse"
+    assert separation(a, Interval(1.6, 1.0, 1.6)) == "cannot tell"
