@@ -100,6 +100,7 @@ def _killed_and_restarted(root: Path):
     Returns:
         ``(out, docs, {result path: (bytes, mtime) of the results finished before the kill}, interrupted trials)``.
     """
+    root.mkdir(parents=True, exist_ok=True)
     out, docs = root / "out", root / "docs"
     results = docs / "study" / "trials"
     trials = [t for t in study_trials(load_study_config(SMOKE)) if t.kind == "learned"]

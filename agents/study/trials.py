@@ -93,21 +93,30 @@ def _hash(data: Any, length: int = 12) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:length]
 
 
+#: Source files that read results but never make one: left out of :func:`code_hash`.
+PRESENTATION = (
+    "agents/cli.py",
+    *(f"agents/study/{name}.py" for name in ("__init__", "analysis", "config", "document", "figures", "runner",
+                                             "statistics")),
+)  # fmt: skip
+
+
 @functools.cache
 def code_hash() -> str:
     """Hash of the source files that train and score a policy, part of every trial's key.
 
-    Every ``.py`` file of ``pa10_gym``, ``baselines`` and ``agents`` but the study's own package and
-    the command line (``agents/study/``, ``agents/cli.py``), so that a change of the env, a
-    controller or a training method invalidates the cached results, and a change of the document
-    does not.
+    Every ``.py`` file of ``pa10_gym``, ``baselines`` and ``agents`` but those that only read results
+    (:data:`PRESENTATION`: the command line, the study's file reader, statistics, document and figures),
+    so that a change of the env, a controller, a training method, a trainer, the scoring or the
+    result files invalidates the cached results, and a change of the document does not. (A study
+    file's values enter the keys through the trials themselves.)
     """
     root = Path(__file__).resolve().parents[2]
     digest = hashlib.sha256()
     for package in ("pa10_gym", "baselines", "agents"):
         for path in sorted((root / package).rglob("*.py")):
             relative = path.relative_to(root).as_posix()
-            if relative.startswith("agents/study/") or relative == "agents/cli.py":
+            if relative in PRESENTATION:
                 continue
             digest.update(relative.encode() + b"\0" + path.read_bytes().replace(b"\r\n", b"\n") + b"\0")
     return digest.hexdigest()[:12]
