@@ -148,6 +148,7 @@ class Curve:
         score: ``(seeds, P)`` normalised validation score, each seed against the reference and anchor on its
             own validation seeds (``None`` where the reference does not beat the anchor there).
         reference_level, anchor_level: the reference's and anchor's mean return on these seeds.
+        env: ``{"env_id", "settings", "task"}`` of the validation episodes (what the trainer validates on).
     """
 
     policy: str
@@ -158,6 +159,7 @@ class Curve:
     score: np.ndarray | None
     reference_level: float | None
     anchor_level: float | None
+    env: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -350,6 +352,7 @@ def _curve(config: StudyConfig, policy, trials: list[dict], results: dict[str, l
         elif score_rows is not None:
             score_rows.append((returns - zero) / (ref - zero))
     known = None not in ref_levels
+    env = {k: trials[0]["training"]["validation"][k] for k in ("env_id", "settings", "task")}
     return Curve(
         policy=policy.name,
         validation=name,
@@ -359,6 +362,7 @@ def _curve(config: StudyConfig, policy, trials: list[dict], results: dict[str, l
         score=np.array(score_rows) if score_rows is not None else None,
         reference_level=float(np.mean(ref_levels)) if known else None,
         anchor_level=float(np.mean(zero_levels)) if known else None,
+        env=env,
     )
 
 

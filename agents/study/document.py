@@ -253,11 +253,16 @@ def _parity_section(analysis: StudyAnalysis) -> list[str]:
             if curve.reference_level is not None
             else "the reference's level on these scenarios is not known"
         )
+        env = curve.env
+        where = f"{code(env['env_id'])}, {_settings(env['settings'])}, task {code(env['task'])}" if env else "?"
+        budgets = (
+            f"at the same number of env steps ({_steps(parity.steps)}, the smallest final budget among them) and at "
+            f"the same training wall time ({_minutes(parity.wall_s)}, the shortest)"
+        )
         parts.append(
             f"Policies trained on {code(distribution)} by trainer {code(trainer)}, on their validation scenarios "
-            f"({levels}): at the same number of env steps ({_steps(parity.steps)}, the smallest final budget among "
-            f"them) and at the same training wall time ({_minutes(parity.wall_s)}, the shortest), the normalised "
-            "validation score of each (mean over seeds, at its last evaluation within the budget):\n"
+            f"({where}: what the trainer validates on; {levels}): {budgets}, the normalised validation score of "
+            "each (mean over seeds, at its last evaluation within the budget):\n"
         )
         lines = [
             f"| policy | at {_steps(parity.steps)} env steps | at {_minutes(parity.wall_s)} of training (at env steps) "
