@@ -284,7 +284,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.plan:
         print("\n".join(plan(config, Path(args.docs))))
         return 0
-    run_study(config, Path(args.out), Path(args.docs), args.address, _command(args), log=lambda t: print(t, flush=True))
+    run_study(config, Path(args.out), Path(args.docs), args.address, _command(args), log=lambda t: print(t, flush=True),
+              commit=args.commit)  # fmt: skip
     return 0
 
 
@@ -301,6 +302,7 @@ def _add_study(sub) -> None:
     p.add_argument(
         "--plan", action="store_true", help="list the trials, how many are cached and what the rest cost; run nothing"
     )
+    p.add_argument("--commit", action="store_true", help="git-commit each trial's result file as the trial finishes")
     p.set_defaults(func=cmd_study)
 
 

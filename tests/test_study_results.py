@@ -171,3 +171,28 @@ def test_a_ledger_that_is_not_one_is_refused(tmp_path):
     path.write_text(json.dumps({"attempts": [{"wall_time_s": -1}]}))
     with pytest.raises(CachedResultError, match=r"ledger\.json is refused"):
         read_ledger(path)
+
+
+# ---------------------------------------------------------------------------------------------- --commit
+def test_a_result_is_committed_alone(tmp_path):
+    from agents.study.runner import check_git_folder, commit_result
+    from pa10_gym.files import OutputError
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(tmp_path), *args], capture_output=True, text=True, check=True).stdout
+
+    with pytest.raises(OutputError, match="inside a git work tree"):
+        check_git_folder(tmp_path)
+    git("init", "-q")
+    git("config", "user.email", "study@example.invalid")
+    git("config", "user.name", "study")
+    check_git_folder(tmp_path)
+    (tmp_path / "other.txt").write_text("staged, not the study's\n")
+    git("add", "other.txt")
+    result = tmp_path / "docs" / "study" / "trials" / "dann" / "seed-0-abc.json"
+    result.parent.mkdir(parents=True)
+    result.write_text("{}\n")
+    commit_result(result, "study tiny: trial dann/seed-0")
+    assert git("log", "--format=%s").strip() == "study tiny: trial dann/seed-0"
+    assert git("show", "--name-only", "--format=").split() == ["docs/study/trials/dann/seed-0-abc.json"]
+    assert git("diff", "--cached", "--name-only").split() == ["other.txt"]  # still staged, not committed

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,16 @@ from agents.study.trials import Trial, load_result, run_trial, study_trials
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import OutputError, check_output_folder, write_json
 
-__all__ = ["EXPERIMENT_PREFIX", "check_docs_folder", "plan", "run_study", "run_trials", "write_outputs"]
+__all__ = [
+    "EXPERIMENT_PREFIX",
+    "check_docs_folder",
+    "check_git_folder",
+    "commit_result",
+    "plan",
+    "run_study",
+    "run_trials",
+    "write_outputs",
+]
 
 #: Name prefix of the Tune experiments under ``out``.
 EXPERIMENT_PREFIX = "study-"
@@ -65,12 +75,62 @@ def _tune_trial(config: dict[str, Any], results: str, work: str) -> None:
     )
 
 
+def _git(folder: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=120)
+
+
+def check_git_folder(folder: Path) -> None:
+    """Refuse ``--commit`` where ``folder`` is not inside a git work tree.
+
+    Raises:
+        OutputError: naming the folder.
+    """
+    try:
+        done = _git(folder, "rev-parse", "--is-inside-work-tree")
+    except (OSError, subprocess.SubprocessError) as error:
+        raise OutputError(f"--commit needs git, which cannot be run here ({error})") from error
+    if done.returncode != 0 or done.stdout.strip() != "true":
+        raise OutputError(f"--commit needs --docs inside a git work tree, got {folder}")
+
+
+def commit_result(path: Path, message: str) -> None:
+    """``git add`` and ``git commit`` the one file ``path`` (other staged changes stay staged, uncommitted).
+
+    Raises:
+        OutputError: with git's message, where either command fails.
+    """
+    path = Path(path).resolve()
+    for args in (("add", "--", str(path)), ("commit", "--quiet", "-m", message, "--", str(path))):
+        done = _git(path.parent, *args)
+        if done.returncode != 0:
+            raise OutputError(f"git {args[0]} of {path} failed: {(done.stderr or done.stdout).strip()}")
+
+
+def _commit_callback(results: Path, study: str):
+    """A Tune callback that commits each finished trial's result file as soon as the trial completes."""
+    from ray import tune
+
+    from agents.study.trials import result_path
+
+    class CommitResults(tune.Callback):
+        def on_trial_complete(self, iteration, trials, trial, **info) -> None:
+            finished = Trial.from_dict(trial.config["trial"])
+            path = result_path(finished, results)
+            if path.is_file():
+                commit_result(path, f"study {study}: trial {finished.label}")
+
+    return CommitResults()
+
+
 def _digest(pending: list[Trial]) -> str:
     return hashlib.sha256("\n".join(sorted(t.key for t in pending)).encode()).hexdigest()[:8]
 
 
-def run_trials(pending: list[Trial], out: Path, results: Path, address: str | None, log=print) -> None:
+def run_trials(pending: list[Trial], out: Path, results: Path, address: str | None, log=print,
+               commit: str = "") -> None:  # fmt: skip
     """Run ``pending`` as the trials of one Ray Tune experiment stored under ``out`` (see the module docstring).
+
+    With ``commit`` (the study's name), each trial's result file is committed to git as soon as it is written.
 
     Raises:
         ConfigurationError: naming the trials that failed.
@@ -111,7 +171,12 @@ def run_trials(pending: list[Trial], out: Path, results: Path, address: str | No
             trainable,
             param_space={"trial": tune.grid_search([t.to_dict() for t in pending])},
             tune_config=tune.TuneConfig(reuse_actors=True),  # one process per CPU: imports and compiled code once
-            run_config=tune.RunConfig(storage_path=str(out.resolve()), name=name, verbose=1),
+            run_config=tune.RunConfig(
+                storage_path=str(out.resolve()),
+                name=name,
+                verbose=1,
+                callbacks=[_commit_callback(results, commit)] if commit else None,
+            ),
         )
         grid = tuner.fit()
         failed = [r for r in grid if r.error is not None]
@@ -190,8 +255,11 @@ def plan(config: StudyConfig, docs: Path) -> list[str]:
 
 
 def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = None, command: str = "",
-              log=print) -> Path:  # fmt: skip
+              log=print, commit: bool = False) -> Path:  # fmt: skip
     """Run the study's missing trials, then write its outputs; the document's path (see the module docstring).
+
+    With ``commit``, every trial's result file is committed to git as the trial finishes (``docs`` must
+    be inside a git work tree), so that a run cut off without warning has its finished trials in git.
 
     Raises:
         OutputError: for an unusable folder, or a ``docs`` folder holding another study's document.
@@ -200,6 +268,8 @@ def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = 
     start = time.time()
     out = check_output_folder(out, "--out")
     docs = check_output_folder(docs, "--docs")
+    if commit:
+        check_git_folder(docs)
     with _output_lock(docs):
         check_docs_folder(config, docs)
         results_dir = docs / "study" / "trials"
@@ -212,7 +282,7 @@ def run_study(config: StudyConfig, out: Path, docs: Path, address: str | None = 
                 "marked as a placeholder, then set [study] budgets = 'final' (nothing was run)"
             )
         if pending:
-            run_trials(pending, Path(out), results_dir, address, log)
+            run_trials(pending, Path(out), results_dir, address, log, commit=config.name if commit else "")
         results: dict[str, list[dict[str, Any]]] = {}
         for trial in trials:
             result = load_result(trial, results_dir)
