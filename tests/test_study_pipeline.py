@@ -25,6 +25,15 @@ ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "study-smoke.toml"
 #: Seconds a run of the smoke study may take on a loaded 2-core machine.
 RUN_TIMEOUT = 1500
+#: study.json's values and the keys of their intervals.
+INTERVALS = {
+    "return_mean": "return_mean_ci",
+    "return_iqm": "return_ci",
+    "return_cvar10": "return_cvar10_ci",
+    "collision_rate": "collision_ci",
+    "success_rate": "success_ci",
+    "cost_mean": "cost_ci",
+}
 
 
 def _env() -> dict[str, str]:
@@ -149,9 +158,8 @@ def _check_nothing_lost(docs: Path, finished: dict, interrupted: list) -> None:
         for suite in config.scored_on(policy):
             row = entry["suites"][suite]
             assert row["episodes"] == dict(config.suites)[suite] * len(policy.seeds)
-            for name in ("return_mean", "return_iqm", "return_cvar10", "collision_rate", "success_rate", "cost_mean"):
-                ci = row["return_ci"] if name == "return_iqm" else row[f"{name.rsplit('_', 1)[0]}_ci"]
-                assert ci[0] <= row[name] <= ci[1], (policy.name, suite, name)
+            for name, ci in INTERVALS.items():
+                assert row[ci][0] <= row[name] <= row[ci][1], (policy.name, suite, name)
         if policy.learned:
             assert entry["budget_steps"] == policy.total_steps and entry["budget_wall_s"] > 0
     interrupted_names = {t.policy for t in interrupted}
