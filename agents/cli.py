@@ -306,10 +306,14 @@ def _add_retired(sub) -> None:
 def cmd_study(args: argparse.Namespace) -> int:
     """Run a study (see :mod:`agents.study`): its missing trials, then its statistics, figures and document."""
     from agents.study.config import load_study_config
-    from agents.study.runner import run_study
+    from agents.study.runner import plan, run_study
 
     config = load_study_config(args.config)
-    run_study(config, Path(args.out), Path(args.docs), args.address, _command(args), log=lambda t: print(t, flush=True))
+    if args.plan:
+        print("\n".join(plan(config, Path(args.docs))))
+        return 0
+    run_study(config, Path(args.out), Path(args.docs), args.address, _command(args), log=lambda t: print(t, flush=True),
+              commit=args.commit)  # fmt: skip
     return 0
 
 
@@ -323,6 +327,10 @@ def _add_study(sub) -> None:
         default=None,
         help="address of a running Ray cluster whose nodes have pa10-gym installed (default: a local Ray)",
     )
+    p.add_argument(
+        "--plan", action="store_true", help="list the trials, how many are cached and what the rest cost; run nothing"
+    )
+    p.add_argument("--commit", action="store_true", help="git-commit each trial's result file as the trial finishes")
     p.set_defaults(func=cmd_study)
 
 
