@@ -17,7 +17,7 @@ torch = pytest.importorskip("torch")
 
 from agents.models.policy import load_policy  # noqa: E402
 from agents.parallel import ParallelConfig, train_parallel  # noqa: E402
-from agents.parallel.config import PARALLEL_AGENTS  # noqa: E402
+from agents.parallel.config import PARALLEL_AGENTS, PARALLEL_DEFAULTS, PARALLEL_V2_DEFAULTS, agent_defaults  # noqa: E402
 from agents.parallel.train import latest_checkpoint  # noqa: E402
 from agents.parallel.vec import env_task  # noqa: E402
 from agents.registry import make_named_policy  # noqa: E402
@@ -71,6 +71,26 @@ def test_defaults_follow_the_large_batch_recipe():
     )
     assert ParallelConfig(agent="sac-residual").agent_options["burn_in_steps"] == 50_000
     assert ParallelConfig(agent="ppo-residual").residual_scale == 0.05
+
+
+def test_v2_ids_get_the_v2_ppo_defaults_and_v1_ids_keep_theirs():
+    v1 = ParallelConfig(agent="ppo", env_id="PA10AvoidRandom-v1")
+    assert v1.log_std_init == -3.0 and v1.hyperparameters["gamma"] == 0.99 and v1.hyperparameters["n_steps"] == 32
+    v2 = ParallelConfig(agent="ppo", env_id="PA10AvoidRandom-v2")
+    assert v2.log_std_init == PARALLEL_V2_DEFAULTS["ppo"]["log_std_init"] == -0.5
+    assert v2.hyperparameters["gamma"] == 0.8 and v2.hyperparameters["n_steps"] == 16
+    assert v2.hyperparameters["batch_size"] == 1024 * 16 // 4 and v2.hyperparameters["learning_rate"] == 1e-3
+    explicit = ParallelConfig(
+        agent="ppo", env_id="PA10AvoidMoving-v2", log_std_init=-1.0, hyperparameters={"gamma": 0.9}
+    )
+    assert explicit.log_std_init == -1.0 and explicit.hyperparameters["gamma"] == 0.9
+    assert explicit.hyperparameters["n_steps"] == 16
+    # the other agents keep their defaults on v2 ids
+    residual = ParallelConfig(agent="ppo-residual", env_id="PA10AvoidRandom-v2")
+    assert residual.log_std_init == -1.0 and residual.hyperparameters["gamma"] == 0.99
+    assert agent_defaults("sac", "PA10AvoidRandom-v2") == PARALLEL_DEFAULTS["sac"]
+    assert PARALLEL_DEFAULTS["ppo"]["hyperparameters"]["gamma"] == 0.99  # the table itself is left as it was
+    assert ParallelConfig.from_dict(v2.to_dict()) == v2
 
 
 @pytest.mark.parametrize(

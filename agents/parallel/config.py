@@ -18,6 +18,15 @@ training and of FastTD3 / parallel SAC off-policy training, sized for a 2-core C
   ``exp(-3) = 0.05`` of the velocity limits, below the DANN's typical |action| on the first joints
   (issue 20); ``ppo-residual`` is the named agent's residual (scale 0.05, base unseen) at std
   ``exp(-1)``.
+- ``ppo`` on v2 ids (``PA10Avoid*-v2``: the v2 reward and action curve, :data:`PARALLEL_V2_DEFAULTS`):
+  16 steps per rollout (16384 transitions per update, minibatches of 4096: twice the updates per
+  env step at the same compute per transition), gamma 0.8 and initial std ``exp(-0.5) = 0.61``
+  (the v2 action curve's unit is 0.25 rad/s near zero, so v1's ``exp(-3)`` hardly explores). On
+  obstacle-free ``PA10AvoidRandom-v2`` (seed 0, 1.5M steps, ``docs/learnability.md``) each change
+  learned faster than the v1 defaults, which stayed at the zero policy's return for 2M steps:
+  gamma 0.99 -> 0.9 -> 0.8 at std ``exp(-1)`` ended at RMS tracking errors of 82, 28 and 12 mm;
+  std ``exp(-1.6)``, ``exp(-1)``, ``exp(-0.5)`` at gamma 0.8 (16 steps) at 93 (gamma 0.9), 1.0 and
+  0.7 mm.
 - ``sac``, ``td3``, ``sac-residual``: many envs and large batches, few updates per transition (the
   parallel form of FastTD3 and parallel SAC, scaled to what 2 CPU cores update): 256 envs, one
   gradient step on a batch of 1024 per vector step, i.e. an update-to-data ratio of 1/256
@@ -52,7 +61,15 @@ from agents.config import (
 from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_json
 
-__all__ = ["MAX_PARALLEL_ENVS", "PARALLEL_AGENTS", "PARALLEL_DEFAULTS", "PPO_MINIBATCHES", "ParallelConfig"]
+__all__ = [
+    "MAX_PARALLEL_ENVS",
+    "PARALLEL_AGENTS",
+    "PARALLEL_DEFAULTS",
+    "PARALLEL_V2_DEFAULTS",
+    "PPO_MINIBATCHES",
+    "ParallelConfig",
+    "agent_defaults",
+]
 
 #: The agents the parallel trainer trains: name -> (stable-baselines3 algorithm, mode).
 PARALLEL_AGENTS: dict[str, tuple[str, str]] = {
@@ -102,6 +119,33 @@ PARALLEL_DEFAULTS: dict[str, dict[str, Any]] = {
     },
     "sac-residual": {"n_envs": 256, "net_arch": (128, 128), "log_std_init": None, "hyperparameters": _OFF_POLICY},
 }
+
+#: ``ppo``'s defaults on env ids of version 2 and later (their reward and action curve), replacing
+#: :data:`PARALLEL_DEFAULTS`' entries: chosen by measurement on ``PA10AvoidRandom-v2`` (``docs/learnability.md``).
+PARALLEL_V2_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo": {"log_std_init": -0.5, "hyperparameters": {"gamma": 0.8, "n_steps": 16}},
+}
+#: The first env version that :data:`PARALLEL_V2_DEFAULTS` apply to.
+V2_DEFAULTS_FROM_VERSION = 2
+
+
+def agent_defaults(agent: str, env_id: str) -> dict[str, Any]:
+    """The defaults of ``agent`` on ``env_id``: :data:`PARALLEL_DEFAULTS`, with :data:`PARALLEL_V2_DEFAULTS` on v2 ids.
+
+    Args:
+        agent: one of :data:`PARALLEL_AGENTS`.
+        env_id: a registered env id.
+    """
+    import gymnasium as gym
+
+    defaults = dict(PARALLEL_DEFAULTS[agent])
+    version = gym.spec(env_id).version
+    if agent in PARALLEL_V2_DEFAULTS and version is not None and version >= V2_DEFAULTS_FROM_VERSION:
+        changes = PARALLEL_V2_DEFAULTS[agent]
+        defaults.update({k: v for k, v in changes.items() if k != "hyperparameters"})
+        defaults["hyperparameters"] = {**defaults["hyperparameters"], **changes.get("hyperparameters", {})}
+    return defaults
+
 
 #: The residual settings of the named residual agents (``agents.agent_names``).
 _RESIDUAL = {"ppo-residual": (0.05, False), "sac-residual": (0.1, False)}
@@ -196,9 +240,9 @@ class ParallelConfig:
 
         if self.agent not in PARALLEL_AGENTS:
             raise ConfigurationError(f"agent must be one of {tuple(PARALLEL_AGENTS)}, got {self.agent!r}")
-        defaults = PARALLEL_DEFAULTS[self.agent]
         if not isinstance(self.env_id, str) or self.env_id not in gym.registry:
             raise ConfigurationError(f"env_id must be a registered env id, got {self.env_id!r}")
+        defaults = agent_defaults(self.agent, self.env_id)
         _check_int("total_steps", self.total_steps, 1)
         _check_int("seed", self.seed, 0, TRAINING_SEED_LIMIT // SEEDS_PER_RUN - 1)
         n_envs = defaults["n_envs"] if self.n_envs is None else self.n_envs
