@@ -50,7 +50,8 @@ if str(ROOT) not in sys.path:
 
 import pa10_gym  # noqa: E402, F401  (registers the env ids)
 from agents.config import TEST_SEED  # noqa: E402
-from agents.parallel import PARALLEL_DEFAULTS, ParallelConfig, train_parallel  # noqa: E402
+from agents.parallel import ParallelConfig, train_parallel  # noqa: E402
+from agents.parallel.config import agent_defaults  # noqa: E402
 from agents.parallel.train import latest_checkpoint  # noqa: E402
 from pa10_gym.errors import ConfigurationError  # noqa: E402
 from pa10_gym.files import read_manifest, write_figure, write_json, write_text  # noqa: E402
@@ -61,7 +62,7 @@ TASKS: dict[str, tuple[int, int] | None] = {"obstacle_free": (0, 0), "static": N
 #: The goal of issue 20 per task: normalised score on held-out scenarios.
 GOALS = {"obstacle_free": 0.9, "static": 0.7}
 TITLES = {"obstacle_free": "without obstacles", "static": "static obstacles (the env's own task)"}
-BASELINES = ("zero", "dann")
+BASELINES = ("zero", "dann", "pinv")
 
 
 def load() -> list[float]:
@@ -99,29 +100,32 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _vector(task: str, n: int):
-    kwargs = run_config(task, 0, 1, None).env_kwargs()
-    return gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+def _env_key(config: ParallelConfig) -> str:
+    """What a score on ``config``'s envs depends on besides the policy and the seeds."""
+    return json.dumps([config.env_id, config.obstacle_count, config.env_options], sort_keys=True)
 
 
-def episode_scores(policy_name_or_model: str | Path, task: str, seeds: list[int]) -> dict[str, list[float]]:
+def episode_scores(policy_name_or_model: str | Path, config: ParallelConfig, seeds: list[int]) -> dict[str, list]:
     """Per-episode return, RMS tracking error [m], collision and success of a policy on ``seeds``, batched.
 
     Args:
         policy_name_or_model: a controller name (``"zero"``, ``"dann"``) or a saved model's path.
-        task: a key of :data:`TASKS`.
+        config: the run whose envs (id, task, options) the episodes are played in.
         seeds: scenario seeds, one episode each.
     """
     from agents.models.policy import load_policy
     from baselines.policy import make_policy
     from pa10_gym.scoring import episode_metrics, run_vector_episodes
 
-    vec = _vector(task, len(seeds))
+    vec = gym.make_vec(
+        config.env_id, num_envs=len(seeds), vectorization_mode="vector_entry_point", **config.env_kwargs()
+    )
     if isinstance(policy_name_or_model, Path):
         policy = load_policy(policy_name_or_model, vec)
     else:
         policy = make_policy(policy_name_or_model, vec)
-    metrics = [episode_metrics(r) for r in run_vector_episodes(vec, policy, seeds)]
+    with np.errstate(invalid="ignore"):
+        metrics = [episode_metrics(r) for r in run_vector_episodes(vec, policy, seeds)]
     vec.close()
     return {
         "return": [m.episode_return for m in metrics],
@@ -139,6 +143,7 @@ class ScoreCache:
         self.data: dict[str, Any] = json.loads(path.read_text()) if path.is_file() else {}
 
     def get(self, key: str, compute) -> Any:
+        """The value stored under ``key``, computed (and stored) by ``compute()`` the first time."""
         if key not in self.data:
             self.data[key] = compute()
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -146,10 +151,36 @@ class ScoreCache:
         return self.data[key]
 
 
-def baseline_scores(cache: ScoreCache, task: str, seeds: list[int]) -> dict[str, dict[str, list[float]]]:
-    """The zero and DANN policies' :func:`episode_scores` on ``seeds`` (cached)."""
-    key = f"{task}:{seeds[0]}:{len(seeds)}"
-    return {name: cache.get(f"{name}:{key}", lambda n=name: episode_scores(n, task, seeds)) for name in BASELINES}
+def baseline_scores(cache: ScoreCache, config: ParallelConfig, seeds: list[int]) -> dict[str, dict[str, list]]:
+    """The zero and DANN policies' :func:`episode_scores` on ``seeds`` of ``config``'s envs (cached)."""
+    key = f"{_env_key(config)}:{seeds[0]}:{len(seeds)}"
+    return {name: cache.get(f"{name}:{key}", lambda n=name: episode_scores(n, config, seeds)) for name in BASELINES}
+
+
+def agent_scores(cache: ScoreCache, config: ParallelConfig, out: Path, seeds: list[int]) -> dict[str, list]:
+    """:func:`episode_scores` of the model in run folder ``out`` (cached by the model file's SHA-256)."""
+    model = out / "model.zip"
+    key = f"agent:{_digest(model)}:{_env_key(config)}:{seeds[0]}:{len(seeds)}"
+    return cache.get(key, lambda: episode_scores(model, config, seeds))
+
+
+def validation_curve(cache: ScoreCache, config: ParallelConfig, out: Path) -> tuple[list[dict[str, float]], dict]:
+    """``out/evaluations.csv`` normalised with the zero and DANN returns on the same validation scenarios."""
+    seeds = config.validation_seeds()
+    validation = baseline_scores(cache, config, seeds)
+    zero = float(np.mean(validation["zero"]["return"]))
+    dann = float(np.mean(validation["dann"]["return"]))
+    curve = [
+        {
+            "env_steps": int(row["timesteps"]),
+            "return_mean": row["return_mean"],
+            "rms_tracking_error_mean": row["rms_tracking_error_mean"],
+            "collision_rate": row["collision_rate"],
+            "score_norm": normalised(row["return_mean"], zero, dann),
+        }
+        for row in read_curve(out / "evaluations.csv")
+    ]
+    return curve, {"seeds": {"first": seeds[0], "count": len(seeds)}, "R_zero": zero, "R_dann": dann}
 
 
 def normalised(agent: float, zero: float, dann: float) -> float:
@@ -209,35 +240,28 @@ def read_curve(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
 
 
-def task_result(task: str, seeds: list[int], steps: int, runs: Path, test_episodes: int, eval_every: int | None,
-                trained: dict[int, dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
+def task_result(
+    task: str,
+    seeds: list[int],
+    steps: int,
+    runs: Path,
+    test_episodes: int,
+    eval_every: int | None,
+    trained: dict[int, dict[str, Any]],
+) -> dict[str, Any]:
     """Scores, curves and run records of ``task`` (its runs must be finished)."""
     cache = ScoreCache(runs / "scores.json")
     test_seeds = [TEST_SEED + k for k in range(test_episodes)]
-    base = baseline_scores(cache, task, test_seeds)
+    base = baseline_scores(cache, run_config(task, seeds[0], steps, eval_every), test_seeds)
     zero, dann = np.array(base["zero"]["return"]), np.array(base["dann"]["return"])
     per_seed: dict[str, Any] = {}
     agent_returns = []
     for seed in seeds:
         out = runs / task / f"seed_{seed}"
-        model = out / "model.zip"
-        key = f"agent:{task}:seed_{seed}:{_digest(model)}:{test_seeds[0]}:{len(test_seeds)}"
-        scores = cache.get(key, lambda: episode_scores(model, task, test_seeds))
-        agent_returns.append(scores["return"])
         config = run_config(task, seed, steps, eval_every)
-        validation = baseline_scores(cache, task, config.validation_seeds())
-        zero_v = float(np.mean(validation["zero"]["return"]))
-        dann_v = float(np.mean(validation["dann"]["return"]))
-        curve = [
-            {
-                "env_steps": int(row["timesteps"]),
-                "return_mean": row["return_mean"],
-                "rms_tracking_error_mean": row["rms_tracking_error_mean"],
-                "collision_rate": row["collision_rate"],
-                "score_norm": normalised(row["return_mean"], zero_v, dann_v),
-            }
-            for row in read_curve(out / "evaluations.csv")
-        ]
+        scores = agent_scores(cache, config, out, test_seeds)
+        agent_returns.append(scores["return"])
+        curve, validation = validation_curve(cache, config, out)
         record = json.loads((out / "training.json").read_text())
         per_seed[str(seed)] = {
             "score_norm": normalised(float(np.mean(scores["return"])), float(zero.mean()), float(dann.mean())),
@@ -249,8 +273,7 @@ def task_result(task: str, seeds: list[int], steps: int, runs: Path, test_episod
             "training_wall_time_s": float(record["wall_time_s"]),
             "env_steps_per_s": float(record["timesteps"]) / float(record["wall_time_s"]),
             "this_call": trained.get(seed),
-            "validation": {"seeds": [config.validation_seeds()[0], len(config.validation_seeds())],
-                           "R_zero": zero_v, "R_dann": dann_v},  # fmt: skip
+            "validation": validation,
             "curve": curve,
         }
     agent = np.array(agent_returns)
@@ -269,10 +292,113 @@ def task_result(task: str, seeds: list[int], steps: int, runs: Path, test_episod
         "R_agent": float(agent.mean()),
         "R_zero": float(zero.mean()),
         "R_dann": float(dann.mean()),
+        "pinv_score_norm": normalised(float(np.mean(base["pinv"]["return"])), float(zero.mean()), float(dann.mean())),
         "dann": {k: float(np.mean(v)) for k, v in base["dann"].items()},
         "zero": {k: float(np.mean(v)) for k, v in base["zero"].items()},
+        "pinv": {k: float(np.mean(v)) for k, v in base["pinv"].items()},
+        "precision": precision_table(float(zero.mean()), float(dann.mean())),
         "per_seed": per_seed,
     }
+
+
+# ----------------------------------------------------------------------------------------------
+# The diagnosis: one seed, short runs, one knob at a time
+
+#: v1's ``ppo`` defaults (those of ``PARALLEL_DEFAULTS``) spelled out, to run them on a v2 id.
+V1_PPO = {"log_std_init": -3.0, "hyperparameters": {"gamma": 0.99, "n_steps": 32}}
+#: Static obstacles that end nothing and cost nothing (no termination, no penalty, no shaping).
+INERT = {"terminate_on_collision": False, "collision_penalty": 0.0, "clearance_weight": 0.0}
+
+
+def _ppo(log_std: float, gamma: float, n_steps: int, **hyperparameters: Any) -> dict[str, Any]:
+    return {"log_std_init": log_std, "hyperparameters": {"gamma": gamma, "n_steps": n_steps, **hyperparameters}}
+
+
+#: name -> (task, env steps, ParallelConfig changes, what it varies). Seed 0, validation every 250k steps.
+ABLATIONS: dict[str, tuple[str, int, dict[str, Any], str]] = {
+    "v1-defaults": ("obstacle_free", 2_000_000, V1_PPO, "v1's defaults: std exp(-3), gamma 0.99, 32 steps"),
+    "std-1.6": ("obstacle_free", 1_500_000, _ppo(-1.6, 0.99, 32), "std exp(-1.6)"),
+    "std-1.0": ("obstacle_free", 1_500_000, _ppo(-1.0, 0.99, 32), "std exp(-1)"),
+    "std-1.0-epochs-10": ("obstacle_free", 1_500_000, _ppo(-1.0, 0.99, 32, n_epochs=10), "std exp(-1), 10 epochs"),
+    "std-1.0-256-envs": (
+        "obstacle_free",
+        1_500_000,
+        {**_ppo(-1.0, 0.99, 64), "n_envs": 256},
+        "std exp(-1), 256 envs x 64 steps",
+    ),
+    "std-1.0-gamma-0.95": ("obstacle_free", 1_500_000, _ppo(-1.0, 0.95, 32), "std exp(-1), gamma 0.95"),
+    "std-1.0-gamma-0.9": ("obstacle_free", 1_500_000, _ppo(-1.0, 0.9, 32), "std exp(-1), gamma 0.9"),
+    "std-1.6-gamma-0.9": ("obstacle_free", 1_500_000, _ppo(-1.6, 0.9, 32), "std exp(-1.6), gamma 0.9"),
+    "std-1.0-gamma-0.8": ("obstacle_free", 1_500_000, _ppo(-1.0, 0.8, 32), "std exp(-1), gamma 0.8"),
+    "std-0.5-gamma-0.8": ("obstacle_free", 1_500_000, _ppo(-0.5, 0.8, 32), "std exp(-0.5), gamma 0.8"),
+    "std-1.0-gamma-0.8-16-steps": (
+        "obstacle_free",
+        1_500_000,
+        _ppo(-1.0, 0.8, 16),
+        "std exp(-1), gamma 0.8, 16 steps",
+    ),
+    "v2-defaults": ("obstacle_free", 1_500_000, {}, "the v2 defaults: std exp(-0.5), gamma 0.8, 16 steps"),
+    "static-v2-defaults": ("static", 1_500_000, {}, "the v2 defaults"),
+    "static-gamma-0.95": ("static", 1_500_000, _ppo(-0.5, 0.95, 16), "gamma 0.95"),
+    "static-no-reward-scaling": ("static", 1_500_000, {"normalize_reward": False}, "rewards not scaled"),
+    "static-std-1.0": ("static", 1_500_000, _ppo(-1.0, 0.8, 16), "std exp(-1)"),
+    "static-std-1.6": ("static", 1_500_000, _ppo(-1.6, 0.8, 16), "std exp(-1.6)"),
+    "static-no-termination": (
+        "static",
+        1_000_000,
+        {"env_options": {"terminate_on_collision": False}},
+        "collisions do not end the episode (each colliding step costs 200)",
+    ),
+    "static-inert-obstacles": (
+        "static",
+        1_000_000,
+        {"env_options": INERT},
+        "obstacles only observed: no termination, no collision penalty, no clearance shaping",
+    ),
+}
+
+
+def ablation_config(name: str) -> ParallelConfig:
+    """The configuration of diagnosis run ``name`` (:data:`ABLATIONS`)."""
+    task, steps, changes, _ = ABLATIONS[name]
+    return ParallelConfig(
+        agent="ppo",
+        env_id=ENV_ID,
+        total_steps=steps,
+        seed=0,
+        obstacle_count=TASKS[task],
+        eval_every=250_000,
+        **changes,
+    )
+
+
+def ablation_results(runs: Path) -> dict[str, Any]:
+    """Train (or find) every diagnosis run, and its normalised validation curve."""
+    cache = ScoreCache(runs / "scores.json")
+    results = {}
+    for name, (task, _steps, _, what) in ABLATIONS.items():
+        config = ablation_config(name)
+        out = runs / "ablation" / name
+        print(f"diagnosis run {name} -> {out} (load {load()})", flush=True)
+        train(config, out)
+        curve, validation = validation_curve(cache, config, out)
+        h = config.hyperparameters
+        results[name] = {
+            "task": task,
+            "varies": what,
+            "env_steps": curve[-1]["env_steps"],
+            "log_std_init": config.log_std_init,
+            "gamma": h["gamma"],
+            "n_envs": config.n_envs,
+            "n_steps": h["n_steps"],
+            "n_epochs": h["n_epochs"],
+            "normalize_reward": config.normalize_reward,
+            "env_options": config.env_options,
+            "final": curve[-1],
+            "validation": validation,
+            "curve": curve,
+        }
+    return results
 
 
 def plot(result: dict[str, Any], path: Path) -> None:
@@ -287,8 +413,12 @@ def plot(result: dict[str, Any], path: Path) -> None:
     for ax, task in zip(axes[0], tasks, strict=True):
         for seed, run in result[task]["per_seed"].items():
             curve = run["curve"]
-            ax.plot([c["env_steps"] / 1e6 for c in curve], [c["score_norm"] for c in curve], marker=".",
-                    label=f"seed {seed} (test {run['score_norm']:.2f})")  # fmt: skip
+            ax.plot(
+                [c["env_steps"] / 1e6 for c in curve],
+                [c["score_norm"] for c in curve],
+                marker=".",
+                label=f"seed {seed} (test {run['score_norm']:.2f})",
+            )
         ax.axhline(1.0, color="black", linestyle=":", label="DANN")
         ax.axhline(0.0, color="grey", linestyle="--", label="zero velocity")
         ax.axhline(GOALS[task], color="tab:red", linestyle="-.", linewidth=0.8, label=f"goal {GOALS[task]}")
@@ -302,39 +432,64 @@ def plot(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def document(result: dict[str, Any], figure: str) -> str:
-    """The Markdown report of ``result``."""
+def _mm(value: float) -> str:
+    return f"{value * 1e3:.2f}"
+
+
+def _ablation_row(name: str, run: dict[str, Any]) -> str:
+    final = run["final"]
+    changes = f"{run['n_envs']} x {run['n_steps']}, {run['n_epochs']} epochs" + (
+        "" if run["normalize_reward"] else ", rewards not scaled"
+    )
+    return (
+        f"| `{name}` | {TITLES[run['task']].split(' (')[0]} | {run['varies']} | {run['log_std_init']} | "
+        f"{run['gamma']} | "
+        f"{changes} | {run['env_steps']} | {final['return_mean']:.1f} | {final['score_norm']:.3f} | "
+        f"{_mm(final['rms_tracking_error_mean'])} | {final['collision_rate']:.3f} |"
+    )
+
+
+def document(result: dict[str, Any], doc: Path, figure: Path) -> str:
+    """The Markdown report of ``result``, to be written at ``doc`` (``figure`` is linked relative to it)."""
     config = result["config"]
     h = config["hyperparameters"]
+    tasks = [t for t in TASKS if t in result]
+    first = result[tasks[0]]
     lines = [
         "# Learnability of the v2 MDP: PPO from scratch",
         "",
-        f"Written by `{result['command']}` ({result['machine']['cpus']} logical CPUs, {result['machine']['torch']} "
-        f"on the {result['device']}; load average {result['load']['start']} at the start, {result['load']['end']} "
-        f"at the end; {result['wall_time_s']:.0f} s in this call). The machine's cores are shared with other "
-        "processes, so wall times vary with its load.",
+        f"Written by `{result['command']}` in {result['wall_time_s']:.0f} s ({result['machine']['cpus']} logical "
+        f"CPUs, {result['machine']['torch']} on the {result['device']}; load average {result['load']['start']} "
+        f"at the start, {result['load']['end']} at the end). Training runs already in the run folders are not "
+        "trained again, so the training time is each run's own (below); the machine's cores are shared with "
+        "other processes, so wall times vary with its load.",
         "",
-        f"`ppo` of the parallel trainer (`agents.parallel`) with its defaults: {config['n_envs']} envs x "
-        f"{h['n_steps']} steps per rollout, {h['n_epochs']} epochs of minibatches of {h['batch_size']}, learning "
-        f"rate {h['learning_rate']}, initial log std {config['log_std_init']}, ({', '.join(map(str, config['net_arch']))}) "
-        f"tanh networks, floored observation normalisation, reward scaling; trained on `{ENV_ID}` "
-        "without obstacles (`obstacle_count=(0, 0)`) and with the env's own static obstacles. Each model is "
-        f"scored on {result['obstacle_free']['test_seeds']['count'] if 'obstacle_free' in result else ''} held-out "
-        f"scenarios (seeds from {TEST_SEED}, never seen in training or validation) of its task, beside the "
-        "zero-velocity policy and the DANN on the same scenarios; normalised score "
-        "`(R - R_zero) / (R_dann - R_zero)` of the mean returns (0: standing still, 1: the annealing network), "
-        "95 % interval by a bootstrap over seeds x scenarios.",
+        "## What was run",
+        "",
+        f"`ppo` of the parallel trainer (`agents.parallel.train_parallel`) with its defaults on v2 ids: "
+        f"{config['n_envs']} envs x {h['n_steps']} steps per rollout, {h['n_epochs']} epochs of minibatches of "
+        f"{h['batch_size']}, learning rate {h['learning_rate']}, gamma {h['gamma']}, GAE {h['gae_lambda']}, clip "
+        f"{h['clip_range']}, initial log std {config['log_std_init']}, ({', '.join(map(str, config['net_arch']))}) "
+        f"tanh actor and critic, floored observation normalisation, reward scaling. It trains from scratch on "
+        f"`{ENV_ID}` without obstacles (`obstacle_count=(0, 0)`) and with the env's own static obstacles (1-3 per "
+        f"scenario), {len(first['seeds'])} training seeds each, for {first['env_steps']} env steps per run. Each "
+        f"final model is scored on {first['test_seeds']['count']} held-out scenarios of its task (seeds "
+        f"{first['test_seeds']['first']}...{first['test_seeds']['first'] + first['test_seeds']['count'] - 1}, never "
+        "seen in training or validation) beside the zero-velocity policy, the DANN and `pinv` (resolved-rate "
+        "tracking without avoidance) on the same scenarios. Normalised score: `(R - R_zero) / (R_dann - R_zero)` "
+        "of the mean returns (0: the arm stands still, 1: the annealing network); the interval is a 95 % "
+        "bootstrap over seeds x scenarios.",
+        "",
+        "## Result",
         "",
         "| task | seeds | env steps per run | score per seed | mean score [95 % interval] | goal | R_agent | "
-        "R_zero | R_dann | RMS error agent / DANN [mm] | success agent / DANN | collisions agent / DANN |",
-        "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "R_zero | R_dann | pinv score | RMS error agent / DANN [mm] | success agent / DANN | collisions agent / DANN |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for task in TASKS:
-        if task not in result:
-            continue
+    for task in tasks:
         r = result[task]
         runs = r["per_seed"].values()
-        rms = np.mean([v["rms_tracking_error_mean"] for v in runs]) * 1e3
+        rms = float(np.mean([v["rms_tracking_error_mean"] for v in runs]))
         success = np.mean([v["success_rate"] for v in runs])
         collisions = np.mean([v["collision_rate"] for v in runs])
         low, high = r["score_norm_interval_95"]
@@ -342,28 +497,133 @@ def document(result: dict[str, Any], figure: str) -> str:
             f"| {TITLES[task]} | {', '.join(map(str, r['seeds']))} | {r['env_steps']} | "
             f"{', '.join(f'{s:.3f}' for s in r['score_norm_per_seed'])} | **{r['score_norm']:.3f}** "
             f"[{low:.3f}, {high:.3f}] | {r['goal']} ({'reached' if r['goal_reached'] else 'not reached'}) | "
-            f"{r['R_agent']:.1f} | {r['R_zero']:.1f} | {r['R_dann']:.1f} | {rms:.2f} / "
-            f"{r['dann']['rms_tracking_error'] * 1e3:.2f} | {success:.2f} / {r['dann']['success']:.2f} | "
-            f"{collisions:.2f} / {r['dann']['collision']:.2f} |"
+            f"{r['R_agent']:.1f} | {r['R_zero']:.1f} | {r['R_dann']:.1f} | {r['pinv_score_norm']:.3f} | "
+            f"{_mm(rms)} / {_mm(r['dann']['rms_tracking_error'])} | {success:.2f} / {r['dann']['success']:.2f} | "
+            f"{collisions:.3f} / {r['dann']['collision']:.3f} |"
         )
     lines += [
         "",
-        f"Learning curves (validation on the training distribution, each run's `evaluations.csv`, normalised with "
-        f"the zero and DANN returns on the same validation scenarios): `{figure}`.",
+        "RMS error, success and collisions are means over the test scenarios (and seeds); an episode ended by a "
+        "collision counts its forfeited steps at the worst error (`pa10_gym.scoring`).",
         "",
-        f"![learning curves]({os.path.relpath(ROOT / figure, ROOT / 'docs')})",
+        "## Learning curves",
         "",
-        "| task | seed | env steps | normalised validation return along the run |",
-        "|---|---|---:|---|",
+        f"Validation on the training distribution (each run's `evaluations.csv`: {config['eval_episodes']} validation "
+        f"scenarios of its seed every {config['eval_every']} env steps), normalised with the zero and DANN returns "
+        "on the same validation scenarios:",
+        "",
+        f"![learning curves]({os.path.relpath(figure, doc.parent)})",
+        "",
+        f"| task | seed | normalised validation return at each evaluation (every {config['eval_every']} steps) |",
+        "|---|---|---|",
     ]
-    for task in TASKS:
-        if task not in result:
-            continue
+    for task in tasks:
         for seed, run in result[task]["per_seed"].items():
             points = ", ".join(f"{c['score_norm']:.2f}" for c in run["curve"])
-            lines.append(f"| {TITLES[task]} | {seed} | {run['env_steps']} | {points} |")
-    lines.append("")
+            lines.append(f"| {TITLES[task]} | {seed} | {points} |")
+    precision = first["precision"]
+    lines += [
+        "",
+        "## What a normalised score asks for",
+        "",
+        "The DANN tracks the obstacle-free paths almost exactly, so the scale is set by an exact controller. The "
+        "normalised score of a policy that holds a constant tracking error on every step (every other reward "
+        "term at its full weight: an upper bound), against this page's obstacle-free anchors "
+        f"(R_zero {first['R_zero']:.1f}, R_dann {first['R_dann']:.1f}):",
+        "",
+        "| constant error [mm] | " + " | ".join(f"{p['error_mm']:g}" for p in precision) + " |",
+        "|---|" + "---:|" * len(precision),
+        "| normalised score | " + " | ".join(f"{p['score_norm']:.2f}" for p in precision) + " |",
+        "",
+        "A policy at the success tolerance (5 mm RMS) scores about "
+        f"{next(p['score_norm'] for p in precision if p['error_mm'] == 5.0):.2f}; the goal of 0.9 asks for about "
+        "half a millimetre.",
+        "",
+    ]
+    if "ablation" in result:
+        lines += [
+            "## Diagnosis: one knob at a time",
+            "",
+            "One seed (0), short runs, validation every 250k steps (the last evaluation shown; normalised with "
+            "the zero and DANN returns on the same validation scenarios and env options). Defaults of the "
+            "trainer before this page: v1's (`PARALLEL_DEFAULTS`: std exp(-3), gamma 0.99, 32 steps per rollout).",
+            "",
+            "| run | task | what it varies | log std | gamma | envs x steps, epochs | env steps | validation "
+            "return | normalised | RMS error [mm] | collision rate |",
+            "|---|---|---|---:|---:|---|---:|---:|---:|---:|---:|",
+        ]
+        lines += [_ablation_row(name, run) for name, run in result["ablation"].items()]
+        lines.append("")
+    lines += findings(result)
     return "\n".join(lines)
+
+
+def findings(result: dict[str, Any]) -> list[str]:
+    """The section "What it shows", from the numbers in ``result``."""
+    lines = ["## What it shows", ""]
+    if "obstacle_free" in result:
+        r = result["obstacle_free"]
+        rms = float(np.mean([v["rms_tracking_error_mean"] for v in r["per_seed"].values()]))
+        lines.append(
+            f"- Without obstacles, PPO from scratch with the v2 defaults reaches a normalised score of "
+            f"{r['score_norm']:.3f} (seeds {', '.join(f'{s:.3f}' for s in r['score_norm_per_seed'])}) at "
+            f"{r['env_steps']} env steps: the goal of {r['goal']} is "
+            f"{'reached' if r['goal_reached'] else 'not reached'}"
+            f"; its RMS tracking error on held-out scenarios is {_mm(rms)} mm (the DANN's "
+            f"{_mm(r['dann']['rms_tracking_error'])} mm)."
+        )
+    ablation = result.get("ablation", {})
+    if {"v1-defaults", "v2-defaults"} <= set(ablation):
+        old, new = ablation["v1-defaults"]["final"], ablation["v2-defaults"]["final"]
+        lines.append(
+            f"- The v1 defaults do not learn on v2: after {ablation['v1-defaults']['env_steps']} steps their "
+            f"validation score is {old['score_norm']:.3f} (RMS error {_mm(old['rms_tracking_error_mean'])} mm), "
+            f"against {new['score_norm']:.3f} ({_mm(new['rms_tracking_error_mean'])} mm) for the v2 defaults after "
+            f"{ablation['v2-defaults']['env_steps']}. Three changes each help (table above): a larger initial std "
+            "(the v2 action curve's unit is 0.25 rad/s near zero, so std exp(-3) is 0.012 rad/s and PPO, whose "
+            "steps are bounded in units of the std, barely moves its mean), a shorter discount (gamma 0.8: the "
+            "tracking reward pays the error of each step, so a long horizon only adds the noise of later "
+            "actions to each action's advantage), and shorter rollouts (16 steps: twice the updates per env step "
+            "at the same compute per transition)."
+        )
+    if "static" in result:
+        r = result["static"]
+        runs = r["per_seed"].values()
+        rms = float(np.mean([v["rms_tracking_error_mean"] for v in runs]))
+        collisions = float(np.mean([v["collision_rate"] for v in runs]))
+        lines.append(
+            f"- With static obstacles, the same defaults reach {r['score_norm']:.3f} (seeds "
+            f"{', '.join(f'{s:.3f}' for s in r['score_norm_per_seed'])}) at {r['env_steps']} env steps: the goal of "
+            f"{r['goal']} is {'reached' if r['goal_reached'] else 'not reached'} (RMS error {_mm(rms)} mm, "
+            f"collision rate {collisions:.3f}; `pinv`, which tracks exactly and never avoids, scores "
+            f"{r['pinv_score_norm']:.3f} with collision rate {r['pinv']['collision']:.3f})."
+        )
+    if {"static-inert-obstacles", "v2-defaults"} <= set(ablation):
+        inert = ablation["static-inert-obstacles"]
+        free = ablation["v2-defaults"]
+        at = inert["env_steps"]
+        free_at = min(free["curve"], key=lambda c: abs(c["env_steps"] - at))
+        static_runs = {
+            n: run for n, run in ablation.items() if run["task"] == "static" and n != "static-inert-obstacles"
+        }
+        scores = [run["final"]["score_norm"] for run in static_runs.values()]
+        lines.append(
+            f"- The obstacles in the observation are not what stops it: with obstacles that are observed but end "
+            f"and cost nothing (`static-inert-obstacles`), PPO learns to track as fast as without obstacles (RMS "
+            f"error {_mm(inert['final']['rms_tracking_error_mean'])} mm after {at} steps, against "
+            f"{_mm(free_at['rms_tracking_error_mean'])} mm without obstacles at {free_at['env_steps']}; it then "
+            f"passes through obstacles in {inert['final']['collision_rate']:.0%} of the validation scenarios). With "
+            f"the v2 reward's collision term, each of the {len(static_runs)} static settings tried ends below the "
+            f"zero policy (validation scores {min(scores):.2f} to {max(scores):.2f}): gamma 0.8 or 0.95, std "
+            "exp(-0.5), exp(-1) or exp(-1.6), rewards scaled or not, collisions ending the episode or not. The "
+            "scenarios place each obstacle next to the nominal motion of link 2 or 3 (0-4 cm from its surface), so "
+            "a policy that tracks brings a link to the obstacle and, with exploration noise, into it, while "
+            "standing still never collides: early in training the collision (200 and the forfeited steps, "
+            "against a tracking gain of at most 0.6 per step) teaches PPO to move little before it has learned to "
+            "track, and no setting tried gets it out of that at this budget."
+        )
+    lines.append("")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -378,6 +638,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--doc", default="docs/learnability.md", help="the Markdown report")
     parser.add_argument("--figure", default="docs/figures/learnability.png", help="the learning-curve figure")
     parser.add_argument("--train-only", action="store_true", help="train the selected runs, write nothing else")
+    parser.add_argument("--ablation", action="store_true", help="also train and report the diagnosis runs")
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error(f"--steps must be >= 1, got {args.steps}")
@@ -397,6 +658,8 @@ def main(argv: list[str] | None = None) -> int:
             trained[task][seed] = train(run_config(task, seed, args.steps, args.eval_every), out)
             print(f"  {trained[task][seed]}", flush=True)
     if args.train_only:
+        if args.ablation:
+            ablation_results(runs)
         return 0
 
     import torch
@@ -406,25 +669,35 @@ def main(argv: list[str] | None = None) -> int:
         "agent": "ppo",
         "command": "python scripts/learnability.py " + shlex.join(argv if argv is not None else sys.argv[1:]),
         "config": run_config(args.tasks[0], args.seeds[0], args.steps, args.eval_every).to_dict(),
-        "defaults": PARALLEL_DEFAULTS["ppo"],
-        "machine": {"platform": platform.platform(), "machine": platform.machine(), "cpus": os.cpu_count(),
-                    "python": platform.python_version(), "torch": f"torch {torch.__version__}"},  # fmt: skip
+        "defaults": agent_defaults("ppo", ENV_ID),
+        "machine": {
+            "platform": platform.platform(),
+            "machine": platform.machine(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "torch": f"torch {torch.__version__}",
+        },
         "device": "GPU" if torch.cuda.is_available() else "CPU",
     }
     for task in args.tasks:
         print(f"scoring {task}", flush=True)
-        result[task] = task_result(task, args.seeds, args.steps, runs, args.test_episodes, args.eval_every,
-                                   trained[task])  # fmt: skip
+        result[task] = task_result(
+            task, args.seeds, args.steps, runs, args.test_episodes, args.eval_every, trained[task]
+        )
+    if args.ablation:
+        result["ablation"] = ablation_results(runs)
     result["load"] = {"start": load_start, "end": load()}
     result["wall_time_s"] = time.perf_counter() - started
     del result["config"]["seed"], result["config"]["obstacle_count"]
     write_json(Path(args.out), result)
     plot(result, Path(args.figure))
-    write_text(Path(args.doc), document(result, args.figure))
+    write_text(Path(args.doc), document(result, Path(args.doc).resolve(), Path(args.figure).resolve()))
     for task in args.tasks:
         r = result[task]
-        print(f"{task}: score_norm {r['score_norm']:.3f} {r['score_norm_interval_95']} per seed "
-              f"{[round(s, 3) for s in r['score_norm_per_seed']]}")  # fmt: skip
+        print(
+            f"{task}: score_norm {r['score_norm']:.3f} {r['score_norm_interval_95']} per seed "
+            f"{[round(s, 3) for s in r['score_norm_per_seed']]}"
+        )
     return 0
 
 
