@@ -155,7 +155,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     with _output(args) as out:
         result = evaluate_policy(args.policy, args.suite, args.episodes, args.seed)
         episodes_path, summary_path = write_suite_result(result, out)
-        files.write_manifest(out, status="complete", command=_command(args), files=[episodes_path, summary_path])
+        files.write_manifest(
+            out, status="complete", command=_command(args), files=[episodes_path.name, summary_path.name]
+        )
     rows = [(key, s["mean"], s["std"], s["worst"]) for key, s in result.summary.items() if key != "collision"]
     title = f"{args.policy} on suite {args.suite} ({result.env_id}), {args.episodes} episodes from seed {args.seed}"
     print_summary(title, ("metric", "mean", "std", "worst"), rows, (episodes_path, summary_path))

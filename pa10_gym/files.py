@@ -181,14 +181,19 @@ def write_manifest(
         folder: the output folder.
         status: ``"complete"`` when every output is written, ``"running"`` while it is not.
         command: the command line that produced the folder (default: ``sys.argv``).
-        files: the files to list, relative to ``folder`` or absolute inside it (default: every file
-            under ``folder`` but the manifest and temporary files).
+        files: the files to list, relative to ``folder`` (not to the working folder: ``"a.csv"`` for
+            ``folder/a.csv``) or absolute inside it (default: every file under ``folder`` but the
+            manifest and temporary files).
         extra: further JSON-ready entries.
 
     Returns:
         The manifest's path.
+
+    Raises:
+        ConfigurationError: for a status other than the two, or a file outside ``folder``.
     """
-    folder = Path(folder)
+    given = Path(folder)
+    folder = given.absolute()  # a relative folder and the working folder's files inside it name the same files
     if status not in ("complete", "running"):
         raise ConfigurationError(f"status must be 'complete' or 'running', got {status!r}")
     if files is None:
@@ -198,7 +203,12 @@ def write_manifest(
             if p.is_file() and p.name not in (MANIFEST, LOCK) and not p.name.startswith(PARTIAL_PREFIX)
         )
     else:
-        paths = sorted({(folder / p) if not Path(p).is_absolute() else Path(p) for p in files})
+        paths = sorted({Path(os.path.normpath(folder / p)) for p in files})  # an absolute p stays itself
+        outside = [str(p) for p in paths if not p.is_relative_to(folder)]
+        if outside:
+            raise ConfigurationError(
+                f"files of the manifest of {given} must lie inside it (relative to it, or absolute), got {outside[:3]}"
+            )
     data = {
         "status": status,
         "command": command if command is not None else " ".join(sys.argv),
@@ -207,7 +217,7 @@ def write_manifest(
         "files": [file_entry(p, folder) for p in paths],
         **(extra or {}),
     }
-    return write_json(folder / MANIFEST, data)
+    return write_json(given / MANIFEST, data)
 
 
 def read_manifest(folder: str | Path) -> dict[str, Any] | None:
