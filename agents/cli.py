@@ -7,6 +7,8 @@ Subcommands:
     evaluate: score a controller or a saved agent on a suite; per-episode CSV and a summary.
     study: the study of a config file as Ray Tune trials; statistics, figures and the document.
     tune: search an agent's hyper-parameters (or the DANN's gains) on the validation seeds with Optuna.
+    dataset: write a policy's episodes as a Minari dataset (offline RL, imitation).
+    offline: train TD3+BC (torchrl) on a Minari dataset; the agent file is a policy of ``evaluate``.
 
 ``compare`` is retired (:data:`RETIRED`): the comparison is a study (``configs/study-quick.toml``).
 """
@@ -25,7 +27,7 @@ from pathlib import Path
 import gymnasium as gym
 
 import pa10_gym
-from agents.progress import activity, print_summary, written_since
+from agents.progress import eta, phases, print_summary, written_since
 from agents.registry import POLICY_NAMES, check_policy_name
 from pa10_gym import files
 from pa10_gym.errors import ConfigurationError, NonFiniteError, ShapeError
@@ -84,7 +86,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run the paper reproduction into ``--out`` (see :mod:`baselines.reproduction.experiments`)."""
-    from baselines.reproduction.experiments import run_reproduction
+    from baselines.reproduction.experiments import ReproductionConfig, phase_count, run_reproduction
 
     with contextlib.ExitStack() as held:
         docs = None
@@ -95,8 +97,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             )
         out = held.enter_context(_output(args))
         start = time.time()
-        with activity("reproducing the paper's simulation study"):
-            metrics = run_reproduction(out, docs=docs, quick=args.quick)
+        config = ReproductionConfig.quick() if args.quick else ReproductionConfig()
+        with phases(phase_count(config), "paper reproduction") as done:
+            metrics = run_reproduction(out, docs=docs, quick=args.quick, config=config, on_phase=done)
         files.write_manifest(out, status="complete", command=_command(args))
     shown = [METRICS[name] for name in ("max_tracking_error", "min_clearance", "danger_time")]
     columns = ("run", *(m.label() for m in shown), "final joint speed [rad/s]", "wall time [s]")
@@ -139,7 +142,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.no_progress_bar:
         given["progress_bar"] = False
     config = TrainConfig.from_options(given, agent=args.agent, config_file=args.config, resume=args.resume)
-    result = train(config, resume=args.resume, overwrite=args.overwrite)
+    start = time.perf_counter()
+    print(f"training {config.agent or config.algo} on {config.env_id} for {config.total_steps} steps into "
+          f"{config.out}", file=sys.stderr, flush=True)  # fmt: skip
+
+    def evaluated(row: dict[str, float]) -> None:
+        """A line per evaluation: the steps, the validation return and the time left (from the steps so far)."""
+        steps, elapsed = int(row["timesteps"]), time.perf_counter() - start
+        left = eta(elapsed, steps, config.total_steps)
+        shown = row.get("return_mean", float("nan"))
+        print(f"train: {steps}/{config.total_steps} steps, validation return {shown:.1f}, {elapsed:.0f} s{left}",
+              file=sys.stderr, flush=True)  # fmt: skip
+
+    result = train(config, resume=args.resume, overwrite=args.overwrite, on_evaluation=evaluated)
     label = f"{config.algo} ({config.mode})" + ("" if config.agent is None else f" as agent {config.agent}")
     print(
         f"trained {label} on {config.env_id}: {result.timesteps} steps in "
@@ -180,6 +195,22 @@ def cmd_retired(args: argparse.Namespace) -> int:
 class _OneLineErrors(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose usage errors are one line ``pa10-gym: error: ...`` (exit status 2)."""
 
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """``--help``: each option's default appended (``(default: X)``) where it has one; ``None`` (the value comes
+    from elsewhere, which the help says) and flags' ``False`` are not shown; descriptions keep their lines."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default is None or action.default is False or "default" in (action.help or ""):
+            return action.help or ""
+        return super()._get_help_string(action)
+
+
+def _subcommand(sub, name: str, summary: str, description: str) -> argparse.ArgumentParser:
+    """A subcommand with its one-line ``summary`` (in ``pa10-gym --help``) and ``description`` (its own ``--help``)."""
+    return sub.add_parser(name, help=summary, description=f"{summary[0].upper()}{summary[1:]}.\n\n{description}",
+                          formatter_class=_Help)  # fmt: skip
+
     def error(self, message: str):
         self.exit(2, f"pa10-gym: error: {message}\n")
 
@@ -217,22 +248,38 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pa10-gym {pa10_gym.__version__}")
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an error (any position)")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("rollout", help="run one policy on one env id; write a picture and metrics")
-    p.add_argument("--env", default="PA10Avoid-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
-    p.add_argument(
-        "--policy",
-        default="zero",
-        type=_policy_name,
-        help=f"one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json)",
+    policy_help = (
+        f"one of {POLICY_NAMES}, a saved model (.zip), an offline agent (.npz) or a controller configuration (.json)"
     )
-    p.add_argument("--seed", type=int, default=0, help="reset seed")
-    p.add_argument("--max-steps", type=_positive_int, default=None, help="stop after this many steps (>= 1)")
-    p.add_argument("--out", default="outputs/rollout", help="output folder")
-    p.add_argument("--html", default=None, help="also write an interactive replay (one self-contained HTML file)")
+    p = _subcommand(
+        sub,
+        "rollout",
+        "run one policy on one env id for one episode; write a picture, a time series and metrics",
+        "Writes OUT/rollout.png (the last frame), OUT/timeseries.png (tracking error and clearances over time)\n"
+        "and OUT/metrics.json; with --html also an interactive replay (one self-contained HTML file).",
+    )
+    p.add_argument("--env", default="PA10Avoid-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
+    p.add_argument("--policy", default="zero", type=_policy_name, help=policy_help)
+    p.add_argument("--seed", type=int, default=0, help="reset seed (the scenario)")
+    p.add_argument(
+        "--max-steps", type=_positive_int, default=None, help="stop after this many steps (default: the whole episode)"
+    )
+    p.add_argument("--out", default="outputs/rollout", help="output folder (relative to the working folder)")
+    p.add_argument(
+        "--html", default=None, help="also write the interactive replay to this file (needs the replay extra)"
+    )
     p.set_defaults(func=cmd_rollout)
-    p = sub.add_parser("reproduce", help="reproduce the paper's simulation study; write figures, metrics, data")
+    p = _subcommand(
+        sub,
+        "reproduce",
+        "reproduce the paper's simulation study; write figures, metrics and trajectories",
+        "Runs the paper's scenario with the annealing network (ODE and stepped), every classical controller\n"
+        "and the measurements beyond the paper; writes OUT/metrics.json, the figures and trajectories_<run>.npz.",
+    )
     p.add_argument("--out", default="outputs/reproduction", help="output folder")
-    p.add_argument("--docs", default=None, help="also write the results document into this folder (e.g. docs)")
+    p.add_argument(
+        "--docs", default=None, help="also write paper-reproduction.md and its figures into this folder (e.g. docs)"
+    )
     p.add_argument("--quick", action="store_true", help="fewer random instances in the measurements beyond the paper")
     p.set_defaults(func=cmd_reproduce)
     _add_train(sub)
@@ -240,40 +287,85 @@ def build_parser() -> argparse.ArgumentParser:
     _add_retired(sub)
     _add_study(sub)
     _add_tune(sub)
+    _add_dataset(sub)
+    _add_offline(sub)
     return parser
 
 
 def _add_train(sub) -> None:
     from agents.agent_names import AGENT_NAMES
-    from agents.config import ALGORITHMS, MODES, NORMALIZATIONS, TRAINING_TASKS
+    from agents.config import ALGORITHMS, MODES, NORMALIZATIONS, TRAINING_TASKS, TrainConfig
 
-    p = sub.add_parser("train", help="train a named agent (RL, residual RL on the DANN, imitation, safe RL)")
+    d = TrainConfig()  # the defaults of an option neither given nor in --config (a named agent may set its own)
+    p = _subcommand(
+        sub,
+        "train",
+        "train a named agent (RL, residual RL on the DANN, imitation, safe RL)",
+        "An option not given comes from --config, else from the named agent (agents/agent_names.py), else from\n"
+        "the defaults shown. The run folder gets the model, config.json, observation statistics, checkpoints,\n"
+        "evaluations.csv (validation returns), training.json and tensorboard logs.",
+    )
     p.add_argument("--config", default=None, help="a config.json of an earlier run; other options override it")
     p.add_argument(
         "--agent", choices=AGENT_NAMES, default=None, help="agent name (default: the one --algo/--mode spell, ppo)"
     )
-    p.add_argument("--algo", choices=ALGORITHMS, default=None, help="algorithm (default ppo)")
-    p.add_argument("--mode", choices=MODES, default=None, help="scratch, or residual on --base (default scratch)")
-    p.add_argument("--env", dest="env_id", choices=pa10_gym.ENV_IDS, default=None, help="training env id")
-    p.add_argument("--total-steps", type=int, default=None, help="env steps to train for (default 200000)")
-    p.add_argument("--seed", type=int, default=None, help="run seed in [0, 100) (default 0)")
-    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default 64 for ppo, 4 otherwise)")
-    p.add_argument("--out", default=None, help="run folder (model, config, checkpoints, logs)")
-    p.add_argument("--base", dest="base_policy", default=None, help="residual base controller (default dann)")
-    p.add_argument("--residual-scale", type=float, default=None, help="applied = clip(base + scale * residual)")
-    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (0: at the end)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="validation episodes per evaluation")
-    p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
-    p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1, at most 256)")
-    p.add_argument("--normalization", choices=NORMALIZATIONS, default=None, help="observation normalisation")
+    p.add_argument("--algo", choices=ALGORITHMS, default=None, help=f"algorithm (default: {d.algo})")
+    p.add_argument("--mode", choices=MODES, default=None, help=f"scratch, or residual on --base (default: {d.mode})")
     p.add_argument(
-        "--training-task", choices=TRAINING_TASKS, default=None, help="env: the env's task; mixed: static + moving"
+        "--env", dest="env_id", choices=pa10_gym.ENV_IDS, default=None, help=f"training env id (default: {d.env_id})"
+    )
+    p.add_argument("--total-steps", type=int, default=None, help=f"env steps to train for (default: {d.total_steps})")
+    p.add_argument("--seed", type=int, default=None, help=f"run seed in [0, 100) (default: {d.seed})")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: 64 for ppo, 4 otherwise)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="run folder: model, config, checkpoints, logs (default: runs/AGENT; runs/ppo-scratch without --agent)",
+    )
+    p.add_argument(
+        "--base", dest="base_policy", default=None, help=f"residual base controller (default: {d.base_policy})"
+    )
+    p.add_argument(
+        "--residual-scale",
+        type=float,
+        default=None,
+        help=f"applied = clip(base + scale * residual) (default: {d.residual_scale})",
+    )
+    p.add_argument(
+        "--eval-every",
+        type=int,
+        default=None,
+        help=f"env steps between evaluations, 0: at the end (default: {d.eval_every})",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=None,
+        help=f"validation episodes per evaluation (default: {d.eval_episodes})",
+    )
+    p.add_argument(
+        "--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default: a tenth of the run)"
+    )
+    p.add_argument(
+        "--torch-threads", type=int, default=None, help=f"torch threads, at most 256 (default: {d.torch_threads})"
+    )
+    p.add_argument(
+        "--normalization",
+        choices=NORMALIZATIONS,
+        default=None,
+        help=f"observation normalisation (default: {d.normalization}; named agents: floor)",
+    )
+    p.add_argument(
+        "--training-task",
+        choices=TRAINING_TASKS,
+        default=None,
+        help=f"env: the env's task; mixed: static + moving (default: {d.training_task})",
     )
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     p.add_argument(
         "--overwrite", action="store_true", help="replace an earlier run in --out (a non-empty --out is refused)"
     )
-    p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress-bar", action="store_true", help="no progress bar (the evaluation lines stay)")
     p.set_defaults(func=cmd_train)
 
 
@@ -281,21 +373,28 @@ def _add_evaluate(sub) -> None:
     from agents.config import TEST_SEED
     from agents.evaluation import MAX_EPISODES, SUITES
 
-    p = sub.add_parser("evaluate", help="score a controller or a saved agent on a suite")
+    p = _subcommand(
+        sub,
+        "evaluate",
+        "score a controller or a saved agent on a suite",
+        "Writes OUT/episodes.csv (one row per episode) and OUT/summary.json (mean, std, worst); the same seeds\n"
+        f"give the same scenarios for every policy. Suites: {', '.join(f'{k} ({v})' for k, v in SUITES.items())}.",
+    )
     p.add_argument(
         "--policy",
         required=True,
         type=_policy_name,
-        help=f"one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json)",
+        help=f"one of {POLICY_NAMES}, a saved model (.zip), an offline agent (.npz) or a controller configuration "
+        "(.json)",
     )
-    p.add_argument("--suite", choices=tuple(SUITES), default="random", help="paper, random or moving")
+    p.add_argument("--suite", choices=tuple(SUITES), default="random", help="the scenarios")
     p.add_argument(
         "--episodes",
         type=_count(MAX_EPISODES),
         default=20,
         help=f"episodes, at most {MAX_EPISODES} (scenario seeds seed .. seed + N - 1)",
     )
-    p.add_argument("--seed", type=int, default=TEST_SEED, help=f"first scenario seed (default {TEST_SEED}, held out)")
+    p.add_argument("--seed", type=int, default=TEST_SEED, help="first scenario seed (the default is held out)")
     p.add_argument("--out", default="outputs/evaluate", help="output folder")
     p.set_defaults(func=cmd_evaluate)
 
@@ -316,7 +415,14 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def _add_study(sub) -> None:
-    p = sub.add_parser("study", help="run a study (configs/study.toml) as Ray Tune trials; write its document")
+    p = _subcommand(
+        sub,
+        "study",
+        "run a study (configs/study.toml) as Ray Tune trials; write its document",
+        "Trains and scores every trial the study file names that is not cached yet (each trial's progress is\n"
+        "logged as it ends), then writes the statistics, figures and comparison.md into --docs.\n"
+        "configs/study-smoke.toml is the pipeline at a tiny scale (needs the study extra).",
+    )
     p.add_argument("--config", required=True, help="study file (TOML), e.g. configs/study.toml")
     p.add_argument("--out", default="runs/study", help="Ray Tune storage path: experiment state and training runs")
     p.add_argument("--docs", default="docs/results", help="results, study.json, figures and comparison.md")
@@ -359,7 +465,14 @@ def _add_tune(sub) -> None:
     from agents.envs.tasks import TRAINING_TASKS
     from agents.tuning import TUNABLE
 
-    p = sub.add_parser("tune", help="search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)")
+    p = _subcommand(
+        sub,
+        "tune",
+        "search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)",
+        "TPE sampler, median pruner on the periodic validation returns; the study in OUT/study.db resumes\n"
+        "exactly. Writes OUT/chosen.json (read by train --config), OUT/trials.csv and OUT/best.json; publishes\n"
+        "only with --publish (needs the tune extra).",
+    )
     p.add_argument("--agent", required=True, choices=TUNABLE, help="agent name, or dann for the DANN's K and gamma")
     p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="env id")
     p.add_argument(
@@ -383,6 +496,105 @@ def _add_tune(sub) -> None:
     )
     p.add_argument("--overwrite", action="store_true", help="let --publish replace files already published there")
     p.set_defaults(func=cmd_tune)
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    """Write a policy's episodes as a Minari dataset (see :mod:`agents.dataset`); print what was written."""
+    from agents.dataset import DatasetConfig, write_dataset
+    from agents.progress import progress
+
+    config = DatasetConfig(
+        policy=args.policy,
+        env_id=args.env,
+        episodes=args.episodes,
+        dataset_id=args.dataset_id,
+        out=args.out,
+        seed=args.seed,
+        overwrite=args.overwrite,
+    )
+    shown = lambda indices: progress(indices, description=f"{args.policy} on {args.env}")  # noqa: E731
+    result = write_dataset(config, command=_command(args), progress=shown)
+    rows = [("episodes", result.episodes), ("transitions", result.steps), ("mean return", result.mean_return),
+            ("collisions", result.collisions)]  # fmt: skip
+    title = f"Minari dataset {args.dataset_id} ({args.policy} on {args.env}, seeds {args.seed}..)"
+    print_summary(title, ("", "value"), rows, [result.path])
+    print(f"load it with: MINARI_DATASETS_PATH={result.root.absolute()} and minari.load_dataset({args.dataset_id!r})")
+    return 0
+
+
+def _add_dataset(sub) -> None:
+    from agents.dataset import MAX_DATASET_EPISODES
+
+    p = _subcommand(
+        sub,
+        "dataset",
+        "write a policy's episodes as a Minari dataset (offline RL, imitation)",
+        "Episode k starts from scenario seed SEED + k (the default seeds are training seeds, never the held-out\n"
+        "ones evaluate uses). The dataset holds observations, the applied actions, rewards, terminations,\n"
+        "truncations, every info entry (cost, collision, clearance, tracking_error, reward terms, ...) and the\n"
+        "env spec (minari's recover_environment makes the env again). Needs the dataset extra.",
+    )
+    p.add_argument("--policy", default="dann", type=_policy_name, help="the expert: a policy name or file")
+    p.add_argument("--env", default="PA10AvoidRandom-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
+    p.add_argument(
+        "--episodes", type=_count(MAX_DATASET_EPISODES), default=100, help=f"episodes, at most {MAX_DATASET_EPISODES}"
+    )
+    p.add_argument("--seed", type=int, default=0, help="first scenario seed")
+    p.add_argument("--dataset-id", required=True, help="Minari id (namespace/)name-vN, e.g. pa10/random-dann-v0")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="the Minari datasets root (default: MINARI_DATASETS_PATH, else ~/.minari/datasets, as minari's)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace a dataset of the same id in --out")
+    p.set_defaults(func=cmd_dataset)
+
+
+def cmd_offline(args: argparse.Namespace) -> int:
+    """Train TD3+BC on a Minari dataset (see :mod:`agents.offline.td3bc`); print where the agent is."""
+    from agents.offline.td3bc import OfflineConfig, train_offline
+    from agents.progress import progress
+
+    config = OfflineConfig(
+        dataset_id=args.dataset_id,
+        datasets=args.datasets,
+        out=args.out,
+        steps=args.steps,
+        batch_size=args.batch_size,
+        seed=args.seed,
+        torch_threads=args.torch_threads,
+    )
+    shown = lambda indices: progress(indices, description="TD3+BC", unit="update")  # noqa: E731
+    result = train_offline(config, command=_command(args), progress=shown)
+    rows = [("transitions", result.transitions), ("updates", result.steps), ("wall time [s]", result.wall_time_s),
+            *((f"{k} loss", v) for k, v in result.final_losses.items())]  # fmt: skip
+    print_summary(f"TD3+BC on {args.dataset_id}", ("", "value"), rows, [result.policy_path])
+    print(f"score it with: pa10-gym evaluate --policy {result.policy_path}")
+    return 0
+
+
+def _add_offline(sub) -> None:
+    from agents.offline.td3bc import MAX_OFFLINE_STEPS, OfflineConfig
+
+    d = OfflineConfig(dataset_id="x")
+    p = _subcommand(
+        sub,
+        "offline",
+        "train TD3+BC (torchrl) on a Minari dataset; the agent is a policy of evaluate",
+        "Writes OUT/policy.npz (the actor and its observation statistics, plain arrays: pa10-gym evaluate\n"
+        "--policy OUT/policy.npz scores it), OUT/training.json (losses) and OUT/manifest.json. Needs the\n"
+        "dataset extra.",
+    )
+    p.add_argument("--dataset-id", required=True, help="the Minari dataset id (pa10-gym dataset)")
+    p.add_argument(
+        "--datasets", default=None, help="its datasets root (default: MINARI_DATASETS_PATH, else ~/.minari/datasets)"
+    )
+    p.add_argument("--out", default=d.out, help="run folder")
+    p.add_argument("--steps", type=_count(MAX_OFFLINE_STEPS), default=d.steps, help="gradient updates of the critics")
+    p.add_argument("--batch-size", type=_count(65_536), default=d.batch_size, help="transitions per update")
+    p.add_argument("--seed", type=int, default=d.seed, help="torch seed (weights, batches, target noise)")
+    p.add_argument("--torch-threads", type=_count(256), default=d.torch_threads, help="torch threads")
+    p.set_defaults(func=cmd_offline)
 
 
 def main(argv: list[str] | None = None) -> int:

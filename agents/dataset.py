@@ -85,9 +85,7 @@ class DatasetConfig:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int):
             raise ConfigurationError(f"episodes must be an integer, got {self.episodes!r}")
         if not 1 <= self.episodes <= MAX_DATASET_EPISODES:
-            raise ConfigurationError(
-                f"episodes must be in [1, {MAX_DATASET_EPISODES}] (cap), got {self.episodes}"
-            )
+            raise ConfigurationError(f"episodes must be in [1, {MAX_DATASET_EPISODES}] (cap), got {self.episodes}")
         if not isinstance(self.dataset_id, str) or not _DATASET_ID.fullmatch(self.dataset_id):
             raise ConfigurationError(
                 "dataset_id must be (namespace/)name-vN with parts of letters, digits, '_', '.', '-' (not "

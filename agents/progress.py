@@ -1,9 +1,11 @@
-"""Progress and end-of-run summaries of the command line's long commands (``reproduce``, ``evaluate``).
+"""Progress and end-of-run summaries of the command line's long commands.
 
-Progress goes to stderr, summaries to stdout. tqdm draws the bars and rich the spinner and the
-tables when they are installed (both come with the ``rl`` extra); without them, or when stderr is
-not a terminal, the same facts are printed as plain lines (a line every ``heartbeat`` seconds
-for long phases, so that logs show the run is alive).
+Progress goes to stderr, summaries to stdout. tqdm draws the bars (with the time left, from the
+mean time per item so far) and rich the spinner and the tables when they are installed (both come
+with the ``rl`` extra); without them the same facts are printed as plain lines, with the time left
+too (and a line every ``heartbeat`` seconds for long steps without countable parts, so that logs
+show the run is alive). :func:`progress` counts items (episodes, steps, trials); :func:`phases`
+counts the named phases of a run (the reproduction), each announced as it ends.
 """
 
 from __future__ import annotations
@@ -11,12 +13,12 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
-__all__ = ["activity", "format_table", "print_summary", "progress", "written_since"]
+__all__ = ["activity", "counter", "eta", "format_table", "phases", "print_summary", "progress", "written_since"]
 
 
 def _interactive(stream: TextIO) -> bool:
@@ -47,6 +49,14 @@ def progress(
     )
 
 
+def eta(elapsed: float, done: int, total: int | None) -> str:
+    """``"ETA N s"``: the time left [s] if the remaining items take the mean time of the ``done`` ones so far
+    (``""`` while nothing is done or the total is unknown)."""
+    if not total or done <= 0 or done >= total:
+        return ""
+    return f", ETA {elapsed / done * (total - done):.0f} s"
+
+
 def _plain_progress(iterable: Iterable[Any], total: int | None, description: str, unit: str) -> Iterator[Any]:
     start, step = time.perf_counter(), max(1, (total or 10) // 10)
     count = 0
@@ -54,9 +64,59 @@ def _plain_progress(iterable: Iterable[Any], total: int | None, description: str
         yield item
         if count % step == 0 or count == total:
             of = f"/{total}" if total else ""
-            print(f"{description}: {count}{of} {unit}s, {time.perf_counter() - start:.0f} s", file=sys.stderr)
+            elapsed = time.perf_counter() - start
+            print(f"{description}: {count}{of} {unit}s, {elapsed:.0f} s{eta(elapsed, count, total)}", file=sys.stderr)
     if count == 0:
         print(f"{description}: nothing to do", file=sys.stderr)
+
+
+@contextmanager
+def counter(total: int | None, description: str, unit: str = "step") -> Iterator[Callable[[str], None]]:
+    """Count the ``total`` items of a loop that is not a Python iterable (an episode's steps, a run's phases):
+    the block calls the yielded ``advance(label="")`` as each item ends.
+
+    With tqdm: a bar on stderr, the last label beside it, the time left from the mean item so far.
+    Without it: a line every 10 % (every item for ``unit="phase"``), ``"description: k/total units
+    (label), T s, ETA E s"``. More calls than ``total`` are counted, not refused.
+    """
+    start, count = time.perf_counter(), 0
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        tqdm = None
+    if tqdm is not None:
+        interactive = _interactive(sys.stderr)
+        every = 0.0 if unit == "phase" else 10.0  # a log line per phase; a line every 10 s for steps
+        bar = tqdm(total=total, desc=description, unit=unit, file=sys.stderr, dynamic_ncols=interactive,
+                   mininterval=0.2 if interactive else every, leave=True)  # fmt: skip
+
+        def advance(label: str = "") -> None:
+            if label:
+                bar.set_postfix_str(label, refresh=False)
+            bar.update(1)
+
+        try:
+            yield advance
+        finally:
+            bar.close()
+        return
+    step = 1 if unit == "phase" or not total else max(1, total // 10)
+
+    def plain(label: str = "") -> None:
+        nonlocal count
+        count += 1
+        if count % step and count != total:
+            return
+        elapsed, of, what = time.perf_counter() - start, f"/{total}" if total else "", f" ({label})" if label else ""
+        print(f"{description}: {count}{of} {unit}s{what}, {elapsed:.0f} s{eta(elapsed, count, total)}",
+              file=sys.stderr, flush=True)  # fmt: skip
+
+    yield plain
+
+
+def phases(total: int, description: str):
+    """:func:`counter` of the ``total`` named phases of a run (a line per phase in logs)."""
+    return counter(total, description, unit="phase")
 
 
 @contextmanager

@@ -8,6 +8,8 @@ A policy name is one of
   controller everywhere (rollouts, suites, residual bases);
 - ``random``: uniform random actions (:class:`~pa10_gym.scoring.RandomPolicy`), seeded;
 - the path of a saved agent, ``*.zip``, loaded by :func:`agents.models.policy.load_policy`;
+- the path of an offline agent, ``*.npz`` (``pa10-gym offline``), loaded by
+  :func:`agents.offline.policy.load_offline_policy`;
 - the path of a controller configuration, ``*.json``: any controller with options, as
   ``pa10-gym tune --agent dann`` writes it (``{"policy": "dann", "formulation": {...},
   "network": {...}}``; ``{"policy": "qp"}`` is the ``qp`` controller; ``network`` applies to the
@@ -32,11 +34,13 @@ from pa10_gym.scoring import PredictPolicy, RandomPolicy
 __all__ = [
     "CONTROLLER_CONFIG_SUFFIX",
     "CONTROLLER_NAMES",
+    "OFFLINE_AGENT_SUFFIX",
     "POLICY_NAMES",
     "SAVED_AGENT_SUFFIX",
     "check_controller_config",
     "check_policy_name",
     "is_controller_config",
+    "is_offline_agent",
     "is_saved_agent",
     "load_controller_config",
     "make_configured_controller",
@@ -45,6 +49,8 @@ __all__ = [
 
 #: The file suffix of a saved agent.
 SAVED_AGENT_SUFFIX = ".zip"
+#: The file suffix of an offline agent (:mod:`agents.offline.policy`).
+OFFLINE_AGENT_SUFFIX = ".npz"
 #: The file suffix of a controller configuration.
 CONTROLLER_CONFIG_SUFFIX = ".json"
 #: Keys of a controller configuration: the controller's name and its option tables.
@@ -57,6 +63,11 @@ POLICY_NAMES: tuple[str, ...] = (*CONTROLLER_NAMES, "random")
 def is_saved_agent(name: str) -> bool:
     """Whether ``name`` is the path of a saved agent (ends with ``.zip``)."""
     return isinstance(name, str) and name.endswith(SAVED_AGENT_SUFFIX)
+
+
+def is_offline_agent(name: str) -> bool:
+    """Whether ``name`` is the path of an offline agent (ends with ``.npz``)."""
+    return isinstance(name, str) and name.endswith(OFFLINE_AGENT_SUFFIX)
 
 
 def is_controller_config(name: str) -> bool:
@@ -116,17 +127,17 @@ def check_policy_name(name: str, parameter: str = "policy") -> str:
     Raises:
         ConfigurationError: naming ``parameter``, the accepted names and ``name``.
     """
-    if name in POLICY_NAMES or is_saved_agent(name) or is_controller_config(name):
+    if name in POLICY_NAMES or is_saved_agent(name) or is_offline_agent(name) or is_controller_config(name):
         return name
     raise ConfigurationError(
-        f"{parameter} must be one of {POLICY_NAMES}, a saved model (.zip) or a controller configuration (.json), "
-        f"got {name!r}"
+        f"{parameter} must be one of {POLICY_NAMES}, a saved model (.zip), an offline agent (.npz) or a controller "
+        f"configuration (.json), got {name!r}"
     )
 
 
 def make_named_policy(name: str, env: Any, seed: int | None = 0, parameter: str = "policy") -> PredictPolicy:
-    """The policy ``name`` for ``env``: a controller, ``random`` (seeded with ``seed``), a saved agent or a
-    controller configuration file.
+    """The policy ``name`` for ``env``: a controller, ``random`` (seeded with ``seed``), a saved agent, an
+    offline agent or a controller configuration file.
 
     Raises:
         ConfigurationError: for a name that is none of them (see :func:`check_policy_name`), or an
@@ -140,6 +151,10 @@ def make_named_policy(name: str, env: Any, seed: int | None = 0, parameter: str 
         return RandomPolicy(env.action_space.shape[-1], seed=seed)
     if is_controller_config(name):
         return make_configured_controller(load_controller_config(name), env)
+    if is_offline_agent(name):
+        from agents.offline.policy import load_offline_policy  # numpy only
+
+        return load_offline_policy(name, env)
     from agents.models.policy import load_policy  # stable-baselines3 and torch, only for a saved agent
 
     return load_policy(name, env)

@@ -15,6 +15,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from agents.progress import activity, counter
 from agents.registry import make_named_policy
 from pa10_gym import files
 from pa10_gym.plotting import plot_timeseries
@@ -45,19 +46,24 @@ def write_rollout(
     import matplotlib.image
 
     out = Path(out)
-    env = gym.make(env_id, render_mode="rgb_array")
-    acting = make_named_policy(policy, env, seed=seed)
-    record, _ = run_episode(env, acting, seed=seed, max_steps=max_steps)
-    frame = env.render()
+    with activity(f"loading {policy} and {env_id} (the first run after an install compiles the kernels)"):
+        env = gym.make(env_id, render_mode="rgb_array")
+        acting = make_named_policy(policy, env, seed=seed)
+    horizon = env.spec.max_episode_steps if env.spec is not None else None
+    total = max_steps if horizon is None else min(horizon, max_steps or horizon)
+    with counter(total, f"{policy} on {env_id}") as advance:
+        record, _ = run_episode(env, _Counted(acting, advance), seed=seed, max_steps=max_steps)
     metrics = episode_metrics(record)
     title = f"{policy} on {env_id} (seed {seed})"
-    if html:
-        from pa10_gym.replay import write_episode_replay
+    with activity("writing the figures" + (" and the replay" if html else "")):
+        frame = env.render()
+        if html:
+            from pa10_gym.replay import write_episode_replay
 
-        write_episode_replay(html, record, env, title=title)
-    files.atomic_write(out / "rollout.png", lambda tmp: matplotlib.image.imsave(tmp, frame, format="png"))
-    danger = env.unwrapped.danger_distance
-    files.atomic_write(out / "timeseries.png", lambda tmp: plot_timeseries(record, tmp, danger, title=title))
+            write_episode_replay(html, record, env, title=title)
+        files.atomic_write(out / "rollout.png", lambda tmp: matplotlib.image.imsave(tmp, frame, format="png"))
+        danger = env.unwrapped.danger_distance
+        files.atomic_write(out / "timeseries.png", lambda tmp: plot_timeseries(record, tmp, danger, title=title))
     clearance = record.clearance
     pair_min = np.where(np.isfinite(clearance).any(axis=0), np.min(clearance, axis=0), np.inf)
     files.write_json(
@@ -75,3 +81,17 @@ def write_rollout(
     )
     env.close()
     return metrics
+
+
+class _Counted:
+    """A policy that calls ``advance()`` after each action (the episode's progress)."""
+
+    def __init__(self, policy, advance) -> None:
+        self._policy, self._advance = policy, advance
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        result = self._policy.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        self._advance()
+        return result

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -541,26 +542,51 @@ def _encounter(run: ScenarioRun) -> tuple[float, float]:
     return enter, leave
 
 
-def run_study(config: ReproductionConfig | None = None) -> Study:
-    """Run every simulation and measurement of the study (no files written)."""
+def phase_count(config: ReproductionConfig) -> int:
+    """The phases :func:`run_reproduction` announces to its ``on_phase`` (one call each)."""
+    runs = 5 + len(config.stepped)  # four ODE runs, the stepped controllers, the stepped DANN with K = 0
+    sweeps = len(config.gammas) + len(config.floor_gammas) * len(config.floors)
+    return runs + 1 + sweeps + 4 + 3  # + distances to the optimum; sweeps; readings, slow mode, feasible sets,
+    # timing; trajectories, figures, document
+
+
+def run_study(config: ReproductionConfig | None = None, on_phase: Callable[[str], None] | None = None) -> Study:
+    """Run every simulation and measurement of the study (no files written).
+
+    Args:
+        config: what to compute (default: the full study).
+        on_phase: called with a label as each phase ends (``phase_count(config) - 3`` calls; progress).
+    """
     config = ReproductionConfig() if config is None else config
+    tick = on_phase if on_phase is not None else (lambda label: None)
+
+    def done(label: str, value):
+        tick(label)
+        return value
+
     scenario = PaperTask().sample(np.random.default_rng(0))
     eq11 = AnnealingNetwork(weighting="eq11")
     floor_net = AnnealingNetwork(weighting="eq11", **DANN_FLOOR)
     runs: dict[str, tuple[str, str, ScenarioRun, float]] = {
-        "dann": ("DANN eq. (11), ODE", "ode", _ode(scenario, eq11), 0.0),
+        "dann": ("DANN eq. (11), ODE", "ode", done("run dann", _ode(scenario, eq11)), 0.0),
         "dann-no-avoidance": (
             "DANN eq. (11) without obstacle terms, ODE",
             "ode",
-            _ode(scenario, eq11, "tracking"),
+            done("run dann-no-avoidance", _ode(scenario, eq11, "tracking")),
             0.0,
         ),
-        "dann-eq10": ("DANN eq. (10), ODE", "ode", _ode(scenario, AnnealingNetwork(weighting="eq10")), 0.0),
-        "dann-floor": ("DANN eq. (11) + floor, ODE", "ode", _ode(scenario, floor_net), 0.0),
+        "dann-eq10": (
+            "DANN eq. (10), ODE",
+            "ode",
+            done("run dann-eq10", _ode(scenario, AnnealingNetwork(weighting="eq10"))),
+            0.0,
+        ),
+        "dann-floor": ("DANN eq. (11) + floor, ODE", "ode", done("run dann-floor", _ode(scenario, floor_net)), 0.0),
     }
     for key in config.stepped:
-        runs[key] = (STEPPED[key], "stepped", _stepped(key, scenario), DISCRETE_FEEDBACK_GAIN)
-    runs["dann-step-k0"] = ("DANN eq. (11), step mode, K = 0", "stepped", _stepped("dann-step-k0", scenario, 0.0), 0.0)
+        runs[key] = (STEPPED[key], "stepped", done(f"run {key}", _stepped(key, scenario)), DISCRETE_FEEDBACK_GAIN)
+    k0 = done("run dann-step-k0", _stepped("dann-step-k0", scenario, 0.0))
+    runs["dann-step-k0"] = ("DANN eq. (11), step mode, K = 0", "stepped", k0, 0.0)
     window = _encounter(runs["dann"][2])
     summaries = {
         key: summarize_run(
@@ -568,17 +594,24 @@ def run_study(config: ReproductionConfig | None = None) -> Study:
         )
         for key, (label, mode, run, gain) in runs.items()
     }
+    tick("distances to the optimum")
     gamma_sweep = [
-        _sweep_entry(runs["dann"][2] if g == eq11.gamma else _ode(scenario, replace(eq11, gamma=g)), gamma=g)
+        done(
+            f"gamma sweep {g:g}",
+            _sweep_entry(runs["dann"][2] if g == eq11.gamma else _ode(scenario, replace(eq11, gamma=g)), gamma=g),
+        )
         for g in config.gammas
     ]
     floor_sweep = [
-        _sweep_entry(
-            runs["dann-floor"][2]
-            if (f, g) == (floor_net.floor, floor_net.gamma)
-            else _ode(scenario, replace(eq11, gamma=g, floor=f)),
-            floor=f,
-            gamma=g,
+        done(
+            f"floor sweep {f:g}, gamma {g:g}",
+            _sweep_entry(
+                runs["dann-floor"][2]
+                if (f, g) == (floor_net.floor, floor_net.gamma)
+                else _ode(scenario, replace(eq11, gamma=g, floor=f)),
+                floor=f,
+                gamma=g,
+            ),
         )
         for g in config.floor_gammas
         for f in config.floors
@@ -605,20 +638,23 @@ def run_study(config: ReproductionConfig | None = None) -> Study:
         "zone_events": {key: zone_events(runs[key][2]) for key in ("dann", "dann-eq10", "dann-floor")},
         "gamma_sweep": gamma_sweep,
         "floor_sweep": floor_sweep,
-        "scenario_readings": _readings(scenario, runs, eq11) if config.readings else [],
+        "scenario_readings": done("readings", _readings(scenario, runs, eq11) if config.readings else []),
         "env_rate": {
             key: asdict(summaries[k]) for key, k in (("K=0", "dann-step-k0"), ("K=20", "dann-step")) if k in summaries
         },
-        "slow_mode": {
-            key: slow_mode(runs[key][2], scenario, net, config.stride)
-            for key, net in (
-                ("dann", eq11),
-                ("dann-eq10", AnnealingNetwork(weighting="eq10")),
-                ("dann-floor", floor_net),
-            )
-        },
-        "feasible_sets": feasible_sets(config.feasible_states),
-        "neurons_and_time": neurons_and_time(config.timing_states),
+        "slow_mode": done(
+            "slow mode",
+            {
+                key: slow_mode(runs[key][2], scenario, net, config.stride)
+                for key, net in (
+                    ("dann", eq11),
+                    ("dann-eq10", AnnealingNetwork(weighting="eq10")),
+                    ("dann-floor", floor_net),
+                )
+            },
+        ),
+        "feasible_sets": done("feasible sets", feasible_sets(config.feasible_states)),
+        "neurons_and_time": done("neurons and time per solve", neurons_and_time(config.timing_states)),
     }
     return Study(runs, metrics)
 
@@ -660,7 +696,11 @@ def _write_trajectories(out: Path, runs: dict[str, tuple[str, str, ScenarioRun, 
 
 
 def run_reproduction(
-    out: Path, docs: Path | None = None, quick: bool = False, config: ReproductionConfig | None = None
+    out: Path,
+    docs: Path | None = None,
+    quick: bool = False,
+    config: ReproductionConfig | None = None,
+    on_phase: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run the study and write figures, ``metrics.json`` and trajectories to ``out``.
 
@@ -670,6 +710,7 @@ def run_reproduction(
             ``docs/figures/reproduction/``.
         quick: fewer random states in the measurements beyond the paper (:meth:`ReproductionConfig.quick`).
         config: what to compute (overrides ``quick``).
+        on_phase: called with a label as each of the :func:`phase_count` phases ends (progress).
 
     Returns:
         The metrics written to ``metrics.json``.
@@ -678,9 +719,12 @@ def run_reproduction(
     out.mkdir(parents=True, exist_ok=True)
     config = config if config is not None else (ReproductionConfig.quick() if quick else ReproductionConfig())
     start, cpu = time.perf_counter(), time.process_time()
-    study = run_study(config)
+    tick = on_phase if on_phase is not None else (lambda label: None)
+    study = run_study(config, on_phase=tick)
     _write_trajectories(out, study.runs)
+    tick("trajectories")
     figures = write_figures(out, study.runs, study.metrics)
+    tick("figures")
     metrics = study.metrics
     metrics["figures"] = figures
     metrics["wall_time_total"] = time.perf_counter() - start
@@ -693,4 +737,5 @@ def run_reproduction(
         for name in figures:
             write_bytes(fig_dir / name, (out / name).read_bytes())
         write_text(docs / "paper-reproduction.md", render_document(metrics, quick=quick))
+    tick("document" if docs is not None else "metrics")
     return metrics
