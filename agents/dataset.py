@@ -40,9 +40,9 @@ __all__ = ["MAX_DATASET_EPISODES", "DatasetConfig", "DatasetResult", "datasets_r
 #: observations and infos (about 0.5 kB a transition).
 MAX_DATASET_EPISODES = 10_000
 
-#: A dataset id: ``(namespace/)name-vN``, each part of letters, digits, ``_``, ``.``, ``-``, never ``.`` or
-#: ``..`` (the id is a path under the datasets root, and must stay inside it).
-_PART = r"[A-Za-z0-9_][A-Za-z0-9_.-]*"
+#: A dataset id: ``(namespace/)name-vN``, each part of letters, digits, ``_`` and ``-`` (no ``.``: the id is a
+#: path under the datasets root and must stay inside it), and what Minari's own parser accepts.
+_PART = r"[A-Za-z0-9_][A-Za-z0-9_-]*"
 _DATASET_ID = re.compile(rf"(?:{_PART}/)*{_PART}-v[0-9]+")
 
 
@@ -51,6 +51,19 @@ def datasets_root(out: str | Path | None) -> Path:
     if out is not None:
         return Path(out)
     return Path(os.environ.get("MINARI_DATASETS_PATH") or Path.home() / ".minari" / "datasets")
+
+
+def _minari_id(dataset_id: str) -> bool:
+    """Whether Minari's parser takes ``dataset_id`` (``True`` where Minari is not installed: checked on writing)."""
+    try:
+        from minari.dataset.minari_dataset import parse_dataset_id
+    except ImportError:
+        return True
+    try:
+        parse_dataset_id(dataset_id)
+    except ValueError:
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -86,10 +99,14 @@ class DatasetConfig:
             raise ConfigurationError(f"episodes must be an integer, got {self.episodes!r}")
         if not 1 <= self.episodes <= MAX_DATASET_EPISODES:
             raise ConfigurationError(f"episodes must be in [1, {MAX_DATASET_EPISODES}] (cap), got {self.episodes}")
-        if not isinstance(self.dataset_id, str) or not _DATASET_ID.fullmatch(self.dataset_id):
+        if (
+            not isinstance(self.dataset_id, str)
+            or not _DATASET_ID.fullmatch(self.dataset_id)
+            or not _minari_id(self.dataset_id)
+        ):
             raise ConfigurationError(
-                "dataset_id must be (namespace/)name-vN with parts of letters, digits, '_', '.', '-' (not "
-                f"starting with '.' or '-'), e.g. 'pa10/random-dann-v0', got {self.dataset_id!r}"
+                "dataset_id must be (namespace/)name-vN with parts of letters, digits, '_' and '-' (not starting "
+                f"with '-'; a namespace of at least 2 characters), e.g. 'pa10/random-dann-v0', got {self.dataset_id!r}"
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63 - 2**32:
             raise ConfigurationError(f"seed must be an integer in [0, 2^63 - 2^32), got {self.seed!r}")
