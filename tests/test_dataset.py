@@ -42,7 +42,7 @@ def dann_dataset(tmp_path_factory):
 
 
 def test_the_dataset_holds_the_episodes_the_env_gives_the_policy(dann_dataset):
-    root, result, dataset = dann_dataset
+    _, result, dataset = dann_dataset
     assert (dataset.total_episodes, dataset.total_steps) == (2, result.steps) and result.steps > 0
     assert [m["seed"] for m in dataset.storage.get_episode_metadata([0, 1])] == [5, 6]
     env = gym.make(ENV)
