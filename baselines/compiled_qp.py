@@ -606,6 +606,7 @@ def substeps_end(y, field, b, y_out, final):
     final[b] = worst
 
 
+@njit(cache=True)
 def advance_state(
     matrix, target, weight, always, lower, upper, u, coefficients, alpha, floor, tol, max_iterations, rows, guess,
     use_guess, first, vectors, out, squares, per_row, active,
