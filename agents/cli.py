@@ -143,11 +143,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         given["progress_bar"] = False
     config = TrainConfig.from_options(given, agent=args.agent, config_file=args.config, resume=args.resume)
     start = time.perf_counter()
-    print(f"training {config.agent or config.algo} on {config.env_id} for {config.total_steps} steps into "
-          f"{config.out}", file=sys.stderr, flush=True)  # fmt: skip
+    announced = []
 
     def evaluated(row: dict[str, float]) -> None:
-        """A line per evaluation: the steps, the validation return and the time left (from the steps so far)."""
+        """A line per evaluation: the steps, the validation return and the time left (from the steps so far);
+        the first one after a line naming the run (not before: a refused resume stays a one-line error)."""
+        if not announced:
+            announced.append(True)
+            print(f"training {config.agent or config.algo} on {config.env_id} for {config.total_steps} steps into "
+                  f"{config.out}", file=sys.stderr, flush=True)  # fmt: skip
         steps, elapsed = int(row["timesteps"]), time.perf_counter() - start
         left = eta(elapsed, steps, config.total_steps)
         shown = row.get("return_mean", float("nan"))
@@ -195,6 +199,9 @@ def cmd_retired(args: argparse.Namespace) -> int:
 class _OneLineErrors(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose usage errors are one line ``pa10-gym: error: ...`` (exit status 2)."""
 
+    def error(self, message: str):
+        self.exit(2, f"pa10-gym: error: {message}\n")
+
 
 class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """``--help``: each option's default appended (``(default: X)``) where it has one; ``None`` (the value comes
@@ -211,9 +218,6 @@ def _subcommand(sub, name: str, summary: str, description: str) -> argparse.Argu
     return sub.add_parser(name, help=summary, description=f"{summary[0].upper()}{summary[1:]}.\n\n{description}",
                           formatter_class=_Help)  # fmt: skip
 
-    def error(self, message: str):
-        self.exit(2, f"pa10-gym: error: {message}\n")
-
 
 def _positive_int(text: str) -> int:
     """An argparse type: an integer >= 1."""
@@ -223,6 +227,18 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text[:40]!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def _scenario_seed(text: str) -> int:
+    """An argparse type: a reset seed, an integer in ``[0, 2**63)`` (checked before anything is loaded)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text[:40]!r}") from None
+    if not 0 <= value < 2**63:
+        shown = value if abs(value) < 10**30 else f"an integer of {len(str(value))} digits"
+        raise argparse.ArgumentTypeError(f"Seed must be greater or equal to zero and below 2**63, got {shown}")
     return value
 
 
@@ -260,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--env", default="PA10Avoid-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
     p.add_argument("--policy", default="zero", type=_policy_name, help=policy_help)
-    p.add_argument("--seed", type=int, default=0, help="reset seed (the scenario)")
+    p.add_argument("--seed", type=_scenario_seed, default=0, help="reset seed (the scenario)")
     p.add_argument(
         "--max-steps", type=_positive_int, default=None, help="stop after this many steps (default: the whole episode)"
     )
@@ -394,7 +410,7 @@ def _add_evaluate(sub) -> None:
         default=20,
         help=f"episodes, at most {MAX_EPISODES} (scenario seeds seed .. seed + N - 1)",
     )
-    p.add_argument("--seed", type=int, default=TEST_SEED, help="first scenario seed (the default is held out)")
+    p.add_argument("--seed", type=_scenario_seed, default=TEST_SEED, help="first scenario seed (the default is held out)")
     p.add_argument("--out", default="outputs/evaluate", help="output folder")
     p.set_defaults(func=cmd_evaluate)
 
@@ -547,7 +563,7 @@ def _add_dataset(sub) -> None:
     p.add_argument(
         "--episodes", type=_count(MAX_DATASET_EPISODES), default=100, help=f"episodes, at most {MAX_DATASET_EPISODES}"
     )
-    p.add_argument("--seed", type=int, default=0, help="first scenario seed")
+    p.add_argument("--seed", type=_scenario_seed, default=0, help="first scenario seed")
     p.add_argument("--dataset-id", required=True, help="Minari id (namespace/)name-vN, e.g. pa10/random-dann-v0")
     p.add_argument(
         "--out",

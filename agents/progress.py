@@ -123,8 +123,9 @@ def phases(total: int, description: str):
 def activity(description: str, heartbeat: float = 10.0) -> Iterator[None]:
     """Show that a long step without countable parts is running: a spinner with the elapsed time.
 
-    On a terminal with rich: a live spinner line on stderr. Otherwise: a line at the start, one
-    every ``heartbeat`` seconds [s], and one at the end with the elapsed time.
+    On a terminal with rich: a live spinner line on stderr. Otherwise: a line every ``heartbeat``
+    seconds [s] and one at the end with the elapsed time (none at the start, so that a step refused at
+    once leaves only its one-line error on stderr).
     """
     start = time.perf_counter()
     try:
@@ -138,7 +139,6 @@ def activity(description: str, heartbeat: float = 10.0) -> Iterator[None]:
             bar.add_task(description, total=None)
             yield
     else:
-        print(f"{description} ...", file=sys.stderr, flush=True)
         done = threading.Event()
 
         def beat() -> None:

@@ -124,7 +124,7 @@ def test_dataset_offline_agent_and_its_evaluation_with_relative_folders(workdir)
     offline = ["offline", "--dataset-id", "pa10/paper-zero-v0", "--datasets", "datasets", "--steps", "4"]
     assert main([*offline, "--batch-size", "8", "--out", "runs/td3bc"]) == 0
     _complete(workdir / "runs" / "td3bc", {"policy.npz", "training.json"})
-    args = ["evaluate", "--policy", "runs/td3bc/policy.npz", "--suite", "paper", "--episodes", "1", "--out", "ev"]
+    args = ["evaluate", "--policy", "runs/td3bc/policy.npz", "--suite", "paper-v1", "--episodes", "1", "--out", "ev"]
     assert main(args) == 0
     _complete(workdir / "ev", {"episodes.csv", "summary.json"})
 
@@ -135,10 +135,11 @@ def test_a_relative_out_inside_a_relative_docs_folder_of_a_study_resolves(workdi
     pytest.importorskip("ray")
     pytest.importorskip("rliable")
     (workdir / "tiny.toml").write_text(
-        '[study]\nname = "paths"\ndescription = "Relative paths."\ntraining_env = "PA10AvoidRandom-v1"\n'
+        '[study]\nname = "paths"\ndescription = "Relative paths."\nversion = 2\ntraining = "random"\n'
         "seeds = [0]\ntest_seed = 200000000\neval_every = 1024\neval_episodes = 1\nbootstrap_reps = 100\n"
-        'reference = "zero"\nscore_batch = 1\n\n[suites]\npaper = 1\nrandom = 1\nmoving = 1\n\n'
-        '[controllers]\nnames = ["zero"]\n'
+        'reference = "dann"\nanchor = "zero"\nscore_batch = 1\nbudgets = "final"\n\n'
+        "[suites]\npaper = 1\nrandom = 1\nmoving = 1\n\n"
+        '[training.random]\nsuite = "random"\n\n[controllers]\nnames = ["dann", "zero"]\n'
     )
     assert main(["study", "--config", "tiny.toml", "--out", "runs/study", "--docs", "out/docs"]) == 0
     assert (workdir / "out" / "docs" / "comparison.md").is_file()

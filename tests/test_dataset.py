@@ -137,7 +137,7 @@ def test_td3_bc_trains_from_the_dataset_and_evaluate_scores_it(dann_dataset, tmp
     batched, single = policy.predict(episode.observations[:3])[0], policy.predict(episode.observations[1])[0]
     np.testing.assert_allclose(batched[1], single, rtol=1e-6)
     ev = tmp_path / "ev"
-    assert main(["evaluate", "--policy", str(out / "policy.npz"), "--suite", "random", "--episodes", "1",
+    assert main(["evaluate", "--policy", str(out / "policy.npz"), "--suite", "random-v1", "--episodes", "1",
                  "--out", str(ev)]) == 0  # fmt: skip
     summary = json.loads((ev / "summary.json").read_text())
     assert summary["episodes"] == 1 and np.isfinite(summary["summary"]["episode_return"]["mean"])

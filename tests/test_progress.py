@@ -25,19 +25,20 @@ def test_progress_without_tqdm_prints_plain_lines(monkeypatch, capsys):
     assert lines[-1].startswith("runs: 4/4 runs, ") and len(lines) == 4
 
 
-def test_activity_shows_start_heartbeats_and_the_elapsed_time(capsys):
+def test_activity_shows_heartbeats_and_the_elapsed_time(capsys):
     with activity("reproducing", heartbeat=0.05):
         time.sleep(0.3)
     lines = capsys.readouterr().err.splitlines()
-    assert lines[0] == "reproducing ..."
-    assert any(line.startswith("reproducing: ") and line.endswith(" s") for line in lines[1:-1])
+    assert all(line.startswith("reproducing: ") for line in lines) and len(lines) >= 3
+    assert any(line.endswith(" s") and "done" not in line for line in lines[:-1])
     assert lines[-1].startswith("reproducing: done in ")
 
 
-def test_activity_reports_the_end_even_when_the_step_fails(capsys):
+def test_a_step_refused_at_once_leaves_nothing_on_stderr(capsys):
+    """The CLI's one-line error is then the only line on stderr."""
     with pytest.raises(RuntimeError, match="boom"), activity("step", heartbeat=10):
         raise RuntimeError("boom")
-    assert capsys.readouterr().err.splitlines()[0] == "step ..."
+    assert capsys.readouterr().err == ""
 
 
 def test_table_columns_are_aligned_and_numbers_short():

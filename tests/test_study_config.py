@@ -20,6 +20,7 @@ from pa10_gym.suites import HANDICAP_SWEEPS, V2_SUITES
 
 ROOT = Path(__file__).resolve().parents[1]
 PUBLISHED = ROOT / "configs" / "study.toml"
+DESIGN = ROOT / "configs" / "study-design.toml"
 SMOKE = ROOT / "configs" / "study-smoke.toml"
 
 
@@ -32,8 +33,8 @@ def _has_parallel_trainer() -> bool:
 
 
 # ---------------------------------------------------------------------------------------------- the published design
-def test_the_published_study_is_the_v2_design():
-    study = load_study_config(PUBLISHED)
+def test_the_design_is_the_v2_design_of_issue_26():
+    study = load_study_config(DESIGN)
     suites = dict(study.suites)
     assert study.version == 2 and set(suites) == set(V2_SUITES)  # paper, random, moving and one per handicap
     assert suites["random"] >= 1000 and suites["moving"] >= 1000
@@ -52,9 +53,12 @@ def test_the_published_study_is_the_v2_design():
     assert study.budgets == "provisional"  # the lead fills the budgets in from measured rates
 
 
-def test_residual_agents_train_under_each_handicap_and_are_scored_there():
-    study = load_study_config(PUBLISHED)
-    for agent in ("ppo-residual", "sac-residual"):
+@pytest.mark.parametrize(
+    ("path", "agents"), [(DESIGN, ("ppo-residual", "sac-residual")), (PUBLISHED, ("ppo-residual",))]
+)
+def test_residual_agents_train_under_each_handicap_and_are_scored_there(path, agents):
+    study = load_study_config(path)
+    for agent in agents:
         for handicap in HANDICAP_SWEEPS:
             policy = study.policy(f"{agent}@{handicap}")
             suite = V2_SUITES[handicap]
@@ -63,6 +67,24 @@ def test_residual_agents_train_under_each_handicap_and_are_scored_there():
             assert handicap in study.scored_on(policy)
             assert policy.trainer == "parallel"  # the trainer that takes env settings
         assert study.policy(agent).distribution.task == "mixed"  # the default distribution
+
+
+def test_the_published_study_is_the_design_cut_in_counts_only():
+    """configs/study.toml keeps the design's suites, sweeps, anchors, reference and training distributions;
+    it has fewer scenarios and seeds, and a subset of its policies."""
+    design, published = load_study_config(DESIGN), load_study_config(PUBLISHED)
+    assert published.version == design.version == 2 and published.budgets == "final"
+    assert set(dict(published.suites)) == set(dict(design.suites))
+    assert all(0 < n <= dict(design.suites)[name] for name, n in published.suites)
+    assert (published.reference, published.anchor) == (design.reference, design.anchor)
+    assert set(published.sweeps.handicaps) == set(design.sweeps.handicaps)
+    assert {"dann", "pinv", "zero"} <= set(published.sweeps.controllers) <= set(design.sweeps.controllers)
+    names = {p.name: p for p in design.policies}
+    assert {"dann", "zero", "random", "pinv"} <= {p.name for p in published.policies}
+    for policy in published.policies:
+        assert policy.name in names, policy.name
+        assert set(policy.seeds) <= set(names[policy.name].seeds) or not policy.learned, policy.name
+        assert published.scored_on(policy) == design.scored_on(names[policy.name]), policy.name
 
 
 def test_a_provisional_study_refuses_to_run(tmp_path):
@@ -79,8 +101,9 @@ def test_a_provisional_study_refuses_to_run(tmp_path):
 @pytest.mark.skipif(
     not _has_parallel_trainer(), reason="agents.parallel (the parallel trainer) is not in this checkout"
 )
-def test_published_trials_resolve_with_the_parallel_trainer():
-    study = load_study_config(PUBLISHED)
+@pytest.mark.parametrize("path", [PUBLISHED, DESIGN])
+def test_published_trials_resolve_with_the_parallel_trainer(path):
+    study = load_study_config(path)
     trials = study_trials(study)
     for trial in (t for t in trials if t.trainer == "parallel"):
         policy = study.policy(trial.policy)
@@ -90,8 +113,8 @@ def test_published_trials_resolve_with_the_parallel_trainer():
 
 
 def test_the_published_trials_of_the_sb3_trainer_resolve(tmp_path):
-    """The sb3 entries of the published file (the others need agents.parallel) resolve to valid TrainConfigs."""
-    text = PUBLISHED.read_text()
+    """The sb3 entries of the design (the others need agents.parallel) resolve to valid TrainConfigs."""
+    text = DESIGN.read_text()
     keep = []
     for block in text.split("\n[agents."):
         if block.startswith("[") or 'trainer = "parallel"' not in block:
@@ -120,8 +143,8 @@ def test_the_quick_config_is_the_retired_quick_comparison():
     learned = {p.name: p for p in quick.policies if p.learned}
     assert set(learned) == {"ppo", "ppo-residual", "sac", "sac-residual"}
     assert all(p.seeds == (0,) for p in learned.values())
-    names = {load_study_config(path).name for path in (PUBLISHED, SMOKE)}
-    assert quick.name not in names and len(names) == 2
+    names = {load_study_config(path).name for path in (PUBLISHED, DESIGN, SMOKE)}
+    assert quick.name not in names and len(names) == 3
 
 
 # ---------------------------------------------------------------------------------------------- errors

@@ -149,7 +149,7 @@ def _return_cost(analysis: StudyAnalysis, colours):
 def _sweeps(analysis: StudyAnalysis, colours):
     handicaps = list(analysis.sweeps)
     fig, axes = _grid(len(handicaps))
-    for ax, handicap in zip(axes, handicaps, strict=True):
+    for ax, handicap in zip(axes[: len(handicaps)], handicaps, strict=True):  # one panel drawn for none
         sweep = HANDICAP_SWEEPS[handicap]
         labels = [repr(s) for s in sweep.sizes]
         for name, rows in analysis.sweeps[handicap].items():
