@@ -410,7 +410,9 @@ def _add_evaluate(sub) -> None:
         default=20,
         help=f"episodes, at most {MAX_EPISODES} (scenario seeds seed .. seed + N - 1)",
     )
-    p.add_argument("--seed", type=_scenario_seed, default=TEST_SEED, help="first scenario seed (the default is held out)")
+    p.add_argument(
+        "--seed", type=_scenario_seed, default=TEST_SEED, help="first scenario seed (the default is held out)"
+    )
     p.add_argument("--out", default="outputs/evaluate", help="output folder")
     p.set_defaults(func=cmd_evaluate)
 

@@ -145,8 +145,10 @@ def _check_nothing_lost(docs: Path, finished: dict, interrupted: list) -> None:
     for trial in interrupted:
         training = json.loads(result_path(trial, docs / "study" / "trials").read_text())["training"]
         attempts = training["attempts"]
-        assert attempts[0]["finished"] is False and attempts[0]["wall_time_s"] >= 3.0  # the killed attempt, kept
-        assert attempts[-1]["finished"] is True and len(attempts) >= 2
+        assert attempts[0]["finished"] is False and attempts[0]["wall_time_s"] >= 3.0, (
+            attempts
+        )  # the killed attempt, kept
+        assert attempts[-1]["finished"] is True and len(attempts) >= 2, attempts
         assert training["wall_time_s"] == pytest.approx(sum(a["wall_time_s"] for a in attempts))
         # the trainer's own record knows only the attempt that finished; the study's counts the killed one too
         assert training["wall_time_s"] >= training["trainer_wall_time_s"] + attempts[0]["wall_time_s"] - 1e-6
