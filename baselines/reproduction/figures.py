@@ -19,7 +19,7 @@ from pa10_gym.plotting import new_figure
 from pa10_gym.robot import PA10_7C
 from pa10_gym.tasks import PaperTask
 
-__all__ = ["write_figures"]
+__all__ = ["controllers_figure", "run_styles", "write_figures"]
 
 Runs = dict[str, tuple[str, str, ScenarioRun, float]]
 #: Runs compared in the joint-space figures.
@@ -109,21 +109,62 @@ def _without(out: Path, runs: Runs, d_t: float, names: list[str]) -> None:
     _save(fig, out, "fig7_link2_obstacle2.png", names)
 
 
-def _controllers(out: Path, runs: Runs, d_t: float, names: list[str]) -> None:
-    fig = new_figure(9.0, 6.0)
+#: Markers cycled with the colours of :func:`run_styles`.
+_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "*", "h", "p", "d")
+
+
+def run_styles(count: int) -> list[dict[str, Any]]:
+    """Pairwise distinct line styles for ``count`` runs drawn in one axes.
+
+    Colours come from matplotlib's qualitative ``tab20`` map (20 entries), markers from a list of
+    13; the pair (colour, marker) is distinct for up to 260 runs.
+
+    Args:
+        count: number of runs, in 1..260.
+
+    Returns:
+        ``count`` keyword dicts for ``Axes.plot`` (``color``, ``marker``).
+    """
+    from matplotlib import colormaps
+
+    colours = colormaps["tab20"].colors
+    if not 1 <= count <= len(colours) * len(_MARKERS):
+        raise ValueError(f"count must be in 1..{len(colours) * len(_MARKERS)}, got {count}")
+    # tab20 pairs a dark and a light shade of each hue: the dark shades first, then the light ones
+    order = [*colours[0::2], *colours[1::2]]
+    return [{"color": order[i % len(order)], "marker": _MARKERS[i % len(_MARKERS)]} for i in range(count)]
+
+
+def controllers_figure(runs: Runs, d_t: float):
+    """Every run's link 2 / obstacle 2 clearance and tracking error over time, one style per run.
+
+    Args:
+        runs: ``{key: (label, mode, run, feedback_gain)}``.
+        d_t: the danger distance [m], drawn as a line.
+
+    Returns:
+        The matplotlib ``Figure`` (its legend to the right of the axes, outside the data).
+    """
+    fig = new_figure(11.0, 6.0)
     ax_d, ax_e = fig.subplots(2, 1, sharex=True)
-    for label, _mode, r, _gain in runs.values():
-        ax_d.plot(r.t, r.clearance[:, 1, 1], label=label, linewidth=1)
-        ax_e.semilogy(r.t[1:], np.maximum(r.tracking_error[1:], 1e-9), linewidth=1)
-    ax_d.axhline(d_t, color="tab:red", linestyle="--", linewidth=1)
+    for (label, _mode, r, _gain), style in zip(runs.values(), run_styles(len(runs)), strict=True):
+        every = max(1, len(r.t) // 12)  # about 12 markers per line, offset per run so they do not stack
+        marks = {**style, "markersize": 4, "linewidth": 1, "markevery": (len(ax_d.lines) % every, every)}
+        ax_d.plot(r.t, r.clearance[:, 1, 1], label=label, **marks)
+        ax_e.semilogy(r.t[1:], np.maximum(r.tracking_error[1:], 1e-9), **marks)
+    ax_d.axhline(d_t, color="tab:red", linestyle="--", linewidth=1, label="$d_T$")
     ax_d.set_ylabel("link 2 / obstacle 2 (m)")
-    ax_d.legend(fontsize=6, ncol=3)
     ax_e.set_ylabel("tracking error (m)")
     ax_e.set_xlabel("t (s)")
     ax_d.set_title("Every controller on the paper's scenario")
     for a in (ax_d, ax_e):
         a.grid(alpha=0.3)
-    _save(fig, out, "controllers.png", names)
+    fig.legend(*ax_d.get_legend_handles_labels(), loc="outside right upper", fontsize=7)
+    return fig
+
+
+def _controllers(out: Path, runs: Runs, d_t: float, names: list[str]) -> None:
+    _save(controllers_figure(runs, d_t), out, "controllers.png", names)
 
 
 def _joint_series(out: Path, runs: Runs, name: str, velocity: bool, names: list[str]) -> None:
