@@ -1,7 +1,9 @@
 """One episode of one policy on one env id, with what ``pa10-gym rollout`` writes about it.
 
 :func:`write_rollout` runs the episode (:func:`pa10_gym.scoring.run_episode`) and writes into its
-folder the last rendered frame (``rollout.png``), the time series (``timeseries.png``,
+folder the last rendered frame (``rollout.png``, titled by :func:`frame_title`: the frame's own
+caption gives that instant's error and clearance, the title says so and adds the episode's), the
+time series (``timeseries.png``,
 :func:`pa10_gym.plotting.plot_timeseries`) and the metrics (``metrics.json``: the episode's
 :class:`~pa10_gym.scoring.EpisodeMetrics` and the smallest clearance of every link-obstacle pair),
 each atomically, and optionally the interactive replay (:mod:`pa10_gym.replay`).
@@ -18,13 +20,38 @@ import numpy as np
 from agents.progress import activity, counter
 from agents.registry import make_named_policy
 from pa10_gym import files
-from pa10_gym.plotting import plot_timeseries
-from pa10_gym.scoring import EpisodeMetrics, episode_metrics, run_episode
+from pa10_gym.plotting import new_figure, plot_timeseries
+from pa10_gym.scoring import EpisodeMetrics, EpisodeRecord, episode_metrics, run_episode
 
-__all__ = ["ROLLOUT_FILES", "write_rollout"]
+__all__ = ["ROLLOUT_FILES", "frame_title", "write_rollout"]
 
 #: The files :func:`write_rollout` writes into its folder (the replay goes where it is asked to).
 ROLLOUT_FILES = ("rollout.png", "timeseries.png", "metrics.json")
+
+
+def frame_title(record: EpisodeRecord, metrics: EpisodeMetrics) -> str:
+    """The title of ``rollout.png``: which frame it is, what its caption's numbers are, and the episode's.
+
+    Args:
+        record: the episode.
+        metrics: its metrics (:func:`~pa10_gym.scoring.episode_metrics`).
+    """
+    return (
+        f"last frame, t = {float(record.time[-1]):.2f} s: the caption's error and min clearance are at this frame\n"
+        f"whole episode: max error {1e3 * metrics.max_tracking_error:.2f} mm, "
+        f"min clearance {metrics.min_clearance:.3f} m"
+    )
+
+
+def _frame_figure(frame: np.ndarray, title: str):
+    """The rendered ``frame`` ``(H, W, 3)`` at its pixel size under a ``title`` of up to three lines."""
+    height, width = frame.shape[:2]
+    fig = new_figure(width / 100, height / 100 + 0.6)
+    ax = fig.subplots()
+    ax.imshow(frame, interpolation="none")
+    ax.set_axis_off()
+    ax.set_title(title, fontsize=7.5)
+    return fig
 
 
 def write_rollout(
@@ -43,8 +70,6 @@ def write_rollout(
     Returns:
         The episode's metrics.
     """
-    import matplotlib.image
-
     out = Path(out)
     with activity(f"loading {policy} and {env_id} (the first run after an install compiles the kernels)"):
         env = gym.make(env_id, render_mode="rgb_array")
@@ -61,7 +86,8 @@ def write_rollout(
             from pa10_gym.replay import write_episode_replay
 
             write_episode_replay(html, record, env, title=title)
-        files.atomic_write(out / "rollout.png", lambda tmp: matplotlib.image.imsave(tmp, frame, format="png"))
+        picture = _frame_figure(frame, f"{title}\n{frame_title(record, metrics)}")
+        files.atomic_write(out / "rollout.png", lambda tmp: picture.savefig(tmp, format="png"))
         danger = env.unwrapped.danger_distance
         files.atomic_write(out / "timeseries.png", lambda tmp: plot_timeseries(record, tmp, danger, title=title))
     clearance = record.clearance

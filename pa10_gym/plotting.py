@@ -8,7 +8,7 @@ import numpy as np
 
 from pa10_gym.scoring import EpisodeRecord
 
-__all__ = ["new_figure", "plot_timeseries"]
+__all__ = ["new_figure", "plot_timeseries", "timeseries_figure"]
 
 
 def new_figure(width: float, height: float):
@@ -21,16 +21,17 @@ def new_figure(width: float, height: float):
     return fig
 
 
-def plot_timeseries(record: EpisodeRecord, path: str | Path, danger_distance: float, title: str = "") -> Path:
-    """Write a PNG with the tracking error and every link's smallest clearance over time.
+def timeseries_figure(record: EpisodeRecord, danger_distance: float, title: str = ""):
+    """The tracking error and every link's smallest clearance over time, as a matplotlib ``Figure``.
+
+    The legend stands to the right of the axes, so it covers no data.
 
     Args:
         record: the episode.
-        path: output file.
         danger_distance: ``d_T`` [m], drawn as a line.
         title: figure title.
     """
-    fig = new_figure(9.0, 6.0)
+    fig = new_figure(10.5, 6.0)
     ax_err, ax_clear = fig.subplots(2, 1, sharex=True)
     ax_err.plot(record.time, 1e3 * record.tracking_error, color="tab:blue")
     ax_err.set_ylabel("tracking error (mm)")
@@ -46,9 +47,21 @@ def plot_timeseries(record: EpisodeRecord, path: str | Path, danger_distance: fl
     ax_clear.set_ylabel("clearance (m)")
     ax_clear.grid(alpha=0.3)
     if present.any():
-        ax_clear.legend(fontsize=7, ncol=2)
+        fig.legend(*ax_clear.get_legend_handles_labels(), loc="outside right lower", fontsize=7)
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def plot_timeseries(record: EpisodeRecord, path: str | Path, danger_distance: float, title: str = "") -> Path:
+    """Write :func:`timeseries_figure` as a PNG.
+
+    Args:
+        record: the episode.
+        path: output file.
+        danger_distance: ``d_T`` [m], drawn as a line.
+        title: figure title.
+    """
     path = Path(path)
-    fig.savefig(path)
+    timeseries_figure(record, danger_distance, title).savefig(path, format="png")
     return path

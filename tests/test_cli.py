@@ -30,7 +30,7 @@ def test_rollout_writes_a_picture_and_metrics(tmp_path):
     import matplotlib.image
 
     frame = matplotlib.image.imread(tmp_path / "rollout.png")
-    assert frame.shape[:2] == (480, 480) and np.std(frame) > 0.01
+    assert frame.shape[0] > 480 and frame.shape[1] >= 480 and np.std(frame) > 0.01  # the 480 px frame and its title
     assert (tmp_path / "timeseries.png").stat().st_size > 10_000
     data = json.loads((tmp_path / "metrics.json").read_text())
     assert data["env"] == "PA10AvoidRandom-v1" and data["metrics"]["length"] == 40
@@ -46,3 +46,37 @@ def test_unknown_policy_is_a_clear_error(tmp_path, capsys):
     assert err.count("\n") == 1
     assert err.startswith("pa10-gym: error: argument --policy: policy must be one of ('dann',")
     assert err.strip().endswith("or a controller configuration (.json), got 'telepathy'")
+
+
+def _short_episode():
+    import gymnasium as gym
+
+    from agents.registry import make_named_policy
+    from pa10_gym.scoring import episode_metrics, run_episode
+
+    env = gym.make("PA10AvoidRandom-v1")
+    record, _ = run_episode(env, make_named_policy("random", env, seed=1), seed=1, max_steps=30)
+    env.close()
+    return record, episode_metrics(record), env.unwrapped.danger_distance
+
+
+def test_the_rollout_frame_title_says_which_frame_and_what_its_numbers_are():
+    from agents.rollout import frame_title
+
+    record, metrics, _ = _short_episode()
+    title = frame_title(record, metrics)
+    assert f"last frame, t = {record.time[-1]:.2f} s" in title and "at this frame" in title
+    assert f"max error {1e3 * metrics.max_tracking_error:.2f} mm" in title
+    assert f"min clearance {metrics.min_clearance:.3f} m" in title
+
+
+def test_the_timeseries_legend_covers_no_data():
+    from pa10_gym.plotting import timeseries_figure
+
+    record, _, danger = _short_episode()
+    fig = timeseries_figure(record, danger, title="t")
+    fig.canvas.draw()
+    (legend,) = fig.legends
+    assert len(legend.get_texts()) > 4 and all(ax.get_legend() is None for ax in fig.axes)
+    for ax in fig.axes:
+        assert not legend.get_window_extent().overlaps(ax.get_window_extent())
