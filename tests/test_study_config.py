@@ -323,5 +323,5 @@ def test_the_plan_lists_trials_and_costs_without_running(tmp_path):
 
     lines = plan(load_study_config(SMOKE), tmp_path / "docs")
     assert lines[0].startswith("study smoke: 9 trials (5 learned, 2 controllers, 2 sweeps), 0 cached, 9 to run")
-    assert "  train ppo: 2 seeds x 2,048 env steps = 4,096" in lines
+    assert "  train ppo: 2 seeds x 8,192 env steps = 16,384" in lines
     assert not (tmp_path / "docs").exists()
