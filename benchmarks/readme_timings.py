@@ -55,7 +55,8 @@ def timed(command: list[str], env: dict[str, str]) -> dict[str, float | list[flo
     done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - start
     if done.returncode != 0:
-        raise SystemExit(f"readme_timings: {' '.join(command)} failed ({done.returncode}): {done.stderr[-2000:]}")
+        output = (done.stdout + done.stderr)[-3000:]
+        raise SystemExit(f"readme_timings: {' '.join(command)} failed ({done.returncode}):\n{output}")
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return {
