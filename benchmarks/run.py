@@ -71,8 +71,8 @@ def paired_ratio(rate: Callable[[], float], peer: Callable[[], float], rounds: i
     return statistics.median(rates), statistics.median(peers), statistics.median(ratios)
 
 
-def single_env_rate(env_id: str, steps: int, repeats: int) -> float:
-    """Steps per second of ``gym.make(env_id)`` with pre-drawn random actions, resetting on episode end."""
+def random_action_run(env_id: str, steps: int) -> Callable[[], None]:
+    """A run of ``steps`` steps of ``gym.make(env_id)`` with pre-drawn random actions, resetting on episode end."""
     env = gym.make(env_id)
     env.reset(seed=0)
     env.action_space.seed(0)
@@ -85,7 +85,12 @@ def single_env_rate(env_id: str, steps: int, repeats: int) -> float:
             if terminated or truncated:
                 env.reset()
 
-    return steps / median_time(run, repeats)
+    return run
+
+
+def single_env_rate(env_id: str, steps: int, repeats: int) -> float:
+    """Steps per second of ``gym.make(env_id)`` with pre-drawn random actions (:func:`random_action_run`)."""
+    return steps / median_time(random_action_run(env_id, steps), repeats)
 
 
 def vector_env_rate(env_id: str, num_envs: int, steps: int, repeats: int) -> float:
@@ -421,18 +426,7 @@ def ratio_targets(quick: bool, rounds: int) -> dict[str, tuple[float, float, flo
 
         return rate
 
-    env = gym.make("PA10Avoid-v1")
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(steps)]
-
-    def single() -> None:
-        env.reset(seed=0)
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:
-                env.reset()
-
+    single = random_action_run("PA10Avoid-v1", steps)
     vec = gym.make_vec("PA10Avoid-v1", num_envs=1024, vectorization_mode="vector_entry_point")
     vec.reset(seed=0)
     vec_steps = 20 if quick else 60
