@@ -196,3 +196,12 @@ def test_a_result_is_committed_alone(tmp_path):
     assert git("log", "--format=%s").strip() == "study tiny: trial dann/seed-0"
     assert git("show", "--name-only", "--format=").split() == ["docs/study/trials/dann/seed-0-abc.json"]
     assert git("diff", "--cached", "--name-only").split() == ["other.txt"]  # still staged, not committed
+
+
+def test_every_file_left_out_of_the_code_hash_exists_and_a_scoring_file_is_in_it():
+    """A stale entry of ``PRESENTATION`` would hide nothing; a renamed scoring file must stay hashed."""
+    from agents.study.trials import PRESENTATION
+
+    missing = [name for name in PRESENTATION if not (ROOT / name).is_file()]
+    assert missing == []
+    assert "pa10_gym/scoring.py" not in PRESENTATION and "pa10_gym/reward.py" not in PRESENTATION

@@ -93,11 +93,13 @@ def _hash(data: Any, length: int = 12) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:length]
 
 
-#: Source files that read results but never make one: left out of :func:`code_hash`.
+#: Source files that read results or draw them but never make one: left out of :func:`code_hash`.
 PRESENTATION = (
     "agents/cli.py",
     *(f"agents/study/{name}.py" for name in ("__init__", "analysis", "config", "document", "figures", "runner",
                                              "statistics")),
+    *(f"pa10_gym/{name}.py" for name in ("plotting", "rendering", "replay")),
+    *(f"baselines/reproduction/{name}.py" for name in ("document", "escape", "figures")),
 )  # fmt: skip
 
 
@@ -106,7 +108,8 @@ def code_hash() -> str:
     """Hash of the source files that train and score a policy, part of every trial's key.
 
     Every ``.py`` file of ``pa10_gym``, ``baselines`` and ``agents`` but those that only read results
-    (:data:`PRESENTATION`: the command line, the study's file reader, statistics, document and figures),
+    (:data:`PRESENTATION`: the command line, the study's file reader, statistics, document and figures,
+    the env's drawings and replays, the reproduction's document and figures),
     so that a change of the env, a controller, a training method, a trainer, the scoring or the
     result files invalidates the cached results, and a change of the document does not. (A study
     file's values enter the keys through the trials themselves.)
