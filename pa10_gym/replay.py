@@ -23,12 +23,67 @@ from pa10_gym.robot import RobotModel
 from pa10_gym.scoring import EpisodeRecord
 from pa10_gym.tasks import Scenario
 
-__all__ = ["ReplayData", "build_replay", "replay_data", "write_episode_replay", "write_replay"]
+__all__ = [
+    "FrameGrid",
+    "ReplayData",
+    "build_replay",
+    "frame_grid",
+    "replay_data",
+    "slider_ticks",
+    "write_episode_replay",
+    "write_replay",
+]
 
 ARM_COLOR = "#1f77b4"
 TRAIL_COLOR = "#2ca02c"
 OBSTACLE_COLOR = "#d62728"
 SHELL_COLOR = "#ff7f0e"
+
+
+#: Relative tolerance [1] for a time to be a multiple of a grid step.
+_GRID_TOLERANCE = 1e-9
+
+
+def _round_steps(smallest: float, largest: float) -> list[float]:
+    """The 1-2-5 values (1, 2, 5 times a power of ten) from ``smallest`` to the first one >= ``largest``."""
+    values = []
+    exponent = int(np.floor(np.log10(smallest)))
+    while not values or values[-1] < largest:
+        for mantissa in (1.0, 2.0, 5.0):
+            value = mantissa * 10.0**exponent
+            if value >= smallest * (1.0 - _GRID_TOLERANCE):
+                values.append(value)
+        exponent += 1
+    return values
+
+
+def _multiple(value: float, step: float) -> int | None:
+    """``value / step`` if it is an integer within the grid tolerance, else None."""
+    ratio = value / step
+    return round(ratio) if abs(ratio - round(ratio)) <= _GRID_TOLERANCE * max(1.0, abs(ratio)) else None
+
+
+def _decimals(step: float) -> int:
+    """Decimals that write every multiple of ``step`` [s] exactly (2 for 0.01 or 0.05, 0 for 2), at most 6."""
+    return next((d for d in range(7) if abs(round(step, d) - step) <= _GRID_TOLERANCE * step), 6)
+
+
+@dataclass(frozen=True)
+class FrameGrid:
+    """Which steps of an episode the replay shows, and which of them the slider labels.
+
+    Attributes:
+        index: the steps shown, ``(F,)``: every ``stride``-th step from the first, and the last step
+            (the episode's end) when it is not on the grid.
+        frame_step: time between frames [s]; a 1-2-5 value when ``round`` (else ``stride`` periods).
+        tick_step: time between labelled ticks [s], a 1-2-5 multiple of ``frame_step`` when ``round``.
+        round: whether the grid is round (some 1-2-5 value is a whole number of step periods).
+    """
+
+    index: np.ndarray
+    frame_step: float
+    tick_step: float
+    round: bool
 
 
 @dataclass(frozen=True)
@@ -48,6 +103,7 @@ class ReplayData:
         series_time: every step's time [s], ``(T + 1,)``.
         tracking_error: every step's tracking error [m], ``(T + 1,)``.
         min_clearance: every step's smallest link-obstacle clearance [m], ``(T + 1,)`` (NaN: no obstacle).
+        grid: the time grid the frames were taken on (:func:`frame_grid`).
         title: page title.
     """
 
@@ -64,12 +120,79 @@ class ReplayData:
     series_time: np.ndarray
     tracking_error: np.ndarray
     min_clearance: np.ndarray
+    grid: FrameGrid
     title: str = ""
 
     @property
     def static_obstacles(self) -> bool:
         """Whether no obstacle moves over the sampled frames."""
         return bool(np.all(self.obstacle_positions == self.obstacle_positions[:1]))
+
+
+def frame_grid(time: np.ndarray, max_frames: int = 200, max_ticks: int = 10) -> FrameGrid:
+    """The frames of a replay on a round time grid.
+
+    The frame step is the smallest 1-2-5 value (..., 0.01, 0.02, 0.05, 0.1, ... s) that is a whole
+    number of the episode's step periods and leaves at most ``max_frames`` frames; each frame is the
+    step whose time is that multiple (no interpolation), and the episode's last step is added as
+    the last frame when it is not on the grid (an episode that terminated early). The labelled tick
+    step is the smallest 1-2-5 multiple of the frame step with at most ``max_ticks`` multiples in
+    the episode. When no 1-2-5 value is a whole number of periods (a period such as 0.003 s), the
+    frames are every ``ceil((T - 1) / (max_frames - 1))``-th step and the ticks every few frames,
+    at the steps' own (not round) times.
+
+    Args:
+        time: the episode's step times [s], ``(T,)``, from 0 at a constant period.
+        max_frames: at most this many frames, >= 2.
+        max_ticks: at most this many labelled ticks, >= 2.
+    """
+    time = np.asarray(time, dtype=float)
+    steps = len(time)
+    if steps < 2:
+        return FrameGrid(np.zeros(1, dtype=int), 0.0, 0.0, False)
+    period, end = float(time[1] - time[0]), float(time[-1])
+
+    def with_end(index: np.ndarray) -> np.ndarray:
+        return index if index[-1] == steps - 1 else np.append(index, steps - 1)
+
+    for step in _round_steps(period, end):
+        stride = _multiple(step, period)
+        if stride is None:
+            continue
+        index = with_end(np.arange(0, steps, stride))
+        if len(index) <= max_frames:
+            for tick in _round_steps(step, end):
+                if (
+                    _multiple(tick, step) is not None
+                    and int(np.floor(end / tick * (1 + _GRID_TOLERANCE))) + 1 <= max_ticks
+                ):
+                    return FrameGrid(index, step, tick, True)
+    stride = int(np.ceil((steps - 1) / (max_frames - 1)))
+    index = with_end(np.arange(0, steps, stride))
+    every = int(np.ceil(len(index) / max_ticks))
+    return FrameGrid(index, stride * period, every * stride * period, False)
+
+
+def slider_ticks(frame_time: np.ndarray, grid: FrameGrid) -> list[tuple[int, str]]:
+    """``(frame, label)`` of the slider's labelled ticks: the frames at multiples of ``grid.tick_step``.
+
+    On a grid that is not round, every ``tick_step / frame_step``-th frame from the first, labelled
+    with its time to three decimals.
+
+    Args:
+        frame_time: the frames' times [s], ``(F,)``.
+        grid: the grid the frames were taken on.
+    """
+    if not grid.round:
+        every = max(1, round(grid.tick_step / grid.frame_step)) if grid.frame_step > 0 else 1
+        return [(f, f"{frame_time[f]:.3f}") for f in range(0, len(frame_time), every)]
+    decimals = _decimals(grid.tick_step)
+    ticks = []
+    for f, t in enumerate(frame_time):
+        k = _multiple(float(t), grid.tick_step)
+        if k is not None:
+            ticks.append((f, f"{k * grid.tick_step:.{decimals}f}"))
+    return ticks
 
 
 def replay_data(
@@ -87,14 +210,16 @@ def replay_data(
         scenario: its scenario (``env.unwrapped.scenario`` after the episode).
         robot: the arm.
         danger_distance: ``d_T`` [m].
-        max_frames: at most this many animation frames (evenly spaced steps, first and last kept), >= 2.
+        max_frames: at most this many animation frames, >= 2, on the round time grid of
+            :func:`frame_grid` (the first and last steps kept).
         title: page title.
     """
     if isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 2:
         raise ConfigurationError(f"max_frames must be an integer >= 2, got {max_frames!r}")
     steps = len(record.time)
-    index = np.unique(np.round(np.linspace(0, steps - 1, min(steps, int(max_frames)))).astype(int))
     time = np.asarray(record.time, dtype=float)
+    grid = frame_grid(time, int(max_frames))
+    index = grid.index
     q = np.asarray(record.q, dtype=float)[index]
     origins = robot.forward(q).origins
     centers, _ = scenario.obstacles.state(time[index])
@@ -117,6 +242,7 @@ def replay_data(
         series_time=time,
         tracking_error=np.asarray(record.tracking_error, dtype=float),
         min_clearance=min_clearance,
+        grid=grid,
         title=title,
     )
 
@@ -272,7 +398,12 @@ def build_replay(data: ReplayData) -> Any:
     fig.update_yaxes(title_text="tracking error [mm]", domain=[0.16, 0.28], row=2, col=1)
     fig.update_yaxes(title_text="min clearance [m]", domain=[0.0, 0.12], row=3, col=1)
 
-    names = [f"{t:.2f}" for t in data.time]
+    # Frame names (the slider's steps and its readout) give each frame's time to the period's decimals;
+    # the labelled ticks, at round times, are drawn by _ROUND_TICKS from layout.meta (plotly labels
+    # every n-th step at a stride of its own choosing, so its labels fall at arbitrary times).
+    decimals = _decimals(data.series_time[1] - data.series_time[0]) if len(data.series_time) > 1 else 2
+    names = [f"{t:.{decimals}f}" for t in data.time]
+    ticks = slider_ticks(data.time, data.grid)
     fig.frames = [
         go.Frame(name=name, data=_dynamic_traces(data, f, go), traces=list(range(n_dynamic)))
         for f, name in enumerate(names)
@@ -287,6 +418,7 @@ def build_replay(data: ReplayData) -> Any:
         height=980,
         margin={"l": 40, "r": 20, "t": 50, "b": 30},
         legend={"orientation": "h", "y": 1.02, "x": 0.0},
+        meta={"slider_ticks": {"frame": [f for f, _ in ticks], "label": [label for _, label in ticks]}},
         scene={
             "domain": {"x": [0.0, 1.0], "y": [0.4, 1.0]},
             "aspectmode": "cube",
@@ -317,6 +449,9 @@ def build_replay(data: ReplayData) -> Any:
                 "y": 0.395,
                 "yanchor": "top",
                 "currentvalue": {"prefix": "t = ", "suffix": " s"},
+                "ticklen": 7,
+                "minorticklen": 3,
+                "tickcolor": "#aaaaaa",
                 "steps": [{"label": name, "method": "animate", "args": [[name], animate]} for name in names],
             }
         ],
@@ -363,6 +498,39 @@ gd.on('plotly_click', function (event) {
 """
 
 
+_ROUND_TICKS = """
+var ticks = (gd.layout.meta || {}).slider_ticks;
+function roundTicks() {
+  var group = gd.querySelector('.slider-group');
+  if (!ticks || !group) { return; }
+  var labels = group.querySelector('.slider-labels');
+  var rects = group.querySelectorAll('.slider-tick-rect');
+  var own = labels ? labels.querySelectorAll('.slider-label-group') : [];
+  if (!own.length || rects.length !== names.length) { return; }
+  var slider = gd._fullLayout.sliders[0];
+  labels.querySelectorAll('.replay-tick').forEach(function (node) { node.remove(); });
+  var template = own[0];
+  var y = template.transform.baseVal.consolidate().matrix.f;
+  own.forEach(function (node) { node.style.display = 'none'; });
+  rects.forEach(function (rect) { rect.setAttribute('height', slider.minorticklen); });
+  ticks.frame.forEach(function (f, i) {
+    var rect = rects[f];
+    rect.setAttribute('height', slider.ticklen);
+    rect.style.fill = slider.font.color;
+    var label = template.cloneNode(true);
+    label.setAttribute('class', 'replay-tick');
+    label.style.display = '';
+    var x = rect.transform.baseVal.consolidate().matrix.e + 0.5 * slider.tickwidth;
+    label.setAttribute('transform', 'translate(' + x + ',' + y + ')');
+    label.querySelector('text').textContent = ticks.label[i];
+    labels.appendChild(label);
+  });
+}
+roundTicks();
+gd.on('plotly_afterplot', roundTicks);
+"""
+
+
 def write_replay(path: str | Path, data: ReplayData) -> Path:
     """Write the replay as one self-contained HTML file (plotly.js embedded; opens offline)."""
     try:
@@ -378,7 +546,7 @@ def write_replay(path: str | Path, data: ReplayData) -> Path:
         include_mathjax=False,
         full_html=True,
         auto_play=False,
-        post_script=_CLICK_TO_SEEK,
+        post_script=_CLICK_TO_SEEK + _ROUND_TICKS,
         config={"displaylogo": False, "responsive": True},
     )
     return path

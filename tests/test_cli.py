@@ -80,3 +80,21 @@ def test_the_timeseries_legend_covers_no_data():
     assert len(legend.get_texts()) > 4 and all(ax.get_legend() is None for ax in fig.axes)
     for ax in fig.axes:
         assert not legend.get_window_extent().overlaps(ax.get_window_extent())
+
+
+def test_the_timeseries_gives_every_link_obstacle_pair_its_own_style_and_says_what_it_shows():
+    from matplotlib.colors import to_rgba
+
+    from pa10_gym.plotting import timeseries_figure
+
+    record, _, danger = _short_episode()
+    fig = timeseries_figure(record, danger, title="t")
+    ax_err, ax_clear = fig.axes
+    pairs = [line for line in ax_clear.lines if line.get_label().startswith("link ")]
+    assert len(pairs) == record.clearance.shape[1] * int(np.isfinite(record.clearance).any(axis=(0, 1)).sum()) > 10
+    styles = {(to_rgba(line.get_color()), line.get_marker(), line.get_linestyle()) for line in pairs}
+    assert len(styles) == len(pairs) and len({colour for colour, _, _ in styles}) == min(len(pairs), 20)
+    assert all(line.get_markevery() is not None for line in pairs)
+    assert "distance from the end effector to the desired point" in ax_err.get_title()
+    assert "gap between each link's surface and each obstacle's" in ax_clear.get_title()
+    assert f"danger distance {danger:g} m" in [t.get_text() for t in fig.legends[0].get_texts()]

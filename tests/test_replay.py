@@ -17,7 +17,7 @@ import pytest
 import pa10_gym  # noqa: F401  (registers the ids)
 from baselines.policy import make_policy
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.replay import build_replay, replay_data, write_replay
+from pa10_gym.replay import build_replay, frame_grid, replay_data, slider_ticks, write_replay
 from pa10_gym.scoring import run_episode
 
 pytest.importorskip("plotly", reason="the replay needs plotly (pip install -e '.[replay]')")
@@ -49,10 +49,16 @@ def moving():
     return record, env, replay_data(record, env.scenario, env.robot, env.danger_distance, max_frames=25, title="m")
 
 
+def _on_grid(t: float, step: float) -> bool:
+    return abs(t / step - round(t / step)) <= 1e-9 * max(1.0, t / step)
+
+
 def test_replay_data_samples_the_episode_as_it_happened(moving):
     record, env, data = moving
-    steps = len(record.time)
-    index = np.round(np.linspace(0, steps - 1, 25)).astype(int)
+    # 61 steps of 0.01 s, at most 25 frames: every 0.01 s makes 61 frames, 0.02 s 31, 0.05 s 13
+    assert data.grid.frame_step == pytest.approx(0.05, rel=1e-12) and data.grid.round
+    index = [i for i, t in enumerate(record.time) if _on_grid(t, 0.05)]
+    assert len(index) == 13 and index[-1] == len(record.time) - 1
     np.testing.assert_array_equal(data.time, record.time[index])
     assert data.time[0] == 0.0 and data.time[-1] == record.time[-1]
     for f, i in enumerate(index):
@@ -70,12 +76,16 @@ def test_replay_data_samples_the_episode_as_it_happened(moving):
 def test_frames_move_the_arm_trail_cursor_and_obstacles(moving):
     _, _, data = moving
     fig = build_replay(data)
-    assert len(fig.frames) == 25
-    assert [step["args"][0][0] for step in fig.layout.sliders[0].steps] == [f.name for f in fig.frames]
+    assert len(fig.frames) == len(data.time) == 13
+    slider = fig.layout.sliders[0]
+    assert [step["args"][0][0] for step in slider.steps] == [f.name for f in fig.frames]
+    # the readout (a step's label) is the frame's time to the period's two decimals
+    assert [step.label for step in slider.steps] == [f"{t:.2f}" for t in data.time]
+    assert (slider.currentvalue.prefix, slider.currentvalue.suffix) == ("t = ", " s")
     last = fig.frames[-1]
     arm = last.data[0]
     assert [v for v in arm.x if v is not None][-1] == pytest.approx(data.origins[-1, -1, 0])
-    assert len(last.data[2].x) == 25  # the trail holds every frame so far
+    assert len(last.data[2].x) == 13  # the trail holds every frame so far
     assert list(last.data[4].x) == [data.time[-1]] * 2  # the timeline cursor is at the frame's time
     shells = np.column_stack([last.data[6].x, last.data[6].y, last.data[6].z]).reshape(len(data.obstacle_radii), -1, 3)
     radii = np.linalg.norm(shells - data.obstacle_positions[-1][:, None, :], axis=-1)
@@ -83,6 +93,53 @@ def test_frames_move_the_arm_trail_cursor_and_obstacles(moving):
     lo, hi = np.array([r for r in (fig.layout.scene[a].range for a in ("xaxis", "yaxis", "zaxis"))]).T
     assert np.all(hi - lo == pytest.approx(hi[0] - lo[0]))  # one cube: the scene is at scale
     assert np.all(data.origins >= lo) and np.all(data.origins <= hi)
+
+
+def test_the_labelled_ticks_are_round_times(moving):
+    _, _, data = moving
+    fig = build_replay(data)
+    ticks = fig.layout.meta["slider_ticks"]
+    # 0.6 s with frames every 0.05 s: 0.05 s would make 13 labels and 0.1 s 7, at most 10 allowed
+    assert data.grid.tick_step == pytest.approx(0.1, rel=1e-12)
+    assert ticks["label"] == ["0.0", "0.1", "0.2", "0.3", "0.4", "0.5", "0.6"]
+    assert ticks["frame"] == [0, 2, 4, 6, 8, 10, 12]
+    for f, label in zip(ticks["frame"], ticks["label"], strict=True):
+        assert _on_grid(data.time[f], 0.1) and float(label) == pytest.approx(data.time[f], abs=1e-9)
+
+
+ROUND_STEPS = [m * 10.0**e for e in range(-3, 3) for m in (1, 2, 5)]
+
+
+@pytest.mark.parametrize(
+    ("steps", "dt", "max_frames"),
+    [(1001, 0.01, 200), (1001, 0.01, 60), (123, 0.01, 200), (347, 0.01, 50), (1001, 0.004, 200), (16, 0.01, 200)],
+)
+def test_the_frame_grid_is_round_and_ends_at_the_episode_end(steps, dt, max_frames):
+    time = np.arange(steps) * dt  # the env's clock: steps times dt
+    grid = frame_grid(time, max_frames)
+    assert grid.round and grid.index[0] == 0 and grid.index[-1] == steps - 1 and len(grid.index) <= max_frames
+    assert any(grid.frame_step == pytest.approx(r, rel=1e-12) for r in ROUND_STEPS)
+    frames = time[grid.index]
+    assert all(_on_grid(t, grid.frame_step) for t in frames[:-1])  # the last may be an early end
+    assert np.all(np.diff(grid.index[:-1]) == round(grid.frame_step / dt))
+    # the frame step is the finest round one that fits: the next finer one that is whole periods has too many
+    finer = [r for r in ROUND_STEPS if r < grid.frame_step * (1 - 1e-9) and r >= dt * (1 - 1e-9) and _on_grid(r, dt)]
+    if finer:
+        assert len(np.arange(0, steps, round(finer[-1] / dt))) + ((steps - 1) % round(finer[-1] / dt) > 0) > max_frames
+    ticks = slider_ticks(frames, grid)
+    assert 2 <= len(ticks) <= 10 and ticks[0] == (0, ticks[0][1])
+    assert any(grid.tick_step == pytest.approx(r, rel=1e-12) for r in ROUND_STEPS)
+    for f, label in ticks:
+        assert _on_grid(frames[f], grid.tick_step) and float(label) == pytest.approx(frames[f], abs=1e-9)
+    # every multiple of the tick step in the episode is labelled
+    assert len(ticks) == int(np.floor(time[-1] / grid.tick_step + 1e-9)) + 1
+
+
+def test_a_period_no_round_step_divides_takes_every_nth_step():
+    time = np.arange(500) * 0.003  # 0.01, 0.02, 0.05, ... s are no whole number of 0.003 s
+    grid = frame_grid(time, 200)
+    assert not grid.round
+    assert np.all(np.diff(grid.index[:-1]) == 3) and grid.index[-1] == 499 and len(grid.index) <= 200
 
 
 def test_the_file_is_self_contained(tmp_path, moving):
@@ -146,7 +203,19 @@ function seek(tries) {
   var now = {mode: 'immediate', frame: {duration: 0, redraw: true}, transition: {duration: 0}};
   try {
     Plotly.animate(gd, [frames[frames.length - 1].name], now)
-      .then(function () { probe.seek = {x: gd.data[0].x, slider: gd._fullLayout.sliders[0].active}; })
+      .then(function () {
+        var shown = function (sel) {
+          return Array.from(document.querySelectorAll(sel)).filter(function (g) { return g.style.display !== 'none'; })
+            .map(function (g) { return g.textContent; });
+        };
+        probe.seek = {
+          x: gd.data[0].x,
+          slider: gd._fullLayout.sliders[0].active,
+          readout: document.querySelector('.slider-group > text.slider-label').textContent,
+          ticks: shown('.replay-tick'),
+          plotlyLabels: shown('.slider-label-group'),
+        };
+      })
       .catch(function (e) { probe.errors.push('animate: ' + e); })
       .finally(report);
   } catch (e) {
@@ -198,6 +267,10 @@ def test_the_replay_loads_without_errors_and_draws_in_a_headless_browser(tmp_pat
     tip_x = [v for v in probe["seek"]["x"] if v is not None][-1]
     assert tip_x == pytest.approx(data.origins[-1, -1, 0])  # the drawn arm is the last frame's
     assert probe["seek"]["slider"] == len(data.time) - 1  # the slider followed
+    # 0.8 s in frames of 0.05 s: labelled every 0.1 s, and only there (plotly's own labels hidden)
+    assert probe["seek"]["ticks"] == ["0.0", "0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8"]
+    assert probe["seek"]["plotlyLabels"] == []
+    assert probe["seek"]["readout"] == "t = 0.80 s"
 
     shot = tmp_path / "shot.png"
     run = _browser(tmp_path, page, f"--screenshot={shot}")

@@ -1,12 +1,12 @@
-"""Figures of the paper reproduction: every run drawn in its own style, legends beside the data."""
+"""Figures of the paper reproduction: every run drawn in its own style, legends beside the data, titles
+that say what is drawn."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from matplotlib.colors import to_rgba
 
-from baselines.reproduction.figures import controllers_figure, run_styles
+from baselines.reproduction.figures import controllers_figure, distance_figure, error_figure, without_figure
 from baselines.reproduction.scenario_runs import ScenarioRun
 
 
@@ -28,7 +28,9 @@ def _run(offset: float) -> ScenarioRun:
 
 
 def _lines_style(ax) -> list[tuple]:
-    return [(to_rgba(line.get_color()), line.get_marker()) for line in ax.lines if line.get_label() != "$d_T$"]
+    return [
+        (to_rgba(line.get_color()), line.get_marker()) for line in ax.lines if not line.get_label().startswith("$d_T$")
+    ]
 
 
 def test_the_controllers_figure_gives_every_run_its_own_colour_and_marker():
@@ -48,10 +50,42 @@ def test_the_controllers_figure_gives_every_run_its_own_colour_and_marker():
         assert not box.overlaps(ax.get_window_extent())  # the legend lies outside every axes
 
 
-def test_run_styles_are_pairwise_distinct_and_the_count_is_checked():
-    styles = run_styles(260)
-    assert len({(s["color"], s["marker"]) for s in styles}) == 260
-    assert len({s["color"] for s in styles[:20]}) == 20
-    for bad in (0, 261):
-        with pytest.raises(ValueError, match=r"count must be in 1\.\.260"):
-            run_styles(bad)
+def _assert_legend_outside_the_axes(fig) -> None:
+    fig.canvas.draw()
+    (legend,) = fig.legends
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    for ax in fig.axes:
+        assert not legend.get_window_extent().overlaps(ax.get_window_extent())
+
+
+def _paper_figures():
+    run = _run(0.0)
+    runs = {"dann": ("eq. (11)", "ode", run, 0.0), "dann-no-avoidance": ("no avoidance", "ode", _run(3.0), 0.0)}
+    return {
+        3: error_figure(run),
+        4: distance_figure(run, 0, 4, 0.05),
+        5: distance_figure(run, 1, 5, 0.05),
+        6: distance_figure(run, 2, 6, 0.05),
+        7: without_figure(runs, 0.05),
+    }
+
+
+def test_figs_3_to_7_have_their_legends_outside_the_data_and_titles_that_say_what_is_drawn():
+    figures = _paper_figures()
+    titles = {n: fig.axes[0].get_title() for n, fig in figures.items()}
+    assert "position error, desired minus actual" in titles[3] and "per coordinate" in titles[3]
+    for n, link in ((4, 1), (5, 2), (6, 3)):
+        assert (
+            f"Fig. {n}: distance d from link {link} to each obstacle" in titles[n] and "surface to surface" in titles[n]
+        )
+    assert "link 2 to obstacle 2, with and without" in titles[7]
+    for n, fig in figures.items():
+        assert titles[n].startswith(f"Fig. {n}: ")
+        _assert_legend_outside_the_axes(fig)
+        (ax,) = fig.axes
+        styles = _lines_style(ax)
+        lines = [line for line in ax.lines if line.get_marker() not in ("", "None")]
+        assert len(lines) == len(styles) >= 2 and len(set(styles)) == len(styles)  # own colour and marker each
+        assert all(line.get_markevery() is not None for line in lines)
+    labels = [t.get_text() for t in figures[4].legends[0].get_texts()]
+    assert labels == ["obstacle 1", "obstacle 2", "$d_T$ = 0.05 m (danger distance)"]

@@ -15,11 +15,18 @@ import numpy as np
 
 from baselines.reproduction.scenario_runs import ScenarioRun
 from pa10_gym.files import write_figure
-from pa10_gym.plotting import new_figure
+from pa10_gym.plotting import marks_along, new_figure, run_styles
 from pa10_gym.robot import PA10_7C
 from pa10_gym.tasks import PaperTask
 
-__all__ = ["controllers_figure", "run_styles", "write_figures"]
+__all__ = [
+    "controllers_figure",
+    "distance_figure",
+    "error_figure",
+    "run_styles",
+    "without_figure",
+    "write_figures",
+]
 
 Runs = dict[str, tuple[str, str, ScenarioRun, float]]
 #: Runs compared in the joint-space figures.
@@ -63,76 +70,85 @@ def _motion(out: Path, run: ScenarioRun, d_t: float, names: list[str]) -> None:
     _save(fig, out, "fig2_motion.png", names)
 
 
-def _error(out: Path, run: ScenarioRun, names: list[str]) -> None:
-    fig = new_figure(6.0, 3.6)
+def _styled(ax, n: int, count: int, t: np.ndarray, values: np.ndarray, label: str) -> None:
+    """Plot the ``n``-th of ``count`` lines of ``ax`` in its own colour, marker and line style."""
+    style = run_styles(count)[n]
+    ax.plot(t, values, label=label, markersize=4, linewidth=1.2, markevery=marks_along(n, len(t)), **style)
+
+
+def _legend_beside(fig, ax) -> None:
+    """The legend of ``ax`` to the right of the axes (outside the data), in the figure's layout."""
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
+
+
+def _danger_line(ax, d_t: float) -> None:
+    ax.axhline(d_t, color="black", linestyle="--", linewidth=1, label=f"$d_T$ = {d_t:g} m (danger distance)")
+
+
+def error_figure(run: ScenarioRun):
+    """Fig. 3: every coordinate of the end-effector position error ``x_d - x_E`` [mm] over time."""
+    fig = new_figure(7.6, 3.6)
     ax = fig.subplots()
     err = run.desired - run.end_effector
     for j, axis in enumerate("xyz"):
-        ax.plot(run.t, 1e3 * err[:, j], label=f"{axis}$_d$ - {axis}$_E$")
+        _styled(ax, j, 3, run.t, 1e3 * err[:, j], f"{axis}$_d$ - {axis}$_E$")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("error (mm)")
-    ax.set_title("Fig. 3: end-effector position error (DANN eq. 11, ODE)")
-    ax.legend()
+    ax.set_title("Fig. 3: end-effector position error, desired minus actual,\nper coordinate (DANN eq. 11, ODE)")
     ax.grid(alpha=0.3)
-    _save(fig, out, "fig3_position_error.png", names)
+    _legend_beside(fig, ax)
+    return fig
+
+
+def distance_figure(run: ScenarioRun, link: int, number: int, d_t: float):
+    """Figs. 4-6: the clearance [m] of link ``link`` (0-based) to every obstacle over time."""
+    fig = new_figure(7.6, 3.6)
+    ax = fig.subplots()
+    count = run.clearance.shape[2]
+    for k in range(count):
+        _styled(ax, k, count, run.t, run.clearance[:, link, k], f"obstacle {k + 1}")
+    _danger_line(ax, d_t)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("d (m)")
+    ax.set_title(
+        f"Fig. {number}: distance d from link {link + 1} to each obstacle\n(surface to surface; DANN eq. 11, ODE)"
+    )
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    _legend_beside(fig, ax)
+    return fig
+
+
+def without_figure(runs: Runs, d_t: float):
+    """Fig. 7: the clearance [m] of link 2 to obstacle 2 with and without the avoidance term."""
+    fig = new_figure(7.6, 3.6)
+    ax = fig.subplots()
+    run, free = runs["dann"][2], runs["dann-no-avoidance"][2]
+    _styled(ax, 0, 2, run.t, run.clearance[:, 1, 1], "with obstacle avoidance")
+    _styled(ax, 1, 2, free.t, free.clearance[:, 1, 1], "without obstacle avoidance")
+    _danger_line(ax, d_t)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("d (m)")
+    ax.set_ylim(bottom=0)
+    ax.set_title(
+        "Fig. 7: distance d from link 2 to obstacle 2, with and without\nobstacle avoidance (DANN eq. 11, ODE)"
+    )
+    ax.grid(alpha=0.3)
+    _legend_beside(fig, ax)
+    return fig
+
+
+def _error(out: Path, run: ScenarioRun, names: list[str]) -> None:
+    _save(error_figure(run), out, "fig3_position_error.png", names)
 
 
 def _distances(out: Path, run: ScenarioRun, d_t: float, names: list[str]) -> None:
     for link, number in ((0, 4), (1, 5), (2, 6)):
-        fig = new_figure(6.0, 3.6)
-        ax = fig.subplots()
-        for k in range(run.clearance.shape[2]):
-            ax.plot(run.t, run.clearance[:, link, k], label=f"obstacle {k + 1}")
-        ax.axhline(d_t, color="tab:red", linestyle="--", linewidth=1, label="$d_T$")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("d (m)")
-        ax.set_title(f"Fig. {number}: link {link + 1}, distance to the obstacles (DANN eq. 11, ODE)")
-        ax.set_ylim(bottom=0)
-        ax.legend()
-        ax.grid(alpha=0.3)
-        _save(fig, out, f"fig{number}_link{link + 1}.png", names)
+        _save(distance_figure(run, link, number, d_t), out, f"fig{number}_link{link + 1}.png", names)
 
 
 def _without(out: Path, runs: Runs, d_t: float, names: list[str]) -> None:
-    fig = new_figure(6.0, 3.6)
-    ax = fig.subplots()
-    run, free = runs["dann"][2], runs["dann-no-avoidance"][2]
-    ax.plot(run.t, run.clearance[:, 1, 1], label="with obstacle avoidance")
-    ax.plot(free.t, free.clearance[:, 1, 1], linestyle=":", label="without obstacle avoidance")
-    ax.axhline(d_t, color="tab:red", linestyle="--", linewidth=1, label="$d_T$")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("d (m)")
-    ax.set_ylim(bottom=0)
-    ax.set_title("Fig. 7: link 2 to obstacle 2 (DANN eq. 11, ODE)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    _save(fig, out, "fig7_link2_obstacle2.png", names)
-
-
-#: Markers cycled with the colours of :func:`run_styles`.
-_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "*", "h", "p", "d")
-
-
-def run_styles(count: int) -> list[dict[str, Any]]:
-    """Pairwise distinct line styles for ``count`` runs drawn in one axes.
-
-    Colours come from matplotlib's qualitative ``tab20`` map (20 entries), markers from a list of
-    13; the pair (colour, marker) is distinct for up to 260 runs.
-
-    Args:
-        count: number of runs, in 1..260.
-
-    Returns:
-        ``count`` keyword dicts for ``Axes.plot`` (``color``, ``marker``).
-    """
-    from matplotlib import colormaps
-
-    colours = colormaps["tab20"].colors
-    if not 1 <= count <= len(colours) * len(_MARKERS):
-        raise ValueError(f"count must be in 1..{len(colours) * len(_MARKERS)}, got {count}")
-    # tab20 pairs a dark and a light shade of each hue: the dark shades first, then the light ones
-    order = [*colours[0::2], *colours[1::2]]
-    return [{"color": order[i % len(order)], "marker": _MARKERS[i % len(_MARKERS)]} for i in range(count)]
+    _save(without_figure(runs, d_t), out, "fig7_link2_obstacle2.png", names)
 
 
 def controllers_figure(runs: Runs, d_t: float):
@@ -147,9 +163,8 @@ def controllers_figure(runs: Runs, d_t: float):
     """
     fig = new_figure(11.0, 6.0)
     ax_d, ax_e = fig.subplots(2, 1, sharex=True)
-    for (label, _mode, r, _gain), style in zip(runs.values(), run_styles(len(runs)), strict=True):
-        every = max(1, len(r.t) // 12)  # about 12 markers per line, offset per run so they do not stack
-        marks = {**style, "markersize": 4, "linewidth": 1, "markevery": (len(ax_d.lines) % every, every)}
+    for n, ((label, _mode, r, _gain), style) in enumerate(zip(runs.values(), run_styles(len(runs)), strict=True)):
+        marks = {**style, "markersize": 4, "linewidth": 1, "markevery": marks_along(n, len(r.t))}
         ax_d.plot(r.t, r.clearance[:, 1, 1], label=label, **marks)
         ax_e.semilogy(r.t[1:], np.maximum(r.tracking_error[1:], 1e-9), **marks)
     ax_d.axhline(d_t, color="tab:red", linestyle="--", linewidth=1, label="$d_T$")
