@@ -145,7 +145,13 @@ def frame_grid(time: np.ndarray, max_frames: int = 200, max_ticks: int = 10) -> 
         time: the episode's step times [s], ``(T,)``, from 0 at a constant period.
         max_frames: at most this many frames, >= 2.
         max_ticks: at most this many labelled ticks, >= 2.
+
+    Raises:
+        ConfigurationError: for a ``max_frames`` or ``max_ticks`` that is no integer >= 2.
     """
+    for name, value in (("max_frames", max_frames), ("max_ticks", max_ticks)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
+            raise ConfigurationError(f"{name} must be an integer >= 2, got {value!r}")
     time = np.asarray(time, dtype=float)
     steps = len(time)
     if steps < 2:

@@ -142,6 +142,13 @@ def test_a_period_no_round_step_divides_takes_every_nth_step():
     assert np.all(np.diff(grid.index[:-1]) == 3) and grid.index[-1] == 499 and len(grid.index) <= 200
 
 
+def test_bad_grid_limits_are_rejected():
+    with pytest.raises(ConfigurationError, match="max_ticks must be an integer >= 2, got 1"):
+        frame_grid(np.arange(10) * 0.01, 20, max_ticks=1)
+    with pytest.raises(ConfigurationError, match=r"max_frames must be an integer >= 2, got 2\.5"):
+        frame_grid(np.arange(10) * 0.01, 2.5)
+
+
 def test_the_file_is_self_contained(tmp_path, moving):
     _, _, data = moving
     path = write_replay(tmp_path / "sub" / "replay.html", data)
