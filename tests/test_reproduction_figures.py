@@ -56,6 +56,10 @@ def _assert_legend_outside_the_axes(fig) -> None:
     assert all(ax.get_legend() is None for ax in fig.axes)
     for ax in fig.axes:
         assert not legend.get_window_extent().overlaps(ax.get_window_extent())
+    title = fig._suptitle
+    if title is not None:  # the figure's title runs over neither the legend nor the axes
+        for box in [legend, *fig.axes]:
+            assert not title.get_window_extent().overlaps(box.get_window_extent())
 
 
 def _paper_figures():
@@ -72,13 +76,11 @@ def _paper_figures():
 
 def test_figs_3_to_7_have_their_legends_outside_the_data_and_titles_that_say_what_is_drawn():
     figures = _paper_figures()
-    titles = {n: fig.axes[0].get_title() for n, fig in figures.items()}
-    assert "position error, desired minus actual" in titles[3] and "per coordinate" in titles[3]
+    titles = {n: fig.get_suptitle() for n, fig in figures.items()}  # above the axes and the legend
+    assert "position error, desired minus actual, per coordinate" in titles[3]
     for n, link in ((4, 1), (5, 2), (6, 3)):
-        assert (
-            f"Fig. {n}: distance d from link {link} to each obstacle" in titles[n] and "surface to surface" in titles[n]
-        )
-    assert "link 2 to obstacle 2, with and without" in titles[7]
+        assert f"Fig. {n}: distance d from link {link} (a segment) to each obstacle (a point)" in titles[n]
+    assert "link 2 to obstacle 2, with and without obstacle avoidance" in titles[7]
     for n, fig in figures.items():
         assert titles[n].startswith(f"Fig. {n}: ")
         _assert_legend_outside_the_axes(fig)

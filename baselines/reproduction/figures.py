@@ -77,8 +77,8 @@ def _styled(ax, n: int, count: int, t: np.ndarray, values: np.ndarray, label: st
 
 
 def _legend_beside(fig, ax) -> None:
-    """The legend of ``ax`` to the right of the axes (outside the data), in the figure's layout."""
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
+    """The legend of ``ax`` to the right of the axes (outside the data), level with their middle, below the title."""
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right center", fontsize=8)
 
 
 def _danger_line(ax, d_t: float) -> None:
@@ -94,7 +94,7 @@ def error_figure(run: ScenarioRun):
         _styled(ax, j, 3, run.t, 1e3 * err[:, j], f"{axis}$_d$ - {axis}$_E$")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("error (mm)")
-    ax.set_title("Fig. 3: end-effector position error, desired minus actual,\nper coordinate (DANN eq. 11, ODE)")
+    fig.suptitle("Fig. 3: end-effector position error, desired minus actual, per coordinate\n(DANN eq. 11, ODE)")
     ax.grid(alpha=0.3)
     _legend_beside(fig, ax)
     return fig
@@ -110,8 +110,8 @@ def distance_figure(run: ScenarioRun, link: int, number: int, d_t: float):
     _danger_line(ax, d_t)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("d (m)")
-    ax.set_title(
-        f"Fig. {number}: distance d from link {link + 1} to each obstacle\n(surface to surface; DANN eq. 11, ODE)"
+    fig.suptitle(
+        f"Fig. {number}: distance d from link {link + 1} (a segment) to each obstacle (a point)\n(DANN eq. 11, ODE)"
     )
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
@@ -130,8 +130,8 @@ def without_figure(runs: Runs, d_t: float):
     ax.set_xlabel("t (s)")
     ax.set_ylabel("d (m)")
     ax.set_ylim(bottom=0)
-    ax.set_title(
-        "Fig. 7: distance d from link 2 to obstacle 2, with and without\nobstacle avoidance (DANN eq. 11, ODE)"
+    fig.suptitle(
+        "Fig. 7: distance d from link 2 to obstacle 2, with and without obstacle avoidance\n(DANN eq. 11, ODE)"
     )
     ax.grid(alpha=0.3)
     _legend_beside(fig, ax)
