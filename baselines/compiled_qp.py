@@ -340,8 +340,9 @@ def min_norm_solve(matrix, rhs):
 
 @njit(cache=True)
 def solve_linear_into(matrix, rhs, x, work):
-    """:func:`solve_linear` into ``x`` ``(m,)``, with ``work`` ``(m, m)`` for the factors (no allocation
-    unless a pivot is exactly zero)."""
+    """``matrix^-1 rhs`` into ``x`` ``(m,)`` by Gaussian elimination with partial pivoting, with ``work``
+    ``(m, m)`` for the factors (``matrix`` is left untouched; no allocation unless a pivot is exactly
+    zero, where ``x`` gets the minimum-norm least-squares solution, :func:`min_norm_solve`)."""
     m = rhs.shape[0]
     for r in range(m):
         x[r] = rhs[r]
@@ -379,37 +380,11 @@ def solve_linear_into(matrix, rhs, x, work):
 
 @njit(cache=True)
 def solve_linear(matrix, rhs):
-    """``matrix^-1 rhs`` by Gaussian elimination with partial pivoting (``matrix`` ``(m, m)`` is
-    left untouched); a system with an exactly zero pivot gets the minimum-norm least-squares
-    solution (:func:`min_norm_solve`)."""
+    """``matrix^-1 rhs`` (``matrix`` ``(m, m)``, ``rhs`` ``(m,)``) as a new array: :func:`solve_linear_into`
+    with its output and factors allocated."""
     m = rhs.shape[0]
-    a = matrix.copy()
-    x = rhs.copy()
-    for col in range(m):
-        pivot = col
-        best = abs(a[col, col])
-        for r in range(col + 1, m):
-            v = abs(a[r, col])
-            if v > best:
-                best, pivot = v, r
-        if best == 0.0:
-            return min_norm_solve(matrix, rhs)
-        if pivot != col:
-            for c in range(m):
-                a[col, c], a[pivot, c] = a[pivot, c], a[col, c]
-            x[col], x[pivot] = x[pivot], x[col]
-        inv = 1.0 / a[col, col]
-        for r in range(col + 1, m):
-            f = a[r, col] * inv
-            if f != 0.0:
-                for c in range(col + 1, m):
-                    a[r, c] -= f * a[col, c]
-                x[r] -= f * x[col]
-    for r in range(m - 1, -1, -1):
-        acc = x[r]
-        for c in range(r + 1, m):
-            acc -= a[r, c] * x[c]
-        x[r] = acc / a[r, r]
+    x = np.empty(m)
+    solve_linear_into(matrix, rhs, x, np.empty((m, m)))
     return x
 
 

@@ -176,34 +176,16 @@ def point_hessians(origins, axes, points, frames):
 @njit(cache=True)
 def pair_proximity_into(start, end, link_radius, center, radius, closest, out):
     """Closest point of segment ``start``-``end`` to ``center`` into ``closest`` ``(3,)``; writes
-    ``(s, distance, clearance, nx, ny, nz)`` into ``out`` ``(6,)``, ``n`` the unit vector O->C."""
-    ax, ay, az = end[0] - start[0], end[1] - start[1], end[2] - start[2]
-    length_sq = ax * ax + ay * ay + az * az
-    rx, ry, rz = center[0] - start[0], center[1] - start[1], center[2] - start[2]
-    proj = rx * ax + ry * ay + rz * az
-    s = proj / (length_sq if length_sq > 0.0 else 1.0)
-    s = min(max(s, 0.0), 1.0)
-    closest[0] = start[0] + s * ax
-    closest[1] = start[1] + s * ay
-    closest[2] = start[2] + s * az
-    ox, oy, oz = closest[0] - center[0], closest[1] - center[1], closest[2] - center[2]
-    distance = np.sqrt(ox * ox + oy * oy + oz * oz)
-    if distance <= DEGENERATE_DISTANCE:
-        # A unit vector perpendicular to the link: axis x e_y where |a_x| > |a_y|, else axis x e_x.
-        if abs(ax) > abs(ay):
-            px, py, pz = -az, 0.0, ax
-        else:
-            px, py, pz = 0.0, az, -ay
-        norm = np.sqrt(px * px + py * py + pz * pz)
-        if norm > 0.0:
-            nx, ny, nz = px / norm, py / norm, pz / norm
-        else:
-            nx, ny, nz = 0.0, 0.0, 1.0
-    else:
-        nx, ny, nz = ox / distance, oy / distance, oz / distance
+    ``(s, distance, clearance, nx, ny, nz)`` into ``out`` ``(6,)``, ``n`` the unit vector O->C
+    (the arithmetic of :func:`pair_scalars`)."""
+    s, distance, clearance, nx, ny, nz = pair_scalars(
+        start[0], start[1], start[2], end[0], end[1], end[2], center[0], center[1], center[2], link_radius, radius
+    )
+    for i in range(3):
+        closest[i] = start[i] + s * (end[i] - start[i])
     out[0] = s
     out[1] = distance
-    out[2] = distance - link_radius - radius
+    out[2] = clearance
     out[3] = nx
     out[4] = ny
     out[5] = nz
@@ -263,10 +245,8 @@ def integrate_joints(q, action, velocity_limits, position_limits, dt):
     hit = np.zeros(count, dtype=np.bool_)
     for b in range(count):
         for j in range(n):
-            a = action[b, j]
-            c = min(max(a, -1.0), 1.0)
-            if c != a:
-                n_clipped[b] += 1
+            c, over = clip_unit(action[b, j])
+            n_clipped[b] += over
             clipped[b, j] = c
             commanded = c * velocity_limits[j]
             free = q[b, j] + dt * commanded
@@ -512,8 +492,9 @@ def fk_flat(config, base, n, w, angles_at, origins_at, axes_at):
 
 @njit(cache=True)
 def pair_scalars(sx, sy, sz, ex, ey, ez, cx, cy, cz, link_radius, radius):
-    """:func:`pair_proximity_into` on scalars: ``(t, distance, clearance, nx, ny, nz)`` of the segment
-    ``s``-``e`` against the sphere at ``c`` (``t`` the closest point's parameter along the segment)."""
+    """``(t, distance, clearance, nx, ny, nz)`` of the segment ``s``-``e`` against the sphere at ``c``
+    (``t`` the closest point's parameter along the segment, ``n`` the unit vector from ``c`` to the
+    closest point; where they coincide, a unit vector perpendicular to the segment)."""
     ax, ay, az = ex - sx, ey - sy, ez - sz
     length_sq = ax * ax + ay * ay + az * az
     rx, ry, rz = cx - sx, cy - sy, cz - sz
@@ -525,6 +506,7 @@ def pair_scalars(sx, sy, sz, ex, ey, ez, cx, cy, cz, link_radius, radius):
     oz = (sz + t * az) - cz
     distance = np.sqrt(ox * ox + oy * oy + oz * oz)
     if distance <= DEGENERATE_DISTANCE:
+        # A unit vector perpendicular to the link: axis x e_y where |a_x| > |a_y|, else axis x e_x.
         if abs(ax) > abs(ay):
             px, py, pz = -az, 0.0, ax
         else:
@@ -673,6 +655,13 @@ def resolve_flange_flat(config, lay, w, ws):
         w[ws[WS_COMMAND] + j] = (w[null + j] + acc) / config[limits + j]
 
 
+@njit(cache=True, inline="always")
+def clip_unit(a):
+    """``(clip(a, -1, 1), 1 if that changed a else 0)``."""
+    c = min(max(a, -1.0), 1.0)
+    return c, 1 if c != a else 0
+
+
 @njit(cache=True)
 def map_action_flat(config, lay, w, ws, full=None):
     """The action map (:mod:`pa10_gym.actions`): the normalised joint velocity commanded by the
@@ -685,18 +674,14 @@ def map_action_flat(config, lay, w, ws, full=None):
     count = 0
     if full is None or config[CF_MODE] == MODE_JOINT:
         for j in range(n):
-            a = w[applied + j]
-            c = min(max(a, -1.0), 1.0)
-            if c != a:
-                count += 1
+            c, over = clip_unit(w[applied + j])
+            count += over
             s = config[slopes + j]
             w[command + j] = c * (s + (1.0 - s) * c * c)
         return count
     for i in range(m):
-        a = w[applied + i]
-        c = min(max(a, -1.0), 1.0)
-        if c != a:
-            count += 1
+        c, over = clip_unit(w[applied + i])
+        count += over
         w[act + i] = c
     nominal = lay[LAY_NOMINAL]
     for j in range(n):
@@ -893,10 +878,8 @@ def step_env(advance, b, lay, config, links, scene, state, action, noise, observ
         n_clipped = 0
         hit = False
         for j in range(n):
-            a = w[command + j]
-            c = min(max(a, -1.0), 1.0)
-            if c != a:
-                n_clipped += 1
+            c, over = clip_unit(w[command + j])
+            n_clipped += over
             w[clipped + j] = c
             limit_j = config[limits + j]
             commanded = c * limit_j
@@ -942,16 +925,23 @@ def step_env(advance, b, lay, config, links, scene, state, action, noise, observ
 
 
 @njit(cache=True)
+def all_finite(values):
+    """Whether every entry of the 1-D array ``values`` is finite."""
+    for i in range(values.shape[0]):
+        if not np.isfinite(values[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
 def step_envs(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
     """:func:`step_env` of the envs ``index`` in turn, with one scratch row (``scratch`` ``(1, W)``):
     the joint-velocity action map and the simulated arm's own observation (no model error, sensor
     noise or hidden obstacle velocity; :func:`step_envs_full` for those).
 
     Returns ``False`` (and changes nothing) when an action entry is not finite, else ``True``."""
-    if advance:
-        for i in range(action.shape[0]):
-            if not np.isfinite(action[i]):
-                return False
+    if advance and not all_finite(action):
+        return False
     ws = lay[N_LAYOUT:]
     w = scratch[0]
     for i in range(index.shape[0]):
@@ -963,10 +953,8 @@ def step_envs(advance, index, lay, config, links, scene, state, action, noise, o
 def step_envs_full(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
     """:func:`step_envs` with every action mode and observation: the end-effector action map and the
     nominal model's view of noisy readings as ``config`` says."""
-    if advance:
-        for i in range(action.shape[0]):
-            if not np.isfinite(action[i]):
-                return False
+    if advance and not all_finite(action):
+        return False
     ws = lay[N_LAYOUT:]
     w = scratch[0]
     for i in range(index.shape[0]):
@@ -978,10 +966,8 @@ def step_envs_full(advance, index, lay, config, links, scene, state, action, noi
 def step_envs_threaded(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
     """:func:`step_envs` over threads (``prange`` over the envs), one scratch row per env (``scratch``
     ``(N, W)``); the same per-env arithmetic, so the same results."""
-    if advance:
-        for i in range(action.shape[0]):
-            if not np.isfinite(action[i]):
-                return False
+    if advance and not all_finite(action):
+        return False
     ws = lay[N_LAYOUT:]
     for i in prange(index.shape[0]):
         b = index[i]
@@ -992,10 +978,8 @@ def step_envs_threaded(advance, index, lay, config, links, scene, state, action,
 @njit(cache=True, parallel=True)
 def step_envs_full_threaded(advance, index, lay, config, links, scene, state, action, noise, observation, scratch):
     """:func:`step_envs_full` over threads, as :func:`step_envs_threaded`."""
-    if advance:
-        for i in range(action.shape[0]):
-            if not np.isfinite(action[i]):
-                return False
+    if advance and not all_finite(action):
+        return False
     ws = lay[N_LAYOUT:]
     for i in prange(index.shape[0]):
         b = index[i]
