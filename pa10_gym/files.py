@@ -35,6 +35,7 @@ from pa10_gym.errors import ConfigurationError
 __all__ = [
     "LOCK",
     "MANIFEST",
+    "MANIFEST_PACKAGES",
     "MAX_CONFIG_BYTES",
     "MAX_CONFIG_DEPTH",
     "MAX_CONFIG_INTEGER",
@@ -46,6 +47,7 @@ __all__ = [
     "file_entry",
     "json_ready",
     "output_lock",
+    "package_versions",
     "read_config_file",
     "read_manifest",
     "read_npz",
@@ -155,11 +157,17 @@ def file_entry(path: Path, root: Path) -> dict[str, Any]:
     return {"path": path.relative_to(root).as_posix(), "bytes": path.stat().st_size, "sha256": digest.hexdigest()}
 
 
-def _versions() -> dict[str, str]:
+#: The packages whose versions a manifest records (:func:`write_manifest`).
+MANIFEST_PACKAGES = ("pa10-gym", "numpy", "gymnasium", "stable-baselines3", "torch")
+
+
+def package_versions(names: Iterable[str]) -> dict[str, str]:
+    """``{"python": version, name: version, ...}`` of the installed distributions ``names`` (those not
+    installed are left out)."""
     import importlib.metadata
 
     versions = {"python": platform.python_version()}
-    for name in ("pa10-gym", "numpy", "gymnasium", "stable-baselines3", "torch"):
+    for name in names:
         try:
             versions[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
@@ -213,7 +221,7 @@ def write_manifest(
         "status": status,
         "command": command if command is not None else " ".join(sys.argv),
         "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "versions": _versions(),
+        "versions": package_versions(MANIFEST_PACKAGES),
         "files": [file_entry(p, folder) for p in paths],
         **(extra or {}),
     }

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib.metadata
 import json
 import os
 import platform
@@ -58,13 +57,14 @@ from agents.study.results import (
 )
 from agents.study.trainers import TRAINERS, finished_steps
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import write_json
+from pa10_gym.files import package_versions, write_json
 from pa10_gym.scoring import METRICS, episode_metrics, run_vector_episodes
 from pa10_gym.suites import HANDICAP_SWEEPS, Suite
 
 __all__ = [
     "HEARTBEAT_S",
     "KINDS",
+    "PROVENANCE_PACKAGES",
     "Trial",
     "WallLedger",
     "code_hash",
@@ -563,14 +563,8 @@ def _source_commit() -> str:
     return head.stdout.strip()[:12] + ("+changes" if dirty.stdout.strip() else "")
 
 
-def _versions() -> dict[str, str]:
-    versions = {"python": platform.python_version()}
-    for name in ("numpy", "gymnasium", "stable-baselines3", "torch", "ray"):
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            continue
-    return versions
+#: The packages whose versions a trial's provenance records.
+PROVENANCE_PACKAGES = ("numpy", "gymnasium", "stable-baselines3", "torch", "ray")
 
 
 def provenance() -> dict[str, Any]:
@@ -582,7 +576,7 @@ def provenance() -> dict[str, Any]:
         "load_1min": round(float(load[0]), 2),
         "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "commit": _source_commit(),
-        "versions": _versions(),
+        "versions": package_versions(PROVENANCE_PACKAGES),
     }
 
 
