@@ -7,12 +7,13 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 import pytest
+from crash_policy import CrashPolicy
 
 import pa10_gym
 from baselines.policy import make_policy
 from pa10_gym.env import DEFAULT_REWARD, PA10AvoidEnv
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.geometry import critical_point_jacobians, proximity
+from pa10_gym.geometry import proximity
 from pa10_gym.obstacles import ObstacleSet
 from pa10_gym.reward import REWARD_TERMS, Reward
 from pa10_gym.robot import PA10_7C, PAPER_INITIAL_CONFIGURATION
@@ -29,36 +30,6 @@ from pa10_gym.state import DANGER_DISTANCE
 from pa10_gym.tasks import RandomTask, make_task
 from pa10_gym.trajectories import line
 from pa10_gym.vector_env import PA10AvoidVectorEnv
-
-
-class CrashPolicy:
-    """Drives the link nearest an obstacle into it at full speed.
-
-    From the observation alone: the critical point of the nearest link-obstacle pair should move
-    straight at the obstacle's centre, ``C_dot = -n`` (``n`` the unit vector from the centre to
-    the point); the joint velocity is the least-norm solution ``J_C^+ (-n)`` of the critical
-    point's Jacobian, scaled so that the fastest joint runs at its limit.
-    """
-
-    def __init__(self, env) -> None:
-        self.layout = env.unwrapped.layout
-        self.model = env.unwrapped.robot
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = np.atleast_2d(observation)
-        actions = np.array([self._action(row) for row in obs], dtype=np.float32)
-        return (actions if np.ndim(observation) == 2 else actions[0]), state
-
-    def _action(self, observation: np.ndarray) -> np.ndarray:
-        s = self.layout.decode(observation).kinematic_state()
-        kin = self.model.forward(s.q)
-        prox = proximity(*self.model.link_segments(kin), self.model.link_radii, s.obstacle_positions, s.obstacle_radii)
-        clearance = np.where(s.obstacle_mask[None, :], prox.clearance, np.inf)
-        link, obstacle = np.unravel_index(np.argmin(clearance), clearance.shape)
-        jacobian = critical_point_jacobians(self.model, kin, prox)[link, obstacle]
-        q_dot = np.linalg.pinv(jacobian) @ -prox.direction[link, obstacle]
-        action = q_dot / self.model.velocity_limits
-        return action / np.max(np.abs(action))
 
 
 def _first_episodes(env_id: str, policy_of, seeds: list[int]) -> list[EpisodeRecord]:

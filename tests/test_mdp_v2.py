@@ -7,6 +7,7 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 import pytest
+from crash_policy import CrashPolicy
 from gymnasium.utils.env_checker import check_env
 
 import pa10_gym
@@ -20,7 +21,6 @@ from pa10_gym.actions import (
 )
 from pa10_gym.env import PA10AvoidEnv
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.geometry import critical_point_jacobians, proximity
 from pa10_gym.reward import REWARD_TERMS, RewardV2
 from pa10_gym.robot import PA10_7C, PA10_VELOCITY_LIMITS, PAPER_INITIAL_CONFIGURATION
 from pa10_gym.scene import DEFAULT_SCENE
@@ -98,30 +98,6 @@ def test_reward_arguments_are_validated_with_their_names():
         RewardV2(collision_penalty=-1.0)
     with pytest.raises(ConfigurationError, match="reward must be one of"):
         PA10AvoidEnv("paper", reward="v3")
-
-
-class CrashPolicy:
-    """Drives the link nearest an obstacle straight into it as fast as the joints go (through the env's action map)."""
-
-    def __init__(self, env) -> None:
-        base = env.unwrapped
-        self.layout, self.model, self.actions = base.layout, base.robot, base.action_map
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = np.atleast_2d(observation)
-        actions = np.array([self._action(row) for row in obs], dtype=np.float32)
-        return (actions if np.ndim(observation) == 2 else actions[0]), state
-
-    def _action(self, observation: np.ndarray) -> np.ndarray:
-        s = self.layout.decode(observation).kinematic_state()
-        kin = self.model.forward(s.q)
-        prox = proximity(*self.model.link_segments(kin), self.model.link_radii, s.obstacle_positions, s.obstacle_radii)
-        clearance = np.where(s.obstacle_mask[None, :], prox.clearance, np.inf)
-        link, obstacle = np.unravel_index(np.argmin(clearance), clearance.shape)
-        jacobian = critical_point_jacobians(self.model, kin, prox)[link, obstacle]
-        q_dot = np.linalg.pinv(jacobian) @ -prox.direction[link, obstacle]
-        q_dot = q_dot * np.min(self.model.velocity_limits / np.maximum(np.abs(q_dot), 1e-12))
-        return self.actions.action(q_dot, s.q)
 
 
 @pytest.fixture(scope="module")
