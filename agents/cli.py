@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import shlex
 import sys
 import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 
@@ -56,6 +58,15 @@ def _policy_name(text: str) -> str:
 
 def _command(args: argparse.Namespace) -> str:
     return "pa10-gym " + " ".join(shlex.quote(a) for a in (args.argv or []))
+
+
+def _config_of(config_class: type, args: argparse.Namespace):
+    """The configuration dataclass ``config_class`` of a subcommand whose options are named as its fields
+    (an option's ``dest`` is the field; a field without an option keeps its default)."""
+    given = vars(args)
+    return config_class(
+        **{f.name: given[f.name] for f in dataclasses.fields(config_class) if f.init and f.name in given}
+    )
 
 
 @contextlib.contextmanager
@@ -112,23 +123,37 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-_TRAIN_OPTIONS = (
-    "algo",
-    "mode",
-    "env_id",
-    "total_steps",
-    "seed",
-    "n_envs",
-    "out",
-    "base_policy",
-    "residual_scale",
-    "eval_every",
-    "eval_episodes",
-    "checkpoint_every",
-    "torch_threads",
-    "normalization",
-    "training_task",
-)
+def _train_options() -> dict[str, tuple[str, dict[str, Any], str]]:
+    """The options of ``train`` that are :class:`agents.config.TrainConfig` fields: ``{field: (flag,
+    argparse keywords, help)}``. Each defaults to ``None`` (not given: from ``--config``, the named agent or
+    the default its help names)."""
+    from agents.config import ALGORITHMS, MODES, NORMALIZATIONS, TRAINING_TASKS, TrainConfig
+
+    d = TrainConfig()  # the defaults of an option neither given nor in --config (a named agent may set its own)
+    return {
+        "algo": ("--algo", {"choices": ALGORITHMS}, f"algorithm (default: {d.algo})"),
+        "mode": ("--mode", {"choices": MODES}, f"scratch, or residual on --base (default: {d.mode})"),
+        "env_id": ("--env", {"choices": pa10_gym.ENV_IDS}, f"training env id (default: {d.env_id})"),
+        "total_steps": ("--total-steps", {"type": int}, f"env steps to train for (default: {d.total_steps})"),
+        "seed": ("--seed", {"type": int}, f"run seed in [0, 100) (default: {d.seed})"),
+        "n_envs": ("--n-envs", {"type": int}, "parallel envs (default: 64 for ppo, 4 otherwise)"),
+        "out": ("--out", {}, "run folder: model, config, checkpoints, logs (default: runs/AGENT; runs/ppo-scratch "
+                "without --agent)"),
+        "base_policy": ("--base", {}, f"residual base controller (default: {d.base_policy})"),
+        "residual_scale": ("--residual-scale", {"type": float},
+                           f"applied = clip(base + scale * residual) (default: {d.residual_scale})"),
+        "eval_every": ("--eval-every", {"type": int},
+                       f"env steps between evaluations, 0: at the end (default: {d.eval_every})"),
+        "eval_episodes": ("--eval-episodes", {"type": int},
+                          f"validation episodes per evaluation (default: {d.eval_episodes})"),
+        "checkpoint_every": ("--checkpoint-every", {"type": int},
+                             "env steps between checkpoints (default: a tenth of the run)"),
+        "torch_threads": ("--torch-threads", {"type": int}, f"torch threads, at most 256 (default: {d.torch_threads})"),
+        "normalization": ("--normalization", {"choices": NORMALIZATIONS},
+                          f"observation normalisation (default: {d.normalization}; named agents: floor)"),
+        "training_task": ("--training-task", {"choices": TRAINING_TASKS},
+                          f"env: the env's task; mixed: static + moving (default: {d.training_task})"),
+    }  # fmt: skip
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -138,7 +163,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if args.resume and args.overwrite:
         raise ConfigurationError("--resume and --overwrite exclude each other; give one")
-    given = {name: getattr(args, name) for name in _TRAIN_OPTIONS}
+    given = {name: getattr(args, name) for name in _train_options()}
     if args.no_progress_bar:
         given["progress_bar"] = False
     config = TrainConfig.from_options(given, agent=args.agent, config_file=args.config, resume=args.resume)
@@ -310,9 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_train(sub) -> None:
     from agents.agent_names import AGENT_NAMES
-    from agents.config import ALGORITHMS, MODES, NORMALIZATIONS, TRAINING_TASKS, TrainConfig
 
-    d = TrainConfig()  # the defaults of an option neither given nor in --config (a named agent may set its own)
     p = _subcommand(
         sub,
         "train",
@@ -325,58 +348,8 @@ def _add_train(sub) -> None:
     p.add_argument(
         "--agent", choices=AGENT_NAMES, default=None, help="agent name (default: the one --algo/--mode spell, ppo)"
     )
-    p.add_argument("--algo", choices=ALGORITHMS, default=None, help=f"algorithm (default: {d.algo})")
-    p.add_argument("--mode", choices=MODES, default=None, help=f"scratch, or residual on --base (default: {d.mode})")
-    p.add_argument(
-        "--env", dest="env_id", choices=pa10_gym.ENV_IDS, default=None, help=f"training env id (default: {d.env_id})"
-    )
-    p.add_argument("--total-steps", type=int, default=None, help=f"env steps to train for (default: {d.total_steps})")
-    p.add_argument("--seed", type=int, default=None, help=f"run seed in [0, 100) (default: {d.seed})")
-    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: 64 for ppo, 4 otherwise)")
-    p.add_argument(
-        "--out",
-        default=None,
-        help="run folder: model, config, checkpoints, logs (default: runs/AGENT; runs/ppo-scratch without --agent)",
-    )
-    p.add_argument(
-        "--base", dest="base_policy", default=None, help=f"residual base controller (default: {d.base_policy})"
-    )
-    p.add_argument(
-        "--residual-scale",
-        type=float,
-        default=None,
-        help=f"applied = clip(base + scale * residual) (default: {d.residual_scale})",
-    )
-    p.add_argument(
-        "--eval-every",
-        type=int,
-        default=None,
-        help=f"env steps between evaluations, 0: at the end (default: {d.eval_every})",
-    )
-    p.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=None,
-        help=f"validation episodes per evaluation (default: {d.eval_episodes})",
-    )
-    p.add_argument(
-        "--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default: a tenth of the run)"
-    )
-    p.add_argument(
-        "--torch-threads", type=int, default=None, help=f"torch threads, at most 256 (default: {d.torch_threads})"
-    )
-    p.add_argument(
-        "--normalization",
-        choices=NORMALIZATIONS,
-        default=None,
-        help=f"observation normalisation (default: {d.normalization}; named agents: floor)",
-    )
-    p.add_argument(
-        "--training-task",
-        choices=TRAINING_TASKS,
-        default=None,
-        help=f"env: the env's task; mixed: static + moving (default: {d.training_task})",
-    )
+    for name, (flag, keywords, text) in _train_options().items():
+        p.add_argument(flag, dest=name, default=None, help=text, **keywords)
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     p.add_argument(
         "--overwrite", action="store_true", help="replace an earlier run in --out (a non-empty --out is refused)"
@@ -464,19 +437,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     """Run or resume a hyper-parameter search (see :mod:`agents.tuning`); write the chosen configuration."""
     from agents.tuning import TuneConfig, tune
 
-    config = TuneConfig(
-        agent=args.agent,
-        env_id=args.env,
-        trials=args.trials,
-        steps_per_trial=args.steps_per_trial,
-        out=args.out,
-        seed=args.seed,
-        evaluations=args.evaluations,
-        eval_episodes=args.eval_episodes,
-        startup_trials=args.startup_trials,
-        n_envs=args.n_envs,
-        training_task=args.training_task,
-    )
+    config = _config_of(TuneConfig, args)
     result = tune(config, publish=args.publish, overwrite=args.overwrite)
     published = "" if result.published is None else f"; published {result.published} and its .trials.csv"
     print(
@@ -500,7 +461,7 @@ def _add_tune(sub) -> None:
         "only with --publish (needs the tune extra).",
     )
     p.add_argument("--agent", required=True, choices=TUNABLE, help="agent name, or dann for the DANN's K and gamma")
-    p.add_argument("--env", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="env id")
+    p.add_argument("--env", dest="env_id", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="env id")
     p.add_argument(
         "--trials", type=int, default=20, help="finished trials of the study (a resumed study runs the missing ones)"
     )
@@ -529,20 +490,12 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     from agents.dataset import DatasetConfig, write_dataset
     from agents.progress import progress
 
-    config = DatasetConfig(
-        policy=args.policy,
-        env_id=args.env,
-        episodes=args.episodes,
-        dataset_id=args.dataset_id,
-        out=args.out,
-        seed=args.seed,
-        overwrite=args.overwrite,
-    )
-    shown = lambda indices: progress(indices, description=f"{args.policy} on {args.env}")  # noqa: E731
+    config = _config_of(DatasetConfig, args)
+    shown = lambda indices: progress(indices, description=f"{args.policy} on {args.env_id}")  # noqa: E731
     result = write_dataset(config, command=_command(args), progress=shown)
     rows = [("episodes", result.episodes), ("transitions", result.steps), ("mean return", result.mean_return),
             ("collisions", result.collisions)]  # fmt: skip
-    title = f"Minari dataset {args.dataset_id} ({args.policy} on {args.env}, seeds {args.seed}..)"
+    title = f"Minari dataset {args.dataset_id} ({args.policy} on {args.env_id}, seeds {args.seed}..)"
     print_summary(title, ("", "value"), rows, [result.path])
     print(f"load it with: MINARI_DATASETS_PATH={result.root.absolute()} and minari.load_dataset({args.dataset_id!r})")
     return 0
@@ -561,7 +514,9 @@ def _add_dataset(sub) -> None:
         "env spec (minari's recover_environment makes the env again). Needs the dataset extra.",
     )
     p.add_argument("--policy", default="dann", type=_policy_name, help="the expert: a policy name or file")
-    p.add_argument("--env", default="PA10AvoidRandom-v1", choices=pa10_gym.ENV_IDS, help="registered env id")
+    p.add_argument(
+        "--env", dest="env_id", default="PA10AvoidRandom-v1", choices=pa10_gym.ENV_IDS, help="registered env id"
+    )
     p.add_argument(
         "--episodes", type=_count(MAX_DATASET_EPISODES), default=100, help=f"episodes, at most {MAX_DATASET_EPISODES}"
     )
@@ -581,15 +536,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
     from agents.offline.td3bc import OfflineConfig, train_offline
     from agents.progress import progress
 
-    config = OfflineConfig(
-        dataset_id=args.dataset_id,
-        datasets=args.datasets,
-        out=args.out,
-        steps=args.steps,
-        batch_size=args.batch_size,
-        seed=args.seed,
-        torch_threads=args.torch_threads,
-    )
+    config = _config_of(OfflineConfig, args)
     shown = lambda indices: progress(indices, description="TD3+BC", unit="update")  # noqa: E731
     result = train_offline(config, command=_command(args), progress=shown)
     rows = [("transitions", result.transitions), ("updates", result.steps), ("wall time [s]", result.wall_time_s),
