@@ -196,6 +196,19 @@ class RunSummary:
     optimum: dict[str, Any] = field(default_factory=dict)
 
 
+#: The fields of :class:`RunSummary` that are :func:`~pa10_gym.scoring.episode_metrics`' own, by name.
+_ENV_METRICS = (
+    "max_tracking_error",
+    "rms_tracking_error",
+    "danger_time",
+    "joint_limit_hits",
+    "actions_clipped",
+    "action_smoothness",
+    "compute_time_per_step",
+    "min_clearance",
+)
+
+
 def summarize_run(
     label: str,
     mode: str,
@@ -216,15 +229,8 @@ def summarize_run(
         mode=mode,
         period=spacing,
         feedback_gain=float(feedback_gain),
-        max_tracking_error=scores.max_tracking_error,
-        rms_tracking_error=scores.rms_tracking_error,
-        danger_time=scores.danger_time,
-        joint_limit_hits=scores.joint_limit_hits,
-        actions_clipped=scores.actions_clipped,
-        action_smoothness=scores.action_smoothness,
-        compute_time_per_step=scores.compute_time_per_step,
+        **{name: getattr(scores, name) for name in _ENV_METRICS},
         episode_return=None if run.rewards is None else scores.episode_return,
-        min_clearance=scores.min_clearance,
         min_clearance_pairs=min_pairs.tolist(),
         max_penetration=max(0.0, danger_distance - scores.min_clearance),
         zone_time=float(np.sum(inside) * spacing),
