@@ -43,6 +43,8 @@ __all__ = [
     "TRAINING_SEED_LIMIT",
     "VALIDATION_SEED",
     "TrainConfig",
+    "config_from_dict",
+    "config_to_dict",
     "hidden_parameter_count",
 ]
 
@@ -512,9 +514,7 @@ class TrainConfig:
     # ------------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
-        data = asdict(self)
-        data["net_arch"] = list(self.net_arch)
-        return data
+        return config_to_dict(self, ("net_arch",))
 
     def save(self, path: Path) -> None:
         """Write the configuration as JSON (atomically)."""
@@ -523,18 +523,47 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Build from :meth:`to_dict`'s output; unknown keys are an error."""
-        if not isinstance(data, dict):
-            raise ConfigurationError(f"configuration must be a JSON object (dict), got {type(data).__name__}")
-        names = {f.name for f in fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise ConfigurationError(f"configuration keys must be among {sorted(names)}, got unknown {sorted(unknown)}")
-        data = dict(data)
-        if isinstance(data.get("net_arch"), list):
-            data["net_arch"] = tuple(data["net_arch"])
-        return cls(**data)
+        return config_from_dict(cls, data, ("net_arch",))
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
         """Read a configuration written by :meth:`save`."""
         return cls.from_dict(read_config_file(path, "configuration file"))
+
+
+def config_to_dict(config, sequences: tuple[str, ...]) -> dict[str, Any]:
+    """The fields of the dataclass ``config`` as a JSON-ready dict, its tuple fields ``sequences`` as lists.
+
+    Args:
+        config: a configuration dataclass (:class:`TrainConfig`, :class:`~agents.parallel.config.ParallelConfig`).
+        sequences: the names of its fields that hold a tuple or ``None``.
+    """
+    data = asdict(config)
+    for name in sequences:
+        value = getattr(config, name)
+        data[name] = None if value is None else list(value)
+    return data
+
+
+def config_from_dict(cls, data: dict[str, Any], sequences: tuple[str, ...]):
+    """The configuration dataclass ``cls`` built from :func:`config_to_dict`'s output; unknown keys are an error.
+
+    Args:
+        cls: the configuration dataclass, which validates its fields.
+        data: the dict (as read from JSON).
+        sequences: the names of the fields whose lists become tuples.
+
+    Raises:
+        ConfigurationError: for ``data`` not a dict, or a key that is not a field of ``cls``.
+    """
+    if not isinstance(data, dict):
+        raise ConfigurationError(f"configuration must be a JSON object (dict), got {type(data).__name__}")
+    names = {f.name for f in fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ConfigurationError(f"configuration keys must be among {sorted(names)}, got unknown {sorted(unknown)}")
+    data = dict(data)
+    for name in sequences:
+        if isinstance(data.get(name), list):
+            data[name] = tuple(data[name])
+    return cls(**data)

@@ -41,9 +41,8 @@ by a running return scale for PPO (as ``VecNormalize``).
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -57,9 +56,11 @@ from agents.config import (
     TRAINING_SEED_LIMIT,
     VALIDATION_SEED,
     TrainConfig,
+    config_from_dict,
+    config_to_dict,
 )
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import write_json
+from pa10_gym.files import read_config_file, write_json
 
 __all__ = [
     "MAX_PARALLEL_ENVS",
@@ -79,6 +80,15 @@ PARALLEL_AGENTS: dict[str, tuple[str, str]] = {
     "td3": ("td3", "scratch"),
     "sac-residual": ("sac", "residual"),
 }
+
+#: Fields of :class:`ParallelConfig` that hold a tuple (or ``None``), a list in JSON.
+_SEQUENCE_FIELDS = ("net_arch", "obstacle_count")
+
+#: Fields of :class:`ParallelConfig` that :meth:`~ParallelConfig.train_config` passes on as they are.
+_TRAIN_CONFIG_FIELDS = (
+    "agent", "algo", "env_id", "training_task", "total_steps", "seed", "net_arch", "log_std_init", "base_policy",
+    "residual_scale", "observe_base_action", "normalize_reward", "eval_episodes", "torch_threads",
+)  # fmt: skip
 
 #: PPO's minibatches per epoch when ``batch_size`` is not given: ``batch_size = n_envs * n_steps // 4``.
 PPO_MINIBATCHES = 4
@@ -406,31 +416,17 @@ class ParallelConfig:
         sizes stable-baselines3's buffers when a model is loaded to continue training elsewhere,
         never a prediction; the run's own count is in ``parallel.json``.
         """
-        hyperparameters = dict(self.hyperparameters)
         return TrainConfig(
-            algo=self.algo,
+            **{name: getattr(self, name) for name in _TRAIN_CONFIG_FIELDS},
             mode=PARALLEL_AGENTS[self.agent][1],
-            env_id=self.env_id,
-            total_steps=self.total_steps,
-            seed=self.seed,
             n_envs=min(self.n_envs, MAX_N_ENVS),
             out=str(out),
-            base_policy=self.base_policy,
-            residual_scale=self.residual_scale,
-            observe_base_action=self.observe_base_action,
-            net_arch=self.net_arch,
-            log_std_init=self.log_std_init,
             normalize_observation=True,
-            normalize_reward=self.normalize_reward,
-            eval_episodes=self.eval_episodes,
-            torch_threads=self.torch_threads,
             progress_bar=False,
-            hyperparameters=hyperparameters,
-            agent=self.agent,
+            hyperparameters=dict(self.hyperparameters),
             agent_options=dict(self.agent_options),
             normalization="floor",
             std_floor=float(self.std_floor),
-            training_task=self.training_task,
         )
 
     def with_overrides(self, **changes: Any) -> ParallelConfig:
@@ -440,10 +436,7 @@ class ParallelConfig:
     # ------------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
-        data = asdict(self)
-        data["net_arch"] = list(self.net_arch)
-        data["obstacle_count"] = None if self.obstacle_count is None else list(self.obstacle_count)
-        return data
+        return config_to_dict(self, _SEQUENCE_FIELDS)
 
     def save(self, path: Path) -> None:
         """Write the configuration as JSON (atomically)."""
@@ -452,25 +445,9 @@ class ParallelConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ParallelConfig:
         """Build from :meth:`to_dict`'s output; unknown keys are an error."""
-        if not isinstance(data, dict):
-            raise ConfigurationError(f"configuration must be a JSON object (dict), got {type(data).__name__}")
-        names = {f.name for f in fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise ConfigurationError(f"configuration keys must be among {sorted(names)}, got unknown {sorted(unknown)}")
-        data = dict(data)
-        for key in ("net_arch", "obstacle_count"):
-            if isinstance(data.get(key), list):
-                data[key] = tuple(data[key])
-        return cls(**data)
+        return config_from_dict(cls, data, _SEQUENCE_FIELDS)
 
     @classmethod
     def load(cls, path: Path) -> ParallelConfig:
-        """Read a configuration written by :meth:`save`."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except FileNotFoundError as error:
-            raise ConfigurationError(f"configuration file {path} does not exist") from error
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            raise ConfigurationError(f"configuration file {path} must hold valid JSON: {error}") from error
-        return cls.from_dict(data)
+        """Read a configuration written by :meth:`save` (:func:`pa10_gym.files.read_config_file`)."""
+        return cls.from_dict(read_config_file(path, "configuration file"))

@@ -14,7 +14,7 @@
   exact resume;
 - ``evaluations.csv``: the learning curve, mean scores on the validation seeds of the training
   distribution (``env_id`` with the run's task) after every ``eval_every`` steps, the columns of
-  :data:`agents.training.EVALUATION_FIELDS`;
+  :data:`agents.training.curves.EVALUATION_FIELDS`;
 - ``training.json``: steps, updates, wall time and where it went (start-up, collection and
   updates, evaluations, checkpoints, env resets), env steps/s end to end and in collection and updates;
 - ``manifest.json``: ``"running"`` from the start, ``"complete"`` with every file's size and
@@ -25,10 +25,6 @@ Every file is written under a temporary name and renamed into place (:mod:`pa10_
 
 from __future__ import annotations
 
-import json
-import random
-import re
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,11 +37,15 @@ import numpy as np
 from agents.models.algorithms import policy_kwargs
 from agents.models.archive import load_model
 from agents.models.normalizer import ObservationNormalizer
-from agents.models.policy import AgentPolicy, applied_normalizer, stats_path
+from agents.models.policy import AgentPolicy, applied_normalizer
 from agents.parallel.config import ParallelConfig
 from agents.parallel.vec import ParallelEnv, ParallelVecEnv
+from agents.training import checkpoints
+from agents.training.checkpoints import checkpoint_steps, latest_checkpoint, learner_state, restore_learner_state
+from agents.training.curves import EVALUATION_FIELDS, evaluation_scores, read_rows, write_rows
+from agents.training.runs import Schedule, finished_steps, prepare_fresh_folder, run_record
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import MANIFEST, OutputError, read_manifest, write_json, write_manifest, write_npz, write_text
+from pa10_gym.files import MANIFEST, write_json, write_manifest
 from pa10_gym.scoring import episode_metrics, run_vector_episodes, summarize
 
 __all__ = [
@@ -59,23 +59,9 @@ __all__ = [
     "train_parallel",
 ]
 
-#: Columns of ``evaluations.csv`` (those of ``agents.training``).
-EVALUATION_FIELDS = (
-    "timesteps",
-    "wall_time_s",
-    "return_mean",
-    "return_std",
-    "rms_tracking_error_mean",
-    "max_tracking_error_mean",
-    "min_clearance_worst",
-    "collision_rate",
-    "danger_time_mean",
-)
 #: Files and folders a run writes (a fresh run with ``overwrite`` removes only these).
 RUN_FILES = ("parallel.json", "config.json", "model.zip", "model.obs_norm.npz", "evaluations.csv", "training.json",
              MANIFEST, "checkpoints")  # fmt: skip
-
-_CHECKPOINT = re.compile(r"step_(\d{9})\.zip$")
 
 
 @dataclass(frozen=True)
@@ -229,15 +215,7 @@ class Validation:
         records = run_vector_episodes(self.vector, self.policy(model), self.seeds)
         with np.errstate(invalid="ignore"):  # without obstacles every clearance is +inf
             summary = summarize([episode_metrics(r) for r in records])
-        return {
-            "return_mean": summary["episode_return"]["mean"],
-            "return_std": summary["episode_return"]["std"],
-            "rms_tracking_error_mean": summary["rms_tracking_error"]["mean"],
-            "max_tracking_error_mean": summary["max_tracking_error"]["mean"],
-            "min_clearance_worst": summary["min_clearance"]["worst"],
-            "collision_rate": summary["collision"]["mean"],
-            "danger_time_mean": summary["danger_time"]["mean"],
-        }
+        return evaluation_scores(summary)
 
     def close(self) -> None:
         """Close the validation envs."""
@@ -248,123 +226,33 @@ class Validation:
 # Checkpoints
 
 
-def _rng_state(model) -> dict[str, np.ndarray]:
-    """Every random generator that training draws from, as plain arrays: torch, numpy, Python, the action space."""
-    import torch
-
-    _, keys, pos, has_gauss, cached = np.random.get_state()  # noqa: NPY002  (the global generator SB3 draws from)
-    _, internal, gauss_next = random.getstate()
-    return {
-        "rng_torch": torch.get_rng_state().numpy(),
-        "rng_numpy_keys": np.asarray(keys),
-        "rng_numpy_scalars": np.array([pos, has_gauss, cached], dtype=np.float64),
-        "rng_python": np.array(internal, dtype=np.uint64),
-        "rng_python_gauss": np.array(np.nan if gauss_next is None else gauss_next),
-        "rng_action_space": np.array(json.dumps(model.action_space.np_random.bit_generator.state, default=str)),
-    }
-
-
-def _set_rng_state(model, state: dict[str, np.ndarray]) -> None:
-    import torch
-
-    torch.set_rng_state(torch.from_numpy(np.array(state["rng_torch"], dtype=np.uint8)))
-    pos, has_gauss, cached = state["rng_numpy_scalars"]
-    np.random.set_state(  # noqa: NPY002
-        ("MT19937", np.array(state["rng_numpy_keys"], dtype=np.uint32), int(pos), int(has_gauss), cached)
-    )
-    gauss = float(state["rng_python_gauss"])
-    random.setstate((3, tuple(int(v) for v in state["rng_python"]), None if np.isnan(gauss) else gauss))
-    space_state = json.loads(str(state["rng_action_space"]))
-    space_state["state"] = {k: int(v) for k, v in space_state["state"].items()}
-    model.action_space.np_random.bit_generator.state = space_state
-
-
-_REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
-
-
 def _training_state(model) -> dict[str, np.ndarray]:
     """What a checkpoint needs beyond the model zip to continue exactly: envs, normalisation, last step, RNGs."""
-    venv = model.get_vec_normalize_env()
-    envs = {f"env_{k}": v for k, v in venv.venv.state().items()}
-    state = {
-        **envs,
-        "returns": np.asarray(venv.returns),
-        "old_obs": np.asarray(venv.old_obs),
-        "ret_mean": np.asarray(venv.ret_rms.mean),
-        "ret_var": np.asarray(venv.ret_rms.var),
-        "ret_count": np.array(venv.ret_rms.count),
-        "last_obs": np.asarray(model._last_obs),
-        "last_episode_starts": np.asarray(model._last_episode_starts),
-        **_rng_state(model),
-    }
-    if getattr(model, "_last_original_obs", None) is not None:
-        state["last_original_obs"] = np.asarray(model._last_original_obs)
-    return state
-
-
-def _state_path(checkpoint: Path, kind: str) -> Path:
-    return checkpoint.with_name(f"{checkpoint.stem}.{kind}.npz")
+    envs = {f"env_{k}": v for k, v in model.get_vec_normalize_env().venv.state().items()}
+    return {**envs, **learner_state(model)}
 
 
 def save_checkpoint(model, config: ParallelConfig, path: Path, with_state: bool = True) -> None:
     """Save ``model`` at ``path`` with its observation statistics, and (``with_state``) the training state.
 
-    The state goes to ``<stem>.state.npz`` and, for SAC/TD3, the replay buffer to ``<stem>.replay.npz``;
-    the model zip is written last, so a killed save never leaves a model without the rest. Once
-    it is in place, the state and replay files of older checkpoints are removed.
+    :func:`agents.training.checkpoints.save_checkpoint` with this trainer's state: the state goes to
+    ``<stem>.state.npz`` and, for SAC/TD3, the replay buffer to ``<stem>.replay.npz``; the model
+    zip is written last, so a killed save never leaves a model without the rest. Once it is in
+    place, the state and replay files of older checkpoints are removed.
     """
-    from pa10_gym.files import atomic_write
-
-    path = Path(path)
-    ObservationNormalizer.from_vec_normalize(model.get_vec_normalize_env()).save(stats_path(path))
-    if with_state:
-        write_npz(_state_path(path, "state"), **_training_state(model))
-        if config.algo != "ppo":
-            buffer = model.replay_buffer
-            end = buffer.buffer_size if buffer.full else buffer.pos
-            arrays = {name: getattr(buffer, name)[:end] for name in _REPLAY_FIELDS}
-            write_npz(_state_path(path, "replay"), **arrays, pos=np.array(buffer.pos), full=np.array(buffer.full))
-    atomic_write(path, model.save)
-    if with_state:
-        for older in path.parent.glob("step_*.*.npz"):
-            stem, kind = older.name.split(".")[:2]
-            if stem < path.stem and kind in ("state", "replay"):
-                older.unlink()
-
-
-def latest_checkpoint(out: Path) -> Path | None:
-    """The checkpoint with the most steps in ``out/checkpoints`` that can be resumed from, or ``None``."""
-    found = sorted(p for p in (Path(out) / "checkpoints").glob("step_*.zip") if _CHECKPOINT.search(p.name))
-    resumable = [p for p in found if _state_path(p, "state").exists()]
-    return resumable[-1] if resumable else None
+    state = _training_state(model) if with_state else None
+    checkpoints.save_checkpoint(model, config.train_config(), Path(path), state)
 
 
 def _restore(checkpoint: Path, config: ParallelConfig, venv):
     """The model of ``checkpoint`` on ``venv``, with envs, statistics, buffers and generators as they were."""
-    with np.load(_state_path(checkpoint, "state"), allow_pickle=False) as data:
+    with np.load(checkpoint.with_name(f"{checkpoint.stem}.state.npz"), allow_pickle=False) as data:
         state = {k: data[k] for k in data.files}
     envs = {k.removeprefix("env_"): v for k, v in state.items() if k.startswith("env_")}
     venv.venv.restore(envs)
-    model = load_model(checkpoint, config.train_config(), env=venv)
-    ObservationNormalizer.load(stats_path(checkpoint)).copy_into(venv)
-    venv.returns = state["returns"].copy()
-    venv.old_obs = state["old_obs"].copy()
-    venv.ret_rms.mean, venv.ret_rms.var = state["ret_mean"].copy(), state["ret_var"].copy()
-    venv.ret_rms.count = float(state["ret_count"])
-    model._last_obs = state["last_obs"].copy()
-    model._last_episode_starts = state["last_episode_starts"].copy()
-    if "last_original_obs" in state:
-        model._last_original_obs = state["last_original_obs"].copy()
-    if config.algo != "ppo":
-        buffer = model.replay_buffer
-        with np.load(_state_path(checkpoint, "replay"), allow_pickle=False) as data:
-            end = data["observations"].shape[0]
-            if end > buffer.buffer_size:
-                raise ConfigurationError(f"replay buffer of {checkpoint} holds {end} rows, over {buffer.buffer_size}")
-            for name in _REPLAY_FIELDS:
-                getattr(buffer, name)[:end] = data[name]
-            buffer.pos, buffer.full = int(data["pos"]), bool(data["full"])
-    _set_rng_state(model, state)
+    train_config = config.train_config()
+    model = load_model(checkpoint, train_config, env=venv)
+    restore_learner_state(model, checkpoint, train_config, venv, state)
     return model
 
 
@@ -372,48 +260,10 @@ def _restore(checkpoint: Path, config: ParallelConfig, venv):
 # The run
 
 
-def _read_rows(curve: Path) -> list[dict[str, str]]:
-    import csv
-
-    if not curve.exists():
-        return []
-    with curve.open(newline="") as handle:
-        return list(csv.DictReader(handle))
-
-
-def _write_rows(curve: Path, rows: list[dict[str, Any]]) -> None:
-    import csv
-    import io
-
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=EVALUATION_FIELDS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(curve, text.getvalue())
-
-
-def _next_multiple(steps: int, every: int) -> int:
-    return (steps // every + 1) * every if every else 0
-
-
 def _prepare_fresh_folder(out: Path, overwrite: bool) -> None:
     """Refuse a non-empty run folder unless ``overwrite``; with it, remove an earlier run's files."""
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"out must be a folder, got the existing file {out}")
-    present = sorted(p.name for p in out.iterdir()) if out.exists() else []
-    if not present:
-        return
-    if not overwrite:
-        raise OutputError(
-            f"out {out} is not empty (holds {present[:5]}); pass resume=True to continue the run in it, "
-            "overwrite=True to replace it, or choose another folder"
-        )
-    foreign = [name for name in present if name not in RUN_FILES]
-    if foreign:
-        raise OutputError(f"out {out} holds files that are not a run's ({foreign[:5]}); overwrite leaves it alone")
-    for name in present:
-        target = out / name
-        shutil.rmtree(target) if target.is_dir() else target.unlink()
+    remedy = "pass resume=True to continue the run in it, overwrite=True to replace it, or choose another folder"
+    prepare_fresh_folder(out, overwrite, RUN_FILES, remedy, "overwrite")
 
 
 class _Clock:
@@ -436,8 +286,7 @@ def _bookkeeping(config: ParallelConfig, out: Path, validation: Validation, cloc
     class Bookkeeping(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.next_eval = _next_multiple(start_steps, config.eval_every)
-            self.next_checkpoint = _next_multiple(start_steps, config.checkpoint_every)
+            self.schedule = Schedule(config.eval_every, config.checkpoint_every, start_steps)
             self.last_evaluation: int | None = None
 
         def _on_step(self) -> bool:
@@ -452,13 +301,10 @@ def _bookkeeping(config: ParallelConfig, out: Path, validation: Validation, cloc
             import torch
 
             torch.set_num_threads(1)  # collection and evaluation: small batches, where more threads only wait
-            steps = self.num_timesteps
-            if config.eval_every and steps >= self.next_eval:
+            if self.schedule.evaluation_due(self.num_timesteps):
                 self.evaluate()
-                self.next_eval = _next_multiple(steps, config.eval_every)
-            if config.checkpoint_every and steps >= self.next_checkpoint and steps > start_steps:
+            if self.schedule.checkpoint_due(self.num_timesteps):
                 self.checkpoint()
-                self.next_checkpoint = _next_multiple(steps, config.checkpoint_every)
 
         def checkpoint(self) -> None:
             t0 = time.perf_counter()
@@ -471,20 +317,13 @@ def _bookkeeping(config: ParallelConfig, out: Path, validation: Validation, cloc
             row: dict[str, Any] = {"timesteps": self.num_timesteps}
             row.update(validation(self.model))
             row["wall_time_s"] = wall_before + time.perf_counter() - start
-            _write_rows(curve, [*_read_rows(curve), row])
+            write_rows(curve, [*read_rows(curve), row])
             clock.add("evaluation", time.perf_counter() - t0)
             if on_evaluation is not None:
                 on_evaluation(row)
             return row
 
     return Bookkeeping()
-
-
-def _finished_steps(out: Path) -> int | None:
-    manifest = read_manifest(out)
-    if manifest is None or manifest.get("status") != "complete" or not (out / "model.zip").is_file():
-        return None
-    return int(json.loads((out / "training.json").read_text())["timesteps"])
 
 
 def train_parallel(
@@ -535,7 +374,7 @@ def train_parallel(
         if differ:
             raise ConfigurationError(f"resume must keep the saved configuration; these differ: {differ}")
         config = config.with_overrides(eval_every=saved.eval_every, checkpoint_every=saved.checkpoint_every)
-        finished = _finished_steps(out)
+        finished = finished_steps(out)
         if finished is not None and finished >= config.total_steps:
             from agents.models.policy import load_policy
 
@@ -545,7 +384,7 @@ def train_parallel(
         if checkpoint is None:
             raise ConfigurationError(f"resume needs a checkpoint in {out / 'checkpoints'}, found none")
         if (out / "training.json").is_file():
-            previous = json.loads((out / "training.json").read_text())
+            previous = run_record(out)
     else:
         _prepare_fresh_folder(out, overwrite)
         out.mkdir(parents=True, exist_ok=True)
@@ -560,9 +399,9 @@ def train_parallel(
     if checkpoint is None:
         model = build_model(config, venv)
     else:
-        done_steps = int(_CHECKPOINT.search(checkpoint.name).group(1))
-        rows = [r for r in _read_rows(out / "evaluations.csv") if int(r["timesteps"]) <= done_steps]
-        _write_rows(out / "evaluations.csv", rows)  # rows after the checkpoint are written again
+        done_steps = checkpoint_steps(checkpoint)
+        rows = [r for r in read_rows(out / "evaluations.csv") if int(r["timesteps"]) <= done_steps]
+        write_rows(out / "evaluations.csv", rows)  # rows after the checkpoint are written again
         wall_before = float(rows[-1]["wall_time_s"]) if rows else 0.0
         model = _restore(checkpoint, config, venv)
     clock.add("startup", time.perf_counter() - start)

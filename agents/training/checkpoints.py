@@ -28,9 +28,13 @@ __all__ = [
     "action_log",
     "checkpoint_steps",
     "latest_checkpoint",
+    "learner_state",
     "read_training_state",
     "restore",
+    "restore_learner_state",
+    "rng_state",
     "save_checkpoint",
+    "set_rng_state",
     "training_state",
 ]
 
@@ -45,8 +49,7 @@ def checkpoint_steps(checkpoint: Path) -> int:
 def _replay_buffer_arrays(model) -> dict[str, np.ndarray]:
     buffer = model.replay_buffer
     end = buffer.buffer_size if buffer.full else buffer.pos
-    names = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
-    arrays = {name: getattr(buffer, name)[:end] for name in names}
+    arrays = {name: getattr(buffer, name)[:end] for name in _BUFFER_ARRAYS}
     return {**arrays, "pos": np.array(buffer.pos), "full": np.array(buffer.full)}
 
 
@@ -139,7 +142,7 @@ def action_log(venv):
     return ActionLog()
 
 
-def _rng_state(model) -> dict[str, np.ndarray]:
+def rng_state(model) -> dict[str, np.ndarray]:
     """Every random generator that training draws from, as plain arrays: torch, numpy, Python, the action space."""
     import random
 
@@ -158,7 +161,7 @@ def _rng_state(model) -> dict[str, np.ndarray]:
     }
 
 
-def _set_rng_state(model, state, path: Path) -> None:
+def set_rng_state(model, state, path: Path) -> None:
     """Set every generator from ``state``; a state a generator refuses is an error naming ``path`` and the entry."""
     import random
 
@@ -199,11 +202,15 @@ def _set_rng_state(model, state, path: Path) -> None:
             raise ModelLoadError(f"checkpoint state {path}: {entry} is not a generator state ({error})") from None
 
 
-def training_state(model, log) -> dict[str, np.ndarray]:
-    """What a checkpoint needs beyond the model zip to continue exactly: env replay, normalisation, RNGs."""
+def learner_state(model) -> dict[str, np.ndarray]:
+    """What a checkpoint needs of ``model`` beyond its zip to continue exactly: normalisation, last step, RNGs.
+
+    The return statistics of its ``VecNormalize``, the last observations and episode starts the
+    model collects from, and every random generator (:func:`rng_state`); not the envs themselves,
+    which each trainer puts back its own way.
+    """
     venv = model.get_vec_normalize_env()
     state = {
-        "actions": log.history(),
         "returns": np.asarray(venv.returns),
         "old_obs": np.asarray(venv.old_obs),
         "ret_mean": np.asarray(venv.ret_rms.mean),
@@ -211,11 +218,16 @@ def training_state(model, log) -> dict[str, np.ndarray]:
         "ret_count": np.array(venv.ret_rms.count),
         "last_obs": np.asarray(model._last_obs),
         "last_episode_starts": np.asarray(model._last_episode_starts),
-        **_rng_state(model),
+        **rng_state(model),
     }
     if getattr(model, "_last_original_obs", None) is not None:
         state["last_original_obs"] = np.asarray(model._last_original_obs)
     return state
+
+
+def training_state(model, log) -> dict[str, np.ndarray]:
+    """What a checkpoint needs beyond the model zip to continue exactly: env replay, normalisation, RNGs."""
+    return {"actions": log.history(), **learner_state(model)}
 
 
 def _state_path(checkpoint: Path, kind: str) -> Path:
@@ -344,6 +356,23 @@ def restore(checkpoint: Path, config: TrainConfig, venv, log):
         )
     model = load_model(checkpoint, config, env=venv)
     model.tensorboard_log = str(Path(config.out) / "tb")
+    restore_learner_state(model, checkpoint, config, venv, state)
+    return model
+
+
+def restore_learner_state(model, checkpoint: Path, config: TrainConfig, venv, state: dict[str, np.ndarray]) -> None:
+    """Put back what :func:`learner_state` saved in ``state``, and the statistics and replay buffer of ``checkpoint``.
+
+    Args:
+        model: the model loaded from ``checkpoint`` on ``venv``.
+        checkpoint: the checkpoint's model file (``checkpoints/step_NNNNNNNNN.zip``).
+        config: the configuration that loads the model (its ``algo`` and ``normalize_observation``).
+        venv: the model's ``VecNormalize`` training env.
+        state: the checkpoint's state file, read.
+
+    Raises:
+        ModelLoadError: for a replay buffer or generator state that does not fit the model.
+    """
     if config.normalize_observation:
         ObservationNormalizer.load(stats_path(checkpoint)).copy_into(venv)
     venv.returns = state["returns"].copy()
@@ -356,5 +385,4 @@ def restore(checkpoint: Path, config: TrainConfig, venv, log):
         model._last_original_obs = state["last_original_obs"].copy()
     if config.algo != "ppo":
         _load_replay_buffer(model, _state_path(checkpoint, "replay"))
-    _set_rng_state(model, state, state_file)
-    return model
+    set_rng_state(model, state, _state_path(checkpoint, "state"))

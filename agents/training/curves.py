@@ -14,7 +14,15 @@ from pa10_gym.errors import ConfigurationError
 from pa10_gym.files import write_text
 from pa10_gym.scoring import PredictPolicy, episode_metrics, run_episode, summarize
 
-__all__ = ["EVALUATION_FIELDS", "MAX_CURVE_BYTES", "evaluate_agent", "previous_wall_time", "read_rows", "write_rows"]
+__all__ = [
+    "EVALUATION_FIELDS",
+    "MAX_CURVE_BYTES",
+    "evaluate_agent",
+    "evaluation_scores",
+    "previous_wall_time",
+    "read_rows",
+    "write_rows",
+]
 
 #: Columns of ``evaluations.csv``.
 EVALUATION_FIELDS = (
@@ -35,7 +43,15 @@ def evaluate_agent(policy: PredictPolicy, env_id: str, seeds: list[int]) -> dict
     env = gym.make(env_id)
     metrics = [episode_metrics(run_episode(env, policy, seed=s)[0]) for s in seeds]
     env.close()
-    summary = summarize(metrics)
+    return evaluation_scores(summarize(metrics))
+
+
+def evaluation_scores(summary: dict[str, dict[str, float]]) -> dict[str, float]:
+    """The columns of ``evaluations.csv`` but ``timesteps`` and ``wall_time_s``, from the validation episodes' scores.
+
+    Args:
+        summary: :func:`pa10_gym.scoring.summarize` of the validation episodes' metrics.
+    """
     return {
         "return_mean": summary["episode_return"]["mean"],
         "return_std": summary["episode_return"]["std"],

@@ -18,7 +18,6 @@ Every file is written under a temporary name and renamed into place (:mod:`pa10_
 from __future__ import annotations
 
 import math
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,17 +36,11 @@ from agents.training.checkpoints import (
     training_state,
 )
 from agents.training.curves import evaluate_agent, previous_wall_time, read_rows, write_rows
+from agents.training.runs import Schedule, prepare_fresh_folder
+from agents.training.runs import finished_steps as _finished_steps
+from agents.training.runs import run_record as _run_record
 from pa10_gym.errors import ConfigurationError
-from pa10_gym.files import (
-    LOCK,
-    MANIFEST,
-    OutputError,
-    output_lock,
-    read_config_file,
-    read_manifest,
-    write_json,
-    write_manifest,
-)
+from pa10_gym.files import LOCK, MANIFEST, output_lock, write_json, write_manifest
 
 __all__ = ["RUN_FILES", "TrainResult", "train"]
 
@@ -102,23 +95,18 @@ def _bookkeeping_callback(
     class Bookkeeping(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.next_eval = _next_multiple(start_steps, config.eval_every)
-            self.next_checkpoint = _next_multiple(start_steps, config.checkpoint_every)
+            self.schedule = Schedule(config.eval_every, config.checkpoint_every, start_steps)
             self.wall_before = previous_wall_time(curve)
             self.last_evaluation = last_evaluation
 
         def _on_step(self) -> bool:
-            steps = self.num_timesteps
-            if config.eval_every and steps >= self.next_eval:
+            if self.schedule.evaluation_due(self.num_timesteps):
                 self.evaluate()
-                self.next_eval = _next_multiple(steps, config.eval_every)
             return True
 
         def _on_rollout_start(self) -> None:
-            steps = self.num_timesteps
-            if config.checkpoint_every and steps >= self.next_checkpoint and steps > start_steps:
+            if self.schedule.checkpoint_due(self.num_timesteps):
                 self.checkpoint()
-                self.next_checkpoint = _next_multiple(steps, config.checkpoint_every)
 
         def checkpoint(self) -> Path:
             path = out / "checkpoints" / f"step_{self.num_timesteps:09d}.zip"
@@ -141,10 +129,6 @@ def _bookkeeping_callback(
     return Bookkeeping()
 
 
-def _next_multiple(steps: int, every: int) -> int:
-    return (steps // every + 1) * every if every else 0
-
-
 #: Files and folders :func:`train` writes into its run folder (``--overwrite`` removes only these).
 RUN_FILES = ("config.json", "model.zip", "model.obs_norm.npz", "evaluations.csv", "training.json", MANIFEST,
              "checkpoints", "tb")  # fmt: skip
@@ -152,44 +136,8 @@ RUN_FILES = ("config.json", "model.zip", "model.obs_norm.npz", "evaluations.csv"
 
 def _prepare_fresh_folder(out: Path, overwrite: bool) -> None:
     """Refuse a non-empty run folder unless ``overwrite``; with it, remove an earlier run's files."""
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"out must be a folder, got the existing file {out}")
-    present = sorted(p.name for p in out.iterdir() if p.name != LOCK) if out.exists() else []
-    if not present:
-        return
-    if not overwrite:
-        raise OutputError(
-            f"out {out} is not empty (holds {present[:5]}); pass --resume to continue the run in it, "
-            "--overwrite to replace it, or choose another --out"
-        )
-    foreign = [name for name in present if name not in RUN_FILES]
-    if foreign:
-        raise OutputError(f"out {out} holds files that are not a run's ({foreign[:5]}); --overwrite leaves it alone")
-    for name in present:
-        target = out / name
-        shutil.rmtree(target) if target.is_dir() else target.unlink()
-
-
-def _finished_steps(out: Path) -> int | None:
-    """Steps of the finished run in ``out`` (its manifest says complete), else ``None``."""
-    manifest = read_manifest(out)
-    if manifest is None or manifest.get("status") != "complete" or not (out / "model.zip").is_file():
-        return None
-    return _run_record(out)["timesteps"]
-
-
-def _run_record(out: Path) -> dict:
-    """``training.json`` of the run in ``out`` (read with the configuration reader's caps), its counters checked."""
-    path = out / "training.json"
-    record = read_config_file(path, "run record")
-    steps, wall = (record.get(k) if isinstance(record, dict) else None for k in ("timesteps", "wall_time_s"))
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
-        raise ConfigurationError(f"run record {path}: timesteps must be an integer >= 0, got {steps!r}")
-    if isinstance(wall, bool) or not isinstance(wall, (int, float)) or wall < 0:
-        raise ConfigurationError(f"run record {path}: wall_time_s must be a number >= 0, got {wall!r}")
-    if not isinstance(record.get("invocations", []), list):
-        raise ConfigurationError(f"run record {path}: invocations must be a list")
-    return record
+    remedy = "pass --resume to continue the run in it, --overwrite to replace it, or choose another --out"
+    prepare_fresh_folder(out, overwrite, RUN_FILES, remedy, "--overwrite", ignored=(LOCK,))
 
 
 def train(
