@@ -5,7 +5,8 @@
   as a stable-baselines3 ``VecEnv`` (:class:`~agents.parallel.vec.ParallelVecEnv`);
 - :mod:`agents.parallel.config`: :class:`~agents.parallel.config.ParallelConfig` and the per-agent defaults;
 - :mod:`agents.parallel.train`: :func:`~agents.parallel.train.train_parallel`, which writes a run folder
-  whose ``model.zip`` loads with ``pa10-gym evaluate`` and :func:`agents.models.load_policy`.
+  whose ``model.zip`` loads with ``pa10-gym evaluate`` and :func:`agents.models.load_policy`; its
+  checkpoints, learning curve and run-folder checks are those of :mod:`agents.training`.
 """
 
 from agents.parallel.config import PARALLEL_AGENTS, PARALLEL_DEFAULTS, ParallelConfig

@@ -5,5 +5,8 @@
 - :mod:`~agents.training.checkpoints`: checkpoints and the exact resume from one;
 - :mod:`~agents.training.curves`: ``evaluations.csv``, the learning curve;
 - :mod:`~agents.training.loop`: :func:`~agents.training.loop.train`, the run folder it writes, the
-  periodic evaluations and checkpoints, and behaviour cloning and DAgger's one-shot fit.
+  periodic evaluations and checkpoints, and behaviour cloning and DAgger's one-shot fit;
+- :mod:`~agents.training.runs`: what this trainer and the parallel one (:mod:`agents.parallel`)
+  share about a run: the checks of a fresh run folder, ``training.json``, the schedule of the
+  evaluations and checkpoints.
 """

@@ -24,11 +24,10 @@ class Schedule:
         eval_every: env steps between two evaluations (0: none on the way).
         checkpoint_every: env steps between two checkpoints (0: none on the way).
         start_steps: env steps already trained (after a resume): each is first due at the next
-            multiple above them; no checkpoint is due at ``start_steps`` itself (the run resumed from it).
+            multiple above them (so no checkpoint is due at ``start_steps`` itself, where the run resumed).
     """
 
     def __init__(self, eval_every: int, checkpoint_every: int, start_steps: int) -> None:
-        self.start_steps = start_steps
         self._every = {"evaluation": eval_every, "checkpoint": checkpoint_every}
         self._next = {task: _next_multiple(start_steps, every) for task, every in self._every.items()}
 
@@ -38,7 +37,7 @@ class Schedule:
 
     def checkpoint_due(self, steps: int) -> bool:
         """Whether a checkpoint is due at ``steps`` (as :meth:`evaluation_due`, with ``checkpoint_every``)."""
-        return steps > self.start_steps and self._due("checkpoint", steps)
+        return self._due("checkpoint", steps)
 
     def _due(self, task: str, steps: int) -> bool:
         every = self._every[task]
