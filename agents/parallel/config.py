@@ -84,7 +84,7 @@ PARALLEL_AGENTS: dict[str, tuple[str, str]] = {
 #: Fields of :class:`ParallelConfig` that hold a tuple (or ``None``), a list in JSON.
 _SEQUENCE_FIELDS = ("net_arch", "obstacle_count")
 
-#: Fields of :class:`ParallelConfig` that :meth:`~ParallelConfig.train_config` passes on as they are.
+#: Attributes of :class:`ParallelConfig` that :meth:`~ParallelConfig.train_config` passes on as they are.
 _TRAIN_CONFIG_FIELDS = (
     "agent", "algo", "env_id", "training_task", "total_steps", "seed", "net_arch", "log_std_init", "base_policy",
     "residual_scale", "observe_base_action", "normalize_reward", "eval_episodes", "torch_threads",

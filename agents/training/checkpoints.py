@@ -32,9 +32,7 @@ __all__ = [
     "read_training_state",
     "restore",
     "restore_learner_state",
-    "rng_state",
     "save_checkpoint",
-    "set_rng_state",
     "training_state",
 ]
 
@@ -142,7 +140,7 @@ def action_log(venv):
     return ActionLog()
 
 
-def rng_state(model) -> dict[str, np.ndarray]:
+def _rng_state(model) -> dict[str, np.ndarray]:
     """Every random generator that training draws from, as plain arrays: torch, numpy, Python, the action space."""
     import random
 
@@ -161,7 +159,7 @@ def rng_state(model) -> dict[str, np.ndarray]:
     }
 
 
-def set_rng_state(model, state, path: Path) -> None:
+def _set_rng_state(model, state, path: Path) -> None:
     """Set every generator from ``state``; a state a generator refuses is an error naming ``path`` and the entry."""
     import random
 
@@ -206,8 +204,8 @@ def learner_state(model) -> dict[str, np.ndarray]:
     """What a checkpoint needs of ``model`` beyond its zip to continue exactly: normalisation, last step, RNGs.
 
     The return statistics of its ``VecNormalize``, the last observations and episode starts the
-    model collects from, and every random generator (:func:`rng_state`); not the envs themselves,
-    which each trainer puts back its own way.
+    model collects from, and every random generator; not the envs themselves, which each trainer
+    puts back its own way (:func:`training_state`, :mod:`agents.parallel.train`).
     """
     venv = model.get_vec_normalize_env()
     state = {
@@ -218,7 +216,7 @@ def learner_state(model) -> dict[str, np.ndarray]:
         "ret_count": np.array(venv.ret_rms.count),
         "last_obs": np.asarray(model._last_obs),
         "last_episode_starts": np.asarray(model._last_episode_starts),
-        **rng_state(model),
+        **_rng_state(model),
     }
     if getattr(model, "_last_original_obs", None) is not None:
         state["last_original_obs"] = np.asarray(model._last_original_obs)
@@ -385,4 +383,4 @@ def restore_learner_state(model, checkpoint: Path, config: TrainConfig, venv, st
         model._last_original_obs = state["last_original_obs"].copy()
     if config.algo != "ppo":
         _load_replay_buffer(model, _state_path(checkpoint, "replay"))
-    set_rng_state(model, state, _state_path(checkpoint, "state"))
+    _set_rng_state(model, state, _state_path(checkpoint, "state"))
