@@ -35,6 +35,7 @@ __all__ = [
     "EnvCore",
     "PA10AvoidEnv",
     "apply_options",
+    "expose_core",
     "make_core",
     "scenario_from_options",
     "validate_action",
@@ -223,6 +224,21 @@ def make_core(
         action_latency=action_latency,
         truncate_at_horizon=bool(truncate_at_horizon),
     )
+
+
+def expose_core(env: Any, core: EnvCore) -> None:
+    """Give an env (single or vector) its core and the parts of it that every env shows as attributes.
+
+    Sets ``env.core``, ``simulation``, ``task``, ``robot`` (the nominal model), ``layout``,
+    ``action_map`` and ``dt`` (the control period [s]).
+    """
+    env.core = core
+    env.simulation = core.simulation
+    env.task = core.task
+    env.robot = core.robot
+    env.layout = core.layout
+    env.action_map = core.action_map
+    env.dt = core.dt
 
 
 def _fine_speed(value: float | None, robot: RobotModel) -> float | None:
@@ -448,15 +464,9 @@ class PA10AvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         render_height: int = 480,
         **settings: Any,
     ) -> None:
-        self.core = make_core(task, **settings)
-        self.simulation = self.core.simulation
-        self.task = self.core.task
+        expose_core(self, make_core(task, **settings))
         self.reward = self.simulation.reward
-        self.robot = self.core.robot
-        self.layout = self.simulation.layout
-        self.action_map = self.core.action_map
         self.scene = self.core.scene
-        self.dt = self.core.dt
         self.terminate_on_collision = self.simulation.terminate_on_collision
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(

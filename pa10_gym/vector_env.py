@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from pa10_gym.arrays import map_arrays
-from pa10_gym.env import apply_options, check_options, check_render_size, make_core, validate_action
+from pa10_gym.env import apply_options, check_options, check_render_size, expose_core, make_core, validate_action
 from pa10_gym.errors import ConfigurationError, check_integer
 from pa10_gym.obstacles import PaddedObstacles
 from pa10_gym.rendering import ArmRenderer
@@ -99,13 +99,7 @@ class PA10AvoidVectorEnv(VectorEnv):
         if render_mode not in (None, "rgb_array"):
             raise ConfigurationError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
         self.render_size = check_render_size(env_kwargs.pop("render_width", 480), env_kwargs.pop("render_height", 480))
-        self.core = make_core(task, **env_kwargs)
-        self.simulation = self.core.simulation
-        self.task = self.core.task
-        self.robot = self.core.robot
-        self.layout = self.core.layout
-        self.action_map = self.core.action_map
-        self.dt = self.core.dt
+        expose_core(self, make_core(task, **env_kwargs))
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
