@@ -27,7 +27,10 @@ paper task).
 ``RolloutBuffer`` holding the costs as rewards), and the rewrite of the rollout buffer's
 advantages before PPO's update. The model stays a plain PPO (saved and loaded as one); the
 multiplier is logged as ``safe/lagrange_multiplier`` (with ``safe/episode_cost``) and read from
-:attr:`LagrangianCallback.multiplier`.
+:attr:`LagrangianCallback.multiplier`. What the callback keeps between rollouts (``V_c`` and its
+optimiser, the multiplier's state, the episodes' running costs) is :meth:`LagrangianCallback.state_arrays`,
+plain arrays that a checkpoint saves and :meth:`LagrangianCallback.load_state_arrays` sets again,
+so a resumed run continues exactly.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ import torch
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.methods.torch_state import load_module_arrays, load_optimizer_arrays, module_arrays, optimizer_arrays
 from pa10_gym.errors import ConfigurationError
 
 __all__ = [
@@ -218,16 +222,87 @@ class LagrangianCallback(BaseCallback):
                 f"LagrangianCallback needs an on-policy model (PPO), got {type(self.model).__name__}"
             )
         if not hasattr(self, "cost_value"):
-            obs_dim = int(np.prod(self.model.observation_space.shape))
-            layers: list[torch.nn.Module] = []
-            width = obs_dim
-            for hidden in self.config.cost_value_arch:
-                layers += [torch.nn.Linear(width, hidden), torch.nn.Tanh()]
-                width = hidden
-            self.cost_value = torch.nn.Sequential(*layers, torch.nn.Linear(width, 1))
-            self.cost_optimizer = torch.optim.Adam(self.cost_value.parameters(), lr=self.config.cost_value_lr)
-            self.running_cost = np.zeros(self.model.n_envs)
+            self._build(int(np.prod(self.model.observation_space.shape)), self.model.n_envs)
         self.finished_costs: list[float] = []
+
+    def _build(self, obs_dim: int, n_envs: int) -> None:
+        """``V_c`` (drawn from torch's generator), its optimiser, and the running costs of ``n_envs`` envs."""
+        layers: list[torch.nn.Module] = []
+        width = obs_dim
+        for hidden in self.config.cost_value_arch:
+            layers += [torch.nn.Linear(width, hidden), torch.nn.Tanh()]
+            width = hidden
+        self.cost_value = torch.nn.Sequential(*layers, torch.nn.Linear(width, 1))
+        self.cost_optimizer = torch.optim.Adam(self.cost_value.parameters(), lr=self.config.cost_value_lr)
+        self.running_cost = np.zeros(n_envs)
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """What the callback keeps between rollouts, as plain arrays (taken at the start of a rollout).
+
+        ``multiplier``, ``running_cost`` ``(N,)``, ``history`` ``(k, 3)`` (steps, episode cost,
+        multiplier), for the PID rule ``pid_integral`` and ``pid_previous`` (NaN: none yet),
+        ``cost_value.<name>`` (``V_c``'s weights) and ``cost_optimizer.<index>.<key>`` (its Adam state).
+        """
+        if not hasattr(self, "cost_value"):
+            raise ConfigurationError("the Lagrangian state exists once training has started; call learn() first")
+        arrays = {
+            "multiplier": np.array(self.lagrange.value, dtype=np.float64),
+            "running_cost": np.asarray(self.running_cost, dtype=np.float64).copy(),
+            "history": np.array(self.history, dtype=np.float64).reshape(-1, 3),
+            **{f"cost_value.{k}": v for k, v in module_arrays(self.cost_value).items()},
+            **{f"cost_optimizer.{k}": v for k, v in optimizer_arrays(self.cost_optimizer).items()},
+        }
+        if isinstance(self.lagrange, PIDLagrangeMultiplier):
+            arrays["pid_integral"] = np.array(self.lagrange.integral, dtype=np.float64)
+            previous = self.lagrange.previous
+            arrays["pid_previous"] = np.array(np.nan if previous is None else previous, dtype=np.float64)
+        return arrays
+
+    def load_state_arrays(self, arrays: dict[str, np.ndarray], obs_dim: int, n_envs: int, what: str) -> None:
+        """Set the state :meth:`state_arrays` gave, read as untrusted data, before ``learn()`` continues a run.
+
+        ``V_c`` is built without drawing from torch's generator (its weights are replaced), so the
+        generator stays where the checkpoint put it.
+
+        Raises:
+            ConfigurationError: naming ``what`` and the entry, for a missing, extra or malformed entry.
+        """
+        pid = self.config.multiplier_method == "pid"
+        scalars = ("multiplier", "pid_integral", "pid_previous") if pid else ("multiplier",)
+        fixed = {*scalars, "running_cost", "history"}
+        missing = sorted(fixed - set(arrays))
+        unknown = sorted(k for k in arrays if k not in fixed and not k.startswith(("cost_value.", "cost_optimizer.")))
+        if missing or unknown:
+            raise ConfigurationError(f"{what} misses the entries {missing} or holds unknown ones {unknown}")
+        for name in scalars:
+            value = arrays[name]
+            finite = name == "pid_previous" or np.all(np.isfinite(value))
+            if value.shape != () or value.dtype.kind != "f" or not finite or value < 0:
+                raise ConfigurationError(f"{what}: {name} must be a finite float >= 0, got {value.dtype} {value}")
+        running, history = arrays["running_cost"], arrays["history"]
+        if running.shape != (n_envs,) or running.dtype.kind != "f" or not np.all(np.isfinite(running)):
+            raise ConfigurationError(f"{what}: running_cost must be finite floats of shape ({n_envs},), got {running}")
+        if history.ndim != 2 or history.shape[1] != 3 or history.dtype.kind != "f" or not np.all(np.isfinite(history)):
+            raise ConfigurationError(f"{what}: history must be finite floats of shape (k, 3), got {history.shape}")
+        with torch.random.fork_rng(devices=[]):
+            self._build(obs_dim, n_envs)
+        load_module_arrays(
+            self.cost_value,
+            {k[11:]: v for k, v in arrays.items() if k.startswith("cost_value.")},
+            f"{what}: cost_value",
+        )
+        load_optimizer_arrays(
+            self.cost_optimizer,
+            {k[15:]: v for k, v in arrays.items() if k.startswith("cost_optimizer.")},
+            f"{what}: cost_optimizer",
+        )
+        self.running_cost = running.astype(np.float64)
+        self.history = [(int(t), float(c), float(m)) for t, c, m in history]
+        self.lagrange.value = float(arrays["multiplier"])
+        if pid:
+            self.lagrange.integral = float(arrays["pid_integral"])
+            previous = float(arrays["pid_previous"])
+            self.lagrange.previous = None if np.isnan(previous) else previous
 
     def _values(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():

@@ -100,7 +100,7 @@ def live_policy(model, config: TrainConfig) -> AgentPolicy:
     )
 
 
-def imitate(config: TrainConfig, data_steps: int | None = None):
+def imitate(config: TrainConfig, data_steps: int | None = None, checkpoints: Path | None = None, resume: bool = False):
     """BC or DAgger of ``config``'s agent with ``config.base_policy`` as the expert, on the native vector env.
 
     The first round's envs reset with the run's training seeds ``config.training_seed(i, 0)``.
@@ -108,6 +108,9 @@ def imitate(config: TrainConfig, data_steps: int | None = None):
     Args:
         config: the run's configuration (seed, envs, network, floor, task, the method's options).
         data_steps: vector-env steps per round (``None``: the ``steps`` option).
+        checkpoints: folder of the progress files (see :func:`~agents.methods.imitation.train_dagger`),
+            or ``None`` for none.
+        resume: continue from the progress in ``checkpoints``.
     """
     from agents.methods.imitation import train_dagger
     from agents.methods.imitation_config import BCConfig, DAggerConfig
@@ -127,6 +130,8 @@ def imitate(config: TrainConfig, data_steps: int | None = None):
         log_std_init=config.log_std_init,
         seeds=[config.training_seed(i, 0) for i in range(config.n_envs)],
         env_kwargs=training_env_kwargs(config),
+        checkpoints=checkpoints,
+        resume=resume,
     )
 
 

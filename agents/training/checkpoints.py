@@ -358,3 +358,34 @@ def restore(checkpoint: Path, config: TrainConfig, venv, log):
         _load_replay_buffer(model, _state_path(checkpoint, "replay"))
     _set_rng_state(model, state, state_file)
     return model
+
+
+# ------------------------------------------------------------------------------------------ method state
+def method_state_path(checkpoint: Path, method: str) -> Path:
+    """The file of a training method's own state beside ``checkpoint``: ``step_NNNNNNNNN.<method>.npz``."""
+    return _state_path(Path(checkpoint), method)
+
+
+def save_method_state(checkpoint: Path, method: str, arrays: dict[str, np.ndarray]) -> None:
+    """Write a method's own state (plain arrays, e.g. PPO-Lagrangian's) for the coming checkpoint ``checkpoint``.
+
+    Call it before :func:`save_checkpoint` writes the model, so that a checkpoint
+    :func:`latest_checkpoint` picks always has its method state. The method state of checkpoints
+    older than the newest resumable one is removed (only the newest is needed to resume).
+    """
+    checkpoint = Path(checkpoint)
+    write_npz(method_state_path(checkpoint, method), **arrays)
+    latest = latest_checkpoint(checkpoint.parent.parent)
+    if latest is not None:
+        for older in checkpoint.parent.glob(f"step_*.{method}.npz"):
+            if older.name.split(".")[0] < latest.stem:
+                older.unlink()
+
+
+def read_method_state(checkpoint: Path, method: str) -> dict[str, np.ndarray]:
+    """The method state of ``checkpoint`` (:func:`save_method_state`), read as untrusted data, each entry capped.
+
+    Raises:
+        ModelLoadError: naming the file, when it is missing, not an ``.npz`` of plain arrays, or over the caps.
+    """
+    return _read(method_state_path(checkpoint, method), f"{method} state", MAX_STATE_ENTRY_BYTES, None)

@@ -32,8 +32,10 @@ from agents.training.build import build_model, imitate, live_policy, normalized_
 from agents.training.checkpoints import (
     checkpoint_steps,
     latest_checkpoint,
+    read_method_state,
     restore,
     save_checkpoint,
+    save_method_state,
     training_state,
 )
 from agents.training.curves import evaluate_agent, previous_wall_time, read_rows, write_rows
@@ -78,6 +80,7 @@ def _bookkeeping_callback(
     last_evaluation: int | None,
     extra=None,
     on_evaluation: Callable[[dict[str, float]], None] | None = None,
+    method_state=None,
 ):
     """An SB3 callback for the periodic evaluation (``evaluations.csv``, tensorboard) and the checkpoints.
 
@@ -93,6 +96,8 @@ def _bookkeeping_callback(
         last_evaluation: env steps of the last evaluation row already written, if any.
         extra: returns more columns of each evaluation row (e.g. the Lagrange multiplier), or ``None``.
         on_evaluation: called with every evaluation row once it is written (may raise to stop the run).
+        method_state: returns the training method's own state to checkpoint (plain arrays, written
+            before the model: :func:`~agents.training.checkpoints.save_method_state`), or ``None``.
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -122,6 +127,8 @@ def _bookkeeping_callback(
 
         def checkpoint(self) -> Path:
             path = out / "checkpoints" / f"step_{self.num_timesteps:09d}.zip"
+            if method_state is not None:
+                save_method_state(path, config.method, method_state())
             save_checkpoint(self.model, config, path, training_state(self.model, log))
             return path
 
@@ -239,16 +246,17 @@ def _train(
         differ = {k for k, v in saved.to_dict().items() if k not in ignored and config.to_dict()[k] != v}
         if differ:
             raise ConfigurationError(f"--resume must keep the saved configuration; these differ: {sorted(differ)}")
-        if config.method in ("bc", "dagger", "lagrangian"):
+        imitation = config.method in IMITATION_METHODS
+        if imitation and saved.total_steps != config.total_steps:
             raise ConfigurationError(
-                f"--resume is not available for agent {config.agent!r} (its method {config.method!r} keeps "
-                "state outside the checkpoints); start a fresh run"
+                f"--resume of agent {config.agent!r} must keep total_steps (it sets the data of every round); "
+                f"saved {saved.total_steps}, got {config.total_steps}"
             )
         finished = _finished_steps(out)
-        if finished is not None and finished >= config.total_steps:
+        if finished is not None and (imitation or finished >= config.total_steps):
             env = gym.make(config.env_id)
             return TrainResult(out / "model.zip", finished, 0.0, load_policy(out / "model.zip", env, config))
-        checkpoint = latest_checkpoint(out)
+        checkpoint = _imitation_checkpoint(out) if imitation else latest_checkpoint(out)
         if checkpoint is None:
             raise ConfigurationError(f"--resume needs a checkpoint in {out / 'checkpoints'}, found none")
     else:
@@ -258,8 +266,8 @@ def _train(
     write_manifest(out, status="running", files=["config.json"])
 
     start = time.time()
-    if config.method in ("bc", "dagger"):
-        return _train_imitation(config, start)
+    if config.method in IMITATION_METHODS:
+        return _train_imitation(config, start, checkpoint)
     venv = normalized_training_env(config)
     log = venv.venv
     done_steps = 0
@@ -275,17 +283,24 @@ def _train(
         last_evaluation = int(rows[-1]["timesteps"]) if rows else None
         model = restore(checkpoint, config, venv, log)
     callbacks = []
-    extra = None
+    extra = method_state = None
     if config.method == "lagrangian":
         from agents.methods.lagrangian import LagrangianCallback, LagrangianConfig
 
         lagrangian = LagrangianCallback(LagrangianConfig(**config.agent_options))
         callbacks.append(lagrangian)
+        method_state = lagrangian.state_arrays
+        if checkpoint is not None:
+            obs_dim = int(math.prod(venv.observation_space.shape))
+            what = f"lagrangian state of {checkpoint}"
+            lagrangian.load_state_arrays(read_method_state(checkpoint, config.method), obs_dim, config.n_envs, what)
 
         def extra() -> dict[str, float]:
             return {"lagrange_multiplier": lagrangian.multiplier}
 
-    callback = _bookkeeping_callback(config, start, done_steps, log, last_evaluation, extra, on_evaluation)
+    callback = _bookkeeping_callback(
+        config, start, done_steps, log, last_evaluation, extra, on_evaluation, method_state
+    )
     remaining = max(0, config.total_steps - model.num_timesteps)
     model.learn(
         total_timesteps=remaining,
@@ -316,12 +331,28 @@ def _train(
     return TrainResult(model_path, int(model.num_timesteps), wall, policy)
 
 
-def _train_imitation(config: TrainConfig, start: float) -> TrainResult:
+#: The methods :func:`_train_imitation` trains.
+IMITATION_METHODS = ("bc", "dagger")
+
+
+def _imitation_checkpoint(out: Path) -> Path | None:
+    """The progress file of the imitation run in ``out`` (:data:`~agents.methods.imitation.IMITATION_STATE`), if any."""
+    from agents.methods.imitation import IMITATION_STATE, has_progress
+
+    return out / "checkpoints" / IMITATION_STATE if has_progress(out / "checkpoints") else None
+
+
+def _train_imitation(config: TrainConfig, start: float, checkpoint: Path | None = None) -> TrainResult:
     """Train a BC or DAgger agent on about ``total_steps`` env steps of data, saved as a PPO model with its statistics.
 
     Each round collects whole episodes in every env (a round of part of an episode would never
     show the learner the rest of the task): ``ceil(total_steps / (n_envs * rounds * T))`` episodes
     of ``T`` steps, at least one.
+
+    With ``checkpoint_every`` > 0 the progress is checkpointed in ``checkpoints/`` after each
+    round's collection and each epoch of each fit (the rounds' data once, the learner, its fit and
+    the generators each time: :func:`~agents.methods.imitation.train_dagger`); with
+    ``checkpoint`` (the progress file) the run continues from there exactly.
 
     ``evaluations.csv`` gets one row (validation seeds) at the number of samples; ``training.json``
     also holds the loss of each epoch of each round and the rounds' ``beta``.
@@ -330,7 +361,8 @@ def _train_imitation(config: TrainConfig, start: float) -> TrainResult:
     rounds = config.agent_options.get("rounds", 1) if config.method == "dagger" else 1
     episode = gym.spec(config.env_id).max_episode_steps
     per_round = episode * max(1, math.ceil(config.total_steps / (config.n_envs * rounds * episode)))
-    result = imitate(config, per_round)
+    folder = out / "checkpoints" if config.checkpoint_every or checkpoint is not None else None
+    result = imitate(config, per_round, folder, resume=checkpoint is not None)
     venv = normalized_training_env(config)
     model = build_model(config, venv)
     start_from_imitation(model, venv, config, result)
@@ -339,16 +371,18 @@ def _train_imitation(config: TrainConfig, start: float) -> TrainResult:
     model_path = out / "model.zip"
     save_checkpoint(model, config, model_path)
     policy = live_policy(model, config)
-    row = {"timesteps": model.num_timesteps, "wall_time_s": time.time() - start}
+    earlier = result.earlier_wall_time_s
+    row = {"timesteps": model.num_timesteps, "wall_time_s": earlier + time.time() - start}
     row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
     write_rows(out / "evaluations.csv", [row])
     wall = time.time() - start
     record = {
         "config": config.to_dict(),
         "timesteps": int(model.num_timesteps),
-        "wall_time_s": wall,
+        "wall_time_s": earlier + wall,
         "losses": result.losses,
         "betas": result.betas,
+        "invocations": [{"resumed_from": str(checkpoint), "wall_time_s": wall}],
     }
     write_json(out / "training.json", record)
     write_manifest(out, status="complete", extra={"timesteps": int(model.num_timesteps)})
