@@ -127,7 +127,7 @@ def _sb3_train(data: dict[str, Any], out: Path) -> None:
         try:
             train(config, resume=True)
             return
-        except ConfigurationError:  # a method that cannot resume (bc, dagger, lagrangian): start again
+        except ConfigurationError:  # a run that cannot resume (a checkpoint that does not fit): start again
             pass
     train(config, overwrite=True)
 

@@ -5,8 +5,11 @@
 - ``config.json``: the full configuration (``pa10-gym train --config`` reads it back);
 - ``model.zip`` and ``model.obs_norm.npz``: the final model and its observation statistics;
 - ``checkpoints/step_NNNNNNNNN.zip`` (+ ``.obs_norm.npz``), and for the newest one the training
-  state (``.state.npz``: env actions to replay, normalisation, random generators) and for SAC/TD3
-  the replay buffer (``.replay.npz``), all plain arrays, for ``--resume``;
+  state (``.state.npz``: env actions to replay, normalisation, random generators), for SAC/TD3
+  the replay buffer (``.replay.npz``) and for PPO-Lagrangian the Lagrangian's state
+  (``.lagrangian.npz``: multiplier, cost value network and its optimiser, running costs), all plain
+  arrays, for ``--resume``; BC and DAgger instead keep ``checkpoints/imitation.npz`` (the learner,
+  its fit, the generators) and one ``imitation_round_NNN.npz`` per collected round;
 - ``evaluations.csv``: the periodic evaluation on validation seeds (the learning curve);
 - ``tb/``: tensorboard logs; ``training.json``: steps, updates and wall time;
 - ``manifest.json``: ``"running"`` from the start, ``"complete"`` with every file's size and
@@ -211,16 +214,20 @@ def train(
     hyper-parameter search reports them to its pruner); an exception it raises ends the run there.
 
     A resumed run continues exactly as if it had never been interrupted: the checkpoint holds the
-    weights, optimisers, counters, normalisation statistics, the replay buffer (SAC, TD3), every
-    random generator, and the training envs' actions, which are replayed into fresh envs. Resuming
-    a finished run (``total_steps`` reached) changes nothing.
+    weights, optimisers, counters, normalisation statistics, the replay buffer (SAC, TD3), the
+    Lagrangian's state (PPO-Lagrangian), every random generator, and the training envs' actions,
+    which are replayed into fresh envs; for BC and DAgger, the rounds' data and applied actions
+    (replayed likewise), the learner and its fit (:func:`_train_imitation`). Resuming a finished
+    run (``total_steps`` reached; for BC and DAgger, which must keep ``total_steps``, done) changes
+    nothing.
 
     The run folder is locked (:func:`pa10_gym.files.output_lock`) from the first check to the last
     file: a second ``train`` (or any writer) of the same folder is refused while this one runs.
 
     Raises:
         ConfigurationError: on ``resume`` without a checkpoint, or with a configuration that
-            differs from the saved one in anything but ``total_steps`` and ``progress_bar``.
+            differs from the saved one in anything but ``total_steps`` and ``progress_bar`` (BC and
+            DAgger: but ``progress_bar``).
         OutputError: on a fresh run into a non-empty folder without ``overwrite``, or while another
             writer holds the run folder's lock.
     """
