@@ -22,6 +22,8 @@ import pytest
 import torch
 
 import agents.methods.imitation as imitation
+import agents.training.loop as loop
+from agents.cli import main
 from agents.config import TrainConfig
 from agents.training.checkpoints import latest_checkpoint, method_state_path
 from agents.training.loop import train
@@ -48,6 +50,19 @@ def _config(tmp_path: Path, agent: str, name: str, **changes) -> TrainConfig:
         **changes,
     }
     return TrainConfig.for_agent(agent, **values)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """The uninterrupted run of an imitation agent (trained once per module), as a function of the agent."""
+    runs = {}
+
+    def run(agent: str):
+        if agent not in runs:
+            runs[agent] = train(_config(tmp_path_factory.mktemp(agent), agent, "whole", **IMITATION[agent]))
+        return runs[agent]
+
+    return run
 
 
 class _Killed(Exception):
@@ -116,8 +131,10 @@ def _stop_after_progress(monkeypatch, calls: int) -> None:
         ("dagger", [2, 3]),
     ],
 )
-def test_imitation_stopped_after_checkpoints_ends_as_the_uninterrupted_run(tmp_path, monkeypatch, agent, stops):
-    whole = train(_config(tmp_path, agent, "whole", **IMITATION[agent]))
+def test_imitation_stopped_after_checkpoints_ends_as_the_uninterrupted_run(
+    tmp_path, monkeypatch, uninterrupted, agent, stops
+):
+    whole = uninterrupted(agent)
     config = _config(tmp_path, agent, "stopped", **IMITATION[agent])
     out = Path(config.out)
     for index, calls in enumerate(stops):
@@ -128,29 +145,29 @@ def test_imitation_stopped_after_checkpoints_ends_as_the_uninterrupted_run(tmp_p
         assert not (out / "model.zip").exists() and read_manifest(out)["status"] == "running"
     result = train(config, resume=True)
     assert result.timesteps == whole.timesteps
-    _assert_same_run(out, tmp_path / "whole")
-    record, reference = (json.loads((Path(p) / "training.json").read_text()) for p in (out, tmp_path / "whole"))
+    _assert_same_run(out, Path(whole.model_path).parent)
+    record, reference = (json.loads((p / "training.json").read_text()) for p in (out, whole.model_path.parent))
     assert record["losses"] == reference["losses"] and record["betas"] == reference["betas"]
     assert len(record["losses"]) == IMITATION[agent]["agent_options"].get("rounds", 1)
     assert record["invocations"][-1]["resumed_from"].endswith("imitation.npz")
 
 
-def test_bc_resumed_on_the_command_line_and_its_errors(tmp_path, monkeypatch):
+def test_bc_resumed_on_the_command_line_and_its_errors(tmp_path, monkeypatch, uninterrupted, capsys):
     """``python -m agents.cli train --agent bc --out OUT --resume`` continues the stopped run; refusals are one line."""
-    whole = _config(tmp_path, "bc", "whole", **IMITATION["bc"])
-    train(whole)
+    whole = uninterrupted("bc")
     config = _config(tmp_path, "bc", "stopped", **IMITATION["bc"])
     _stop_after_progress(monkeypatch, 3)  # after the fit's last epoch, before the model is saved
     with pytest.raises(_Killed):
         train(config)
     monkeypatch.undo()
-    command = [sys.executable, "-m", "agents.cli", "train", "--agent", "bc", "--out", config.out]
-    changed = subprocess.run([*command, "--resume", "--total-steps", "4000"], cwd=ROOT, capture_output=True, text=True)
-    assert changed.returncode == 2 and changed.stderr.count("\n") == 1, changed.stderr
-    assert "must keep total_steps" in changed.stderr
-    resumed = subprocess.run([*command, "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    arguments = ["train", "--agent", "bc", "--out", config.out, "--resume"]
+    assert main([*arguments, "--total-steps", "4000"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "must keep total_steps (it sets the data of every round)" in err, err
+    command = [sys.executable, "-m", "agents.cli", *arguments]
+    resumed = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    _assert_same_run(Path(config.out), Path(whole.out))
+    _assert_same_run(Path(config.out), whole.model_path.parent)
     again = train(config, resume=True)  # a finished run: nothing changes
     assert again.timesteps == json.loads((Path(config.out) / "training.json").read_text())["timesteps"]
     fresh = _config(tmp_path, "bc", "fresh", **IMITATION["bc"], checkpoint_every=0)
@@ -176,42 +193,45 @@ def test_tampered_imitation_progress_is_refused_naming_the_entry(tmp_path, monke
 
 
 def _lagrangian(tmp_path: Path, name: str) -> TrainConfig:
-    """Episodes (1000 steps per env) end at step 2000, so the multiplier moves off its initial 1 from there."""
+    """One env: its first episode (1000 steps) ends at step 1000, so the multiplier moves off its initial 1 there."""
     return _config(
         tmp_path,
         "ppo-lagrangian",
         name,
-        total_steps=3_072,
-        eval_every=512,
-        checkpoint_every=512,
+        total_steps=1_536,
+        n_envs=1,
+        checkpoint_every=256,
         hyperparameters={"n_steps": 128, "batch_size": 128, "n_epochs": 1},
         agent_options={"initial_multiplier": 1.0, "multiplier_lr": 0.01, "cost_value_batch": 64},
     )
 
 
-def test_ppo_lagrangian_stopped_mid_run_ends_as_the_uninterrupted_run(tmp_path):
+def test_ppo_lagrangian_stopped_mid_run_ends_as_the_uninterrupted_run(tmp_path, monkeypatch):
     train(_lagrangian(tmp_path, "whole"))
     config = _lagrangian(tmp_path, "stopped")
     out = Path(config.out)
+    real = loop.save_checkpoint
 
-    def stop(row: dict[str, float]) -> None:
-        if row["timesteps"] == 2_560:  # after the checkpoint of 2048; 2560's comes after this evaluation
+    def saving(model, config, path, *args, **kwargs):
+        real(model, config, path, *args, **kwargs)
+        if Path(path).name == "step_000001024.zip":  # after the update that follows the first episode's end
             raise _Killed
 
+    monkeypatch.setattr(loop, "save_checkpoint", saving)
     with pytest.raises(_Killed):
-        train(config, on_evaluation=stop)
+        train(config)
+    monkeypatch.undo()
     checkpoint = latest_checkpoint(out)
-    assert checkpoint.name == "step_000002048.zip" and method_state_path(checkpoint, "lagrangian").is_file()
+    assert checkpoint.name == "step_000001024.zip" and method_state_path(checkpoint, "lagrangian").is_file()
     state = np.load(method_state_path(checkpoint, "lagrangian"))
     assert float(state["multiplier"]) != 1.0 and len(state["history"]) == 1  # an update: state that matters
     assert len(list((out / "checkpoints").glob("*.lagrangian.npz"))) <= 2  # older ones removed
     result = train(config, resume=True)
     assert result.timesteps == config.total_steps
     _assert_same_run(out, tmp_path / "whole")
-    multipliers = [float(r["lagrange_multiplier"]) for r in _rows(out)]
-    assert len(multipliers) == 6 and multipliers[0] == 1.0 and multipliers[-1] != 1.0
+    assert len(_rows(out)) == 1 and float(_rows(out)[0]["lagrange_multiplier"]) != 1.0
 
     method_state_path(latest_checkpoint(out), "lagrangian").unlink()
-    longer = config.with_overrides(total_steps=3_584)
+    longer = config.with_overrides(total_steps=2_048)
     with pytest.raises(ConfigurationError, match=r"lagrangian state .*does not exist"):
         train(longer, resume=True)
