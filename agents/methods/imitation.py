@@ -21,6 +21,13 @@ recomputed from the aggregated data before each DAgger fit (the learner's states
 expert's statistics, and would be clipped), so it can be saved as a PPO model and PPO can start
 from it (the ``ppo-bc`` agent).
 
+Checkpoints (:func:`train_dagger` with ``checkpoints``): after each round's collection the round's
+data and the actions applied to the envs are written once (:func:`round_path`), and after it and
+after each epoch of each fit the progress file (:data:`IMITATION_STATE`: the learner, the fit's
+Adam state and minibatch generator, the collection generator, the losses). A resumed run reads
+them back, replays the applied actions into fresh envs (the envs are deterministic given their
+seeds and actions; every observation is checked), and continues exactly as if never stopped.
+
 Vector-env bookkeeping: under next-step autoreset the step after an episode's end ignores the
 action; those steps are neither labelled nor stored, and the expert is told
 ``episode_start`` on the first observation of the new episode.
@@ -50,10 +57,12 @@ from agents.methods.torch_state import (
 )
 from agents.models.normalizer import ObservationNormalizer
 from pa10_gym.errors import ConfigurationError, ShapeError
+from pa10_gym.files import read_npz, write_npz
 from pa10_gym.scoring import PredictPolicy
 
 __all__ = [
     "IMITATION_STATE",
+    "DAggerProgress",
     "Demonstrations",
     "FitProgress",
     "ImitationResult",
@@ -361,7 +370,7 @@ def train_dagger(
         )
 
     policy = None
-    progress = _Progress()
+    progress = DAggerProgress()
     if resume:
         policy = learner()
         progress = load_progress(folder, venv, policy, rng, bc, dagger)
@@ -425,8 +434,18 @@ _NPY_HEADER = 4096
 
 
 @dataclass(eq=False)
-class _Progress:
-    """The rounds collected so far and the fits done (mutable: the run appends to it)."""
+class DAggerProgress:
+    """Where a DAgger (or BC) run stands: the rounds collected and the fits done (the run appends to it).
+
+    Attributes:
+        rounds: the demonstrations of each round collected.
+        applied: the actions sent to the envs in each round, ``(steps, N, n)`` float32.
+        betas: ``beta`` of each round collected.
+        losses: the epochs' losses of each round whose fit is done.
+        fit: the fit of the last round, stopped between epochs, or ``None``.
+        earlier_wall_time_s: wall time of the work up to the checkpoint resumed from [s].
+        on_disk: rounds whose file is written.
+    """
 
     rounds: list[Demonstrations] = field(default_factory=list)
     applied: list[np.ndarray] = field(default_factory=list)
@@ -434,7 +453,7 @@ class _Progress:
     losses: list[list[float]] = field(default_factory=list)
     fit: FitProgress | None = None
     earlier_wall_time_s: float = 0.0
-    on_disk: int = 0  # rounds whose file is written
+    on_disk: int = 0
 
 
 def round_path(folder: str | Path, index: int) -> Path:
@@ -449,7 +468,7 @@ def has_progress(folder: str | Path) -> bool:
 
 def save_progress(
     folder: Path,
-    progress: _Progress,
+    progress: DAggerProgress,
     policy: dict[str, np.ndarray],
     rng: np.random.Generator,
     fit: FitProgress | None,
@@ -465,8 +484,6 @@ def save_progress(
     between epochs its optimiser (``optimizer.<index>.<key>``) and minibatch ``generator``. A
     process killed at any point leaves the previous progress file, whose rounds are all on disk.
     """
-    from pa10_gym.files import write_npz
-
     folder.mkdir(parents=True, exist_ok=True)
     for index in range(progress.on_disk, len(progress.rounds)):
         data = progress.rounds[index]
@@ -513,7 +530,7 @@ def load_progress(
     rng: np.random.Generator,
     bc: BCConfig,
     dagger: DAggerConfig,
-) -> _Progress:
+) -> DAggerProgress:
     """Read the progress saved by :func:`save_progress` as untrusted data, checked entry by entry against the run.
 
     Sets ``policy``'s parameters and ``rng``'s state; returns the rounds, their applied actions,
@@ -524,8 +541,6 @@ def load_progress(
             run (``bc``, ``dagger``, ``venv``'s spaces, ``policy``'s layers) would have written.
     """
     import torch
-
-    from pa10_gym.files import read_npz
 
     folder = Path(folder)
     path = folder / IMITATION_STATE
@@ -559,7 +574,7 @@ def load_progress(
     load_module_arrays(policy, {k[7:]: v for k, v in arrays.items() if k.startswith("policy.")}, f"{what}: policy")
     set_numpy_generator_state(rng, arrays.get("rng", np.array(0)), f"{what}: rng")
     losses = np.split(flat, np.cumsum(counts)[:-1]) if len(counts) else []
-    progress = _Progress(
+    progress = DAggerProgress(
         betas=betas.tolist(),
         losses=[x.tolist() for x in losses],
         earlier_wall_time_s=float(wall),
