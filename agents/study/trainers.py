@@ -119,17 +119,13 @@ def _sb3_validation(data: dict[str, Any]) -> tuple[str, dict[str, Any], str, lis
 
 def _sb3_train(data: dict[str, Any], out: Path) -> None:
     from agents.config import TrainConfig
-    from agents.training.checkpoints import latest_checkpoint
-    from agents.training.loop import train
+    from agents.training.loop import resumable, train
 
     config = TrainConfig.from_dict({**data, "out": str(out)})
-    if (out / "config.json").is_file() and latest_checkpoint(out) is not None:
-        try:
-            train(config, resume=True)
-            return
-        except ConfigurationError:  # a method that cannot resume (bc, dagger, lagrangian): start again
-            pass
-    train(config, overwrite=True)
+    if resumable(out):
+        train(config, resume=True)
+    else:
+        train(config, overwrite=True)
 
 
 # ---------------------------------------------------------------------------------------------- parallel
