@@ -23,7 +23,12 @@ __all__ = [
     "controllers_figure",
     "distance_figure",
     "error_figure",
+    "gamma_sweep_figure",
+    "joint_series_figure",
+    "motion_figure",
+    "optimality_figure",
     "run_styles",
+    "slow_mode_figure",
     "without_figure",
     "write_figures",
 ]
@@ -46,18 +51,28 @@ def _sphere(ax, centre: np.ndarray, radius: float) -> None:
     ax.plot_wireframe(x, y, z, color="tab:red", linewidth=0.3, alpha=0.5)
 
 
-def _motion(out: Path, run: ScenarioRun, d_t: float, names: list[str]) -> None:
+def motion_figure(run: ScenarioRun, d_t: float):
+    """Fig. 2: the arm's motion (20 poses along the run), the desired path, the end effector's path and the
+    obstacles with their danger spheres of radius ``d_t`` [m], in 3D; the legend below the axes."""
     scenario = PaperTask().sample(np.random.default_rng(0))
-    fig = new_figure(6.0, 6.0)
+    fig = new_figure(6.0, 6.8)
     ax = fig.add_subplot(projection="3d")
     kin = PA10_7C.forward(run.q[:: max(1, len(run.t) // 20)])
-    for origins in kin.origins:
+    for n, origins in enumerate(kin.origins):
         pts = origins[[0, 1, 3, 5, 7]]
-        ax.plot(*pts.T, color="tab:blue", alpha=0.35, linewidth=1.2)
+        ax.plot(
+            *pts.T,
+            color="tab:blue",
+            alpha=0.35,
+            linewidth=1.2,
+            label="arm (20 poses along the run)" if n == 0 else None,
+        )
     ax.plot(*run.desired.T, color="0.4", linestyle="--", linewidth=1, label="desired path")
-    ax.plot(*run.end_effector.T, color="tab:green", linewidth=1.5, label="end effector")
+    ax.plot(*run.end_effector.T, color="tab:green", linewidth=1.5, label="end-effector path")
     centres = scenario.obstacles.centers
-    ax.scatter(*centres.T, color="tab:red", s=30, label=f"obstacles, danger spheres d_T = {d_t} m", depthshade=False)
+    ax.scatter(
+        *centres.T, color="tab:red", s=30, label=f"obstacles, danger spheres $d_T$ = {d_t:g} m", depthshade=False
+    )
     for centre in centres:
         _sphere(ax, centre, d_t)
     ax.set_xlabel("x (m)")
@@ -65,9 +80,13 @@ def _motion(out: Path, run: ScenarioRun, d_t: float, names: list[str]) -> None:
     ax.set_zlabel("z (m)")
     ax.set_box_aspect((1, 1, 1.4))
     ax.view_init(20, 40)
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("Fig. 2: motion of the PA10 tracking the circle (DANN eq. 11, ODE)")
-    _save(fig, out, "fig2_motion.png", names)
+    fig.suptitle("Fig. 2: motion of the PA10 tracking the circle, positions in m\n(DANN eq. 11, ODE)")
+    _legend_beside(fig, ax, loc="outside lower center", ncol=2)
+    return fig
+
+
+def _motion(out: Path, run: ScenarioRun, d_t: float, names: list[str]) -> None:
+    _save(motion_figure(run, d_t), out, "fig2_motion.png", names)
 
 
 def _styled(ax, n: int, count: int, t: np.ndarray, values: np.ndarray, label: str) -> None:
@@ -76,9 +95,16 @@ def _styled(ax, n: int, count: int, t: np.ndarray, values: np.ndarray, label: st
     ax.plot(t, values, label=label, markersize=4, linewidth=1.2, markevery=marks_along(n, len(t)), **style)
 
 
-def _legend_beside(fig, ax) -> None:
-    """The legend of ``ax`` to the right of the axes (outside the data), level with their middle, below the title."""
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside right center", fontsize=8)
+def _legend_beside(fig, *axes, loc: str = "outside right center", fontsize: float = 8, ncol: int = 1) -> None:
+    """One legend of every labelled line of ``axes`` (each label once), to the right of the axes: outside
+    the data, level with their middle, below the title."""
+    handles, labels = [], []
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
+    fig.legend(handles, labels, loc=loc, fontsize=fontsize, ncol=ncol)
 
 
 def _danger_line(ax, d_t: float) -> None:
@@ -167,14 +193,17 @@ def controllers_figure(runs: Runs, d_t: float):
         marks = {**style, "markersize": 4, "linewidth": 1, "markevery": marks_along(n, len(r.t))}
         ax_d.plot(r.t, r.clearance[:, 1, 1], label=label, **marks)
         ax_e.semilogy(r.t[1:], np.maximum(r.tracking_error[1:], 1e-9), **marks)
-    ax_d.axhline(d_t, color="tab:red", linestyle="--", linewidth=1, label="$d_T$")
-    ax_d.set_ylabel("link 2 / obstacle 2 (m)")
+    _danger_line(ax_d, d_t)
+    ax_d.set_ylabel("d, link 2 / obstacle 2 (m)")
     ax_e.set_ylabel("tracking error (m)")
     ax_e.set_xlabel("t (s)")
-    ax_d.set_title("Every controller on the paper's scenario")
+    fig.suptitle(
+        "Every controller on the paper's scenario: distance d from link 2 to obstacle 2 (top) and\n"
+        "tracking error, end effector to the desired point (bottom, log scale)"
+    )
     for a in (ax_d, ax_e):
         a.grid(alpha=0.3)
-    fig.legend(*ax_d.get_legend_handles_labels(), loc="outside right upper", fontsize=7)
+    _legend_beside(fig, ax_d, fontsize=7)
     return fig
 
 
@@ -182,97 +211,144 @@ def _controllers(out: Path, runs: Runs, d_t: float, names: list[str]) -> None:
     _save(controllers_figure(runs, d_t), out, "controllers.png", names)
 
 
-def _joint_series(out: Path, runs: Runs, name: str, velocity: bool, names: list[str]) -> None:
+def joint_series_figure(runs: Runs, velocity: bool):
+    """The joint angles [deg] (or velocities [rad/s]) of the runs of :data:`JOINT_RUNS` over time, one
+    panel per joint, with the joint's limits; one legend to the right of the panels.
+
+    Args:
+        runs: ``{key: (label, mode, run, feedback_gain)}`` with the keys of :data:`JOINT_RUNS`.
+        velocity: draw the joint velocities instead of the angles.
+    """
     fig = new_figure(10.0, 7.0)
     axes = fig.subplots(4, 2, sharex=True).ravel()
     limits = PA10_7C.velocity_limits if velocity else np.degrees(PA10_7C.position_limits)
+    unit = "rad/s" if velocity else "deg"
+    symbol = r"$\dot q_j$" if velocity else "$q_j$"
     for j in range(PA10_7C.n_joints):
         ax = axes[j]
-        for key, label in JOINT_RUNS:
+        for n, (key, label) in enumerate(JOINT_RUNS):
             r = runs[key][2]
             values = r.joint_velocity[:, j] if velocity else np.degrees(r.q[:, j])
-            ax.plot(r.t, values, linewidth=1, label=label)
+            _styled(ax, n, len(JOINT_RUNS), r.t, values, label)
         for sign in (-1, 1):
-            ax.axhline(sign * limits[j], color="tab:red", linestyle="--", linewidth=0.8)
-        ax.set_ylabel(f"joint {j + 1} ({'rad/s' if velocity else 'deg'})", fontsize=8)
+            ax.axhline(sign * limits[j], color="tab:red", linestyle="--", linewidth=0.8,
+                       label=f"joint limit ({unit})" if sign > 0 else None)  # fmt: skip
+        ax.set_ylabel(f"joint {j + 1} ({unit})", fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    axes[-1].axis("off")
+    axes[-1].remove()
     for ax in axes[-3:-1]:
         ax.set_xlabel("t (s)")
         ax.tick_params(labelbottom=True)
     what = "velocities" if velocity else "angles"
-    fig.suptitle(f"Joint {what} with their limits (dashed), ODE, no position limits enforced")
-    _save(fig, out, name, names)
+    fig.suptitle(f"Joint {what} {symbol} ({unit}) with their limits, ODE, no position limits enforced")
+    _legend_beside(fig, axes[0])
+    return fig
 
 
-def _optimality(out: Path, metrics: dict[str, Any], names: list[str]) -> None:
-    fig = new_figure(8.0, 5.0)
+def _joint_series(out: Path, runs: Runs, name: str, velocity: bool, names: list[str]) -> None:
+    _save(joint_series_figure(runs, velocity), out, name, names)
+
+
+def optimality_figure(metrics: dict[str, Any]):
+    """Per run of :data:`JOINT_RUNS`, the distance [rad/s] of the network's joint velocity ``u`` to the
+    exact optimum ``x*`` of eq. (9) over time, beside the norms of both; the encounter shaded."""
+    fig = new_figure(8.5, 5.0)
     axes = fig.subplots(2, 1, sharex=True)
     window = metrics["encounter"]
     for ax, (key, label) in zip(axes, JOINT_RUNS, strict=True):
         s = metrics["runs"][key]["optimum"]["series"]
-        ax.plot(s["t"], s["distance"], label=r"$\|u - x^*\|$")
-        ax.plot(s["t"], s["u_norm"], label=r"$\|u\|$", linestyle="--")
-        ax.plot(s["t"], s["optimum_norm"], label=r"$\|x^*\|$", linestyle=":")
+        t = np.asarray(s["t"])
+        for n, (name, what) in enumerate((("distance", r"$\|u - x^*\|$, distance to the optimum"),
+                                          ("u_norm", r"$\|u\|$, network output"),
+                                          ("optimum_norm", r"$\|x^*\|$, exact optimum"))):  # fmt: skip
+            _styled(ax, n, 3, t, np.asarray(s[name]), what)
         ax.axvspan(*window, color="tab:red", alpha=0.1, label="encounter (eq. 11 run)")
-        ax.set_ylabel("rad/s")
-        ax.set_title(f"{label}, ODE: distance to the exact optimum of eq. (9)", fontsize=9)
+        ax.set_ylabel("joint speed (rad/s)")
+        ax.set_title(f"{label}", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
     axes[-1].set_xlabel("t (s)")
-    _save(fig, out, "optimality.png", names)
+    fig.suptitle("Distance of the network's joint velocity u to the exact optimum x* of eq. (9), ODE")
+    _legend_beside(fig, *axes)
+    return fig
+
+
+def _optimality(out: Path, metrics: dict[str, Any], names: list[str]) -> None:
+    _save(optimality_figure(metrics), out, "optimality.png", names)
+
+
+def slow_mode_figure(metrics: dict[str, Any]):
+    """The smallest nonzero eigenvalue of the network's linearisation (top) and its time constant [s]
+    (bottom) along the runs, one colour and marker per network variant."""
+    fig = new_figure(8.5, 5.5)
+    ax_l, ax_t = fig.subplots(2, 1, sharex=True)
+    labels = {"dann": "eq. (11)", "dann-eq10": "eq. (10)", "dann-floor": "eq. (11) + floor"}
+    styles = run_styles(len(labels) + 1)
+    for style, (key, label) in zip(styles, labels.items(), strict=False):
+        s = metrics["slow_mode"][key]["series"]
+        if s["t"]:
+            dots = {**style, "linestyle": "none", "markersize": 3}
+            ax_l.semilogy(s["t"], s["lambda"], label=label, **dots)
+            ax_t.semilogy(s["t"], s["tau"], label=label, **dots)
+    floor = metrics["slow_mode"]["dann-floor"]["series"]
+    ax_l.semilogy(floor["t_all"], np.maximum(floor["null_rate"], 1e-12), linewidth=0.8, color=styles[-1]["color"],
+                  label=r"eq. (11) + floor: null-space rate $\alpha (p + f)$")  # fmt: skip
+    ax_l.set_ylabel(r"smallest nonzero $\lambda(H)$ (1)")
+    ax_t.set_ylabel(r"time constant $\epsilon / \lambda$ (s)")
+    ax_t.set_xlabel("t (s)")
+    fig.suptitle(
+        "Slowest mode of the network's linearisation along the run (ODE):\n"
+        r"its eigenvalue $\lambda$ (top) and time constant $\epsilon / \lambda$ (bottom)"
+    )
+    for ax in (ax_l, ax_t):
+        ax.grid(alpha=0.3, which="both")
+    _legend_beside(fig, ax_l, ax_t)
+    return fig
 
 
 def _slow_mode(out: Path, metrics: dict[str, Any], names: list[str]) -> None:
-    fig = new_figure(8.0, 5.5)
-    ax_l, ax_t = fig.subplots(2, 1, sharex=True)
-    labels = {"dann": "eq. (11)", "dann-eq10": "eq. (10)", "dann-floor": "eq. (11) + floor"}
-    for key, label in labels.items():
-        s = metrics["slow_mode"][key]["series"]
-        if s["t"]:
-            ax_l.semilogy(s["t"], s["lambda"], ".", markersize=3, label=rf"{label}: smallest nonzero $\lambda(H)$")
-            ax_t.semilogy(s["t"], s["tau"], ".", markersize=3, label=label)
-    floor = metrics["slow_mode"]["dann-floor"]["series"]
-    ax_l.semilogy(floor["t_all"], np.maximum(floor["null_rate"], 1e-12), linewidth=0.8,
-                  label=r"eq. (11) + floor: null-space rate $\alpha (p + f)$")  # fmt: skip
-    ax_l.set_ylabel("eigenvalue (1)")
-    ax_t.set_ylabel(r"time constant $\epsilon / \lambda$ (s)")
-    ax_t.set_xlabel("t (s)")
-    ax_l.set_title("Slowest modes of the network's linearisation along the run (ODE)")
-    for ax in (ax_l, ax_t):
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    _save(fig, out, "slow_mode.png", names)
+    _save(slow_mode_figure(metrics), out, "slow_mode.png", names)
 
 
-def _gamma_sweep(out: Path, metrics: dict[str, Any], names: list[str]) -> None:
+def gamma_sweep_figure(metrics: dict[str, Any]):
+    """Against the avoidance gain gamma: the largest penetration [mm] of the danger zone (left) and the
+    self-motion left at the end of the run (right), for eq. (11) and eq. (11) with the floor."""
     sweep = metrics["gamma_sweep"]
     gammas = [e["gamma"] for e in sweep]
-    fig = new_figure(8.0, 4.0)
+    fig = new_figure(10.0, 4.2)
     ax_p, ax_s = fig.subplots(1, 2)
-    ax_p.semilogx(gammas, [1e3 * e["max_penetration"] for e in sweep], "o-", label="eq. (11)")
-    ax_s.semilogx(gammas, [e["final_joint_speed"] for e in sweep], "o-", label=r"$\|u(T)\|$ (rad/s)")
-    ax_s.semilogx(
-        gammas, [abs(e["joint_travel"][0]) / np.pi for e in sweep], "s--", label=r"$|q_1(T) - q_1(0)|$ / $\pi$"
-    )
+    styles = run_styles(5)
+    ax_p.semilogx(gammas, [1e3 * e["max_penetration"] for e in sweep], label="max penetration, eq. (11)", **styles[0])
+    ax_s.semilogx(gammas, [e["final_joint_speed"] for e in sweep], label=r"$\|u(T)\|$ (rad/s), eq. (11)",
+                  **styles[1])  # fmt: skip
+    ax_s.semilogx(gammas, [abs(e["joint_travel"][0]) / np.pi for e in sweep],
+                  label=r"$|q_1(T) - q_1(0)|$ / $\pi$ (1), eq. (11)", **styles[2])  # fmt: skip
     limit = (
         PA10_7C.position_limits[0] - abs(PaperTask().sample(np.random.default_rng(0)).initial_configuration[0])
     ) / np.pi
-    ax_s.axhline(limit, color="tab:red", linestyle="--", linewidth=0.8, label="joint 1 limit")
+    ax_s.axhline(limit, color="tab:red", linestyle="--", linewidth=0.8, label=r"joint 1 limit / $\pi$ (1)")
     floors = [e for e in metrics["floor_sweep"] if e["floor"] == metrics["network"]["floor_variant"]["floor"]]
     if floors:
-        ax_p.semilogx([e["gamma"] for e in floors], [1e3 * e["max_penetration"] for e in floors], "^", label="+ floor")
-        ax_s.semilogx([e["gamma"] for e in floors], [e["final_joint_speed"] for e in floors], "^", label="+ floor")
-    ax_p.set_xlabel(r"$\gamma$")
+        dots = {"linestyle": "none", "markersize": 7}
+        ax_p.semilogx([e["gamma"] for e in floors], [1e3 * e["max_penetration"] for e in floors],
+                      label="max penetration, eq. (11) + floor", **{**styles[3], **dots})  # fmt: skip
+        ax_s.semilogx([e["gamma"] for e in floors], [e["final_joint_speed"] for e in floors],
+                      label=r"$\|u(T)\|$ (rad/s), eq. (11) + floor", **{**styles[4], **dots})  # fmt: skip
+    ax_p.set_xlabel(r"avoidance gain $\gamma$")
     ax_p.set_ylabel("max penetration of the danger zone (mm)")
-    ax_s.set_xlabel(r"$\gamma$")
-    ax_s.set_ylabel("self-motion at t = T")
-    fig.suptitle("Gamma sweep (eq. 11, ODE): penetration against self-motion")
+    ax_s.set_xlabel(r"avoidance gain $\gamma$")
+    ax_s.set_ylabel(r"self-motion at t = T: $\|u\|$ (rad/s), $|\Delta q_1| / \pi$ (1)")
+    fig.suptitle(
+        r"Gamma sweep (eq. 11, ODE): largest penetration of the danger zone (left)"
+        "\nagainst the self-motion left at the end of the run (right)"
+    )
     for ax in (ax_p, ax_s):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    _save(fig, out, "gamma_sweep.png", names)
+    _legend_beside(fig, ax_p, ax_s, loc="outside lower center", fontsize=7, ncol=3)
+    return fig
+
+
+def _gamma_sweep(out: Path, metrics: dict[str, Any], names: list[str]) -> None:
+    _save(gamma_sweep_figure(metrics), out, "gamma_sweep.png", names)
 
 
 def write_figures(out: Path, runs: Runs, metrics: dict[str, Any]) -> list[str]:
