@@ -366,28 +366,37 @@ def ppo_label(config: ParallelConfig) -> str:
     )
 
 
-def plot_curve(rows: list[dict[str, str]], zero: float, dann: float, path: Path) -> None:
-    import matplotlib
+def curve_figure(rows: list[dict[str, str]], zero: float, dann: float):
+    """The learning run's validation curve (mean return against env steps) beside the zero-velocity
+    policy's and the DANN's mean returns on held-out scenarios; the legend to the right of the axes.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Args:
+        rows: ``evaluations.csv``'s rows (``timesteps``, ``return_mean``).
+        zero, dann: the zero-velocity policy's and the DANN's mean return on the held-out scenarios.
+    """
+    from pa10_gym.plotting import new_figure, run_styles
 
-    from pa10_gym.files import write_figure
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(
-        [int(r["timesteps"]) for r in rows], [float(r["return_mean"]) for r in rows], marker="o", label="ppo (parallel)"
-    )
+    fig = new_figure(8.0, 3.6)
+    ax = fig.subplots()
+    (style,) = run_styles(1)
+    ax.plot([int(r["timesteps"]) for r in rows], [float(r["return_mean"]) for r in rows], label="ppo (parallel)",
+            markersize=4, **style)  # fmt: skip
     ax.axhline(zero, color="grey", linestyle="--", label="zero velocity (held-out seeds)")
     ax.axhline(dann, color="black", linestyle=":", label="DANN (held-out seeds)")
     ax.set_xlabel("env steps")
     ax.set_ylabel("mean validation return")
-    ax.set_title(f"{ENV_ID} without obstacles")
-    ax.legend()
-    fig.tight_layout()
+    ax.grid(alpha=0.3)
+    fig.suptitle(f"{ENV_ID} without obstacles: mean episode return on the validation scenarios during training")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right center", fontsize=8)
+    return fig
+
+
+def plot_curve(rows: list[dict[str, str]], zero: float, dann: float, path: Path) -> None:
+    """Write :func:`curve_figure` as a PNG at ``path``."""
+    from pa10_gym.files import write_figure
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_figure(path, fig, dpi=120)
-    plt.close(fig)
+    write_figure(path, curve_figure(rows, zero, dann), dpi=120)
 
 
 def main(argv: list[str] | None = None) -> int:

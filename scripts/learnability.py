@@ -2,7 +2,7 @@
 
     python scripts/learnability.py [--steps 5000000] [--seeds 0 1 2] [--tasks obstacle_free static]
         [--test-episodes 32] [--runs runs/learnability] [--out docs/results/learnability.json]
-        [--doc docs/learnability.md] [--figure docs/figures/learnability.png] [--train-only]
+        [--doc docs/learnability.md] [--figure docs/figures/learnability.png] [--train-only] [--figure-only]
 
 For each task (``obstacle_free``: ``obstacle_count=(0, 0)``; ``static``: the env's own task, static
 obstacles) and each training seed, :func:`agents.parallel.train_parallel` trains ``ppo`` with its
@@ -401,35 +401,43 @@ def ablation_results(runs: Path) -> dict[str, Any]:
     return results
 
 
-def plot(result: dict[str, Any], path: Path) -> None:
-    """The normalised validation curves of every run, one panel per task."""
-    import matplotlib
+def learnability_figure(result: dict[str, Any]):
+    """The normalised validation curves of every run, one panel per task, each seed in its own colour
+    and marker; the legend of each panel below it, outside the data.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Args:
+        result: the results (``--out``'s JSON): per task, ``per_seed`` with each seed's ``curve`` and
+            ``score_norm``.
+    """
+    from pa10_gym.plotting import new_figure, run_styles
 
     tasks = [t for t in TASKS if t in result]
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.6), squeeze=False, sharey=True)
-    for ax, task in zip(axes[0], tasks, strict=True):
-        for seed, run in result[task]["per_seed"].items():
+    fig = new_figure(5.2 * len(tasks), 4.6)
+    axes = fig.subplots(1, len(tasks), squeeze=False, sharey=True)[0]
+    for ax, task in zip(axes, tasks, strict=True):
+        seeds = result[task]["per_seed"]
+        for (seed, run), style in zip(seeds.items(), run_styles(len(seeds)), strict=True):
             curve = run["curve"]
-            ax.plot(
-                [c["env_steps"] / 1e6 for c in curve],
-                [c["score_norm"] for c in curve],
-                marker=".",
-                label=f"seed {seed} (test {run['score_norm']:.2f})",
-            )
-        ax.axhline(1.0, color="black", linestyle=":", label="DANN")
-        ax.axhline(0.0, color="grey", linestyle="--", label="zero velocity")
+            ax.plot([c["env_steps"] / 1e6 for c in curve], [c["score_norm"] for c in curve], markersize=4,
+                    label=f"seed {seed} (test score {run['score_norm']:.2f})", **style)  # fmt: skip
+        ax.axhline(1.0, color="black", linestyle=":", label="DANN (score 1)")
+        ax.axhline(0.0, color="grey", linestyle="--", label="zero velocity (score 0)")
         ax.axhline(GOALS[task], color="tab:red", linestyle="-.", linewidth=0.8, label=f"goal {GOALS[task]}")
         ax.set_title(f"{ENV_ID}, {TITLES[task]}", fontsize=9)
         ax.set_xlabel("env steps [millions]")
-        ax.legend(fontsize=7)
-    axes[0][0].set_ylabel("normalised validation return")
-    fig.tight_layout()
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    axes[0].set_ylabel("normalised validation return")
+    fig.suptitle(
+        "PPO from scratch: normalised validation return (R - R_zero) / (R_dann - R_zero) during training", fontsize=10
+    )
+    return fig
+
+
+def plot(result: dict[str, Any], path: Path) -> None:
+    """Write :func:`learnability_figure` of ``result`` as a PNG at ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_figure(path, fig, dpi=120)
-    plt.close(fig)
+    write_figure(path, learnability_figure(result), dpi=120)
 
 
 def _mm(value: float) -> str:
@@ -638,6 +646,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--doc", default="docs/learnability.md", help="the Markdown report")
     parser.add_argument("--figure", default="docs/figures/learnability.png", help="the learning-curve figure")
     parser.add_argument("--train-only", action="store_true", help="train the selected runs, write nothing else")
+    parser.add_argument("--figure-only", action="store_true", help="redraw --figure from --out's results, nothing else")
     parser.add_argument("--ablation", action="store_true", help="also train and report the diagnosis runs")
     args = parser.parse_args(argv)
     if args.steps < 1:
@@ -646,6 +655,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--test-episodes must be in [1, 1000], got {args.test_episodes}")
     if len(set(args.seeds)) != len(args.seeds) or any(not 0 <= s < 100 for s in args.seeds):
         parser.error(f"--seeds must be distinct integers in [0, 100), got {args.seeds}")
+
+    if args.figure_only:
+        plot(json.loads(Path(args.out).read_text()), Path(args.figure))
+        return 0
 
     started, load_start = time.perf_counter(), load()
     runs = Path(args.runs)
