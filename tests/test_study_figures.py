@@ -3,12 +3,16 @@ panels (clear of every axes), and a figure title, clear of the legend and the ax
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 from matplotlib.colors import to_rgba
 from test_study_analysis import _results, _study
 
-from agents.study.analysis import analyse
+from agents.study.analysis import SweepRow, analyse
 from agents.study.figures import FIGURES, draw_figures, write_figures
+from agents.study.statistics import Interval
+from pa10_gym.suites import HANDICAP_SWEEPS
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +86,35 @@ def test_write_figures_writes_every_figure(tmp_path):
     paths = write_figures(analyse(_study(), _results()), tmp_path)
     assert [p.name for p in paths] == list(FIGURES)
     assert all(p.stat().st_size > 0 for p in paths)
+
+
+def test_the_sweeps_figure_gives_every_controller_its_own_colour_and_marker_and_its_legend_beside_the_panels():
+    base = analyse(_study(), _results())
+    interval = Interval(0.5, 0.4, 0.6)
+
+    def rows(scale: float, sizes) -> list[SweepRow]:
+        return [SweepRow(size, Interval(scale * k, scale * k - 0.1, scale * k + 0.1), interval, interval, interval,
+                         0.5, 0.004) for k, size in enumerate(sizes)]  # fmt: skip
+
+    sweeps = {
+        handicap: {
+            "dann": rows(-0.2, HANDICAP_SWEEPS[handicap].sizes),
+            "zero": rows(0.0, HANDICAP_SWEEPS[handicap].sizes),
+        }
+        for handicap in ("latency", "sensor-noise")
+    }
+    fig = draw_figures(replace(base, sweeps=sweeps))["sweeps.png"]
+    _clear_of_each_other(fig)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [
+        "dann",
+        "zero",
+        "score 1: dann without handicap",
+        "score 0: zero without handicap",
+    ]
+    assert [ax.get_xlabel() for ax in fig.axes] == ["action_latency [control periods]", "sensor_noise [m and rad]"]
+    for ax in fig.axes:
+        styles = [
+            (to_rgba(line.get_color()), line.get_marker()) for line in ax.lines if line.get_label() in ("dann", "zero")
+        ]
+        assert len(styles) == 2 and styles[0][0] != styles[1][0] and styles[0][1] != styles[1][1]

@@ -99,7 +99,7 @@ def _points(analysis: StudyAnalysis, styles: Styles, value, title: str, xlabel: 
             if interval is not None:
                 style = styles[name]
                 ax.errorbar(interval.value, k, xerr=_err(interval), fmt=style["marker"], color=style["color"],
-                            capsize=3)  # fmt: skip
+                            markersize=7, capsize=3)  # fmt: skip
         ax.set_yticks(range(len(names)), names, fontsize=7)
         ax.invert_yaxis()
         if zero_line is not None:
@@ -176,7 +176,7 @@ def _return_cost(analysis: StudyAnalysis, styles: Styles):
         for name, row in analysis.rows[suite].items():
             style = styles[name]
             ax.errorbar(row.danger_time.value, row.return_mean.value, xerr=_err(row.danger_time),
-                        yerr=_err(row.return_mean), fmt=style["marker"], color=style["color"], label=name,
+                        yerr=_err(row.return_mean), fmt=style["marker"], color=style["color"], label=name, markersize=7,
                         capsize=2)  # fmt: skip
         ax.set_xlabel(f"mean {_COST.label()}")
         ax.set_ylabel(f"mean {_RETURN.label()}")
