@@ -24,7 +24,8 @@ scenarios.
 Writes ``--out`` (JSON), ``--doc`` (Markdown) and ``--figure``; every score is cached in the run
 folders (``scores.json``, keyed by the model file's SHA-256), so a second call only rescores what
 changed. ``--train-only`` trains the selected runs and writes nothing else (to train tasks or seeds
-in separate processes; the full command then scores them).
+in separate processes; the full command then scores them). ``--figure-only`` redraws ``--figure`` from
+``--out``'s results and does nothing else (no training, no scoring).
 """
 
 from __future__ import annotations
@@ -657,6 +658,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--seeds must be distinct integers in [0, 100), got {args.seeds}")
 
     if args.figure_only:
+        if not Path(args.out).is_file():
+            parser.error(f"--figure-only needs the results file --out, got {args.out!r}, which does not exist")
         plot(json.loads(Path(args.out).read_text()), Path(args.figure))
         return 0
 
