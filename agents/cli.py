@@ -136,9 +136,10 @@ def _train_options() -> dict[str, tuple[str, dict[str, Any], str]]:
         "env_id": ("--env", {"choices": pa10_gym.ENV_IDS}, f"training env id (default: {d.env_id})"),
         "total_steps": ("--total-steps", {"type": int}, f"env steps to train for (default: {d.total_steps})"),
         "seed": ("--seed", {"type": int}, f"run seed in [0, 100) (default: {d.seed})"),
-        "n_envs": ("--n-envs", {"type": int}, "parallel envs (default: 64 for ppo, 4 otherwise)"),
+        "n_envs": ("--n-envs", {"type": int}, "parallel envs (default: 64 for ppo, 4 otherwise; --trainer "
+                   "parallel: 1024 for ppo, 256 off-policy)"),
         "out": ("--out", {}, "run folder: model, config, checkpoints, logs (default: runs/AGENT; runs/ppo-scratch "
-                "without --agent)"),
+                "without --agent; runs/AGENT-parallel with --trainer parallel)"),
         "base_policy": ("--base", {}, f"residual base controller (default: {d.base_policy})"),
         "residual_scale": ("--residual-scale", {"type": float},
                            f"applied = clip(base + scale * residual) (default: {d.residual_scale})"),
@@ -156,38 +157,91 @@ def _train_options() -> dict[str, tuple[str, dict[str, Any], str]]:
     }  # fmt: skip
 
 
-def cmd_train(args: argparse.Namespace) -> int:
-    """Train an agent (see :mod:`agents.training`); options given on the command line override ``--config``."""
-    from agents.config import TrainConfig
-    from agents.training.loop import train
+#: The options of ``train`` that ``--trainer parallel`` takes (:class:`agents.parallel.config.ParallelConfig` fields).
+_PARALLEL_OPTIONS = ("env_id", "total_steps", "seed", "n_envs", "base_policy", "residual_scale", "eval_every",
+                     "eval_episodes", "checkpoint_every", "torch_threads", "training_task")  # fmt: skip
 
-    if args.resume and args.overwrite:
-        raise ConfigurationError("--resume and --overwrite exclude each other; give one")
-    given = {name: getattr(args, name) for name in _train_options()}
-    if args.no_progress_bar:
-        given["progress_bar"] = False
-    config = TrainConfig.from_options(given, agent=args.agent, config_file=args.config, resume=args.resume)
+
+def _evaluation_printer(label: str, env_id: str, total_steps: int, out: Path):
+    """A callback for every evaluation row: a line with the steps, the validation return and the time left
+    (from the steps so far); the first one after a line naming the run (not before: a refused resume stays a
+    one-line error)."""
     start = time.perf_counter()
     announced = []
 
     def evaluated(row: dict[str, float]) -> None:
-        """A line per evaluation: the steps, the validation return and the time left (from the steps so far);
-        the first one after a line naming the run (not before: a refused resume stays a one-line error)."""
         if not announced:
             announced.append(True)
-            print(f"training {config.agent or config.algo} on {config.env_id} for {config.total_steps} steps into "
-                  f"{config.out}", file=sys.stderr, flush=True)  # fmt: skip
+            print(f"training {label} on {env_id} for {total_steps} steps into {out}", file=sys.stderr, flush=True)
         steps, elapsed = int(row["timesteps"]), time.perf_counter() - start
-        left = eta(elapsed, steps, config.total_steps)
+        left = eta(elapsed, steps, total_steps)
         shown = row.get("return_mean", float("nan"))
-        print(f"train: {steps}/{config.total_steps} steps, validation return {shown:.1f}, {elapsed:.0f} s{left}",
+        print(f"train: {steps}/{total_steps} steps, validation return {shown:.1f}, {elapsed:.0f} s{left}",
               file=sys.stderr, flush=True)  # fmt: skip
 
+    return evaluated
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train an agent (see :mod:`agents.training`); options given on the command line override ``--config``."""
+    if args.resume and args.overwrite:
+        raise ConfigurationError("--resume and --overwrite exclude each other; give one")
+    given = {name: getattr(args, name) for name in _train_options()}
+    if args.trainer == "parallel":
+        return _train_parallel(args, given)
+    if args.device is not None:
+        raise ConfigurationError(f"--device is an option of --trainer parallel, got --device {args.device} with sb3")
+    from agents.config import TrainConfig
+    from agents.training.loop import train
+
+    if args.no_progress_bar:
+        given["progress_bar"] = False
+    config = TrainConfig.from_options(given, agent=args.agent, config_file=args.config, resume=args.resume)
+    evaluated = _evaluation_printer(config.agent or config.algo, config.env_id, config.total_steps, Path(config.out))
     result = train(config, resume=args.resume, overwrite=args.overwrite, on_evaluation=evaluated)
     label = f"{config.algo} ({config.mode})" + ("" if config.agent is None else f" as agent {config.agent}")
     print(
         f"trained {label} on {config.env_id}: {result.timesteps} steps in "
         f"{result.wall_time_s:.0f} s; wrote {result.model_path}, {Path(config.out) / 'config.json'}"
+    )
+    return 0
+
+
+def _train_parallel(args: argparse.Namespace, given: dict[str, Any]) -> int:
+    """``train --trainer parallel``: the massively parallel trainer (:func:`agents.parallel.train_parallel`)."""
+    from agents.parallel.config import PARALLEL_AGENTS, ParallelConfig
+    from agents.parallel.train import train_parallel
+
+    options = _train_options()
+    refused = [options[name][0] for name, value in given.items() if value is not None and name not in
+               (*_PARALLEL_OPTIONS, "out")]  # fmt: skip
+    if refused:
+        raise ConfigurationError(
+            f"--trainer parallel takes --agent for the algorithm and mode and always normalises with the floor; "
+            f"it does not take {', '.join(refused)}"
+        )
+    agent = args.agent or "ppo"
+    if agent not in PARALLEL_AGENTS:
+        raise ConfigurationError(
+            f"--agent must be one of {tuple(PARALLEL_AGENTS)} with --trainer parallel, got {agent!r}"
+        )
+    out = Path(given["out"] or f"runs/{agent}-parallel")
+    values = {name: given[name] for name in _PARALLEL_OPTIONS if given[name] is not None}
+    if args.device is not None:
+        values["device"] = args.device
+    saved = out / "parallel.json"
+    if args.config:
+        config = ParallelConfig.load(Path(args.config)).with_overrides(**values, agent=args.agent)
+    elif args.resume and saved.is_file():
+        config = ParallelConfig.load(saved).with_overrides(**values, agent=args.agent)
+    else:
+        config = ParallelConfig(agent=agent, **values)
+    evaluated = _evaluation_printer(f"{config.agent} (parallel, {config.n_envs} envs)", config.env_id,
+                                    config.total_steps, out)  # fmt: skip
+    result = train_parallel(config, out, resume=args.resume, overwrite=args.overwrite, on_evaluation=evaluated)
+    print(
+        f"trained {config.agent} with the parallel trainer ({config.n_envs} envs) on {config.env_id}: "
+        f"{result.timesteps} steps in {result.wall_time_s:.0f} s; wrote {result.model_path}, {saved}"
     )
     return 0
 
@@ -344,9 +398,26 @@ def _add_train(sub) -> None:
         "the defaults shown. The run folder gets the model, config.json, observation statistics, checkpoints,\n"
         "evaluations.csv (validation returns), training.json and tensorboard logs.",
     )
-    p.add_argument("--config", default=None, help="a config.json of an earlier run; other options override it")
+    p.add_argument(
+        "--trainer",
+        choices=("sb3", "parallel"),
+        default="sb3",
+        help="sb3: stable-baselines3 on gymnasium vector envs, every agent; parallel: thousands of batched envs, "
+        "ppo, ppo-residual, sac, td3 and sac-residual (agents.parallel; default: sb3)",
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        help="a config.json (sb3) or parallel.json (parallel) of an earlier run; other options override it",
+    )
     p.add_argument(
         "--agent", choices=AGENT_NAMES, default=None, help="agent name (default: the one --algo/--mode spell, ppo)"
+    )
+    p.add_argument(
+        "--device",
+        choices=("auto", "cpu", "cuda"),
+        default=None,
+        help="torch device of --trainer parallel (default: auto, CUDA when present)",
     )
     for name, (flag, keywords, text) in _train_options().items():
         p.add_argument(flag, dest=name, default=None, help=text, **keywords)
