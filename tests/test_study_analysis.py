@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from agents.config import VALIDATION_SEED
-from agents.study.analysis import analyse, study_json
+from agents.study.analysis import FLAT_CHANGE, Curve, analyse, curve_flatness, study_json
 from agents.study.config import StudyConfig, StudyPolicy, TrainingDistribution
 from agents.study.document import code, code_block, document, suite_paragraph, text
 
@@ -189,3 +189,33 @@ def test_escaping_helpers():
     assert text("a*b_c<d>&\nnext") == "a\\*b\\_c&lt;d&gt;&amp; next"
     assert code("x`y") == "``x`y``" and code("`x") == "`` `x ``"
     assert code_block("a ``` b").startswith("````\n")
+
+
+def _curve(timesteps, score) -> Curve:
+    score = None if score is None else np.asarray(score, dtype=float)
+    returns = np.zeros((1 if score is None else score.shape[0], len(timesteps)))
+    return Curve("p", "validation:mixed:sb3", np.asarray(timesteps, float), returns, returns, score, 1.0, 0.0)
+
+
+def test_a_curve_is_flat_rising_or_falling_by_its_change_over_the_last_half_of_its_budget():
+    steps = [250, 500, 750, 1000]
+    # two seeds; from the evaluation at 500 (half of 1000) to the last one
+    flat = curve_flatness(_curve(steps, [[0.0, 0.50, 0.9, 0.52], [0.0, 0.60, 0.1, 0.64]]))
+    assert (flat.start_steps, flat.end_steps) == (500, 1000) and flat.change == pytest.approx(0.03)
+    assert flat.verdict == "flat" and abs(flat.change) < FLAT_CHANGE
+    assert curve_flatness(_curve(steps, [[0.0, 0.2, 0.3, 0.4]])).verdict == "rising"
+    falling = curve_flatness(_curve(steps, [[0.0, 0.5, 0.3, 0.2]]))
+    assert falling.verdict == "falling" and falling.change == pytest.approx(-0.3)
+    # no evaluation at or before half the budget: the first one is the start
+    early = curve_flatness(_curve([600, 1000], [[0.1, 0.3]]))
+    assert early.start_steps == 600 and early.change == pytest.approx(0.2)
+    assert curve_flatness(_curve([1000], [[0.5]])) is None
+    assert curve_flatness(_curve(steps, None)) is None
+
+
+def test_the_budget_table_and_study_json_say_how_each_learning_curve_ends(analysis):
+    # ppo-residual's validation scores go from 0.80 / 0.76 at 500 steps to 1.02 / 1.02 at 1000: +0.24, rising
+    agent = study_json(analysis)["agents"]["ppo-residual"]
+    assert agent["curve_change_last_half"] == pytest.approx(0.24) and agent["curve_verdict"] == "rising"
+    assert agent["curve_compared_steps"] == [500, 1000]
+    assert "+0.240 (rising; 500 -> 1,000)" in document(analysis, "pa10-gym study --config s.toml", {}, 3.0)

@@ -44,14 +44,17 @@ from pa10_gym.errors import ConfigurationError
 from pa10_gym.suites import HANDICAP_SWEEPS
 
 __all__ = [
+    "FLAT_CHANGE",
     "PROFILE_POINTS",
     "Budget",
     "Curve",
+    "Flatness",
     "Parity",
     "StudyAnalysis",
     "SuiteRow",
     "SweepRow",
     "analyse",
+    "curve_flatness",
     "study_json",
 ]
 
@@ -160,6 +163,41 @@ class Curve:
     reference_level: float | None
     anchor_level: float | None
     env: dict[str, Any] = field(default_factory=dict)
+
+
+#: A learning curve has flattened at its budget when the mean normalised validation score of its seeds
+#: changed by less than this over the last half of the budget (:func:`curve_flatness`).
+FLAT_CHANGE = 0.05
+
+
+@dataclass(frozen=True)
+class Flatness:
+    """How a learning curve ends: the change of its normalised validation score over the last half of the budget.
+
+    Attributes:
+        start_steps: env steps of the last evaluation at or before half the final one (the first
+            evaluation if none is).
+        end_steps: env steps of the final evaluation.
+        change: mean over seeds of ``score(end) - score(start)`` [normalised score].
+        verdict: ``"flat"`` (``|change| < FLAT_CHANGE``), ``"rising"`` or ``"falling"`` (a defect to diagnose).
+    """
+
+    start_steps: float
+    end_steps: float
+    change: float
+    verdict: str
+
+
+def curve_flatness(curve: Curve) -> Flatness | None:
+    """Whether ``curve`` has flattened at its budget (see :data:`FLAT_CHANGE`); ``None`` without a normalised
+    score or with fewer than two evaluations."""
+    if curve.score is None or len(curve.timesteps) < 2:
+        return None
+    before = np.flatnonzero(curve.timesteps <= curve.timesteps[-1] / 2 + 1e-9)
+    start = int(before[-1]) if len(before) else 0
+    change = float(np.mean(curve.score[:, -1] - curve.score[:, start]))
+    verdict = "flat" if abs(change) < FLAT_CHANGE else ("rising" if change > 0 else "falling")
+    return Flatness(float(curve.timesteps[start]), float(curve.timesteps[-1]), change, verdict)
 
 
 @dataclass(frozen=True)
@@ -570,6 +608,14 @@ def study_json(analysis: StudyAnalysis) -> dict[str, Any]:
                 "trainer_wall_s": list(budget.trainer_wall_s),
                 "interrupted_attempts": budget.interrupted,
             }
+            curve = analysis.curves.get(policy.name)
+            flat = curve_flatness(curve) if curve is not None else None
+            if flat is not None:
+                entry |= {
+                    "curve_change_last_half": flat.change,
+                    "curve_compared_steps": [flat.start_steps, flat.end_steps],
+                    "curve_verdict": flat.verdict,
+                }
         entry |= {"tuning_trials": policy.tuning_trials, "tuning_steps_per_trial": policy.tuning_steps}
         agents[policy.name] = entry
     parity = {name: {"steps": p.steps, "wall_s": p.wall_s, "policies": p.rows} for name, p in analysis.parity.items()}

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from agents.agent_names import AGENTS
-from agents.study.analysis import StudyAnalysis, SuiteRow
+from agents.study.analysis import FLAT_CHANGE, StudyAnalysis, SuiteRow, curve_flatness
 from agents.study.statistics import Interval
 from pa10_gym.scoring import METRICS
 from pa10_gym.suites import HANDICAP_SWEEPS
@@ -220,10 +220,18 @@ def _suite_table(analysis: StudyAnalysis, suite: str) -> str:
 def _budget_table(analysis: StudyAnalysis) -> str:
     lines = [
         "| policy | agent | trained on | trainer | seeds | env steps per seed | training wall per seed (every "
-        "attempt) | the trainer's account | interrupted attempts | tuning (trials x env steps) | budget note |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "attempt) | the trainer's account | interrupted attempts | learning curve over the last half | tuning "
+        "(trials x env steps) | budget note |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, b in analysis.budgets.items():
+        curve = analysis.curves.get(name)
+        flat = curve_flatness(curve) if curve is not None else None
+        shape = (
+            f"{flat.change:+.3f} ({flat.verdict}; {_steps(flat.start_steps)} -> {_steps(flat.end_steps)})"
+            if flat is not None
+            else "-"
+        )
         tuning = f"{b.tuning_trials} x {_steps(b.tuning_steps)}" if b.tuning_trials else "none"
         if b.tuned:
             tuning += f" ({text(b.tuned)})"
@@ -231,12 +239,12 @@ def _budget_table(analysis: StudyAnalysis) -> str:
             f"| {code(name)} | {code(b.agent)} | {code(b.distribution)} | {code(b.trainer)} | "
             f"{', '.join(str(s) for s in b.seeds)} | {_steps(np.mean(b.timesteps))} | "
             f"{_minutes(float(np.mean(b.wall_s)))} | {_minutes(float(np.mean(b.trainer_wall_s)))} | "
-            f"{b.interrupted} | {tuning} | {text(b.note) if b.note else '-'} |"
+            f"{b.interrupted} | {shape} | {tuning} | {text(b.note) if b.note else '-'} |"
         )
     controllers = [p for p in analysis.config.policies if not p.learned and p.tuning_trials]
     for p in controllers:
         lines.append(
-            f"| {code(p.name)} | (controller) | - | - | - | - | - | - | - | {p.tuning_trials} x "
+            f"| {code(p.name)} | (controller) | - | - | - | - | - | - | - | - | {p.tuning_trials} x "
             f"{_steps(p.tuning_steps)} ({text(p.tuned)}) | - |"
         )
     return "\n".join(lines) + "\n"
@@ -378,7 +386,8 @@ def document(analysis: StudyAnalysis, command: str, figures: dict[str, str], wal
         + (" (placeholders: these numbers are not the study's)" if config.budgets != "final" else "")
         + ".",
         f"- Source hash {', '.join(code(c) for c in analysis.codes)} (every `.py` file of `pa10_gym`, `baselines` "
-        f"and `agents` but the study's package and the command line; part of every trial's key); git commit of "
+        f"and `agents` but those that only read or draw results, `agents.study.trials.PRESENTATION`; part of "
+        f"every trial's key); git commit of "
         f"the trials: {commits}.",
         f"- Machine: {', '.join(text(m) for m in prov.get('machines', []))} (host "
         f"{', '.join(code(h) for h in prov.get('hosts', []))}); load average (1 min) at the trials' starts and "
@@ -392,6 +401,10 @@ def document(analysis: StudyAnalysis, command: str, figures: dict[str, str], wal
         *(suite_paragraph(analysis, suite) + "\n" for suite, _ in config.suites),
         *_setup(analysis),
         "## Training budgets\n",
+        "The learning-curve column is the change of the mean normalised validation score (over seeds, on the "
+        "training distribution's validation scenarios) from the last evaluation at or before half the budget to "
+        f"the last one: a curve is flat when the change is below {FLAT_CHANGE} in size, rising or falling "
+        "otherwise (a falling curve is a defect to diagnose, not a result).\n",
         _budget_table(analysis),
         "## Budget parity\n",
         *_parity_section(analysis),
