@@ -10,7 +10,15 @@ import numpy as np
 
 from pa10_gym.scoring import EpisodeRecord
 
-__all__ = ["MAX_RUN_STYLES", "marks_along", "new_figure", "plot_timeseries", "run_styles", "timeseries_figure"]
+__all__ = [
+    "MAX_RUN_STYLES",
+    "legend_beside",
+    "marks_along",
+    "new_figure",
+    "plot_timeseries",
+    "run_styles",
+    "timeseries_figure",
+]
 
 #: Markers of :func:`run_styles` (13, coprime with the 20 colours).
 _MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "*", "h", "p", "d")
@@ -68,6 +76,27 @@ def marks_along(run: int, length: int, marks: int = 12) -> tuple[int, int]:
     """
     every = max(1, length // marks)
     return int(run * every * 0.6180339887) % every, every
+
+
+def legend_beside(fig, *axes, loc: str = "outside right center", fontsize: float = 8, ncol: int = 1) -> None:
+    """One figure legend of every labelled artist of ``axes`` (each label once), outside the axes.
+
+    Args:
+        fig: a figure with the constrained layout (:func:`new_figure`), which makes room for an
+            ``"outside ..."`` legend.
+        axes: the axes whose labelled artists the legend lists, in order.
+        loc: where the legend goes (``"outside right center"``: beside the axes, level with their middle).
+        fontsize: its font size [pt].
+        ncol: its columns.
+    """
+    handles, labels = [], []
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
+    if handles:
+        fig.legend(handles, labels, loc=loc, fontsize=fontsize, ncol=ncol)
 
 
 def new_figure(width: float, height: float):

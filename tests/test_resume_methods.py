@@ -10,16 +10,14 @@ times aside) and, for imitation, every epoch's loss.
 from __future__ import annotations
 
 import csv
-import io
 import json
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+from model_tensors import assert_same_model
 
 import agents.methods.imitation as imitation
 import agents.training.loop as loop
@@ -74,35 +72,8 @@ def _rows(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k != "wall_time_s"} for row in csv.DictReader(handle)]
 
 
-def _tensors(model: Path) -> dict[str, torch.Tensor]:
-    """Every tensor of a model zip's ``.pth`` entries (weights and optimiser states), by name."""
-    flat: dict[str, torch.Tensor] = {}
-
-    def walk(prefix: str, value) -> None:
-        if isinstance(value, dict):
-            for key, item in value.items():
-                walk(f"{prefix}/{key}", item)
-        elif isinstance(value, (list, tuple)):
-            for key, item in enumerate(value):
-                walk(f"{prefix}/{key}", item)
-        else:
-            flat[prefix] = value
-
-    with zipfile.ZipFile(model) as archive:
-        for name in archive.namelist():
-            if name.endswith(".pth"):
-                walk(name, torch.load(io.BytesIO(archive.read(name)), weights_only=True))
-    return flat
-
-
 def _assert_same_run(resumed: Path, whole: Path) -> None:
-    ours, theirs = _tensors(resumed / "model.zip"), _tensors(whole / "model.zip")
-    assert ours.keys() == theirs.keys() and ours
-    for name, value in theirs.items():
-        if isinstance(value, torch.Tensor):
-            assert torch.equal(ours[name], value), name  # bitwise
-        else:
-            assert ours[name] == value, name
+    assert_same_model(resumed / "model.zip", whole / "model.zip")
     a, b = (np.load(p / "model.obs_norm.npz") for p in (resumed, whole))
     assert all(np.array_equal(a[k], b[k]) for k in b.files)
     assert _rows(resumed) == _rows(whole)

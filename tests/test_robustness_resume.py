@@ -11,19 +11,17 @@ Python, the action space that draws the warm-up actions of SAC/TD3).
 from __future__ import annotations
 
 import csv
-import io
 import json
 import signal
 import subprocess
 import sys
 import time
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+from model_tensors import assert_same_model
 
 from agents.config import TrainConfig
 from agents.models.normalizer import ObservationNormalizer
@@ -72,29 +70,6 @@ def _without_wall_time(rows: list[dict[str, str]]) -> list[dict[str, str]]:
     return [{k: v for k, v in row.items() if k != "wall_time_s"} for row in rows]
 
 
-def _tensors(model: Path) -> dict[str, torch.Tensor]:
-    """Every tensor of a model zip (weights and optimiser states), flattened by name."""
-    flat = {}
-    with zipfile.ZipFile(model) as archive:
-        for name in archive.namelist():
-            if name.endswith(".pth"):
-                _flatten(name, torch.load(io.BytesIO(archive.read(name)), weights_only=True), flat)
-    return flat
-
-
-def _flatten(prefix: str, value, flat: dict) -> None:
-    if isinstance(value, torch.Tensor):
-        flat[prefix] = value
-    elif isinstance(value, dict):
-        for key, item in value.items():
-            _flatten(f"{prefix}/{key}", item, flat)
-    elif isinstance(value, (list, tuple)):
-        for key, item in enumerate(value):
-            _flatten(f"{prefix}/{key}", item, flat)
-    else:
-        flat[prefix] = value
-
-
 def _kill_when(config: Path, ready: Callable[[], bool]) -> None:
     """Start training ``config`` (resuming if it has a run), SIGKILL it once ``ready()``."""
     out = Path(TrainConfig.load(config).out)
@@ -126,13 +101,7 @@ def _assert_same_run(killed: Path, whole: Path, total: int = TOTAL) -> None:
     assert record["timesteps"] == reference["timesteps"] == total
     assert record["updates"] == reference["updates"] > 0
     assert _without_wall_time(_rows(killed)) == _without_wall_time(_rows(whole))  # same rows, no duplicates
-    ours, theirs = _tensors(killed / "model.zip"), _tensors(whole / "model.zip")
-    assert ours.keys() == theirs.keys()
-    for name, value in theirs.items():
-        if isinstance(value, torch.Tensor):
-            assert torch.equal(ours[name], value), name  # bitwise
-        else:
-            assert ours[name] == value, name
+    assert_same_model(killed / "model.zip", whole / "model.zip")
     a, b = (ObservationNormalizer.load(p / "model.obs_norm.npz") for p in (killed, whole))
     assert np.array_equal(a.mean, b.mean) and np.array_equal(a.var, b.var) and a.count == b.count
     assert read_manifest(killed)["status"] == "complete"

@@ -19,7 +19,7 @@ from typing import Any
 
 from agents.study.analysis import StudyAnalysis
 from pa10_gym.files import write_figure
-from pa10_gym.plotting import new_figure, run_styles
+from pa10_gym.plotting import legend_beside, new_figure, run_styles
 from pa10_gym.scoring import METRICS
 from pa10_gym.suites import HANDICAP_SWEEPS
 
@@ -58,17 +58,11 @@ def _grid(n: int, width: float = 4.8, height: float = 3.8, columns: int = _COLUM
     return fig, flat[:n]
 
 
-def _legend_beside(fig, axes) -> None:
-    """One legend of every labelled artist of ``axes`` (each label once), to the right of the panels, so
-    that it covers no data."""
-    handles, labels = [], []
-    for ax in axes:
-        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
-            if label not in labels:
-                handles.append(handle)
-                labels.append(label)
-    if handles:
-        fig.legend(handles, labels, loc="outside right center", fontsize=7)
+def _finish(fig, axes, title: str):
+    """``fig`` with ``title`` above its panels (:func:`_title`) and one legend of ``axes`` beside them."""
+    _title(fig, title)
+    legend_beside(fig, *axes, fontsize=7)
+    return fig
 
 
 def _title(fig, text: str, fontsize: float = 10) -> None:
@@ -87,6 +81,7 @@ def _per_suite(analysis: StudyAnalysis, draw, height: float = 3.8):
     fig, axes = _grid(len(suites), height=height)
     for ax, suite in zip(axes, suites, strict=True):
         draw(ax, suite)
+        ax.set_title(f"suite {suite}", fontsize=9)
         ax.grid(alpha=0.3)
     return fig, axes
 
@@ -105,7 +100,6 @@ def _points(analysis: StudyAnalysis, styles: Styles, value, title: str, xlabel: 
         if zero_line is not None:
             ax.axvline(zero_line, color="black", linewidth=0.8, linestyle="--")
         ax.set_xlabel(xlabel, fontsize=8)
-        ax.set_title(f"suite {suite}", fontsize=9)
 
     longest = max(len(rows) for rows in analysis.rows.values())
     fig = _per_suite(analysis, draw, height=0.3 * longest + 1.5)[0]
@@ -124,16 +118,12 @@ def _profiles(analysis: StudyAnalysis, styles: Styles):
             ax.fill_between(taus, band[0], band[1], color=style["color"], alpha=0.2)
         ax.set_xlabel(f"{_RETURN.title} threshold tau")
         ax.set_ylabel(f"fraction of episodes with {_RETURN.title} > tau")
-        ax.set_title(f"suite {suite}", fontsize=9)
 
-    fig, axes = _per_suite(analysis, draw)
-    _title(
-        fig,
+    return _finish(
+        *_per_suite(analysis, draw),
         f"Performance profiles: fraction of episodes whose {_RETURN.title} exceeds tau, with its 95 % bootstrap "
         "band (learned policies solid, controllers dashed)",
     )
-    _legend_beside(fig, axes)
-    return fig
 
 
 def _curves(analysis: StudyAnalysis, styles: Styles):
@@ -162,13 +152,12 @@ def _curves(analysis: StudyAnalysis, styles: Styles):
     if not groups:
         for ax in axes:
             ax.set_title("no learning curves")
-    _title(
+    return _finish(
         fig,
+        axes,
         f"Learning curves: mean validation {_RETURN.title} over the seeds (band: lowest to highest seed) against "
         "env steps (left) and training wall time (right)",
     )
-    _legend_beside(fig, axes)
-    return fig
 
 
 def _return_cost(analysis: StudyAnalysis, styles: Styles):
@@ -180,14 +169,11 @@ def _return_cost(analysis: StudyAnalysis, styles: Styles):
                         capsize=2)  # fmt: skip
         ax.set_xlabel(f"mean {_COST.label()}")
         ax.set_ylabel(f"mean {_RETURN.label()}")
-        ax.set_title(f"suite {suite}", fontsize=9)
 
-    fig, axes = _per_suite(analysis, draw)
-    _title(
-        fig, f"Mean episode {_RETURN.title} against mean {_COST.label()} per episode, both with their 95 % intervals"
+    return _finish(
+        *_per_suite(analysis, draw),
+        f"Mean episode {_RETURN.title} against mean {_COST.label()} per episode, both with their 95 % intervals",
     )
-    _legend_beside(fig, axes)
-    return fig
 
 
 def _sweeps(analysis: StudyAnalysis, styles: Styles):
@@ -209,13 +195,12 @@ def _sweeps(analysis: StudyAnalysis, styles: Styles):
         ax.grid(alpha=0.3)
     if not handicaps:
         axes[0].set_title("no handicap sweeps")
-    _title(
+    return _finish(
         fig,
+        axes,
         f"Handicap sweeps: normalised score (mean {_RETURN.title} - {anchor}'s) / ({reference}'s - {anchor}'s) "
         "against the handicap's size",
     )
-    _legend_beside(fig, axes)
-    return fig
 
 
 def draw_figures(analysis: StudyAnalysis) -> dict[str, Any]:

@@ -15,7 +15,7 @@ import numpy as np
 
 from baselines.reproduction.scenario_runs import ScenarioRun
 from pa10_gym.files import write_figure
-from pa10_gym.plotting import marks_along, new_figure, run_styles
+from pa10_gym.plotting import legend_beside, marks_along, new_figure, run_styles
 from pa10_gym.robot import PA10_7C
 from pa10_gym.tasks import PaperTask
 
@@ -81,7 +81,7 @@ def motion_figure(run: ScenarioRun, d_t: float):
     ax.set_box_aspect((1, 1, 1.4))
     ax.view_init(20, 40)
     fig.suptitle("Fig. 2: motion of the PA10 tracking the circle, positions in m\n(DANN eq. 11, ODE)")
-    _legend_beside(fig, ax, loc="outside lower center", ncol=2)
+    legend_beside(fig, ax, loc="outside lower center", ncol=2)
     return fig
 
 
@@ -93,18 +93,6 @@ def _styled(ax, n: int, count: int, t: np.ndarray, values: np.ndarray, label: st
     """Plot the ``n``-th of ``count`` lines of ``ax`` in its own colour, marker and line style."""
     style = run_styles(count)[n]
     ax.plot(t, values, label=label, markersize=4, linewidth=1.2, markevery=marks_along(n, len(t)), **style)
-
-
-def _legend_beside(fig, *axes, loc: str = "outside right center", fontsize: float = 8, ncol: int = 1) -> None:
-    """One legend of every labelled line of ``axes`` (each label once), to the right of the axes: outside
-    the data, level with their middle, below the title."""
-    handles, labels = [], []
-    for ax in axes:
-        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
-            if label not in labels:
-                handles.append(handle)
-                labels.append(label)
-    fig.legend(handles, labels, loc=loc, fontsize=fontsize, ncol=ncol)
 
 
 def _danger_line(ax, d_t: float) -> None:
@@ -122,7 +110,7 @@ def error_figure(run: ScenarioRun):
     ax.set_ylabel("error (mm)")
     fig.suptitle("Fig. 3: end-effector position error, desired minus actual, per coordinate\n(DANN eq. 11, ODE)")
     ax.grid(alpha=0.3)
-    _legend_beside(fig, ax)
+    legend_beside(fig, ax)
     return fig
 
 
@@ -141,7 +129,7 @@ def distance_figure(run: ScenarioRun, link: int, number: int, d_t: float):
     )
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    _legend_beside(fig, ax)
+    legend_beside(fig, ax)
     return fig
 
 
@@ -160,7 +148,7 @@ def without_figure(runs: Runs, d_t: float):
         "Fig. 7: distance d from link 2 to obstacle 2, with and without obstacle avoidance\n(DANN eq. 11, ODE)"
     )
     ax.grid(alpha=0.3)
-    _legend_beside(fig, ax)
+    legend_beside(fig, ax)
     return fig
 
 
@@ -203,7 +191,7 @@ def controllers_figure(runs: Runs, d_t: float):
     )
     for a in (ax_d, ax_e):
         a.grid(alpha=0.3)
-    _legend_beside(fig, ax_d, fontsize=7)
+    legend_beside(fig, ax_d, fontsize=7)
     return fig
 
 
@@ -241,7 +229,7 @@ def joint_series_figure(runs: Runs, velocity: bool):
         ax.tick_params(labelbottom=True)
     what = "velocities" if velocity else "angles"
     fig.suptitle(f"Joint {what} {symbol} ({unit}) with their limits, ODE, no position limits enforced")
-    _legend_beside(fig, axes[0])
+    legend_beside(fig, axes[0])
     return fig
 
 
@@ -268,7 +256,7 @@ def optimality_figure(metrics: dict[str, Any]):
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("Distance of the network's joint velocity u to the exact optimum x* of eq. (9), ODE")
-    _legend_beside(fig, *axes)
+    legend_beside(fig, *axes)
     return fig
 
 
@@ -301,7 +289,7 @@ def slow_mode_figure(metrics: dict[str, Any]):
     )
     for ax in (ax_l, ax_t):
         ax.grid(alpha=0.3, which="both")
-    _legend_beside(fig, ax_l, ax_t)
+    legend_beside(fig, ax_l, ax_t)
     return fig
 
 
@@ -343,7 +331,7 @@ def gamma_sweep_figure(metrics: dict[str, Any]):
     )
     for ax in (ax_p, ax_s):
         ax.grid(alpha=0.3)
-    _legend_beside(fig, ax_p, ax_s, loc="outside lower center", fontsize=7, ncol=3)
+    legend_beside(fig, ax_p, ax_s, loc="outside lower center", fontsize=7, ncol=3)
     return fig
 
 
