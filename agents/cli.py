@@ -220,22 +220,20 @@ def _train_parallel(args: argparse.Namespace, given: dict[str, Any]) -> int:
             f"--trainer parallel takes --agent for the algorithm and mode and always normalises with the floor; "
             f"it does not take {', '.join(refused)}"
         )
-    agent = args.agent or "ppo"
-    if agent not in PARALLEL_AGENTS:
+    if args.agent is not None and args.agent not in PARALLEL_AGENTS:
         raise ConfigurationError(
-            f"--agent must be one of {tuple(PARALLEL_AGENTS)} with --trainer parallel, got {agent!r}"
+            f"--agent must be one of {tuple(PARALLEL_AGENTS)} with --trainer parallel, got {args.agent!r}"
         )
-    out = Path(given["out"] or f"runs/{agent}-parallel")
     values = {name: given[name] for name in _PARALLEL_OPTIONS if given[name] is not None}
     if args.device is not None:
         values["device"] = args.device
+    base = ParallelConfig.load(Path(args.config)) if args.config else None
+    agent = args.agent or (base.agent if base is not None else "ppo")
+    out = Path(given["out"] or f"runs/{agent}-parallel")  # the default folder names the run's own agent
     saved = out / "parallel.json"
-    if args.config:
-        config = ParallelConfig.load(Path(args.config)).with_overrides(**values, agent=args.agent)
-    elif args.resume and saved.is_file():
-        config = ParallelConfig.load(saved).with_overrides(**values, agent=args.agent)
-    else:
-        config = ParallelConfig(agent=agent, **values)
+    if base is None and args.resume and saved.is_file():
+        base = ParallelConfig.load(saved)
+    config = ParallelConfig(agent=agent, **values) if base is None else base.with_overrides(**values, agent=args.agent)
     evaluated = _evaluation_printer(f"{config.agent} (parallel, {config.n_envs} envs)", config.env_id,
                                     config.total_steps, out)  # fmt: skip
     result = train_parallel(config, out, resume=args.resume, overwrite=args.overwrite, on_evaluation=evaluated)

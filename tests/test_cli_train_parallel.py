@@ -69,3 +69,16 @@ def test_train_parallel_refuses_what_it_does_not_take_in_one_line(tmp_path, caps
 def test_device_is_an_option_of_the_parallel_trainer_only(tmp_path, capsys):
     err = _one_line_error(capsys, ["train", "--device", "cpu", "--out", str(tmp_path / "r")])
     assert "--device is an option of --trainer parallel" in err
+
+
+def test_a_parallel_json_given_as_config_names_the_default_run_folder_after_its_own_agent(tmp_path, monkeypatch):
+    from agents.parallel.config import ParallelConfig
+
+    config = ParallelConfig(agent="sac", env_id="PA10AvoidRandom-v2", total_steps=256, n_envs=8,
+                            hyperparameters={"learning_starts": 64}, eval_every=0, eval_episodes=1)  # fmt: skip
+    config.save(tmp_path / "c.json")
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", "--trainer", "parallel", "--config", "c.json"]) == 0
+    saved = json.loads((tmp_path / "runs" / "sac-parallel" / "parallel.json").read_text())
+    assert saved["agent"] == "sac" and saved["total_steps"] == 256
+    assert not (tmp_path / "runs" / "ppo-parallel").exists()
