@@ -202,7 +202,7 @@ def run_episode(
             frames.append(env.render())
 
     horizon, worst = _horizon(env)
-    record = _record(infos, actions, rewards, compute, bool(terminated), bool(truncated), env, horizon, worst)
+    record = _record(_columns(infos), actions, rewards, compute, bool(terminated), bool(truncated), env, horizon, worst)
     return record, frames
 
 
@@ -216,37 +216,57 @@ def _horizon(env: Any) -> tuple[int | None, float]:
     return horizon, scene.diagonal
 
 
+#: Info entries of every row (reset and steps) that a record keeps, with their dtypes.
+_STATE_KEYS = {
+    "time": float,
+    "q": float,
+    "ee_position": float,
+    "target_position": float,
+    "tracking_error": float,
+    "clearance": float,
+    "cost": float,
+    "collision": bool,
+    "joint_limit_hit": bool,
+}
+#: Info entries of the steps only (none at the reset), with their dtypes.
+_STEP_KEYS = {**{f"reward_{k}": float for k in REWARD_TERMS}, "action_clipped": int}
+
+
+def _columns(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """The entries a record keeps, each stacked over time, from the reset info and the steps' infos."""
+    columns = {key: np.array([inf[key] for inf in infos], dtype=dtype) for key, dtype in _STATE_KEYS.items()}
+    columns.update({key: np.array([inf[key] for inf in infos[1:]], dtype=dtype) for key, dtype in _STEP_KEYS.items()})
+    return columns
+
+
 def _record(
-    infos: list[dict[str, Any]],
-    actions: list[np.ndarray],
-    rewards: list[float],
-    compute: list[float],
+    columns: dict[str, np.ndarray],
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    compute: np.ndarray,
     terminated: bool,
     truncated: bool,
     env: Any,
     horizon: int | None,
     worst_tracking_error: float,
 ) -> EpisodeRecord:
-    """An :class:`EpisodeRecord` from the reset info and the steps' infos, actions and rewards."""
-
-    def col(key: str, dtype=float) -> np.ndarray:
-        return np.array([inf[key] for inf in infos], dtype=dtype)
-
+    """An :class:`EpisodeRecord` from the stacked info entries (:func:`_columns`) and the steps' actions,
+    rewards and compute times (``T`` rows each)."""
     return EpisodeRecord(
-        time=col("time"),
-        q=col("q"),
-        ee_position=col("ee_position"),
-        target_position=col("target_position"),
-        tracking_error=col("tracking_error"),
-        clearance=col("clearance"),
-        actions=np.array(actions, dtype=float).reshape(len(actions), -1),
-        rewards=np.array(rewards, dtype=float),
-        reward_terms={k: np.array([inf[f"reward_{k}"] for inf in infos[1:]], dtype=float) for k in REWARD_TERMS},
-        cost=col("cost"),
-        collision=col("collision", bool),
-        joint_limit_hit=col("joint_limit_hit", bool),
-        action_clipped=np.array([inf["action_clipped"] for inf in infos[1:]], dtype=int),
-        compute_time=np.array(compute, dtype=float),
+        time=columns["time"],
+        q=columns["q"],
+        ee_position=columns["ee_position"],
+        target_position=columns["target_position"],
+        tracking_error=columns["tracking_error"],
+        clearance=columns["clearance"],
+        actions=np.asarray(actions, dtype=float).reshape(len(actions), -1),
+        rewards=np.asarray(rewards, dtype=float),
+        reward_terms={k: columns[f"reward_{k}"] for k in REWARD_TERMS},
+        cost=columns["cost"],
+        collision=columns["collision"],
+        joint_limit_hit=columns["joint_limit_hit"],
+        action_clipped=columns["action_clipped"],
+        compute_time=np.asarray(compute, dtype=float),
         terminated=terminated,
         truncated=truncated,
         dt=float(getattr(env, "unwrapped", env).dt),
@@ -260,7 +280,8 @@ def run_vector_episodes(vector_env: Any, policy: PredictPolicy, seeds: list[int]
 
     Gives the same records as :func:`run_episode` on single envs with the same seeds (for a
     policy whose actions do not depend on the batch), at the cost of one batched ``predict``
-    per step; the policy's compute time is split evenly over the envs.
+    per step; the policy's compute time is split evenly over the envs. The batch's info entries
+    are stacked once per step and cut per env when the batch is done.
 
     Args:
         vector_env: a :class:`~pa10_gym.vector_env.PA10AvoidVectorEnv` (or ``gym.make_vec`` of one)
@@ -275,10 +296,9 @@ def run_vector_episodes(vector_env: Any, policy: PredictPolicy, seeds: list[int]
     _, worst = _horizon(vector_env)
     scenarios = vector_env.unwrapped.scenarios
     horizons = [round(float(sc.trajectory.duration) / float(vector_env.unwrapped.dt)) for sc in scenarios]
-    infos: list[list[dict[str, Any]]] = [[_row(info, i)] for i in range(n)]
-    actions: list[list[np.ndarray]] = [[] for _ in range(n)]
-    rewards: list[list[float]] = [[] for _ in range(n)]
-    compute: list[list[float]] = [[] for _ in range(n)]
+    states = {key: [np.array(info[key], dtype=dtype)] for key, dtype in _STATE_KEYS.items()}
+    steps: dict[str, list[np.ndarray]] = {key: [] for key in (*_STEP_KEYS, "action", "reward", "compute")}
+    length = np.zeros(n, dtype=int)  # steps of each env's first episode, final once it ended
     ended = np.zeros(n, dtype=bool)
     flags = [(False, False)] * n
     state, episode_start = None, np.ones(n, dtype=bool)
@@ -288,28 +308,37 @@ def run_vector_episodes(vector_env: Any, policy: PredictPolicy, seeds: list[int]
         share = (time.perf_counter() - t0) / n
         episode_start = np.zeros(n, dtype=bool)
         obs, reward, terminated, truncated, info = vector_env.step(action)
-        for i in np.flatnonzero(~ended):
-            actions[i].append(np.asarray(action[i], dtype=float))
-            rewards[i].append(float(reward[i]))
-            compute[i].append(share)
-            infos[i].append(_row(info, i))
-            if terminated[i] or truncated[i]:
-                ended[i] = True
-                flags[i] = (bool(terminated[i]), bool(truncated[i]))
-    return [
-        _record(infos[i], actions[i], rewards[i], compute[i], *flags[i], vector_env, horizons[i], worst)
-        for i in range(n)
-    ]
-
-
-def _row(info: dict[str, np.ndarray], i: int) -> dict[str, Any]:
-    """Env ``i``'s entries of a vector info (masks dropped), scalars as Python numbers."""
-    out = {}
-    for key, value in info.items():
-        if not key.startswith("_"):
-            entry = value[i]
-            out[key] = entry.item() if np.ndim(entry) == 0 else entry
-    return out
+        for key, dtype in _STATE_KEYS.items():
+            states[key].append(np.array(info[key], dtype=dtype))
+        for key, dtype in _STEP_KEYS.items():
+            steps[key].append(np.array(info[key], dtype=dtype))
+        steps["action"].append(np.array(action, dtype=float).reshape(n, -1))
+        steps["reward"].append(np.array(reward, dtype=float))
+        steps["compute"].append(np.full(n, share))
+        length[~ended] += 1
+        for i in np.flatnonzero(~ended & (np.asarray(terminated) | np.asarray(truncated))):
+            ended[i] = True
+            flags[i] = (bool(terminated[i]), bool(truncated[i]))
+    state_series = {key: np.stack(rows, axis=1) for key, rows in states.items()}  # (N, T + 1, ...)
+    step_series = {key: np.stack(rows, axis=1) for key, rows in steps.items()}  # (N, T, ...)
+    records = []
+    for i in range(n):
+        t = length[i]
+        columns = {key: series[i, : t + 1].copy() for key, series in state_series.items()}
+        columns.update({key: step_series[key][i, :t].copy() for key in _STEP_KEYS})
+        records.append(
+            _record(
+                columns,
+                step_series["action"][i, :t].copy(),
+                step_series["reward"][i, :t].copy(),
+                step_series["compute"][i, :t].copy(),
+                *flags[i],
+                vector_env,
+                horizons[i],
+                worst,
+            )
+        )
+    return records
 
 
 @dataclass(frozen=True)
