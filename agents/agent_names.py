@@ -9,7 +9,7 @@ name               algorithm  mode      method            what it is
 ``bc``             PPO net    scratch   ``bc``            behaviour cloning of the DANN
 ``dagger``         PPO net    scratch   ``dagger``        DAgger with the DANN as the expert
 ``ppo-bc``         PPO        scratch   ``ppo-bc``        PPO started from the BC policy
-``ppo-lagrangian`` PPO        scratch   ``lagrangian``    PPO-Lagrangian, cost limit 25 per episode
+``ppo-lagrangian`` PPO        scratch   ``lagrangian``    PPO-Lagrangian, shaping off, cost limit 206
 ``sac``            SAC        scratch   ``rl``            SAC on the env's action
 ``td3``            TD3        scratch   ``rl``            TD3 on the env's action
 =================  =========  ========  ================  ==========================================
@@ -138,9 +138,14 @@ _SPECS = (
         "ppo",
         "scratch",
         "lagrangian",
-        "PPO-Lagrangian on info['cost'], cost limit 25 steps per episode",
-        {"log_std_init": -2.0, **_FLOOR},
-        {"cost_limit": 25.0, "multiplier_lr": 0.035},
+        "PPO-Lagrangian on info['cost'] with the clearance shaping off, cost limit 206 steps per episode "
+        "(the DANN's danger time)",
+        # The shaping off (clearance_weight 0): the constraint alone keeps the arm off the obstacles.
+        # The cost limit is the DANN's mean danger-zone steps per episode on the mixed training
+        # scenarios (python scripts/danger_budget.py --task mixed --episodes 200: 206.0), so the
+        # learner may spend as long near the obstacles as the reference does.
+        {"log_std_init": -2.0, "env_options": {"clearance_weight": 0.0}, **_FLOOR},
+        {"cost_limit": 206.0, "multiplier_lr": 0.035},
     ),
     AgentSpec("sac", "sac", "scratch", "rl", "SAC on the env's action", dict(_FLOOR)),
     AgentSpec("td3", "td3", "scratch", "rl", "TD3 on the env's action", dict(_FLOOR)),

@@ -43,6 +43,7 @@ __all__ = [
     "TRAINING_SEED_LIMIT",
     "VALIDATION_SEED",
     "TrainConfig",
+    "check_env_options",
     "config_from_dict",
     "config_to_dict",
     "hidden_parameter_count",
@@ -240,6 +241,43 @@ def _check_layers(name: str, arch: tuple[int, ...]) -> None:
         )
 
 
+def check_env_options(env_id: str, options: Any) -> None:
+    """Validate ``options``, further keyword arguments of ``env_id``'s training and validation envs.
+
+    They must be a dict of JSON scalars (a handicap's settings, reward weights such as
+    ``clearance_weight``; not ``task``, which ``training_task`` sets) that ``gym.make(env_id)``
+    accepts and that keep the plain env's observation and action spaces (a saved model is loaded on
+    the plain env).
+
+    Raises:
+        ConfigurationError: naming the offending options.
+    """
+    if not isinstance(options, dict) or any(not isinstance(k, str) for k in options):
+        raise ConfigurationError(f"env_options must be a dict of keyword arguments, got {options!r}")
+    bad = {k: v for k, v in options.items() if not isinstance(v, (bool, int, float, str)) or k == "task"}
+    if bad:
+        raise ConfigurationError(
+            f"env_options values must be JSON scalars (obstacle_count / training_task set the task), got {bad}"
+        )
+    if not options:
+        return
+    import gymnasium as gym
+
+    try:
+        env = gym.make(env_id, **options)
+    except (TypeError, ValueError) as error:
+        raise ConfigurationError(f"env_options must be keyword arguments of {env_id}: {error}") from error
+    plain = gym.make(env_id)
+    same = env.observation_space == plain.observation_space and env.action_space == plain.action_space
+    env.close()
+    plain.close()
+    if not same:
+        raise ConfigurationError(
+            f"env_options must keep {env_id}'s observation and action spaces (a saved model is loaded on "
+            f"the plain env), got {options}"
+        )
+
+
 def _check_float(name: str, value: Any, low: float, high: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (_finite(value) and low <= value <= high):
         raise ConfigurationError(f"{name} must be a number in [{low}, {high}], got {_shown(value)}")
@@ -280,6 +318,9 @@ class TrainConfig:
         hyperparameters: overrides of :data:`ALGORITHM_DEFAULTS`, each of its default's type (integer or
             finite number) and positive (``learning_starts``, ``ent_coef``: >= 0; ``gamma``, ``gae_lambda``,
             ``tau``: <= 1).
+        env_options: further keyword arguments of the training and validation envs (``gym.make``): a
+            handicap's settings, reward weights (``clearance_weight = 0`` switches the clearance
+            shaping off); JSON scalars that keep the env's spaces (:func:`check_env_options`).
         agent: the agent's name (:data:`agents.agent_names.AGENT_NAMES`), which sets the training
             method; ``None``: plain stable-baselines3 training of ``algo``/``mode``. Its ``algo`` and
             ``mode`` must be these (:meth:`for_agent` builds a configuration from the name).
@@ -289,7 +330,8 @@ class TrainConfig:
         std_floor: the scale floor of ``"floor"``/``"bounds"`` and of BC's fixed statistics
             (observation units), > 0.
         training_task: ``"env"`` (the task of ``env_id``) or ``"mixed"`` (static and moving
-            obstacles, :class:`agents.envs.tasks.MixedTask`); validation always uses ``env_id``.
+            obstacles, :class:`agents.envs.tasks.MixedTask`); the periodic validation runs on the
+            training distribution (``env_id`` with ``env_options`` and this task).
     """
 
     algo: Algorithm = "ppo"
@@ -313,6 +355,7 @@ class TrainConfig:
     torch_threads: int = 1
     progress_bar: bool = True
     hyperparameters: dict[str, Any] = field(default_factory=dict)
+    env_options: dict[str, Any] = field(default_factory=dict)
     agent: str | None = None
     agent_options: dict[str, Any] = field(default_factory=dict)
     normalization: str = "running"
@@ -382,6 +425,7 @@ class TrainConfig:
             )
         if self.validation_seeds()[-1] >= TEST_SEED:
             raise ConfigurationError(f"eval_episodes must keep validation seeds below {TEST_SEED}")
+        check_env_options(self.env_id, self.env_options)
         self._check_agent()
 
     def _check_agent(self) -> None:
@@ -429,7 +473,8 @@ class TrainConfig:
     def for_agent(cls, agent: str, **overrides: Any) -> TrainConfig:
         """The configuration of the named agent: its table values, updated by ``overrides`` (``None`` ignored).
 
-        ``hyperparameters`` and ``agent_options`` given in ``overrides`` update the agent's, key by key.
+        ``hyperparameters``, ``agent_options`` and ``env_options`` given in ``overrides`` update the agent's,
+        key by key.
         """
         from agents.agent_names import AGENTS
 
@@ -443,7 +488,7 @@ class TrainConfig:
                 f"{given.get('algo', spec.algo)!r} in mode {given.get('mode', spec.mode)!r}"
             )
         values: dict[str, Any] = {"algo": spec.algo, "mode": spec.mode, "out": f"runs/{agent}", **spec.config}
-        for name in ("hyperparameters", "agent_options"):
+        for name in ("hyperparameters", "agent_options", "env_options"):
             given[name] = {**values.get(name, {}), **given.get(name, {})}
         values.update(given)
         return cls(agent=agent, **values)

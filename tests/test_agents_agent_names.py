@@ -38,7 +38,7 @@ def test_algo_mode_spelling_maps_to_names():
 def test_defaults_are_valid_options_of_their_methods():
     for name in AGENT_NAMES:
         assert method_options(name) == AGENTS[name].options
-    assert LagrangianConfig(**method_options("ppo-lagrangian")).cost_limit == 25.0
+    assert LagrangianConfig(**method_options("ppo-lagrangian")).cost_limit == 206.0
     assert ResidualRLConfig(**method_options("sac-residual")).log_std_init == -3.0
     options = method_options("dagger", {"rounds": 2})
     assert DAggerConfig(rounds=options["rounds"]).rounds == 2

@@ -12,6 +12,7 @@ import pytest
 from agents.config import TrainConfig
 from agents.registry import load_controller_config
 from agents.study.config import StudyPolicy, inside, load_study_config
+from agents.study.trainers import TRAINERS
 from agents.study.trials import Trial, study_trials
 from baselines.policy import CONTROLLER_NAMES
 from pa10_gym.errors import ConfigurationError
@@ -207,11 +208,24 @@ def test_bad_study_files_name_the_parameter(tmp_path, text, match):
         load_study_config(_write(tmp_path, text))
 
 
-def test_the_sb3_trainer_refuses_a_distribution_with_settings(tmp_path):
+def test_the_sb3_trainer_trains_and_validates_on_a_distribution_with_settings(tmp_path):
     text = ("[study]\ntraining = 'mixed'\n" + _BASE + _TRAINING + "[training.lag]\nsuite = 'latency'\n"
-            "[agents.ppo-residual]\ntotal_steps = 64\ntrain_on = ['lag']\n")  # fmt: skip
+            "[agents.ppo-lagrangian]\ntotal_steps = 64\ntrain_on = ['lag']\n")  # fmt: skip
     study = load_study_config(_write(tmp_path, text))
-    with pytest.raises(ConfigurationError, match=r"trainer 'sb3' trains on plain env ids.*action_latency"):
+    (trial,) = [t for t in study_trials(study) if t.agent == "ppo-lagrangian"]
+    latency = dict(V2_SUITES["latency"].settings)
+    assert latency and trial.train_config["env_options"] == {"clearance_weight": 0.0, **latency}
+    env_id, settings, task, _ = TRAINERS["sb3"].validation(trial.train_config)
+    assert (env_id, settings, task) == (V2_SUITES["latency"].env_id, {"clearance_weight": 0.0, **latency}, "env")
+
+
+def test_the_sb3_trainer_refuses_an_agent_setting_that_its_distribution_sets(tmp_path):
+    key = next(iter(V2_SUITES["latency"].settings))
+    text = ("[study]\ntraining = 'mixed'\n" + _BASE + _TRAINING + "[training.lag]\nsuite = 'latency'\n"
+            "[agents.ppo-lagrangian]\ntotal_steps = 64\ntrain_on = ['lag']\n"
+            f"config = {{ env_options = {{ {key} = 1 }} }}\n")  # fmt: skip
+    study = load_study_config(_write(tmp_path, text))
+    with pytest.raises(ConfigurationError, match=rf"env_options must not set \['{key}'\].*training.lag sets them"):
         study_trials(study)
 
 

@@ -222,9 +222,10 @@ class VecResidualAction(VecEnvWrapper):
 
 
 def training_env_kwargs(config: TrainConfig) -> dict[str, Any]:
-    """Keyword arguments of the training envs: the task of ``config.training_task`` (none for ``"env"``)."""
+    """Keyword arguments of the training and validation envs: ``config.env_options`` and the task of
+    ``config.training_task`` (none for ``"env"``)."""
     task = training_task(config.training_task)
-    return {} if task is None else {"task": task}
+    return dict(config.env_options) if task is None else {**config.env_options, "task": task}
 
 
 def make_training_env(config: TrainConfig, first_episode: int = 0, **env_kwargs: Any) -> VecEnv:

@@ -56,6 +56,7 @@ from agents.config import (
     TRAINING_SEED_LIMIT,
     VALIDATION_SEED,
     TrainConfig,
+    check_env_options,
     config_from_dict,
     config_to_dict,
 )
@@ -275,7 +276,7 @@ class ParallelConfig:
             raise ConfigurationError(f"training_task must be one of {TRAINING_TASKS}, got {self.training_task!r}")
         if self.obstacle_count is not None and self.training_task != "env":
             raise ConfigurationError(f"obstacle_count needs training_task='env', got {self.training_task!r}")
-        self._check_env_options(gym)
+        check_env_options(self.env_id, self.env_options)
         arch = defaults["net_arch"] if self.net_arch is None else self.net_arch
         if (
             not isinstance(arch, (list, tuple))
@@ -349,31 +350,6 @@ class ParallelConfig:
         if self.device not in ("auto", "cpu", "cuda"):
             raise ConfigurationError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
         self.train_config()  # the model's loading view must be valid too (network and hyper-parameter caps)
-
-    def _check_env_options(self, gym) -> None:
-        options = self.env_options
-        if not isinstance(options, dict) or any(not isinstance(k, str) for k in options):
-            raise ConfigurationError(f"env_options must be a dict of keyword arguments, got {options!r}")
-        bad = {k: v for k, v in options.items() if not isinstance(v, (bool, int, float, str)) or k == "task"}
-        if bad:
-            raise ConfigurationError(
-                f"env_options values must be JSON scalars (obstacle_count / training_task set the task), got {bad}"
-            )
-        if not options:
-            return
-        try:
-            env = gym.make(self.env_id, **options)
-        except TypeError as error:
-            raise ConfigurationError(f"env_options must be keyword arguments of {self.env_id}: {error}") from error
-        plain = gym.make(self.env_id)
-        same = env.observation_space == plain.observation_space and env.action_space == plain.action_space
-        env.close()
-        plain.close()
-        if not same:
-            raise ConfigurationError(
-                f"env_options must keep {self.env_id}'s observation and action spaces (a saved model is loaded on "
-                f"the plain env), got {options}"
-            )
 
     # ------------------------------------------------------------------------------------------
     @property

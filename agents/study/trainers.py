@@ -14,9 +14,9 @@ writes into its run folder:
 The trainers (:data:`TRAINERS`):
 
 - ``"sb3"``: :func:`agents.training.loop.train` (``pa10-gym train``) with a
-  :class:`~agents.config.TrainConfig`; every named agent. It trains on a plain env id (a
-  ``TrainConfig`` has no env settings), so a distribution with handicap settings needs another
-  trainer; it validates on ``env_id``'s own task.
+  :class:`~agents.config.TrainConfig`; every named agent, the distribution's settings as
+  ``env_options`` (on top of the agent's own, such as PPO-Lagrangian's ``clearance_weight = 0``),
+  validation on the training distribution itself (env, settings and task).
 - ``"parallel"``: the massively parallel trainer ``agents.parallel`` (``train_parallel`` with a
   ``ParallelConfig``), where the checkout has it: thousands of batched envs, the distribution's settings
   as ``env_options``, validation on the training distribution itself (env, settings and task). Its
@@ -87,13 +87,15 @@ _SB3_SET = ("algo", "mode", "agent", "seed", "total_steps", "out", "progress_bar
 def _sb3_resolve(agent, distribution, seed, total_steps, eval_every, eval_episodes, config) -> dict[str, Any]:
     from agents.config import TrainConfig
 
-    if distribution.settings:
-        raise ConfigurationError(
-            f"agents.{agent}: trainer 'sb3' trains on plain env ids (a TrainConfig has no env settings), but "
-            f"training.{distribution.name} has settings {dict(distribution.settings)}; give the agent "
-            "trainer = 'parallel'"
-        )
     _fixed("sb3", agent, config, _SB3_SET)
+    own = config.get("env_options", {})
+    if isinstance(own, dict):
+        clash = sorted(set(own) & set(distribution.settings))
+        if clash:
+            raise ConfigurationError(
+                f"agents.{agent}.config.env_options must not set {clash} (training.{distribution.name} sets them)"
+            )
+        own = {**own, **distribution.settings}
     values = {
         "env_id": distribution.env_id,
         "training_task": distribution.task,
@@ -104,6 +106,7 @@ def _sb3_resolve(agent, distribution, seed, total_steps, eval_every, eval_episod
         "progress_bar": False,
         "out": "unused",
         **config,
+        "env_options": own,  # TrainConfig refuses one that is not a dict, with its message
     }
     data = TrainConfig.for_agent(agent, **values).to_dict()
     data.pop("out")
@@ -114,7 +117,7 @@ def _sb3_validation(data: dict[str, Any]) -> tuple[str, dict[str, Any], str, lis
     from agents.config import TrainConfig
 
     config = TrainConfig.from_dict({**data, "out": "unused"})
-    return config.env_id, {}, "env", config.validation_seeds()  # TrainConfig: validation always on env_id
+    return config.env_id, dict(config.env_options), config.training_task, config.validation_seeds()
 
 
 def _sb3_train(data: dict[str, Any], out: Path) -> None:

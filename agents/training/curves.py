@@ -38,9 +38,10 @@ EVALUATION_FIELDS = (
 )
 
 
-def evaluate_agent(policy: PredictPolicy, env_id: str, seeds: list[int]) -> dict[str, float]:
-    """Score ``policy`` on ``env_id`` for the scenario ``seeds``; the columns of ``evaluations.csv``."""
-    env = gym.make(env_id)
+def evaluate_agent(policy: PredictPolicy, env_id: str, seeds: list[int], **env_kwargs: Any) -> dict[str, float]:
+    """Score ``policy`` on ``env_id`` (made with ``env_kwargs``) for the scenario ``seeds``; the columns of
+    ``evaluations.csv``."""
+    env = gym.make(env_id, **env_kwargs)
     metrics = [episode_metrics(run_episode(env, policy, seed=s)[0]) for s in seeds]
     env.close()
     return evaluation_scores(summarize(metrics))

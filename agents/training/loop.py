@@ -29,6 +29,7 @@ from pathlib import Path
 import gymnasium as gym
 
 from agents.config import TrainConfig
+from agents.envs.training_env import training_env_kwargs
 from agents.models.policy import AgentPolicy, load_policy
 from agents.training.build import build_model, imitate, live_policy, normalized_training_env, start_from_imitation
 from agents.training.checkpoints import (
@@ -127,7 +128,7 @@ def _bookkeeping_callback(
             self.last_evaluation = self.num_timesteps
             policy = live_policy(self.model, config)
             row = {"timesteps": self.num_timesteps, "wall_time_s": self.wall_before + time.time() - start_time}
-            row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
+            row.update(evaluate_agent(policy, config.env_id, config.validation_seeds(), **training_env_kwargs(config)))
             row.update(extra() if extra is not None else {})
             for key, value in row.items():
                 self.logger.record(f"eval/{key}", value)
@@ -336,7 +337,7 @@ def _train_imitation(config: TrainConfig, start: float, checkpoint: Path | None 
     policy = live_policy(model, config)
     earlier = result.earlier_wall_time_s
     row = {"timesteps": model.num_timesteps, "wall_time_s": earlier + time.time() - start}
-    row.update(evaluate_agent(policy, config.env_id, config.validation_seeds()))
+    row.update(evaluate_agent(policy, config.env_id, config.validation_seeds(), **training_env_kwargs(config)))
     write_rows(out / "evaluations.csv", [row])
     wall = time.time() - start
     record = {
