@@ -339,3 +339,29 @@ def test_the_plan_lists_trials_and_costs_without_running(tmp_path):
     assert lines[0].startswith("study smoke: 9 trials (5 learned, 2 controllers, 2 sweeps), 0 cached, 9 to run")
     assert "  train ppo: 2 seeds x 8,192 env steps = 16,384" in lines
     assert not (tmp_path / "docs").exists()
+
+
+# ---------------------------------------------------------------------------------------------- seeds per distribution
+def test_seeds_on_gives_a_training_distribution_its_own_seeds(tmp_path):
+    text = ("[study]\ntraining = 'mixed'\nseeds = [0]\n" + _BASE + _TRAINING + "[training.lag]\nsuite = 'latency'\n"
+            "[agents.ppo-residual]\ntotal_steps = 64\ntrainer = 'parallel'\ntrain_on = ['mixed', 'lag']\n"
+            "seeds = [0, 1, 2]\nseeds_on = { lag = [5] }\n")  # fmt: skip
+    study = load_study_config(_write(tmp_path, text))
+    seeds = {p.name: p.seeds for p in study.policies if p.learned}
+    assert seeds == {"ppo-residual": (0, 1, 2), "ppo-residual@lag": (5,)}
+
+
+@pytest.mark.parametrize(
+    ("seeds_on", "match"),
+    [
+        ("{ nowhere = [1] }", r"seeds_on must be a table whose keys are among its train_on \['mixed', 'lag'\]"),
+        ("[1]", "seeds_on must be a table"),
+        ("{ lag = [1, 1] }", r"agents.ppo-residual.seeds_on.lag must be distinct"),
+    ],
+)
+def test_bad_seeds_on_is_refused(tmp_path, seeds_on, match):
+    text = ("[study]\ntraining = 'mixed'\n" + _BASE + _TRAINING + "[training.lag]\nsuite = 'latency'\n"
+            "[agents.ppo-residual]\ntotal_steps = 64\ntrain_on = ['mixed', 'lag']\n"
+            f"seeds_on = {seeds_on}\n")  # fmt: skip
+    with pytest.raises(ConfigurationError, match=match):
+        load_study_config(_write(tmp_path, text))

@@ -71,12 +71,14 @@ def _trainers_own_score(trial, run: Path) -> float:
         import gymnasium as gym
 
         from agents.config import TrainConfig
+        from agents.envs.training_env import training_env_kwargs
         from agents.models.policy import load_policy
         from agents.training.curves import evaluate_agent
 
         config = TrainConfig.load(run / "config.json")
         policy = load_policy(run / "model.zip", gym.make(config.env_id), config)
-        return evaluate_agent(policy, config.env_id, config.validation_seeds())["return_mean"]
+        seeds = config.validation_seeds()
+        return evaluate_agent(policy, config.env_id, seeds, **training_env_kwargs(config))["return_mean"]
     # the parallel trainer's last evaluation is of the final model (after the last update)
     return _last_curve_return(run)
 

@@ -47,6 +47,7 @@ A study file looks like this (``configs/study.toml`` is the published one)::
     tuning = { trials = 20, steps_per_trial = 100000 }  # optional: the search that chose them
     config = { n_envs = 8 }               # optional: the trainer's configuration values
     seeds = [0, 1, 2]                     # optional: other seeds than [study] seeds
+    seeds_on = { model-error = [0, 1] }   # optional: other seeds on some of its training distributions
     cpus = 1                              # optional: CPUs each of its trials holds
 
 A learned agent trained on distribution ``D`` is the policy ``<agent>`` where ``D`` is the default
@@ -105,7 +106,18 @@ BUDGETS: tuple[str, ...] = ("final", "provisional")
 #: The TrainConfig values a search chooses (``agents.tuning.sample_hyperparameters``), taken from a ``tuned``
 #: file (``residual_scale`` only from the search of a residual agent).
 TUNED_FIELDS = ("hyperparameters", "net_arch", "log_std_init", "residual_scale")
-_AGENT_KEYS = ("total_steps", "config", "seeds", "budget", "tuned", "tuning", "train_on", "trainer", "cpus")
+_AGENT_KEYS = (
+    "total_steps",
+    "config",
+    "seeds",
+    "seeds_on",
+    "budget",
+    "tuned",
+    "tuning",
+    "train_on",
+    "trainer",
+    "cpus",
+)
 _TRAINING_KEYS = ("suite", "env", "settings", "task", "score_on")
 #: Largest number of scenarios of a suite (a file is untrusted input).
 MAX_EPISODES = 100_000
@@ -591,6 +603,13 @@ def load_study_config(path: str | Path) -> StudyConfig:
             raise ConfigurationError(
                 f"agents.{agent}.train_on must be a non-empty list of distinct [training] names, got {train_on!r}"
             )
+        seeds_on = table.get("seeds_on", {})
+        if not isinstance(seeds_on, dict) or not set(seeds_on) <= set(map(str, train_on)):
+            raise ConfigurationError(
+                f"agents.{agent}.seeds_on must be a table whose keys are among its train_on {train_on}, "
+                f"got {seeds_on!r}"
+            )
+        seeds_on = {name: _seeds(f"agents.{agent}.seeds_on.{name}", value) for name, value in seeds_on.items()}
         trials, steps = _tuning(f"agents.{agent}.tuning", table.get("tuning", {}))
         trainer = table.get("trainer", "sb3")
         if trainer not in TRAINERS:
@@ -606,7 +625,7 @@ def load_study_config(path: str | Path) -> StudyConfig:
                     agent=agent,
                     distribution=distributions[name],
                     trainer=trainer,
-                    seeds=agent_seeds,
+                    seeds=seeds_on.get(name, agent_seeds),
                     total_steps=table.get("total_steps"),
                     config=config,
                     budget=table.get("budget", ""),
