@@ -27,7 +27,8 @@ import torch
 import pa10_gym
 from agents.config import MAX_LAYER_WIDTH, VALIDATION_SEED, TrainConfig
 from agents.envs.normalization import floored_moments
-from agents.envs.tasks import TRAINING_TASKS, training_task
+from agents.envs.tasks import TRAINING_TASKS
+from agents.envs.training_env import training_env_kwargs
 from agents.methods.imitation import collect, fit_bc, make_learner, make_vector_env
 from agents.methods.imitation_config import BCConfig
 from agents.models.normalizer import ObservationNormalizer
@@ -38,10 +39,10 @@ from pa10_gym.files import read_config_file, write_json, write_text
 EPISODE_STEPS = pa10_gym.MAX_EPISODE_STEPS
 
 
-def _dann_states(env_id: str, task: str, seeds: list[int], noise: float, rng: np.random.Generator):
-    """Whole DANN episodes of the scenarios ``seeds`` (one env each), labelled by the DANN."""
-    chosen = training_task(task)
-    venv = make_vector_env(env_id, len(seeds), **({} if chosen is None else {"task": chosen}))
+def _dann_states(config: TrainConfig, seeds: list[int], noise: float, rng: np.random.Generator):
+    """Whole DANN episodes of the scenarios ``seeds`` (one env each) of ``config``'s training
+    distribution, labelled by the DANN."""
+    venv = make_vector_env(config.env_id, len(seeds), **training_env_kwargs(config))
     data = collect(venv, make_policy("dann", venv), None, EPISODE_STEPS, 1.0, rng, seeds, noise=noise)
     venv.close()
     return data
@@ -54,8 +55,8 @@ def generalization_row(
     config = TrainConfig(env_id=env_id, training_task=task, n_envs=1, out="unused")
     rng = np.random.default_rng(0)
     start = time.perf_counter()
-    train = _dann_states(env_id, task, [config.training_seed(i, 0) for i in range(scenarios)], 0.05, rng)
-    unseen = _dann_states(env_id, task, [VALIDATION_SEED + 900 + k for k in range(held_out)], 0.0, rng)
+    train = _dann_states(config, [config.training_seed(i, 0) for i in range(scenarios)], 0.05, rng)
+    unseen = _dann_states(config, [VALIDATION_SEED + 900 + k for k in range(held_out)], 0.0, rng)
     normalizer = ObservationNormalizer(*floored_moments(train.observations, 0.01), float(len(train)))
     venv = make_vector_env(env_id, 1)
     policy = make_learner(venv.single_observation_space, venv.single_action_space, net, -2.0, 1e-3, 0)

@@ -17,7 +17,8 @@ import numpy as np
 
 import pa10_gym
 from agents.config import TrainConfig
-from agents.envs.tasks import TRAINING_TASKS, training_task
+from agents.envs.tasks import TRAINING_TASKS
+from agents.envs.training_env import training_env_kwargs
 from baselines.policy import CONTROLLER_NAMES, make_policy
 from pa10_gym.scoring import run_vector_episodes
 
@@ -30,8 +31,7 @@ def danger_steps(env_id: str, task: str, episodes: int, controller: str = "dann"
     """
     config = TrainConfig(env_id=env_id, training_task=task, out="unused")
     seeds = [config.training_seed(i, 0) for i in range(episodes)]
-    chosen = training_task(task)
-    kwargs = {} if chosen is None else {"task": chosen}
+    kwargs = training_env_kwargs(config)
     vec = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point", **kwargs)
     records = run_vector_episodes(vec, make_policy(controller, vec), seeds)
     vec.close()
