@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from agents.config import VALIDATION_SEED
-from agents.study.analysis import FLAT_CHANGE, Curve, analyse, curve_flatness, study_json
+from agents.study.analysis import FLAT_CHANGE, Curve, analyse, curve_flatness, study_json, union_length
 from agents.study.config import StudyConfig, StudyPolicy, TrainingDistribution
 from agents.study.document import code, code_block, document, suite_paragraph, text
 
@@ -50,7 +50,10 @@ def _learned(seed: int, returns, collisions, curve_returns, wall: float, steps: 
         "timesteps": steps,
         "wall_time_s": wall + 5.0,
         "trainer_wall_time_s": wall,
-        "attempts": [{"wall_time_s": 5.0, "finished": False}, {"wall_time_s": wall, "finished": True}],
+        "attempts": [
+            {"started_utc": "2026-01-01T00:00:00Z", "wall_time_s": 5.0, "finished": False},
+            {"started_utc": "2026-01-01T00:01:00Z", "wall_time_s": wall, "finished": True},
+        ],
         "curve": {"timesteps": [steps / 2, steps], "wall_time_s": [wall / 2, wall], "return_mean": list(curve_returns)},
         "validation": {
             "name": "validation",
@@ -219,3 +222,29 @@ def test_the_budget_table_and_study_json_say_how_each_learning_curve_ends(analys
     assert agent["curve_change_last_half"] == pytest.approx(0.24) and agent["curve_verdict"] == "rising"
     assert agent["curve_compared_steps"] == [500, 1000]
     assert "+0.240 (rising; 500 -> 1,000)" in document(analysis, "pa10-gym study --config s.toml", {}, 3.0)
+
+
+def test_union_length_merges_overlaps_and_counts_runs():
+    assert union_length([]) == (0.0, 0)
+    assert union_length([(0.0, 10.0)]) == (10.0, 1)
+    # overlapping, nested and touching spans merge; a gap starts a new run
+    spans = [(5.0, 12.0), (0.0, 10.0), (2.0, 3.0), (12.0, 14.0), (100.0, 101.5)]
+    assert union_length(spans) == (15.5, 2)
+
+
+def test_busy_wall_time_is_the_union_of_attempts_and_scoring():
+    """Two trials side by side and one three days later: the busy time leaves the pause out."""
+    rng = np.random.default_rng(0)
+    returns, collisions = rng.normal(size=N), np.zeros(N, bool)
+    late = _learned(1, returns, collisions, [1.0, 2.0], wall=30.0)
+    late["training"]["attempts"] = [{"started_utc": "2026-01-04T00:00:00Z", "wall_time_s": 30.0, "finished": True}]
+    late["provenance"] = {"start": late["provenance"]["start"],
+                          "end": {**late["provenance"]["end"], "utc": "2026-01-04T00:00:40Z"}}  # fmt: skip
+    results = {"ppo": [_learned(0, returns, collisions, [1.0, 2.0], wall=30.0), late]}
+    from agents.study.analysis import _provenance
+
+    prov = _provenance(results)
+    # trial 0: attempts [0, 5] and [60, 90], scoring [599, 600]; trial 1: attempt [0, 30], scoring [39, 40] (day 4)
+    assert prov["busy_wall_s"] == pytest.approx(5 + 30 + 1 + 30 + 1)
+    assert prov["busy_spans"] == 5
+    assert prov["utc"] == ["2026-01-01T00:00:00Z", "2026-01-04T00:00:40Z"]

@@ -19,8 +19,10 @@ the same results give the same numbers.
 
 from __future__ import annotations
 
+import json
 import zlib
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from typing import Any
 
 import numpy as np
@@ -282,8 +284,6 @@ def _matrix(results: list[dict[str, Any]], where: str, name: str, metric: str) -
 
 def json_key(value: Any) -> str:
     """A hashable canonical form of a JSON value."""
-    import json
-
     return json.dumps(value, sort_keys=True)
 
 
@@ -477,14 +477,41 @@ def _sweeps(config: StudyConfig, results: dict[str, list[dict]]) -> dict[str, di
     return out
 
 
+def _utc_seconds(stamp: str) -> float:
+    """Seconds since the epoch of a ``YYYY-MM-DDTHH:MM:SSZ`` time stamp."""
+    return datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=timezone.utc).timestamp()
+
+
+def _busy_intervals(result: dict[str, Any]) -> list[tuple[float, float]]:
+    """The spans of wall time [s since the epoch] a trial's work ran in: each training attempt (from its start,
+    for its wall time) and the scoring (its wall time, up to the result's end stamp)."""
+    end = _utc_seconds(result["provenance"]["end"]["utc"])
+    spans = [(end - float(result["score_wall_time_s"]), end)]
+    for attempt in (result.get("training") or {}).get("attempts", []):
+        start = _utc_seconds(attempt["started_utc"])
+        spans.append((start, start + float(attempt["wall_time_s"])))
+    return spans
+
+
+def union_length(spans: list[tuple[float, float]]) -> tuple[float, int]:
+    """The total length of the union of ``spans`` (``(start, end)`` pairs) and how many disjoint runs it has."""
+    total, runs, reach = 0.0, 0, -np.inf
+    for start, end in sorted(spans):
+        if start > reach:
+            runs += 1
+            total += end - start
+        elif end > reach:
+            total += end - reach
+        reach = max(reach, end)
+    return total, runs
+
+
 def _provenance(results: dict[str, list[dict]]) -> dict[str, Any]:
-    ends = [
-        p for trials in results.values() for r in trials for p in (r["provenance"]["start"], r["provenance"]["end"])
-    ]
+    trials = [r for rows in results.values() for r in rows]
+    ends = [p for r in trials for p in (r["provenance"]["start"], r["provenance"]["end"])]
     loads = [p["load_1min"] for p in ends if isinstance(p.get("load_1min"), (int, float))]
     versions = sorted({json_key(p.get("versions", {})) for p in ends})
-    import json
-
+    busy_s, spans = union_length([span for r in trials for span in _busy_intervals(r)])
     return {
         "hosts": sorted({p["host"] for p in ends}),
         "machines": sorted({p["machine"] for p in ends}),
@@ -492,6 +519,8 @@ def _provenance(results: dict[str, list[dict]]) -> dict[str, Any]:
         "load_1min": [min(loads), max(loads)] if loads else None,
         "versions": [json.loads(v) for v in versions],
         "utc": [min(p["utc"] for p in ends), max(p["utc"] for p in ends)],
+        "busy_wall_s": busy_s,
+        "busy_spans": spans,
     }
 
 
