@@ -1,7 +1,7 @@
 """Why scratch PPO scores below standing still with obstacles: its reward's avoidance terms switched off in turn.
 
     python scripts/avoidance_ablation.py --out runs/avoidance-ablation --docs docs [--steps 2000000] \
-        [--seeds 0 1] [--episodes 100] [--variants v2 no-shaping no-termination tracking-only]
+        [--seeds 0 1] [--episodes 100] [--variants v2 no-shaping ...]
 
 Trains ``ppo`` from scratch with the parallel trainer (its defaults for the v2 ids) on the random
 suite's env (static obstacles, ``training_task = "env"``) under each reward variant of
@@ -41,6 +41,8 @@ VARIANTS: dict[str, dict[str, float | bool]] = {
     "v2": {},
     "no-shaping": {"clearance_weight": 0.0},
     "no-termination": {"terminate_on_collision": False},
+    "small-penalty": {"collision_penalty": 10.0},
+    "termination-only": {"clearance_weight": 0.0, "collision_penalty": 0.0},
     "tracking-only": {"terminate_on_collision": False, "clearance_weight": 0.0, "collision_penalty": 0.0},
 }
 #: Times [s] at which the median tracking error is reported.
