@@ -42,6 +42,7 @@ VARIANTS: dict[str, dict[str, float | bool]] = {
     "no-shaping": {"clearance_weight": 0.0},
     "no-termination": {"terminate_on_collision": False},
     "small-penalty": {"collision_penalty": 10.0},
+    "soft": {"clearance_weight": 0.05, "collision_penalty": 10.0},
     "termination-only": {"clearance_weight": 0.0, "collision_penalty": 0.0},
     "tracking-only": {"terminate_on_collision": False, "clearance_weight": 0.0, "collision_penalty": 0.0},
 }
