@@ -56,13 +56,20 @@ def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 def test_runs_caches_and_refuses_a_foreign_cache(tmp_path):
     args = ("--out", "runs", "--docs", "docs", "--steps", "4096", "--episodes", "2", "--seeds", "0",
-            "--variants", "tracking-only")  # fmt: skip
+            "--variants", "tracking-only", "--tasks", "env", "mixed")  # fmt: skip
     first = _run(*args, cwd=tmp_path)
     assert first.returncode == 0, first.stderr
     doc = (tmp_path / "docs" / "avoidance-ablation.md").read_text()
-    assert "`ppo` (tracking-only)" in doc and "`dann`" in doc and "`zero`" in doc
+    random, moving = doc.split("## Scored on `moving`")
+    # a policy trained on the static task is scored on random only, one trained on the mixed task on both
+    assert "`ppo` (tracking-only, `env`)" in random and "`ppo` (tracking-only, `mixed`)" in random
+    assert "`ppo` (tracking-only, `mixed`)" in moving and "`env`)" not in moving
+    assert all(anchor in part for anchor in ("`zero`", "`dann`") for part in (random, moving))
     cache = tmp_path / "docs" / "avoidance-ablation" / "tracking-only-seed-0.json"
-    assert json.loads(cache.read_text())["identity"]["config"]["total_steps"] == 4096
+    data = json.loads(cache.read_text())
+    assert data["identity"]["config"]["total_steps"] == 4096 and set(data["suites"]) == {"random"}
+    mixed = json.loads((cache.parent / "tracking-only-mixed-seed-0.json").read_text())
+    assert mixed["identity"]["config"]["training_task"] == "mixed" and set(mixed["suites"]) == {"random", "moving"}
     # a rerun reads the cache: no training run is needed any more
     import shutil
 
@@ -77,7 +84,12 @@ def test_runs_caches_and_refuses_a_foreign_cache(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("args", "message"), [(("--variants", "v3"), "--variants must be of"), (("--episodes", "0"), "--episodes must")]
+    ("args", "message"),
+    [
+        (("--variants", "v3"), "--variants must be of"),
+        (("--tasks", "moving"), "--tasks must be of"),
+        (("--episodes", "0"), "--episodes must"),
+    ],
 )
 def test_bad_options_are_one_line_errors(tmp_path, args, message):
     result = _run(*args, cwd=tmp_path)
