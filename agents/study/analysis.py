@@ -252,7 +252,8 @@ class StudyAnalysis:
         sweeps: handicap -> policy -> its :class:`SweepRow` per size.
         score_s: policy -> scoring wall time per trial [s].
         codes: the source hashes of the trials (:func:`agents.study.trials.code_hash`).
-        provenance: ``{"hosts", "machines", "commits", "load_1min": (min, max), "versions"}`` over the trials.
+        provenance: ``{"hosts", "machines", "commits", "load_1min": (min, max), "versions", "utc": (first, last),
+            "busy_wall_s", "busy_spans"}`` over the trials (busy: the union of their work, :func:`union_length`).
     """
 
     config: StudyConfig

@@ -392,14 +392,9 @@ def document(analysis: StudyAnalysis, command: str, figures: dict[str, str], wal
         f"- Machine: {', '.join(text(m) for m in prov.get('machines', []))} (host "
         f"{', '.join(code(h) for h in prov.get('hosts', []))}); load average (1 min) at the trials' starts and "
         f"ends: {load_text}; the trials ran from {text(prov.get('utc', ['?', '?'])[0])} to "
-        f"{text(prov.get('utc', ['?', '?'])[1])} UTC"
-        + (
-            f", busy for {_minutes(prov['busy_wall_s'])} of wall time in {prov['busy_spans']} span"
-            f"{'s' if prov['busy_spans'] != 1 else ''} (the union of every trial's training attempts and scoring: "
-            "the study's own wall time, pauses between invocations left out)."
-            if "busy_wall_s" in prov
-            else "."
-        ),
+        f"{text(prov.get('utc', ['?', '?'])[1])} UTC, busy for {_minutes(prov['busy_wall_s'])} of wall time in "
+        f"{prov['busy_spans']} span{'s' if prov['busy_spans'] != 1 else ''} (the union of every trial's training "
+        "attempts and scoring: the study's own wall time, pauses between invocations left out).",
         f"- Compute: training {_minutes(train)} and scoring {_minutes(score)}, summed over the trials; this "
         f"invocation took {_minutes(wall_time_s)}.",
         "- Rerunning the command reads every finished trial from its result file under `study/trials/` "
