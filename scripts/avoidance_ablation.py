@@ -83,16 +83,12 @@ def score(policy_name_or_model: str, episodes: int, suite: str = "random") -> di
     import gymnasium as gym
 
     import pa10_gym  # noqa: F401  (registers the env ids)
-    from agents.models.policy import load_policy
-    from baselines.policy import make_policy
+    from agents.registry import make_named_policy
     from pa10_gym.scoring import run_vector_episodes
 
     venv = gym.make_vec(SUITE_ENVS[suite], num_envs=episodes, vectorization_mode="vector_entry_point")
     try:
-        if policy_name_or_model.endswith(".zip"):
-            policy = load_policy(policy_name_or_model, venv)
-        else:
-            policy = make_policy(policy_name_or_model, venv)
+        policy = make_named_policy(policy_name_or_model, venv, seed=0)
         records = run_vector_episodes(venv, policy, [ABLATION_SEED + k for k in range(episodes)])
         return episode_summary(records, float(venv.unwrapped.dt))
     finally:
@@ -102,9 +98,13 @@ def score(policy_name_or_model: str, episodes: int, suite: str = "random") -> di
 def _cached(path: Path, identity: dict) -> dict | None:
     if not path.exists():
         return None
-    data = json.loads(path.read_text())
-    if data.get("identity") != identity:
-        raise OutputError(f"{path} holds another run ({data.get('identity')}); remove it to rerun with {identity}")
+    try:
+        data = json.loads(path.read_text())
+    except ValueError as error:
+        raise OutputError(f"{path} is not a result file of this script ({error}); remove it to rerun") from error
+    if not isinstance(data, dict) or data.get("identity") != identity:
+        found = data.get("identity") if isinstance(data, dict) else data
+        raise OutputError(f"{path} holds another run ({found}); remove it to rerun with {identity}")
     return data
 
 

@@ -81,6 +81,10 @@ def test_runs_caches_and_refuses_a_foreign_cache(tmp_path):
     other = _run(*[a if a != "4096" else "8192" for a in args], cwd=tmp_path)
     assert other.returncode == 2 and other.stderr.count("\n") == 1 and "holds another run" in other.stderr
     assert json.loads(cache.read_text())["identity"]["config"]["total_steps"] == 4096
+    # a damaged cache file: refused in one line too
+    cache.write_text("{not json")
+    broken = _run(*args, cwd=tmp_path)
+    assert broken.returncode == 2 and broken.stderr.count("\n") == 1 and "is not a result file" in broken.stderr
 
 
 @pytest.mark.parametrize(
