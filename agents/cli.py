@@ -519,15 +519,16 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def _add_tune(sub) -> None:
     from agents.envs.tasks import TRAINING_TASKS
-    from agents.tuning import TUNABLE
+    from agents.tuning import PRUNERS, TRAINERS, TUNABLE
 
     p = _subcommand(
         sub,
         "tune",
         "search hyper-parameters (or the DANN's gains) on the validation seeds (Optuna)",
-        "TPE sampler, median pruner on the periodic validation returns; the study in OUT/study.db resumes\n"
-        "exactly. Writes OUT/chosen.json (read by train --config), OUT/trials.csv and OUT/best.json; publishes\n"
-        "only with --publish (needs the tune extra).",
+        "TPE sampler, median or ASHA pruner on the periodic validation returns; the study in OUT/study.db\n"
+        "resumes exactly. Writes OUT/chosen.json (read by train --config, with --trainer parallel by train\n"
+        "--trainer parallel --config), OUT/trials.csv and OUT/best.json; publishes only with --publish (needs\n"
+        "the tune extra).",
     )
     p.add_argument("--agent", required=True, choices=TUNABLE, help="agent name, or dann for the DANN's K and gamma")
     p.add_argument("--env", dest="env_id", choices=pa10_gym.ENV_IDS, default="PA10AvoidRandom-v1", help="env id")
@@ -543,6 +544,19 @@ def _add_tune(sub) -> None:
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs of each trial (default: the agent's)")
     p.add_argument(
         "--training-task", choices=TRAINING_TASKS, default="env", help="env: the env's task; mixed: static + moving"
+    )
+    p.add_argument(
+        "--trainer",
+        choices=TRAINERS,
+        default="sb3",
+        help="sb3: pa10-gym train's trainer; parallel: the massively parallel trainer's agents, on the CPU",
+    )
+    p.add_argument(
+        "--pruner",
+        choices=PRUNERS,
+        default="median",
+        help="median: below the earlier trials' median at a step; asha: successive halving, rungs at "
+        "eval_every x 3^k, the best third goes on",
     )
     p.add_argument(
         "--publish",

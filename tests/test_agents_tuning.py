@@ -75,8 +75,18 @@ def test_dann_gains_are_tuned_on_the_validation_seeds_and_a_killed_trial_is_mark
 
 
 def test_tune_settings_are_checked():
-    with pytest.raises(ConfigurationError, match=r"agent must be one of \('ppo', .*'dann'\), got 'bc'"):
-        TuneConfig(agent="bc")
+    with pytest.raises(
+        ConfigurationError, match=r"agent must be one of \('ppo', .*'dann'\) for trainer 'parallel', got 'bc'"
+    ):
+        TuneConfig(agent="bc", trainer="parallel")
+    with pytest.raises(
+        ConfigurationError, match=r"agent must be one of \('ppo', .*'dann'\) for trainer 'sb3', got 'pinv'"
+    ):
+        TuneConfig(agent="pinv")
+    with pytest.raises(ConfigurationError, match=r"trainer must be one of \('sb3', 'parallel'\), got 'rsl'"):
+        TuneConfig(agent="ppo", trainer="rsl")
+    with pytest.raises(ConfigurationError, match=r"pruner must be one of \('median', 'asha'\), got 'hyperband'"):
+        TuneConfig(agent="ppo", pruner="hyperband")
     with pytest.raises(ConfigurationError, match=r"trials must be an integer >= 1, got 0"):
         TuneConfig(agent="ppo", trials=0)
     with pytest.raises(ConfigurationError, match=r"evaluations must be at most steps_per_trial = 2, got 3"):

@@ -54,8 +54,10 @@ A learned agent trained on distribution ``D`` is the policy ``<agent>`` where ``
 training distribution, else ``<agent>@<D>``; it is scored on ``D``'s ``score_on`` suites. Every
 controller is scored on every suite. A tuned controller is a controller configuration file
 (:func:`agents.registry.load_controller_config`, as ``pa10-gym tune --agent dann`` writes it) under a
-name of its own; an agent's ``tuned`` file is a :class:`~agents.config.TrainConfig` file of ``pa10-gym
-tune``, of which the searched values (:data:`TUNED_FIELDS`) are taken. Both paths are relative to the
+name of its own; an agent's ``tuned`` file is the chosen configuration of ``pa10-gym tune`` for its
+trainer (a :class:`~agents.config.TrainConfig` file for ``sb3``, a
+:class:`~agents.parallel.config.ParallelConfig` file for ``parallel``, as ``tune --trainer parallel``
+writes it), of which the searched values (:data:`TUNED_FIELDS`) are taken. Both paths are relative to the
 working directory; the files' contents, not their paths, enter the trials' keys.
 
 Every name a path is built from (policies, training distributions, tuned controllers, the study) is
@@ -103,9 +105,9 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 UNTRAINED: tuple[str, ...] = ("random",)
 #: Values of ``[study] budgets``: ``"provisional"`` budgets are placeholders, and such a study refuses to run.
 BUDGETS: tuple[str, ...] = ("final", "provisional")
-#: The TrainConfig values a search chooses (``agents.tuning.sample_hyperparameters``), taken from a ``tuned``
-#: file (``residual_scale`` only from the search of a residual agent).
-TUNED_FIELDS = ("hyperparameters", "net_arch", "log_std_init", "residual_scale")
+#: The values a search chooses (``agents.tuning``'s samplers), taken from a ``tuned`` file (``residual_scale``
+#: only from the search of a residual agent; ``hyperparameters`` and ``agent_options`` key by key).
+TUNED_FIELDS = ("hyperparameters", "net_arch", "log_std_init", "residual_scale", "agent_options")
 _AGENT_KEYS = (
     "total_steps",
     "config",
@@ -485,22 +487,39 @@ def _table(data: Mapping[str, Any], name: str, keys: tuple[str, ...]) -> dict[st
     return table
 
 
-def _with_tuned(name: str, file: Any, config: dict[str, Any]) -> dict[str, Any]:
-    """``config`` over the :data:`TUNED_FIELDS` of the search result ``file`` (hyper-parameters key by key)."""
-    if not isinstance(file, str):
-        raise ConfigurationError(f"agents.{name}.tuned must be a file path, got {file!r}")
+def _tuned_file(name: str, file: str, trainer: str) -> tuple[dict[str, Any], bool]:
+    """The chosen configuration in ``file`` for ``trainer``, and whether its agent is a residual one."""
     try:
+        if trainer == "parallel":
+            from agents.parallel.config import PARALLEL_AGENTS, ParallelConfig
+
+            data = ParallelConfig.load(Path(file)).to_dict()
+            return data, PARALLEL_AGENTS[data["agent"]][1] == "residual"
         data = TrainConfig.load(Path(file)).to_dict()
     except ConfigurationError as error:
-        raise ConfigurationError(f"agents.{name}.tuned: {error}") from error
+        raise ConfigurationError(
+            f"agents.{name}.tuned: {error} (a tuned file of trainer {trainer!r}, as pa10-gym tune --trainer "
+            f"{trainer} writes it)"
+        ) from error
+    return data, data["mode"] == "residual"
+
+
+def _with_tuned(name: str, file: Any, config: dict[str, Any], trainer: str = "sb3") -> dict[str, Any]:
+    """``config`` over the :data:`TUNED_FIELDS` of the search result ``file`` (key by key for the dicts)."""
+    if not isinstance(file, str):
+        raise ConfigurationError(f"agents.{name}.tuned must be a file path, got {file!r}")
+    data, residual = _tuned_file(name, file, trainer)
     if data["agent"] != name:
         raise ConfigurationError(
             f"agents.{name}.tuned file {file} must be a tuned configuration of {name!r}, got {data['agent']!r}"
         )
-    searched = [key for key in TUNED_FIELDS if key != "residual_scale" or data["mode"] == "residual"]
+    searched = [key for key in TUNED_FIELDS if key != "residual_scale" or residual]
     values = {key: data[key] for key in searched if key in data}
-    hyper = {**values.get("hyperparameters", {}), **config.get("hyperparameters", {})}
-    return {**values, **config, "hyperparameters": hyper}
+    merged = {**values, **config}
+    for key in ("hyperparameters", "agent_options"):
+        if key in values or key in config:
+            merged[key] = {**values.get(key, {}), **config.get(key, {})}
+    return merged
 
 
 def _tuning(name: str, value: Any) -> tuple[int, int]:
@@ -596,8 +615,11 @@ def load_study_config(path: str | Path) -> StudyConfig:
         if not isinstance(config, dict):
             raise ConfigurationError(f"agents.{agent}.config must be a table, got {config!r}")
         file = table.get("tuned", "")
+        trainer = table.get("trainer", "sb3")
+        if trainer not in TRAINERS:
+            raise ConfigurationError(f"agents.{agent}.trainer must be one of {tuple(TRAINERS)}, got {trainer!r}")
         if file:
-            config = _with_tuned(agent, file, config)
+            config = _with_tuned(agent, file, config, trainer)
         train_on = table.get("train_on", [default] if default else [])
         if not isinstance(train_on, list) or not train_on or len(set(map(str, train_on))) != len(train_on):
             raise ConfigurationError(
@@ -611,9 +633,6 @@ def load_study_config(path: str | Path) -> StudyConfig:
             )
         seeds_on = {name: _seeds(f"agents.{agent}.seeds_on.{name}", value) for name, value in seeds_on.items()}
         trials, steps = _tuning(f"agents.{agent}.tuning", table.get("tuning", {}))
-        trainer = table.get("trainer", "sb3")
-        if trainer not in TRAINERS:
-            raise ConfigurationError(f"agents.{agent}.trainer must be one of {tuple(TRAINERS)}, got {trainer!r}")
         for name in train_on:
             if name not in distributions:
                 raise ConfigurationError(

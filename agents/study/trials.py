@@ -96,6 +96,7 @@ def _hash(data: Any, length: int = 12) -> str:
 #: Source files that read results or draw them but never make one: left out of :func:`code_hash`.
 PRESENTATION = (
     "agents/cli.py",
+    "agents/tuning.py",  # searches write tuned files; a study reads their values, which enter the trials' keys
     *(f"agents/study/{name}.py" for name in ("__init__", "analysis", "config", "document", "figures", "runner",
                                              "statistics")),
     *(f"pa10_gym/{name}.py" for name in ("plotting", "rendering", "replay")),

@@ -223,7 +223,7 @@ def _train(
 
     start = time.time()
     if config.method in IMITATION_METHODS:
-        return _train_imitation(config, start, checkpoint)
+        return _train_imitation(config, start, checkpoint, on_evaluation)
     venv = normalized_training_env(config)
     log = venv.venv
     done_steps = 0
@@ -306,7 +306,12 @@ def resumable(out: str | Path) -> bool:
     )
 
 
-def _train_imitation(config: TrainConfig, start: float, checkpoint: Path | None = None) -> TrainResult:
+def _train_imitation(
+    config: TrainConfig,
+    start: float,
+    checkpoint: Path | None = None,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
+) -> TrainResult:
     """Train a BC or DAgger agent on about ``total_steps`` env steps of data, saved as a PPO model with its statistics.
 
     Each round collects whole episodes in every env (a round of part of an episode would never
@@ -318,8 +323,10 @@ def _train_imitation(config: TrainConfig, start: float, checkpoint: Path | None 
     the generators each time: :func:`~agents.methods.imitation.train_dagger`); with
     ``checkpoint`` (the progress file) the run continues from there exactly.
 
-    ``evaluations.csv`` gets one row (validation seeds) at the number of samples; ``training.json``
-    also holds the loss of each epoch of each round and the rounds' ``beta``.
+    ``evaluations.csv`` gets one row (validation seeds) at the number of samples, passed to
+    ``on_evaluation`` once written (before the run's last files, so that an exception it raises
+    ends the run unfinished, as :func:`train`'s other runs); ``training.json`` also holds the loss of
+    each epoch of each round and the rounds' ``beta``.
     """
     out = Path(config.out)
     rounds = config.agent_options.get("rounds", 1) if config.method == "dagger" else 1
@@ -339,6 +346,8 @@ def _train_imitation(config: TrainConfig, start: float, checkpoint: Path | None 
     row = {"timesteps": model.num_timesteps, "wall_time_s": earlier + time.time() - start}
     row.update(evaluate_agent(policy, config.env_id, config.validation_seeds(), **training_env_kwargs(config)))
     write_rows(out / "evaluations.csv", [row])
+    if on_evaluation is not None:
+        on_evaluation(row)
     wall = time.time() - start
     record = {
         "config": config.to_dict(),
