@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 import stable_baselines3
 import yaml
+from repo_scripts import load_script
 
 import pa10_gym
 
@@ -59,13 +60,10 @@ def test_rl_zoo3_train_enjoy_and_record_video(tmp_path):
 
 
 def test_the_ppo_file_holds_the_tuned_values():
-    import importlib.util
 
     from agents.config import TrainConfig
 
-    spec = importlib.util.spec_from_file_location("write_zoo", ROOT / "scripts" / "write_zoo_hyperparams.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("scripts/write_zoo_hyperparams.py")
     source = "configs/tuned/ppo-PA10AvoidRandom-v1.json"
     tuned = TrainConfig.load(ROOT / source)
     assert (HYPERPARAMS / "ppo.yml").read_text() == module.zoo_yaml(tuned, source)

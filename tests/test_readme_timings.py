@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("readme_timings", ROOT / "benchmarks" / "readme_timings.py")
-timings = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(timings)
+timings = load_script("benchmarks/readme_timings.py")
 
 RESULT = {
     "command": "python benchmarks/readme_timings.py --tests",

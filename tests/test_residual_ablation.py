@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
+from repo_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("residual_ablation", ROOT / "scripts" / "residual_ablation.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("scripts/residual_ablation.py", "residual_ablation")
 
 
 def test_a_tiny_ablation_writes_paired_results_and_reruns_from_its_cache(tmp_path, capsys):

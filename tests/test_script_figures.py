@@ -3,22 +3,17 @@ marker, legends outside the axes, and a figure title, clear of legend and axes, 
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 from matplotlib.colors import to_rgba
+from repo_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _module(path: str):
-    spec = importlib.util.spec_from_file_location(Path(path).stem + "_figures", ROOT / path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_script(path, Path(path).stem + "_figures")
 
 
 def _legends_and_title_clear(fig) -> list:

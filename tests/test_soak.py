@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
+from repo_scripts import load_script
 
 
 def test_ten_thousand_random_steps_give_no_error_and_no_nan():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
-    spec = importlib.util.spec_from_file_location("soak", path)
-    soak = importlib.util.module_from_spec(spec)
-    sys.modules["soak"] = soak  # dataclasses look their module up
-    spec.loader.exec_module(soak)
+    soak = load_script("benchmarks/soak.py", "soak")
     report = soak.run_soak(steps=10_000, num_envs=16, seed=0)
     assert report.steps >= 9_900
     assert report.errors == 0, report.first_errors

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import argparse
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
 import gymnasium as gym
 import optuna
 import pytest
+from repo_scripts import load_script
 
 from agents.cli import main
 from agents.config import TrainConfig
@@ -182,10 +182,7 @@ def test_a_study_takes_a_parallel_search_s_values_and_bc_s_options(tmp_path):
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("tune_at_parity", ROOT / "scripts" / "tune_at_parity.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("scripts/tune_at_parity.py")
 
 
 def test_the_parity_script_gives_every_agent_the_same_search_and_never_replaces_a_published_file(tmp_path, capsys):
