@@ -422,6 +422,11 @@ class _FinishedTrialsView:
 def _pruner(tune_config: TuneConfig):
     """The search's pruner (:data:`PRUNERS`), its first rung or warm-up at the first evaluation.
 
+    A learned agent's first evaluation is at ``eval_every`` env steps; the DANN's trials report after
+    every validation episode, and their first "evaluation" is after the same fraction of their
+    scenarios, ``eval_episodes // evaluations`` episodes (a running mean over the first one or two
+    scenarios, which are easy for any gains, would prune on noise).
+
     Either is wrapped so that it sees only the finished trials and prunes nothing during the
     start-up trials: Optuna's successive halving ranks a trial among every trial that reached its
     rung, a failed one included, so a trial that a kill interrupted (marked failed, then drawn
@@ -429,7 +434,9 @@ def _pruner(tune_config: TuneConfig):
     """
     import optuna
 
-    first = 1 if tune_config.agent == "dann" else tune_config.eval_every
+    first = tune_config.eval_every
+    if tune_config.agent == "dann":
+        first = max(1, tune_config.eval_episodes // tune_config.evaluations)
     if tune_config.pruner == "asha":
         base = optuna.pruners.SuccessiveHalvingPruner(
             min_resource=first, reduction_factor=ASHA_REDUCTION_FACTOR, min_early_stopping_rate=0

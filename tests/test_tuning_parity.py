@@ -211,3 +211,13 @@ def test_the_parity_script_gives_every_agent_the_same_search_and_never_replaces_
     assert published.read_bytes() == first == (tmp_path / "runs" / "dann" / "chosen.json").read_bytes()
     text = (tmp_path / "tuning-at-parity.md").read_text()
     assert "| dann | - | 1 / 0 | 1 episodes |" in text and "R_zero" in text
+
+
+def test_the_dann_s_first_rung_is_the_same_fraction_of_its_scenarios_as_a_learned_agent_s_of_its_steps(tmp_path):
+    config = TuneConfig(agent="dann", trials=3, eval_episodes=4, evaluations=2, startup_trials=0, pruner="asha",
+                        out=str(tmp_path / "dann"))  # fmt: skip
+    tune(config)
+    study = _study(tmp_path / "dann", "dann-PA10AvoidRandom-v1")
+    assert len(study.trials) == 3
+    for trial in study.trials:  # a step is an episode index: none stops before 2 of its 4 scenarios are scored
+        assert trial.last_step >= 2, (trial.number, trial.state, trial.last_step)
