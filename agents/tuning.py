@@ -396,7 +396,8 @@ def _dann_objective(tune_config: TuneConfig):
             returns.append(evaluate_agent(policy, tune_config.env_id, [seed], **env_kwargs)["return_mean"])
             mean = math.fsum(returns) / len(returns)
             trial.report(mean, k)
-            if trial.should_prune():
+            pruned = trial.should_prune()
+            if pruned and k < len(seeds) - 1:  # as a learned agent's: a trial scored on every scenario is complete
                 raise optuna.TrialPruned(f"validation return {mean:.3f} after {k + 1} episodes")
         return math.fsum(returns) / len(returns)
 
